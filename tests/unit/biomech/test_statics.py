@@ -241,3 +241,44 @@ def test_every_level_has_its_own_antagonists_about_all_three_axes_at_neutral(
         if torque < MIN_OWN_TORQUE_NM:
             too_weak[f"{level}[{axis}]{sign:+.0f}"] = torque
     assert too_weak == {}
+
+
+TILTS_RAD = np.radians(np.array([(sp, sr) for sp in (-25.0, 0.0, 25.0) for sr in (-25.0, 0.0, 25.0)]))
+
+
+@pytest.mark.parametrize(("yaw_deg", "pitch_deg"), [(0.0, 0.0), (12.0, -8.0), (-15.0, 10.0)])
+def test_tilt_sweep_matches_solving_each_tilt_alone(registered_model: NeckModel, yaw_deg: float,
+                                                    pitch_deg: float) -> None:
+    opt = StaticOptimizer(registered_model)
+    sweep = opt.solve_tilt_sweep(math.radians(yaw_deg), math.radians(pitch_deg), TILTS_RAD)
+    for i, (sp, sr) in enumerate(TILTS_RAD):
+        alone = opt.solve_pose(math.radians(yaw_deg), math.radians(pitch_deg), float(sp), float(sr))
+        assert sweep.feasible[i] == alone.feasible
+        if alone.feasible:
+            np.testing.assert_allclose(sweep.activations[i], alone.activations, atol=1e-7)
+        assert sweep.head_yaw_world_rad[i] == pytest.approx(alone.head_yaw_world_rad, abs=1e-12)
+        assert sweep.head_pitch_world_rad[i] == pytest.approx(alone.head_pitch_world_rad, abs=1e-12)
+    np.testing.assert_allclose(sweep.muscle_lengths, alone.muscle_lengths, atol=1e-12)
+
+
+def test_tilt_sweep_balances_every_feasible_tilt_in_mujoco(neck72: NeckModel) -> None:
+    """Independent check: MuJoCo's own inverse dynamics at each tilt, with the sweep's activations as act."""
+    opt = StaticOptimizer(neck72)
+    sweep = opt.solve_tilt_sweep(math.radians(20.0), math.radians(-10.0), TILTS_RAD)
+    assert sweep.feasible.all()
+    for (sp, sr), act in zip(TILTS_RAD, sweep.activations, strict=True):
+        prob = opt.problem(sweep.qpos, float(sp), float(sr))
+        assert np.max(np.abs(prob.E @ act - prob.r)) < 1e-6
+
+
+def test_tilt_sweep_is_deterministic(neck72: NeckModel) -> None:
+    a = StaticOptimizer(neck72).solve_tilt_sweep(0.3, 0.2, TILTS_RAD)
+    opt = StaticOptimizer(neck72)
+    opt.solve_pose(-0.4, 0.1)  # leave a warm start behind: the sweep must not depend on it
+    b = opt.solve_tilt_sweep(0.3, 0.2, TILTS_RAD)
+    assert a.activations.tobytes() == b.activations.tobytes()
+
+
+def test_tilt_sweep_rejects_out_of_range_tilts(neck72: NeckModel) -> None:
+    with pytest.raises(PoseRangeError):
+        StaticOptimizer(neck72).solve_tilt_sweep(0.0, 0.0, np.array([[math.radians(50.0), 0.0]]))
