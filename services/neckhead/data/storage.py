@@ -1,0 +1,139 @@
+"""Dataset storage through fsspec: a local directory by default, any fsspec URL (s3://, gcs://, ...) otherwise.
+
+Writes are atomic: on a local disk the bytes go to a temporary name beside the target, are fsynced and renamed;
+on an object store a single PUT is atomic already. Readers therefore never see a partial file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import shutil
+import uuid
+from pathlib import Path
+
+import fsspec
+from fsspec.implementations.local import LocalFileSystem
+
+TMP_MARK = ".tmp-"
+
+
+class StorageError(OSError):
+    """Storage refused an operation (unwritable, full, unreachable); retrying may help."""
+
+
+class Storage:
+    """A dataset root: relative paths below `url`."""
+
+    def __init__(self, url: str | os.PathLike[str], fsync: bool = True) -> None:
+        self.url = str(url)
+        try:
+            fs, root = fsspec.core.url_to_fs(self.url)
+        except (ImportError, ValueError) as exc:
+            raise StorageError(f"cannot open storage {self.url!r}: {exc}") from exc
+        self.fs: fsspec.AbstractFileSystem = fs
+        self.root = str(root).rstrip("/")
+        self.fsync = fsync
+
+    @property
+    def is_local(self) -> bool:
+        return isinstance(self.fs, LocalFileSystem)
+
+    def path(self, rel: str) -> str:
+        return f"{self.root}/{rel}" if rel else self.root
+
+    def local_path(self, rel: str) -> Path | None:
+        """The file's path on this machine (for memory-mapping), or None on a remote store."""
+        return Path(self.path(rel)) if self.is_local else None
+
+    def exists(self, rel: str = "") -> bool:
+        return bool(self.fs.exists(self.path(rel)))
+
+    def read_bytes(self, rel: str) -> bytes:
+        try:
+            data: bytes = self.fs.cat_file(self.path(rel))
+        except FileNotFoundError:
+            raise
+        except OSError as exc:
+            raise StorageError(f"cannot read {self.path(rel)}: {exc}") from exc
+        return data
+
+    def list(self, prefix: str) -> list[str]:
+        """File names directly under `prefix` (not temporaries), sorted."""
+        base = self.path(prefix)
+        if not self.fs.exists(base):
+            return []
+        names = [p.rstrip("/").rsplit("/", 1)[-1] for p in self.fs.ls(base, detail=False)]
+        return sorted(n for n in names if TMP_MARK not in n)
+
+    def remove_temporaries(self, prefix: str) -> int:
+        """Delete what interrupted writes left under `prefix` (a writer killed mid-write); returns how many."""
+        base = self.path(prefix)
+        if not self.fs.exists(base):
+            return 0
+        stale = [p for p in self.fs.ls(base, detail=False) if TMP_MARK in p.rstrip("/").rsplit("/", 1)[-1]]
+        for path in stale:
+            with contextlib.suppress(FileNotFoundError):
+                self.fs.rm(path)
+        return len(stale)
+
+    def makedirs(self, rel: str) -> None:
+        try:
+            self.fs.makedirs(self.path(rel), exist_ok=True)
+        except OSError as exc:
+            raise StorageError(f"cannot create {self.path(rel)}: {exc}") from exc
+
+    def write_atomic(self, rel: str, data: bytes) -> None:
+        """Write all of `data` or nothing under `rel`."""
+        target = self.path(rel)
+        if not self.is_local:
+            try:
+                self.fs.pipe_file(target, data)
+            except OSError as exc:
+                raise StorageError(f"cannot write {target}: {exc}") from exc
+            return
+        directory = os.path.dirname(target)
+        tmp = os.path.join(directory, f".{os.path.basename(target)}{TMP_MARK}{uuid.uuid4().hex}")
+        try:
+            os.makedirs(directory, exist_ok=True)
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            try:
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(fd, view):]
+                if self.fsync:
+                    os.fsync(fd)
+            finally:
+                os.close(fd)
+            os.replace(tmp, target)
+        except BaseException as exc:
+            with contextlib.suppress(OSError):
+                Path(tmp).unlink(missing_ok=True)
+            if not isinstance(exc, OSError):
+                raise
+            reason = "storage is full" if exc.errno == errno.ENOSPC else str(exc)
+            raise StorageError(f"cannot write {target}: {reason}") from exc
+
+    def delete(self, rel: str) -> None:
+        try:
+            if self.fs.exists(self.path(rel)):
+                self.fs.rm(self.path(rel))
+        except OSError as exc:
+            raise StorageError(f"cannot delete {self.path(rel)}: {exc}") from exc
+
+    def check_writable(self) -> None:
+        """Create and remove a probe file; raises StorageError with the reason."""
+        probe = f".neckhead-probe-{uuid.uuid4().hex}"
+        self.makedirs("")
+        self.write_atomic(probe, b"probe")
+        self.delete(probe)
+
+    def free_bytes(self) -> int | None:
+        """Free space on a local disk; None where the store does not say."""
+        if not self.is_local:
+            return None
+        path = Path(self.root)
+        while not path.exists() and path != path.parent:
+            path = path.parent
+        return shutil.disk_usage(path).free
