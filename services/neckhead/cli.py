@@ -140,6 +140,19 @@ def cmd_bench_statics(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_datagen(args: argparse.Namespace) -> int:
+    from neckhead.bench.datagen import DatagenBenchConfig, run_datagen_bench
+
+    broker = args.broker or os.environ.get("NECKHEAD_BROKER_URL") or "redis://127.0.0.1:6379/0"
+    cfg = DatagenBenchConfig(broker_url=broker, workers=args.workers, grid=args.grid, keep_dir=args.keep,
+                             plot=args.out.with_suffix(".png"))
+    result = run_datagen_bench(cfg)
+    _write_atomic(args.out, json.dumps(result, indent=2, default=_json_default))
+    print(json.dumps(result["summary"], indent=2))
+    print(f"wrote {args.out}")
+    return 0
+
+
 def _json_default(obj: object) -> object:
     if isinstance(obj, np.generic):
         return obj.item()
@@ -150,10 +163,107 @@ def _json_default(obj: object) -> object:
     raise TypeError(f"not JSON serializable: {type(obj).__name__}")
 
 
+def _datagen_settings(args: argparse.Namespace) -> Any:
+    from pydantic import ValidationError
+
+    from neckhead.datagen.settings import DatagenSettings
+
+    overrides: dict[str, Any] = {}
+    if getattr(args, "broker", None):
+        overrides["broker_url"] = None if args.broker == "embedded" else args.broker
+    try:
+        return DatagenSettings(**overrides)
+    except ValidationError as exc:
+        raise CliError(f"invalid settings: {exc.errors()[0]['msg']}") from exc
+
+
+def _print_report(report: Any, as_json: bool) -> int:
+    if as_json:
+        print(json.dumps(report.to_dict(), indent=2, default=_json_default))
+    else:
+        print(f"{report.status}: {report.shards_committed}/{report.shards_total} shards, {report.poses:,} poses in "
+              f"{report.out} (job {report.job_id}); computed {report.poses_computed:,} poses in {report.wall_s:.1f} s "
+              f"= {report.poses_per_s:,.0f} poses/s on {report.workers} local worker process(es), broker "
+              f"{report.broker}")
+        for dead in report.dead_letters:
+            print(f"dead-lettered {dead['name']} after {dead['attempts']} attempt(s): {dead['reason']}: "
+                  f"{dead['error']}")
+        if report.status != "complete":
+            print(f"incomplete: fix the cause, then run `neckhead datagen resume {report.out}`")
+    return 0 if report.status == "complete" else 1
+
+
+def cmd_datagen(args: argparse.Namespace) -> int:
+    from neckhead.biomech.statics import StaticsSettings
+    from neckhead.data.grid import parse_grid
+    from neckhead.datagen.coordinator import run_job
+    from neckhead.datagen.core import JobSpec, ModelRef
+
+    if args.grid is None or args.out is None:
+        raise CliError("datagen needs --grid and --out (or a subcommand: status, resume)")
+    grid = parse_grid(args.grid)
+    settings = _datagen_settings(args)
+    model = _model(args)
+    spec = JobSpec(grid, ModelRef.of(model, args.mjcf, args.head_body, args.base_body), StaticsSettings())
+    workers = os.cpu_count() or 1 if args.workers is None else args.workers
+    print(f"datagen: grid {grid.name} ({grid.n_poses:,} poses, {len(grid.shards())} shards), model {model.name}, "
+          f"job {spec.job_id}, broker {'embedded' if settings.embedded else settings.broker_url}, {workers} local "
+          "worker process(es)", file=sys.stderr)
+    report = run_job(spec, model, str(args.out), settings, workers, show_progress=not args.quiet)
+    return _print_report(report, args.json)
+
+
+def cmd_datagen_resume(args: argparse.Namespace) -> int:
+    from neckhead.datagen.coordinator import resume_job
+
+    settings = _datagen_settings(args)
+    workers = os.cpu_count() or 1 if args.workers is None else args.workers
+    report = resume_job(str(args.dir), settings, workers, show_progress=not args.quiet)
+    return _print_report(report, args.json)
+
+
+def cmd_datagen_status(args: argparse.Namespace) -> int:
+    from neckhead.datagen.coordinator import job_status
+
+    status = job_status(str(args.dir), _datagen_settings(args), verify=args.verify)
+    if args.json:
+        print(json.dumps(status, indent=2))
+    else:
+        print(f"{status['out']}: job {status['job_id']}, grid {status['grid']}, manifest {status['manifest_status']}; "
+              f"{status['shards_committed']}/{status['shards']} shards, {status['poses_committed']:,}/"
+              f"{status['poses']:,} poses, {len(status['dead_letters'])} dead-lettered")
+        farm = status["farm"]
+        if "error" in farm:
+            print(f"farm: {farm['error']}")
+        else:
+            print(f"farm ({farm['broker']}): {farm['running']} running, {len(farm['workers_alive'])} worker "
+                  "process(es) alive")
+        for problem in status.get("verify_problems", []):
+            print(f"verify: {problem}")
+    bad = status.get("verify_problems")
+    return 1 if bad else 0
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    settings = _datagen_settings(args)
+    from neckhead.datagen.app import WORKER_ENV, create_app
+
+    os.environ.update({**settings.env(), **WORKER_ENV})
+
+    app = create_app(settings)
+    concurrency = args.concurrency or os.cpu_count() or 1
+    argv = ["worker", "--pool", "prefork", "--concurrency", str(concurrency), "--queues", settings.queue,
+            "--loglevel", args.loglevel]
+    if settings.embedded:
+        argv += ["--without-mingle", "--without-gossip"]
+    app.worker_main(argv)
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from neckhead.demo import run_demo
 
-    return run_demo(quick=args.quick)
+    return run_demo(quick=args.quick, data_dir=args.data)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -198,8 +308,48 @@ def build_parser() -> argparse.ArgumentParser:
     _add_model_args(statics)
     statics.set_defaults(func=cmd_bench_statics)
 
+    datagen = sub.add_parser("datagen", help="generate a training set on the Celery farm (see also: status, resume)")
+    datagen.add_argument("--grid", help="tiny, small, paper, a grid .json or inline head=A:B:S,shoulders=A:B:S,shard=K")
+    datagen.add_argument("--out", help="dataset directory or fsspec URL (e.g. s3://bucket/prefix)")
+    datagen.add_argument("--broker", help="redis://host:port/db (default: $NECKHEAD_BROKER_URL, else 'embedded')")
+    datagen.add_argument("--workers", type=int, help="local worker processes to start (default: CPU count; 0 = "
+                         "only remote workers)")
+    datagen.add_argument("--json", action="store_true", help="print the report as JSON")
+    datagen.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_model_args(datagen)
+    datagen.set_defaults(func=cmd_datagen)
+    datagen_sub = datagen.add_subparsers(dest="datagen_cmd")
+    resume = datagen_sub.add_parser("resume", help="re-enqueue exactly the shards that storage lacks")
+    resume.add_argument("dir")
+    resume.add_argument("--broker")
+    resume.add_argument("--workers", type=int)
+    resume.add_argument("--json", action="store_true")
+    resume.add_argument("--quiet", action="store_true")
+    resume.set_defaults(func=cmd_datagen_resume)
+    status = datagen_sub.add_parser("status", help="what storage holds and what the farm is doing")
+    status.add_argument("dir")
+    status.add_argument("--broker")
+    status.add_argument("--json", action="store_true")
+    status.add_argument("--verify", action="store_true", help="also check every shard's sha256")
+    status.set_defaults(func=cmd_datagen_status)
+
+    worker = sub.add_parser("worker", help="a data-farm worker: joins the broker's queue (run one per machine)")
+    worker.add_argument("--broker", help="redis://host:port/db (default: $NECKHEAD_BROKER_URL, else 'embedded')")
+    worker.add_argument("--concurrency", type=int, help="pool processes (default: CPU count)")
+    worker.add_argument("--loglevel", default="INFO")
+    worker.set_defaults(func=cmd_worker)
+
+    bdatagen = bench.add_parser("datagen", help="the paper grid through Celery + Redis vs the raw statics rate")
+    bdatagen.add_argument("--out", type=Path, required=True)
+    bdatagen.add_argument("--broker", help="redis URL (default: $NECKHEAD_BROKER_URL or redis://127.0.0.1:6379/0)")
+    bdatagen.add_argument("--workers", type=int, default=2)
+    bdatagen.add_argument("--grid", choices=["tiny", "small", "paper"], default="paper")
+    bdatagen.add_argument("--keep", type=Path, help="keep the generated dataset in this directory")
+    bdatagen.set_defaults(func=cmd_bench_datagen)
+
     demo = sub.add_parser("demo", help="solve and hold a sweep of poses and print a report")
-    demo.add_argument("--quick", action="store_true")
+    demo.add_argument("--quick", action="store_true", help="coarser sweep and the tiny grid")
+    demo.add_argument("--data", type=Path, default=Path("out") / "demo-data", help="where the farm writes the dataset")
     demo.set_defaults(func=cmd_demo)
     return parser
 
@@ -208,12 +358,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     from neckhead.biomech.anatomy import AnatomyError
     from neckhead.biomech.ik import PoseRangeError
     from neckhead.biomech.model import ModelError
+    from neckhead.datagen.core import DatagenError
 
     args = build_parser().parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
-    except (CliError, ModelError, PoseRangeError, AnatomyError, ValueError, OSError) as exc:
+    except KeyboardInterrupt:
+        print("neckhead: interrupted; committed work is kept (datagen: `neckhead datagen resume DIR`)", file=sys.stderr)
+        return 130
+    except (CliError, ModelError, PoseRangeError, AnatomyError, DatagenError, ValueError, OSError) as exc:
         print(f"neckhead: error: {exc}", file=sys.stderr)
         return 2
 

@@ -1,12 +1,16 @@
-"""`make demo` at this stage: build the model, solve and hold a sweep of poses, print a short report.
+"""`make demo`: build the model, solve and hold a sweep of poses, then generate a training set on the data farm.
 
-Later stages (data farm, trainer, closed-loop gaze) extend this into the full pipeline.
+The farm runs on its embedded default (no broker to install: kombu's filesystem transport, real Celery worker
+processes, one per core) unless `NECKHEAD_BROKER_URL` points at a Redis. Later stages (trainer, closed-loop gaze)
+extend this into the full pipeline.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -14,8 +18,10 @@ from neckhead.biomech.model import builtin_model
 from neckhead.biomech.reflex import ReflexGains, StretchReflex, hold_pose
 from neckhead.biomech.statics import StaticOptimizer
 
+DEMO_DATA = Path("out") / "demo-data"
 
-def run_demo(quick: bool = False) -> int:
+
+def run_demo(quick: bool = False, data_dir: Path = DEMO_DATA) -> int:
     t0 = time.perf_counter()
     model = builtin_model()
     info = model.info()
@@ -48,5 +54,33 @@ def run_demo(quick: bool = False) -> int:
     elapsed = time.perf_counter() - t1
     print(f"\n{solved} poses solved (IK + static optimization) and a sample held 2 s after a kick with the "
           f"stretch reflex (kp {gains.kp:g}, kd {gains.kd:g}) in {elapsed:.1f} s")
-    print("next: `neckhead bench statics --out statics.json` for the full benchmark")
-    return 0
+    return generate_dataset("tiny" if quick else "small", data_dir)
+
+
+def generate_dataset(grid_name: str, out: Path) -> int:
+    """The farm end to end on the given grid; a finished dataset in `out` is reused (nothing recomputed)."""
+    from neckhead.data.grid import GRIDS
+    from neckhead.data.reader import Dataset
+    from neckhead.datagen.coordinator import run_job
+    from neckhead.datagen.core import JobSpec, ModelRef
+    from neckhead.datagen.settings import DatagenSettings
+
+    model = builtin_model()
+    grid = GRIDS[grid_name]
+    settings = DatagenSettings()
+    workers = os.cpu_count() or 1
+    spec = JobSpec(grid, ModelRef.of(model, None, None, None), StaticOptimizer(model).settings)
+    print(f"\ndata farm: grid {grid.name} ({grid.n_poses:,} poses in {len(grid.shards())} shards) -> {out}, "
+          f"{workers} worker processes, broker {'embedded' if settings.embedded else settings.broker_url}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    report = run_job(spec, model, str(out), settings, workers)
+    dataset = Dataset(str(out))
+    totals = dataset.manifest["totals"]
+    print(f"{report.status}: {totals['poses_committed']:,} poses ({totals['feasible']:,} feasible, "
+          f"{totals['infeasible']:,} infeasible), {totals['bytes'] / 1e6:.0f} MB; computed {report.poses_computed:,} "
+          f"poses in {report.wall_s:.1f} s ({report.poses_per_s:,.0f} poses/s)")
+    train = dataset.load(["activations"], split="train")["activations"]
+    print(f"reader: train split {len(train):,} feasible samples x {train.shape[1]} activations; "
+          f"`neckhead datagen status {out}` for details")
+    print("next: `neckhead bench datagen --out datagen.json` runs the paper grid (1.23M poses) on Celery + Redis")
+    return 0 if report.status == "complete" else 1

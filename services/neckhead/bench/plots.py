@@ -39,3 +39,41 @@ def plot_statics(result: dict[str, Any], arrays: dict[str, np.ndarray], poses_ra
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
+
+
+def plot_datagen(result: dict[str, Any], timeline: list[tuple[float, int]], out: Path) -> None:
+    """Left: poses committed over time on the farm vs the ideal raw rate. Right: throughput per configuration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    t = np.array([p[0] for p in timeline])
+    n = np.array([p[1] for p in timeline])
+    farm = result["farm"]
+    raw = result["raw"]
+    ax1.plot(t, n / 1e6, label=f"farm ({farm['workers']} workers, Redis)", color="tab:blue")
+    ax1.plot([0, farm["ideal_s_at_parallel_raw_rate"]], [0, result["grid"]["n_poses"] / 1e6], ls="--", color="0.5",
+             label=f"raw statics rate ({raw['parallel_poses_per_s']:,.0f}/s)")
+    ax1.set_xlabel("seconds since the first task was sent")
+    ax1.set_ylabel("poses committed (millions)")
+    ax1.set_title(f"{result['grid']['name']} grid: {farm['wall_s']:.1f} s, overhead x{farm['overhead_ratio']:.3f}")
+    ax1.legend(fontsize=8)
+    labels, rates = ["raw, 1 proc", f"raw, {raw['parallel_processes']} procs"], [raw["serial_poses_per_s"],
+                                                                               raw["parallel_poses_per_s"]]
+    labels.append(f"{result['grid']['name']}, Redis")
+    rates.append(farm["poses_per_s"])
+    scaling = result["scaling"]
+    for key in ("workers_1", "workers_2"):
+        labels.append(f"{scaling['grid']}, {scaling[key]['workers']} w")
+        rates.append(scaling[key]["poses_per_s"])
+    if "embedded" in result:
+        labels.append(f"{scaling['grid']}, embedded")
+        rates.append(result["embedded"]["poses_per_s"])
+    ax2.barh(labels, np.array(rates) / 1e3, color="tab:blue")
+    ax2.set_xlabel("thousand poses per second")
+    ax2.set_title(f"speed-up 2 vs 1 workers x{scaling['speedup_2_vs_1']:.2f}")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)

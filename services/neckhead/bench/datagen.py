@@ -1,0 +1,173 @@
+"""`neckhead bench datagen`: the whole `paper` grid through Celery and Redis, against the raw statics rate.
+
+Phases, all in one run on the same machine:
+1. raw rate: the shard computation alone (IK + statics + record arrays, no queue, no storage) on a sample of
+   the grid's shards, in one process and in `workers` processes at once (the ideal the farm can reach);
+2. the `paper` grid end to end: plan, enqueue, local workers, commit, manifest;
+3. scaling: the `small` grid with 1 and with 2 worker processes (timed from the first task sent, workers ready);
+4. the embedded farm (no broker) on the `small` grid, whose bytes must equal the Redis run's.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import platform
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from neckhead.biomech.model import builtin_model
+from neckhead.biomech.statics import StaticOptimizer, StaticsSettings
+from neckhead.data.grid import GRIDS, GridSpec, ShardPlan
+from neckhead.data.reader import Dataset
+from neckhead.datagen.coordinator import JobReport, run_job
+from neckhead.datagen.core import JobSpec, ModelRef, compute_shard
+from neckhead.datagen.settings import DatagenSettings
+
+
+@dataclass(frozen=True)
+class DatagenBenchConfig:
+    broker_url: str = "redis://127.0.0.1:6379/0"
+    workers: int = 2
+    grid: str = "paper"
+    scaling_grid: str = "small"
+    raw_sample_shards: int = 8
+    embedded_compare: bool = True
+    keep_dir: Path | None = None
+    """Keep the paper dataset here (default: a temporary directory, deleted)."""
+    plot: Path | None = None
+
+
+def _sample(grid: GridSpec, n: int) -> list[ShardPlan]:
+    plans = grid.shards()
+    idx = np.linspace(0, len(plans) - 2, min(n, len(plans) - 1)).round().astype(int)  # skip the short last one
+    return [plans[i] for i in idx]
+
+
+def _raw_worker(args: tuple[str, list[int]]) -> tuple[int, float]:
+    grid = GRIDS[args[0]]
+    opt = StaticOptimizer(builtin_model(), StaticsSettings())
+    plans = [grid.shard(i) for i in args[1]]
+    compute_shard(opt, grid, plans[0])  # warm caches
+    t0 = time.perf_counter()
+    for plan in plans:
+        compute_shard(opt, grid, plan)
+    return sum(p.poses for p in plans), time.perf_counter() - t0
+
+
+def raw_rates(grid_name: str, shards: list[ShardPlan], workers: int) -> dict[str, Any]:
+    ids = [p.shard_id for p in shards]
+    poses, seconds = _raw_worker((grid_name, ids))
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(workers) as pool:
+        t0 = time.perf_counter()
+        results = pool.map(_raw_worker, [(grid_name, ids)] * workers)
+        parallel_wall = max(s for _, s in results)
+        del t0
+    parallel_poses = sum(p for p, _ in results)
+    return {"sample_shards": ids, "sample_poses": poses,
+            "serial_poses_per_s": poses / seconds,
+            "parallel_processes": workers, "parallel_poses_per_s": parallel_poses / parallel_wall,
+            "parallel_efficiency": parallel_poses / parallel_wall / (workers * poses / seconds)}
+
+
+def _job(grid: GridSpec, out: Path, settings: DatagenSettings, workers: int, progress: bool) -> JobReport:
+    model = builtin_model()
+    spec = JobSpec(grid, ModelRef.of(model, None, None, None), StaticsSettings())
+    return run_job(spec, model, str(out), settings, workers, show_progress=progress)
+
+
+def _summary(report: JobReport) -> dict[str, Any]:
+    d = report.to_dict()
+    d.pop("timeline")
+    return d
+
+
+def run_datagen_bench(cfg: DatagenBenchConfig, log: Callable[[str], None] = print) -> dict[str, Any]:
+    grid = GRIDS[cfg.grid]
+    small = GRIDS[cfg.scaling_grid]
+    redis_settings = DatagenSettings(broker_url=cfg.broker_url)
+    work = Path(tempfile.mkdtemp(prefix="neckhead-bench-datagen-"))
+    result: dict[str, Any] = {
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
+        "config": {k: str(v) if isinstance(v, Path) else v for k, v in cfg.__dict__.items()},
+        "grid": grid.to_dict(),
+    }
+    try:
+        log(f"raw statics rate on {cfg.raw_sample_shards} sample shards of {grid.name} ...")
+        raw = raw_rates(grid.name, _sample(grid, cfg.raw_sample_shards), cfg.workers)
+        result["raw"] = raw
+        log(f"  {raw['serial_poses_per_s']:,.0f} poses/s in one process, {raw['parallel_poses_per_s']:,.0f} in "
+            f"{cfg.workers}")
+
+        out = cfg.keep_dir or work / grid.name
+        if cfg.keep_dir is not None and cfg.keep_dir.exists():
+            shutil.rmtree(cfg.keep_dir)
+        log(f"{grid.name} grid ({grid.n_poses:,} poses) through Celery + {redis_settings.broker_url} ...")
+        report = _job(grid, out, redis_settings, cfg.workers, progress=True)
+        problems = Dataset(str(out)).verify()
+        ideal_parallel_s = grid.n_poses / raw["parallel_poses_per_s"]
+        ideal_serial_s = grid.n_poses / (cfg.workers * raw["serial_poses_per_s"])
+        result["farm"] = {
+            **_summary(report),
+            "overhead_ratio": report.wall_s / ideal_parallel_s,
+            "overhead_ratio_vs_serial_rate": report.wall_s / ideal_serial_s,
+            "ideal_s_at_parallel_raw_rate": ideal_parallel_s,
+            "verify_problems": problems,
+        }
+        timeline = report.timeline
+        log(f"  wall {report.wall_s:.1f} s, {report.poses_per_s:,.0f} poses/s, overhead x"
+            f"{result['farm']['overhead_ratio']:.3f} (x{result['farm']['overhead_ratio_vs_serial_rate']:.3f} vs "
+            f"{cfg.workers} x the one-process rate); verify: {problems or 'ok'}")
+        if cfg.keep_dir is None:
+            shutil.rmtree(out, ignore_errors=True)
+
+        scaling: dict[str, Any] = {"grid": small.name, "poses": small.n_poses}
+        for n in (1, 2):
+            log(f"{small.name} grid with {n} worker process(es) ...")
+            r = _job(small, work / f"{small.name}-{n}", redis_settings, n, progress=False)
+            scaling[f"workers_{n}"] = _summary(r)
+            log(f"  {r.wall_s:.2f} s, {r.poses_per_s:,.0f} poses/s")
+        scaling["speedup_2_vs_1"] = scaling["workers_1"]["wall_s"] / scaling["workers_2"]["wall_s"]
+        scaling["speedup_2_vs_1_end_to_end"] = (scaling["workers_1"]["end_to_end_s"]
+                                                / scaling["workers_2"]["end_to_end_s"])
+        result["scaling"] = scaling
+        log(f"  speed-up 2 vs 1: x{scaling['speedup_2_vs_1']:.2f}")
+
+        if cfg.embedded_compare:
+            embedded = DatagenSettings(broker_url=None, embedded_dir=work / "embedded")
+            log(f"{small.name} grid on the embedded farm ...")
+            r = _job(small, work / f"{small.name}-embedded", embedded, 2, progress=False)
+            redis_shas = [s["sha256"] for s in Dataset(str(work / f"{small.name}-2")).shards]
+            embedded_shas = [s["sha256"] for s in Dataset(str(work / f"{small.name}-embedded")).shards]
+            result["embedded"] = {**_summary(r), "identical_to_redis_run": redis_shas == embedded_shas,
+                                  "wall_ratio_vs_redis": r.wall_s / scaling["workers_2"]["wall_s"]}
+            log(f"  {r.wall_s:.2f} s (x{result['embedded']['wall_ratio_vs_redis']:.2f} the Redis run), identical: "
+                f"{redis_shas == embedded_shas}")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    farm = result["farm"]
+    result["summary"] = {
+        "grid": grid.name, "poses": grid.n_poses, "wall_s": round(farm["wall_s"], 2),
+        "end_to_end_s": round(farm["end_to_end_s"], 2), "poses_per_s": round(farm["poses_per_s"]),
+        "raw_poses_per_s_one_process": round(result["raw"]["serial_poses_per_s"]),
+        "raw_poses_per_s_parallel": round(result["raw"]["parallel_poses_per_s"]),
+        "overhead_ratio": round(farm["overhead_ratio"], 4),
+        "overhead_ratio_vs_serial_rate": round(farm["overhead_ratio_vs_serial_rate"], 4),
+        "speedup_2_vs_1_workers": round(result["scaling"]["speedup_2_vs_1"], 3),
+        "embedded_identical": result.get("embedded", {}).get("identical_to_redis_run"),
+        "paper_days": 6.5, "speedup_vs_paper": round(6.5 * 86400 / farm["wall_s"]),
+    }
+    if cfg.plot is not None:
+        from neckhead.bench.plots import plot_datagen
+
+        plot_datagen(result, timeline, cfg.plot)
+        log(f"  plot: {cfg.plot}")
+    return result

@@ -1,0 +1,344 @@
+"""Run a data-generation job: check everything, fan the missing shards out, follow progress, assemble the manifest.
+
+`neckhead datagen` and `neckhead datagen resume` call `run_job` / `resume_job`. With `workers > 0` the coordinator
+also starts and supervises one local Celery worker with that many pool processes; remote workers join by pointing
+`neckhead worker` at the same broker and storage.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import redis
+from celery import group
+from tqdm import tqdm
+
+from neckhead.biomech.model import NeckModel
+from neckhead.data import manifest as mf
+from neckhead.data.grid import GridSpec, ShardPlan
+from neckhead.data.storage import Storage, StorageError
+from neckhead.datagen import core
+from neckhead.datagen.app import WORKER_ENV, create_app
+from neckhead.datagen.progress import Progress, progress_store
+from neckhead.datagen.settings import DatagenSettings, redact
+
+FREE_SPACE_MARGIN = 1.05
+SHARD_TASK = "neckhead.datagen.shard"
+
+
+@dataclass
+class JobReport:
+    job_id: str
+    out: str
+    status: str
+    wall_s: float
+    poses: int
+    poses_computed: int
+    shards_total: int
+    shards_committed: int
+    dead_letters: list[dict[str, Any]]
+    workers: int
+    broker: str
+    run_id: str
+    reenqueued: int = 0
+    startup_s: float = 0.0
+    """Local workers' start until every pool process heartbeats (not in wall_s)."""
+    end_to_end_s: float = 0.0
+    """Worker start to manifest written, shutdown included."""
+    timeline: list[tuple[float, int]] = field(default_factory=list)
+    """(seconds since the first task was sent, poses committed) samples, for plots."""
+
+    @property
+    def poses_per_s(self) -> float:
+        return self.poses_computed / self.wall_s if self.wall_s > 0 else 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dict(self.__dict__)
+        out["poses_per_s"] = self.poses_per_s
+        return out
+
+
+class LocalWorkers:
+    """One Celery worker process with `concurrency` pool processes, restarted if it dies."""
+
+    def __init__(self, settings: DatagenSettings, concurrency: int, log_path: Path) -> None:
+        self.settings = settings
+        self.concurrency = concurrency
+        self.log_path = log_path
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.restarts = 0
+
+    def start(self) -> LocalWorkers:
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        cmd = [sys.executable, "-m", "celery", "-A", "neckhead.datagen.app", "worker", "--pool", "prefork",
+               "--concurrency", str(self.concurrency), "--queues", self.settings.queue,
+               "--hostname", f"neckhead-local-{uuid.uuid4().hex[:8]}@%h", "--without-mingle", "--without-gossip",
+               "--loglevel", "WARNING"]
+        env = {**os.environ, **self.settings.env(), **WORKER_ENV}
+        with open(self.log_path, "ab") as log:
+            self.proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        return self
+
+    @property
+    def pid(self) -> int | None:
+        return self.proc.pid if self.proc is not None else None
+
+    def pool_pids(self) -> list[int]:
+        """The pool processes (children of the worker), from /proc."""
+        if self.proc is None:
+            return []
+        return children_of(self.proc.pid)
+
+    def wait_ready(self, store: Progress, timeout_s: float = 60.0) -> float:
+        """Block until every pool process heartbeats; returns the seconds waited."""
+        t0 = time.perf_counter()
+        host = socket.gethostname()
+        while time.perf_counter() - t0 < timeout_s:
+            if self.proc is not None and self.proc.poll() is not None:
+                raise core.DatagenError(f"the local worker exited with code {self.proc.returncode} while starting; "
+                                        f"see {self.log_path}")
+            pids = self.pool_pids()
+            alive = set(store.snapshot("-").workers)
+            if len(pids) >= self.concurrency and all(f"{host}:{pid}" in alive for pid in pids):
+                return time.perf_counter() - t0
+            time.sleep(0.1)
+        raise core.DatagenError(f"the local worker did not become ready in {timeout_s:g} s; see {self.log_path}")
+
+    def supervise(self) -> bool:
+        """Restart the worker if it exited; True when it did."""
+        if self.proc is not None and self.proc.poll() is not None:
+            self.restarts += 1
+            self.start()
+            return True
+        return False
+
+    def stop(self, timeout_s: float = 30.0) -> None:
+        """SIGTERM (Celery's warm shutdown: running tasks finish), then SIGKILL the group after the timeout."""
+        if self.proc is None or self.proc.poll() is not None:
+            return
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, signal.SIGTERM)
+        try:
+            self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(5.0)
+
+
+def children_of(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[-1].split()
+        if len(fields) > 1 and int(fields[1]) == pid:
+            out.append(int(entry.name))
+    return sorted(out)
+
+
+def _queue_length(conn: Any, queue: str) -> int:
+    """Messages waiting in the queue (all priorities), for kombu's Redis and filesystem transports."""
+    size: int = conn.default_channel._size(queue)  # public queue_declare(passive) 404s before a worker declares it
+    return size
+
+
+def check_broker(settings: DatagenSettings) -> Progress:
+    """Fail fast, with the URL, when the broker cannot be reached."""
+    store = progress_store(settings)
+    try:
+        store.ping()
+    except (redis.RedisError, OSError) as exc:
+        raise core.DatagenError(f"cannot reach the broker at {store.describe()}: {exc}") from exc
+    return store
+
+
+def _check_storage(storage: Storage, manifest: dict[str, Any], missing: list[ShardPlan]) -> None:
+    try:
+        storage.check_writable()
+    except StorageError as exc:
+        raise core.DatagenError(f"storage {storage.url} is not writable: {exc}") from exc
+    need = int(sum(p.poses for p in missing) * core.record_bytes(manifest) * FREE_SPACE_MARGIN)
+    free = storage.free_bytes()
+    if free is not None and free < need:
+        raise core.DatagenError(f"storage {storage.url} has {free / 1e9:.2f} GB free, the missing shards need "
+                                f"{need / 1e9:.2f} GB; free space or choose another --out")
+
+
+def run_job(spec: core.JobSpec, model: NeckModel, out: str, settings: DatagenSettings, workers: int,
+            show_progress: bool = True, on_started: Callable[[LocalWorkers | None], None] | None = None) -> JobReport:
+    store = check_broker(settings)
+    storage = Storage(out, fsync=settings.storage_fsync)
+    manifest, _new = core.prepare_output(storage, spec, model)
+    return _drive(storage, manifest, settings, store, workers, show_progress, on_started)
+
+
+def resume_job(out: str, settings: DatagenSettings, workers: int, show_progress: bool = True,
+               on_started: Callable[[LocalWorkers | None], None] | None = None) -> JobReport:
+    store = check_broker(settings)
+    storage = Storage(out, fsync=settings.storage_fsync)
+    try:
+        manifest = mf.read_manifest(storage)
+    except mf.ManifestError as exc:
+        raise core.DatagenError(str(exc)) from exc
+    core.JobSpec.from_manifest(manifest).model.load()  # the job's model must still be loadable here
+    return _drive(storage, manifest, settings, store, workers, show_progress, on_started)
+
+
+def _committed(storage: Storage, job_id: str) -> dict[int, dict[str, Any]]:
+    return mf.committed_shards(storage, job_id)
+
+
+def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings, store: Progress, workers: int,
+           show_progress: bool, on_started: Callable[[LocalWorkers | None], None] | None) -> JobReport:
+    job_id = manifest["job_id"]
+    grid = GridSpec.from_dict(manifest["grid"])
+    plans = {p.shard_id: p for p in grid.shards()}
+    missing = core.missing_shards(storage, manifest)
+    _check_storage(storage, manifest, missing)
+    run_id = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
+    committed = _committed(storage, job_id)
+    core.clear_dead_letters(storage, missing)
+    store.start_job(job_id, {s: r["poses"] for s, r in committed.items()}, [p.shard_id for p in missing],
+                    {"out": storage.url, "run_id": run_id, "shards": len(plans), "poses": grid.n_poses})
+    broker = "embedded" if settings.embedded else redact(settings.broker_url or "")
+    report = JobReport(job_id, storage.url, "complete", 0.0, grid.n_poses, 0, len(plans), len(committed), [],
+                       workers, broker, run_id)
+    if not missing:
+        final = core.finalize(storage, manifest)
+        report.status = final["status"]
+        return report
+    app = create_app(settings)
+    t_start = time.perf_counter()
+    local = LocalWorkers(settings, workers, settings.embedded_dir / "logs" / f"worker-{run_id}.log").start() \
+        if workers > 0 else None
+    if local is not None:
+        report.startup_s = local.wait_ready(store)
+    if on_started is not None:
+        on_started(local)
+
+    def send(batch: list[ShardPlan]) -> None:
+        group(app.signature(SHARD_TASK, args=(storage.url, job_id, p.shard_id, p.head_start, p.head_stop),
+                            immutable=True) for p in batch).apply_async(queue=settings.queue)
+
+    poses_before = sum(r["poses"] for r in committed.values())
+    bar = tqdm(total=grid.n_poses, initial=poses_before, unit="pose", unit_scale=True, desc=f"datagen {grid.name}",
+               disable=not show_progress, mininterval=0.5, smoothing=0.1)
+    t0 = time.perf_counter()
+    try:
+        send(missing)
+        idle_since: float | None = None
+        broker_lost_since: float | None = None
+        last_storage_check = 0.0
+        done_storage = len(committed)
+        done_map = dict(committed)
+        snap_left = len(plans)
+        dead_storage = 0
+        with app.connection_for_read() as conn:
+            while True:
+                time.sleep(0.1 if snap_left <= 2 else 0.5)
+                now = time.perf_counter()
+                try:
+                    snap = store.snapshot(job_id)
+                    snap_left = len(plans) - snap.done - snap.dead
+                    queued = _queue_length(conn, settings.queue)
+                    broker_lost_since = None
+                except (redis.RedisError, OSError) as exc:
+                    broker_lost_since = broker_lost_since or now
+                    if now - broker_lost_since > 2 * settings.broker_connect_timeout_s:
+                        raise core.DatagenError(f"lost the broker at {broker} ({exc}); every committed shard is "
+                                                f"kept: run `neckhead datagen resume {storage.url}`") from exc
+                    continue
+                if local is not None and local.supervise():
+                    bar.write(f"local worker exited; restarted it ({local.restarts} restart(s))")
+                if now - last_storage_check > 1.0 or snap.done + snap.dead >= len(plans):
+                    last_storage_check = now
+                    done_map = mf.committed_shards(storage, job_id, known=done_map)
+                    dead_map = {s: d for s, d in mf.dead_letters(storage, job_id).items() if s not in done_map}
+                    done_storage, dead_storage = len(done_map), len(dead_map)
+                    poses_now = sum(r["poses"] for r in done_map.values())
+                    bar.update(poses_now - bar.n)
+                    report.timeline.append((round(now - t0, 3), poses_now))
+                    bar.set_postfix_str(f"shards {done_storage}/{len(plans)}, dead {dead_storage}, "
+                                        f"running {snap.inflight}, queued {queued}, workers {len(snap.workers)}")
+                    if done_storage + dead_storage >= len(plans):
+                        break
+                if snap.inflight == 0 and queued == 0:
+                    idle_since = idle_since or now
+                    if now - idle_since > settings.stall_timeout_s:
+                        done_map = mf.committed_shards(storage, job_id, known=done_map)
+                        dead_ids = set(mf.dead_letters(storage, job_id))
+                        lost = [p for s, p in plans.items() if s not in done_map and s not in dead_ids]
+                        if lost:
+                            bar.write(f"{len(lost)} shard(s) neither queued, running nor committed for "
+                                      f"{settings.stall_timeout_s:g} s: re-enqueued")
+                            report.reenqueued += len(lost)
+                            send(lost)
+                        idle_since = None
+                else:
+                    idle_since = None
+    finally:
+        bar.close()
+        report.wall_s = time.perf_counter() - t0
+        if local is not None:
+            # Our shards are all settled here, so a short grace is enough: a task of another job still running on
+            # this worker is redelivered (acks_late) if the grace runs out.
+            local.stop(timeout_s=3.0)
+    final = core.finalize(storage, manifest)
+    report.end_to_end_s = time.perf_counter() - t_start
+    report.status = final["status"]
+    report.shards_committed = final["totals"]["shards_committed"]
+    report.dead_letters = final["dead_letters"]
+    report.poses_computed = final["totals"]["poses_committed"] - poses_before
+    with contextlib.suppress(StorageError):
+        storage.write_atomic(f"{mf.RUNS}/{run_id}.json", (json.dumps(report.to_dict(), indent=2) + "\n").encode())
+    return report
+
+
+def job_status(out: str, settings: DatagenSettings, verify: bool = False) -> dict[str, Any]:
+    """What storage holds (and, when the broker answers, what the farm is doing)."""
+    storage = Storage(out)
+    try:
+        manifest = mf.read_manifest(storage)
+    except mf.ManifestError as exc:
+        raise core.DatagenError(str(exc)) from exc
+    job_id = manifest["job_id"]
+    grid = GridSpec.from_dict(manifest["grid"])
+    done = _committed(storage, job_id)
+    dead = {s: d for s, d in mf.dead_letters(storage, job_id).items() if s not in done}
+    out_status: dict[str, Any] = {
+        "out": storage.url, "job_id": job_id, "manifest_status": manifest.get("status"), "grid": grid.name,
+        "shards": len(grid.shards()), "shards_committed": len(done), "dead_letters": list(dead.values()),
+        "poses": grid.n_poses, "poses_committed": sum(r["poses"] for r in done.values()),
+        "missing_shards": [p.shard_id for p in core.missing_shards(storage, manifest)][:50],
+        "runs": storage.list(mf.RUNS),
+    }
+    try:
+        snap = progress_store(settings).snapshot(job_id)
+        out_status["farm"] = {"broker": "embedded" if settings.embedded else redact(settings.broker_url or ""),
+                              "running": snap.inflight, "workers_alive": snap.workers,
+                              "errors": {str(k): v for k, v in snap.errors.items()}}
+    except (redis.RedisError, OSError) as exc:
+        out_status["farm"] = {"error": f"broker unreachable: {exc}"}
+    if verify:
+        from neckhead.data.reader import Dataset
+
+        out_status["verify_problems"] = Dataset(out, allow_incomplete=True).verify()
+    return out_status

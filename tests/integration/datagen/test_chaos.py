@@ -1,0 +1,129 @@
+"""Chaos: kill a worker mid-job, restart Redis mid-job, a shard that crashes its worker every time.
+
+Each test checks the promise of DESIGN §6: at-least-once delivery with exactly-once effects, so the dataset is
+byte-identical to a serial run, or the manifest says exactly which shards were given up.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from farm_helpers import CHAOS_GRID, RedisServer, dataset_files, farm_settings, job_spec
+
+from neckhead.biomech.model import NeckModel
+from neckhead.data import manifest as mf
+from neckhead.datagen.coordinator import LocalWorkers, resume_job, run_job
+from neckhead.datagen.core import DatagenError
+
+
+def _committed(out: Path) -> int:
+    shards = out / "shards"
+    return len(list(shards.glob("shard-*.json"))) if shards.is_dir() else 0
+
+
+def _when_committed(out: Path, n: int, action: callable, timeout_s: float = 60) -> threading.Thread:  # type: ignore[valid-type]
+    def run() -> None:
+        deadline = time.monotonic() + timeout_s
+        while _committed(out) < n and time.monotonic() < deadline:
+            time.sleep(0.01)
+        action()
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_sigkill_of_a_pool_process_mid_job_still_gives_the_serial_bytes(
+        tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_chaos: dict[str, bytes]) -> None:
+    out = tmp_path / "ds"
+    killed: list[int] = []
+
+    def kill_one(local: LocalWorkers | None) -> None:
+        assert local is not None
+
+        def act() -> None:
+            pids = local.pool_pids()
+            os.kill(pids[0], signal.SIGKILL)
+            killed.append(pids[0])
+
+        _when_committed(out, 5, act)
+
+    settings = farm_settings(tmp_path, private_redis.url)
+    report = run_job(job_spec(model, CHAOS_GRID), model, str(out), settings, workers=2, show_progress=False,
+                     on_started=kill_one)
+    assert killed, "the chaos action never ran"
+    assert report.status == "complete"
+    assert dataset_files(out) == serial_chaos
+
+
+def test_sigkill_of_the_whole_worker_mid_job_still_completes(
+        tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_chaos: dict[str, bytes]) -> None:
+    """The worker's main process dies too: Redis redelivers its unacked shards after the visibility timeout,
+    or the coordinator re-enqueues them when nothing is queued or running; the supervisor restarts the worker."""
+    out = tmp_path / "ds"
+    killed: list[int] = []
+
+    def kill_all(local: LocalWorkers | None) -> None:
+        assert local is not None
+
+        def act() -> None:
+            assert local.proc is not None
+            os.killpg(local.proc.pid, signal.SIGKILL)
+            killed.append(local.proc.pid)
+
+        _when_committed(out, 5, act)
+
+    settings = farm_settings(tmp_path, private_redis.url, visibility_timeout_s=60.0, stall_timeout_s=3.0)
+    report = run_job(job_spec(model, CHAOS_GRID), model, str(out), settings, workers=2, show_progress=False,
+                     on_started=kill_all)
+    assert killed
+    assert report.status == "complete"
+    assert dataset_files(out) == serial_chaos
+
+
+def test_redis_restart_mid_job_then_resume_completes(
+        tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_chaos: dict[str, bytes]) -> None:
+    out = tmp_path / "ds"
+    settings = farm_settings(tmp_path, private_redis.url)
+    stopped = threading.Event()
+
+    def stop_redis(_: LocalWorkers | None) -> None:
+        def act() -> None:
+            private_redis.stop()
+            stopped.set()
+
+        _when_committed(out, 5, act)
+
+    with pytest.raises(DatagenError, match="resume"):
+        run_job(job_spec(model, CHAOS_GRID), model, str(out), settings, workers=2, show_progress=False,
+                on_started=stop_redis)
+    assert stopped.is_set()
+    partial = _committed(out)
+    assert 5 <= partial < 49
+    private_redis.start()  # a fresh, empty Redis: every queued task and counter is gone
+    report = resume_job(str(out), settings, workers=2, show_progress=False)
+    assert report.status == "complete"
+    assert report.poses_computed <= (49 - 5) * 9 * 121
+    assert dataset_files(out) == serial_chaos
+
+
+def test_poison_shard_is_dead_lettered_and_every_other_shard_commits(
+        tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_tiny: dict[str, bytes]) -> None:
+    out = tmp_path / "ds"
+    settings = farm_settings(tmp_path, private_redis.url, chaos_crash_shards="3", max_attempts=2)
+    report = run_job(job_spec(model, "tiny"), model, str(out), settings, workers=2, show_progress=False)
+    assert report.status == "incomplete"
+    manifest = mf.read_manifest(__import__("neckhead.data.storage", fromlist=["Storage"]).Storage(str(out)))
+    assert [d["shard_id"] for d in manifest["dead_letters"]] == [3]
+    assert manifest["dead_letters"][0]["attempts"] == 2
+    assert manifest["totals"]["shards_committed"] == 10
+    committed = {name for name in dataset_files(out) if name.startswith("shards/")}
+    assert committed == {name for name in serial_tiny if name.startswith("shards/")} - {
+        "shards/shard-000003.npy", "shards/shard-000003.json"}
+    for name in committed:
+        assert dataset_files(out)[name] == serial_tiny[name]
