@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.setup-stamp
 
-.PHONY: setup demo test lint typecheck unit bench-statics clean
+.PHONY: setup demo test lint typecheck unit bench-statics bench-datagen clean
 
 setup: $(STAMP)
 
@@ -35,6 +35,10 @@ bench-statics: setup
 	$(BIN)/neckhead bench statics --out out/statics.json
 	$(BIN)/neckhead bench statics --out out/statics-neck6d.json --mjcf ../shared/reference-models/neck6d/neck6d.xml \
 		--head-body skull --base-body spine --head-range-deg 20 --vs-opensim
+
+bench-datagen: setup
+	mkdir -p out
+	$(BIN)/neckhead bench datagen --out out/datagen.json
 
 clean:
 	rm -rf $(VENV) out .mypy_cache .ruff_cache .pytest_cache

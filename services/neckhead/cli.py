@@ -246,6 +246,15 @@ def cmd_datagen_status(args: argparse.Namespace) -> int:
 
 def cmd_worker(args: argparse.Namespace) -> int:
     settings = _datagen_settings(args)
+    if args.check:
+        import socket
+
+        from neckhead.datagen.coordinator import check_broker
+
+        host = socket.gethostname()
+        alive = [w for w in check_broker(settings).snapshot("-").workers if w.startswith(f"{host}:")]
+        print(f"{len(alive)} pool process(es) of this host heartbeating: {', '.join(alive) or 'none'}")
+        return 0 if alive else 1
     from neckhead.datagen.app import WORKER_ENV, create_app
 
     os.environ.update({**settings.env(), **WORKER_ENV})
@@ -337,6 +346,8 @@ def build_parser() -> argparse.ArgumentParser:
     worker.add_argument("--broker", help="redis://host:port/db (default: $NECKHEAD_BROKER_URL, else 'embedded')")
     worker.add_argument("--concurrency", type=int, help="pool processes (default: CPU count)")
     worker.add_argument("--loglevel", default="INFO")
+    worker.add_argument("--check", action="store_true", help="health check: exit 0 if this host's pool processes "
+                        "heartbeat (for container healthchecks)")
     worker.set_defaults(func=cmd_worker)
 
     bdatagen = bench.add_parser("datagen", help="the paper grid through Celery + Redis vs the raw statics rate")

@@ -17,8 +17,9 @@ from neckhead.biomech.model import NeckModel
 from neckhead.biomech.statics import StaticOptimizer
 from neckhead.data.grid import parse_grid
 from neckhead.data.storage import Storage
-from neckhead.datagen.coordinator import resume_job, run_job
+from neckhead.datagen.coordinator import LocalWorkers, resume_job, run_job
 from neckhead.datagen.core import DatagenError, commit_shard, compute_shard, prepare_output
+from neckhead.datagen.progress import progress_store
 
 
 def _cli(args: list[str], settings_env: dict[str, str], timeout_s: float = 120) -> subprocess.CompletedProcess[str]:
@@ -169,3 +170,16 @@ def test_datagen_again_on_a_finished_job_computes_nothing(tmp_path: Path, sessio
 def test_chaos_grid_has_enough_shards_to_interrupt() -> None:
     grid = parse_grid(CHAOS_GRID)
     assert len(grid.shards()) >= 40
+
+
+def test_worker_health_check_sees_only_live_pool_processes(tmp_path: Path, session_redis: RedisServer) -> None:
+    settings = farm_settings(tmp_path, session_redis.url, heartbeat_s=0.3)
+    local = LocalWorkers(settings, 2, tmp_path / "worker.log").start()
+    try:
+        local.wait_ready(progress_store(settings))
+        healthy = _cli(["worker", "--check"], settings.env())
+    finally:
+        local.stop()
+    assert healthy.returncode == 0 and "2 pool process(es)" in healthy.stdout
+    time.sleep(1.0)  # three heartbeat periods: the stopped pool's entries expire
+    assert _cli(["worker", "--check"], settings.env()).returncode == 1
