@@ -236,8 +236,11 @@ def cmd_datagen_status(args: argparse.Namespace) -> int:
         if "error" in farm:
             print(f"farm: {farm['error']}")
         else:
+            live = farm.get("live", {})
+            rate = f", last run {live['state']} at {float(live['poses_per_s']):,.0f} poses/s" \
+                if live.get("poses_per_s") else ""
             print(f"farm ({farm['broker']}): {farm['running']} running, {len(farm['workers_alive'])} worker "
-                  "process(es) alive")
+                  f"process(es) alive{rate}")
         for problem in status.get("verify_problems", []):
             print(f"verify: {problem}")
     bad = status.get("verify_problems")

@@ -278,6 +278,14 @@ def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings
                     report.timeline.append((round(now - t0, 3), poses_now))
                     bar.set_postfix_str(f"shards {done_storage}/{len(plans)}, dead {dead_storage}, "
                                         f"running {snap.inflight}, queued {queued}, workers {len(snap.workers)}")
+                    elapsed = now - t0
+                    rate = (poses_now - poses_before) / elapsed if elapsed > 0 else 0.0
+                    with contextlib.suppress(redis.RedisError, OSError):
+                        store.publish(job_id, {
+                            "state": "running", "shards_done": done_storage, "shards_dead": dead_storage,
+                            "poses_done": poses_now, "poses_per_s": round(rate, 1),
+                            "eta_s": round((grid.n_poses - poses_now) / rate, 1) if rate > 0 else "",
+                            "workers_alive": len(snap.workers), "queued": queued, "running": snap.inflight})
                     if done_storage + dead_storage >= len(plans):
                         break
                 if snap.inflight == 0 and queued == 0:
@@ -302,6 +310,8 @@ def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings
             # this worker is redelivered (acks_late) if the grace runs out.
             local.stop(timeout_s=3.0)
     final = core.finalize(storage, manifest)
+    with contextlib.suppress(redis.RedisError, OSError):
+        store.publish(job_id, {"state": final["status"], "eta_s": 0})
     report.end_to_end_s = time.perf_counter() - t_start
     report.status = final["status"]
     report.shards_committed = final["totals"]["shards_committed"]
@@ -334,7 +344,7 @@ def job_status(out: str, settings: DatagenSettings, verify: bool = False) -> dic
         snap = progress_store(settings).snapshot(job_id)
         out_status["farm"] = {"broker": "embedded" if settings.embedded else redact(settings.broker_url or ""),
                               "running": snap.inflight, "workers_alive": snap.workers,
-                              "errors": {str(k): v for k, v in snap.errors.items()}}
+                              "errors": {str(k): v for k, v in snap.errors.items()}, "live": snap.meta}
     except (redis.RedisError, OSError) as exc:
         out_status["farm"] = {"error": f"broker unreachable: {exc}"}
     if verify:

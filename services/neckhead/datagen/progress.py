@@ -28,6 +28,8 @@ class Snapshot:
     poses_done: int = 0
     workers: list[str] = field(default_factory=list)
     errors: dict[int, str] = field(default_factory=dict)
+    meta: dict[str, str] = field(default_factory=dict)
+    """What the coordinator last published: poses_per_s, eta_s, shards, poses, run_id, updated_at..."""
 
 
 class RedisProgress:
@@ -85,6 +87,11 @@ class RedisProgress:
         pipe.hset(self._k(job_id, "meta"), mapping={k: str(v) for k, v in meta.items()})
         pipe.execute()
 
+    def publish(self, job_id: str, fields: dict[str, Any]) -> None:
+        """The coordinator's live figures (poses/s, ETA, ...), for `datagen status` and dashboards."""
+        values = {**fields, "updated_at": time.time()}
+        self.r.hset(self._k(job_id, "meta"), mapping={k: str(v) for k, v in values.items()})
+
     def snapshot(self, job_id: str) -> Snapshot:
         now = time.time()
         pipe = self.r.pipeline()
@@ -94,9 +101,10 @@ class RedisProgress:
         pipe.get(self._k(job_id, "poses"))
         pipe.zrangebyscore("neckhead:workers", now, "+inf")
         pipe.hgetall(self._k(job_id, "errors"))
-        done, dead, inflight, poses, workers, errors = pipe.execute()
+        pipe.hgetall(self._k(job_id, "meta"))
+        done, dead, inflight, poses, workers, errors, meta = pipe.execute()
         return Snapshot(int(done), int(dead), int(inflight), int(poses or 0), sorted(workers),
-                        {int(k): v for k, v in errors.items()})
+                        {int(k): v for k, v in errors.items()}, dict(meta))
 
     def describe(self) -> str:
         return redact(self.url)
@@ -112,6 +120,7 @@ class SqliteProgress:
     CREATE TABLE IF NOT EXISTS inflight (job TEXT, shard INTEGER, expires REAL, PRIMARY KEY (job, shard));
     CREATE TABLE IF NOT EXISTS errors (job TEXT, shard INTEGER, error TEXT, PRIMARY KEY (job, shard));
     CREATE TABLE IF NOT EXISTS workers (name TEXT PRIMARY KEY, expires REAL);
+    CREATE TABLE IF NOT EXISTS meta (job TEXT, key TEXT, value TEXT, PRIMARY KEY (job, key));
     """
 
     def __init__(self, path: Path) -> None:
@@ -159,6 +168,11 @@ class SqliteProgress:
             for table in ("attempts", "errors"):
                 self.db.executemany(f"DELETE FROM {table} WHERE job = ? AND shard = ?",
                                     [(job_id, s) for s in retry])
+        self.publish(job_id, meta)
+
+    def publish(self, job_id: str, fields: dict[str, Any]) -> None:
+        rows = [(job_id, k, str(v)) for k, v in {**fields, "updated_at": time.time()}.items()]
+        self.db.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?, ?)", rows)
 
     def snapshot(self, job_id: str) -> Snapshot:
         now = time.time()
@@ -168,7 +182,8 @@ class SqliteProgress:
         inflight = q("SELECT COUNT(*) FROM inflight WHERE job = ? AND expires > ?", (job_id, now)).fetchone()[0]
         workers = [r[0] for r in q("SELECT name FROM workers WHERE expires > ? ORDER BY name", (now,))]
         errors = {int(s): e for s, e in q("SELECT shard, error FROM errors WHERE job = ?", (job_id,))}
-        return Snapshot(int(done), int(dead), int(inflight), int(poses), workers, errors)
+        meta = {str(k): str(v) for k, v in q("SELECT key, value FROM meta WHERE job = ?", (job_id,))}
+        return Snapshot(int(done), int(dead), int(inflight), int(poses), workers, errors, meta)
 
     def describe(self) -> str:
         return f"sqlite:{self.path}"

@@ -17,8 +17,11 @@ from farm_helpers import CHAOS_GRID, RedisServer, dataset_files, farm_settings, 
 
 from neckhead.biomech.model import NeckModel
 from neckhead.data import manifest as mf
+from neckhead.data.storage import Storage
+from neckhead.datagen.app import create_app
 from neckhead.datagen.coordinator import LocalWorkers, resume_job, run_job
-from neckhead.datagen.core import DatagenError
+from neckhead.datagen.core import DatagenError, prepare_output, read_commit
+from neckhead.datagen.progress import progress_store
 
 
 def _committed(out: Path) -> int:
@@ -118,7 +121,7 @@ def test_poison_shard_is_dead_lettered_and_every_other_shard_commits(
     settings = farm_settings(tmp_path, private_redis.url, chaos_crash_shards="3", max_attempts=2)
     report = run_job(job_spec(model, "tiny"), model, str(out), settings, workers=2, show_progress=False)
     assert report.status == "incomplete"
-    manifest = mf.read_manifest(__import__("neckhead.data.storage", fromlist=["Storage"]).Storage(str(out)))
+    manifest = mf.read_manifest(Storage(str(out)))
     assert [d["shard_id"] for d in manifest["dead_letters"]] == [3]
     assert manifest["dead_letters"][0]["attempts"] == 2
     assert manifest["totals"]["shards_committed"] == 10
@@ -127,3 +130,28 @@ def test_poison_shard_is_dead_lettered_and_every_other_shard_commits(
         "shards/shard-000003.npy", "shards/shard-000003.json"}
     for name in committed:
         assert dataset_files(out)[name] == serial_tiny[name]
+
+
+def test_sigterm_lets_the_running_shard_finish_before_the_worker_exits(
+        tmp_path: Path, private_redis: RedisServer, model: NeckModel) -> None:
+    grid = "head=-50:50:5,shoulders=-25:25:5,shard=121"  # one shard of 14,641 poses: about a second of work
+    spec = job_spec(model, grid)
+    out = tmp_path / "ds"
+    manifest, _ = prepare_output(Storage(str(out)), spec, model)
+    settings = farm_settings(tmp_path, private_redis.url)
+    store = progress_store(settings)
+    local = LocalWorkers(settings, 1, tmp_path / "worker.log").start()
+    try:
+        local.wait_ready(store)
+        plan = spec.grid.shard(0)
+        create_app(settings).signature("neckhead.datagen.shard", args=(str(out), spec.job_id, 0, plan.head_start,
+                                                                       plan.head_stop)).apply_async()
+        deadline = time.monotonic() + 30
+        while store.snapshot(spec.job_id).inflight == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert local.proc is not None
+        os.kill(local.proc.pid, signal.SIGTERM)
+        local.proc.wait(30)
+    finally:
+        local.stop()
+    assert read_commit(Storage(str(out)), str(manifest["job_id"]), plan) is not None

@@ -78,3 +78,10 @@ def test_last_error_is_kept_per_shard(store: Progress, job: str) -> None:
     store.note_error(job, 2, "StorageError: disk full")
     assert store.last_error(job, 2) == "StorageError: disk full"
     assert store.last_error(job, 3) is None
+
+
+def test_published_live_figures_show_in_the_snapshot(store: Progress, job: str) -> None:
+    store.publish(job, {"poses_per_s": 123.5, "eta_s": 7})
+    meta = store.snapshot(job).meta
+    assert meta["poses_per_s"] == "123.5" and meta["eta_s"] == "7"
+    assert float(meta["updated_at"]) > 0
