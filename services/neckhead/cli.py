@@ -272,6 +272,33 @@ def cmd_worker(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from neckhead.trainer.config import preset_config
+    from neckhead.trainer.run import train_run
+
+    overrides: dict[str, Any] = {"seed": args.seed, "threads": args.threads, "device": args.device}
+    for name in ("pairs_per_epoch", "pretrain_epochs_per_layer", "finetune_max_epochs", "batch_size"):
+        if getattr(args, name) is not None:
+            overrides[name] = getattr(args, name)
+    if args.time_cap_min is not None:
+        overrides["time_cap_s"] = 60.0 * args.time_cap_min
+    cfg = preset_config(args.arch, args.preset, **overrides)
+    result = train_run(str(args.data), args.out, cfg, resume=args.resume, progress=not args.quiet,
+                       verify_data=not args.no_verify)
+    m = result.metrics
+    summary = {"run": str(result.run_dir), "arch": cfg.arch, "preset": cfg.preset, "wall_s": round(result.wall_s, 1),
+               "test_rmse": m["test_rmse"], "test_rmse_level_shoulders": m["test_rmse_level_shoulders"],
+               "test_rmse_tilted_shoulders": m["test_rmse_tilted_shoulders"], "time_capped": m["time_capped"],
+               "epochs": m["epochs"], "onnx_sha256": result.card["onnx"]["sha256"]}
+    if args.register is not None:
+        from neckhead.modelcard.registry import Registry
+
+        version = Registry(args.register).register(result.run_dir, args.name or f"{cfg.arch}-{cfg.preset}")
+        summary["registered"] = f"{version.name}@v{version.version}"
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from neckhead.demo import run_demo
 
@@ -361,11 +388,36 @@ def build_parser() -> argparse.ArgumentParser:
     bdatagen.add_argument("--keep", type=Path, help="keep the generated dataset in this directory")
     bdatagen.set_defaults(func=cmd_bench_datagen)
 
+    train = sub.add_parser("train", help="train a controller network on a dataset and export ONNX + model card")
+    train.add_argument("--data", type=Path, required=True, help="dataset directory written by `neckhead datagen`")
+    train.add_argument("--out", type=Path, required=True, help="run directory (checkpoint, progress, model)")
+    train.add_argument("--arch", choices=["sda", "shallow", "mlp", "state"], default="sda")
+    train.add_argument("--preset", choices=["paper", "fast"], default="fast")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    train.add_argument("--time-cap-min", type=_finite, help="stop training after this long, then evaluate/export")
+    train.add_argument("--pairs-per-epoch", type=int)
+    train.add_argument("--pretrain-epochs-per-layer", type=int)
+    train.add_argument("--finetune-max-epochs", type=int)
+    train.add_argument("--batch-size", type=int)
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: one per core)")
+    train.add_argument("--device", choices=["auto", "cpu", "cuda"], default="auto")
+    train.add_argument("--no-verify", action="store_true", help="skip the dataset's sha256 check")
+    train.add_argument("--register", type=Path, help="also add the model to this registry directory")
+    train.add_argument("--name", help="registry name (default: ARCH-PRESET)")
+    train.add_argument("--quiet", action="store_true")
+    train.set_defaults(func=cmd_train)
+
     demo = sub.add_parser("demo", help="solve and hold a sweep of poses and print a report")
     demo.add_argument("--quick", action="store_true", help="coarser sweep and the tiny grid")
     demo.add_argument("--data", type=Path, default=Path("out") / "demo-data", help="where the farm writes the dataset")
     demo.set_defaults(func=cmd_demo)
     return parser
+
+
+def args_need_trainer(argv: Sequence[str] | None) -> bool:
+    words = list(sys.argv[1:] if argv is None else argv)
+    return bool(words) and words[0] == "train"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -374,6 +426,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     from neckhead.biomech.model import ModelError
     from neckhead.datagen.core import DatagenError
 
+    errors: tuple[type[BaseException], ...] = (CliError, ModelError, PoseRangeError, AnatomyError, DatagenError,
+                                               ValueError, OSError)
+    if args_need_trainer(argv):
+        from neckhead.modelcard.card import ModelCardError
+        from neckhead.trainer.export import ExportError
+        from neckhead.trainer.loop import TrainingError
+
+        errors = (*errors, TrainingError, ExportError, ModelCardError)
+
     args = build_parser().parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
@@ -381,7 +442,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("neckhead: interrupted; committed work is kept (datagen: `neckhead datagen resume DIR`)", file=sys.stderr)
         return 130
-    except (CliError, ModelError, PoseRangeError, AnatomyError, DatagenError, ValueError, OSError) as exc:
+    except errors as exc:
         print(f"neckhead: error: {exc}", file=sys.stderr)
         return 2
 
