@@ -153,6 +153,40 @@ def cmd_bench_datagen(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_train(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from neckhead.bench.train import Fig4Config, StaticAccuracyConfig, fig4_curves, static_accuracy
+
+    result: dict[str, Any] = {"data": str(args.data)}
+    if args.model is not None:
+        print(f"static accuracy of {args.model} on {args.pairs} test pairs ...")
+        result["static_accuracy"] = static_accuracy(args.model, str(args.data), StaticAccuracyConfig(pairs=args.pairs))
+        sa = result["static_accuracy"]
+        print(f"  network: median {sa['network']['median_deg']:.3f}°, p95 {sa['network']['p95_deg']:.3f}°; "
+              f"oracle median {sa['oracle']['median_deg']:.3f}°")
+        metrics_file = args.model / "metrics.json"
+        result["model_metrics"] = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+    if args.paper_timing:
+        from neckhead.bench.train import paper_preset_timing
+
+        print("timing the paper preset (SGD, batch 32, one thread) per layer ...")
+        result["paper_preset_timing"] = paper_preset_timing(str(args.data))
+        print(f"  pretraining projected to {result['paper_preset_timing']['pretraining_projected_h']:.1f} h")
+    if args.fig4:
+        cfg = Fig4Config(pairs_per_epoch=args.pairs_per_epoch, finetune_epochs=args.epochs)
+        print(f"Fig. 4: depths {cfg.depths}, with/without pretraining, {cfg.finetune_epochs} epochs of "
+              f"{cfg.pairs_per_epoch:,} pairs ...")
+        with tempfile.TemporaryDirectory(prefix="neckhead-fig4-") as work:
+            result["fig4"] = fig4_curves(str(args.data), cfg, Path(work))
+        from neckhead.bench.plots import plot_fig4
+
+        plot_fig4(result["fig4"], args.out.with_suffix(".png"))
+    _write_atomic(args.out, json.dumps(result, indent=2, default=_json_default))
+    print(f"wrote {args.out}")
+    return 0
+
+
 def _json_default(obj: object) -> object:
     if isinstance(obj, np.generic):
         return obj.item()
@@ -302,7 +336,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from neckhead.demo import run_demo
 
-    return run_demo(quick=args.quick, data_dir=args.data)
+    return run_demo(quick=args.quick, data_dir=args.data, run_dir=args.run)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -408,9 +442,22 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--quiet", action="store_true")
     train.set_defaults(func=cmd_train)
 
+    btrain = bench.add_parser("train", help="paper Fig. 4 (depth x pretraining) and a model's static accuracy")
+    btrain.add_argument("--data", type=Path, required=True)
+    btrain.add_argument("--out", type=Path, required=True)
+    btrain.add_argument("--model", type=Path, help="a run or model directory (model.onnx + model.json) to check")
+    btrain.add_argument("--pairs", type=int, default=500, help="test pairs for the static accuracy")
+    btrain.add_argument("--fig4", action=argparse.BooleanOptionalAction, default=True)
+    btrain.add_argument("--paper-timing", action=argparse.BooleanOptionalAction, default=True,
+                        help="time the paper preset per layer and project its full schedule")
+    btrain.add_argument("--pairs-per-epoch", type=int, default=100_000)
+    btrain.add_argument("--epochs", type=int, default=8)
+    btrain.set_defaults(func=cmd_bench_train)
+
     demo = sub.add_parser("demo", help="solve and hold a sweep of poses and print a report")
     demo.add_argument("--quick", action="store_true", help="coarser sweep and the tiny grid")
     demo.add_argument("--data", type=Path, default=Path("out") / "demo-data", help="where the farm writes the dataset")
+    demo.add_argument("--run", type=Path, default=Path("out") / "demo-run", help="where the demo model is trained")
     demo.set_defaults(func=cmd_demo)
     return parser
 

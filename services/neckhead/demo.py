@@ -19,9 +19,10 @@ from neckhead.biomech.reflex import ReflexGains, StretchReflex, hold_pose
 from neckhead.biomech.statics import StaticOptimizer
 
 DEMO_DATA = Path("out") / "demo-data"
+DEMO_RUN = Path("out") / "demo-run"
 
 
-def run_demo(quick: bool = False, data_dir: Path = DEMO_DATA) -> int:
+def run_demo(quick: bool = False, data_dir: Path = DEMO_DATA, run_dir: Path = DEMO_RUN) -> int:
     t0 = time.perf_counter()
     model = builtin_model()
     info = model.info()
@@ -54,7 +55,33 @@ def run_demo(quick: bool = False, data_dir: Path = DEMO_DATA) -> int:
     elapsed = time.perf_counter() - t1
     print(f"\n{solved} poses solved (IK + static optimization) and a sample held 2 s after a kick with the "
           f"stretch reflex (kp {gains.kp:g}, kd {gains.kd:g}) in {elapsed:.1f} s")
-    return generate_dataset("tiny" if quick else "small", data_dir)
+    status = generate_dataset("tiny" if quick else "small", data_dir)
+    if status != 0:
+        return status
+    return train_small_model(data_dir, run_dir, quick)
+
+
+def train_small_model(data_dir: Path, run_dir: Path, quick: bool) -> int:
+    """The paper's SdA (5 x 400, layer-wise pretraining, fine-tuning) on a short schedule, exported to ONNX."""
+    import shutil
+
+    from neckhead.trainer.config import preset_config
+    from neckhead.trainer.run import train_run
+
+    pairs = 20_000 if quick else 100_000
+    cfg = preset_config("sda", "fast", pairs_per_epoch=pairs, finetune_max_epochs=2 if quick else 4,
+                        val_pairs=10_000, test_pairs=10_000, time_cap_s=180.0)
+    print(f"\ntrainer: SdA {'x'.join(str(h) for h in cfg.hidden)}, pretraining 1 epoch/layer then fine-tuning "
+          f"{cfg.finetune_max_epochs} epochs of {pairs:,} pairs -> {run_dir}")
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    result = train_run(str(data_dir), run_dir, cfg)
+    m = result.metrics
+    print(f"test activation RMSE {m['test_rmse']:.4f} (level shoulders {m['test_rmse_level_shoulders']:.4f}, "
+          f"tilted {m['test_rmse_tilted_shoulders']:.4f}) in {result.wall_s:.0f} s; model {run_dir / 'model.onnx'} "
+          f"+ card {run_dir / 'model.json'}")
+    print("next: `neckhead train --data out/paper --out RUN` after `neckhead datagen --grid paper --out out/paper`")
+    return 0
 
 
 def generate_dataset(grid_name: str, out: Path) -> int:
@@ -82,5 +109,4 @@ def generate_dataset(grid_name: str, out: Path) -> int:
     train = dataset.load(["activations"], split="train")["activations"]
     print(f"reader: train split {len(train):,} feasible samples x {train.shape[1]} activations; "
           f"`neckhead datagen status {out}` for details")
-    print("next: `neckhead bench datagen --out datagen.json` runs the paper grid (1.23M poses) on Celery + Redis")
     return 0 if report.status == "complete" else 1

@@ -1,4 +1,4 @@
-"""`make demo` runs the whole current pipeline: statics sweep, hold, and a dataset through the embedded farm."""
+"""`make demo` runs the whole current pipeline: statics, hold, a dataset through the embedded farm, a trained model."""
 
 from __future__ import annotations
 
@@ -12,9 +12,12 @@ from pathlib import Path
 def test_quick_demo_generates_a_dataset_through_the_farm(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
     env.update({"NECKHEAD_EMBEDDED_DIR": str(tmp_path / "embedded"), "NECKHEAD_QUEUE": f"demo-{uuid.uuid4().hex}"})
-    result = subprocess.run([sys.executable, "-m", "neckhead.cli", "demo", "--quick", "--data", str(tmp_path / "d")],
+    result = subprocess.run([sys.executable, "-m", "neckhead.cli", "demo", "--quick", "--data", str(tmp_path / "d"),
+                             "--run", str(tmp_path / "r")],
                             env=env, capture_output=True, text=True, timeout=300, check=False)
     assert result.returncode == 0, result.stderr[-2000:]
     assert "complete: 1,089 poses" in result.stdout
     assert "datagen tiny" in result.stderr  # the progress bar
     assert (tmp_path / "d" / "manifest.json").is_file()
+    assert "test activation RMSE" in result.stdout
+    assert (tmp_path / "r" / "model.onnx").is_file() and (tmp_path / "r" / "model.json").is_file()

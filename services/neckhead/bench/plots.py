@@ -77,3 +77,31 @@ def plot_datagen(result: dict[str, Any], timeline: list[tuple[float, int]], out:
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
+
+
+def plot_fig4(result: dict[str, Any], out: Path) -> None:
+    """Validation RMSE per fine-tuning epoch: solid = pretrained SdA, dashed = no pretraining, grey = shallow."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    cmap = plt.get_cmap("viridis")
+    depths = sorted({c["depth"] for c in result["curves"] if c["arch"] == "sda"}) or [1]
+    for c in result["curves"]:
+        epochs = np.arange(1, len(c["val_rmse_per_epoch"]) + 1)
+        if c["arch"] == "shallow":
+            ax.plot(epochs, c["val_rmse_per_epoch"], color="0.5", lw=2, label=c["label"])
+            continue
+        color = cmap(depths.index(c["depth"]) / max(1, len(depths) - 1))
+        ax.plot(epochs, c["val_rmse_per_epoch"], color=color, ls="-" if c["pretrained"] else "--", label=c["label"])
+    ax.set_yscale("log")
+    ax.set_xlabel("fine-tuning epoch")
+    ax.set_ylabel("validation RMSE (activation)")
+    ax.set_title("Fig. 4 re-run: depth and pretraining")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    fig.savefig(out.with_suffix(".svg"))
+    plt.close(fig)

@@ -142,3 +142,30 @@ def test_missing_dataset_is_a_cli_error(tmp_path: Path) -> None:
     proc = _cli(["--data", str(tmp_path / "nothing"), "--out", str(tmp_path / "run")])
     assert proc.wait(60) == 2
     assert proc.stderr is not None and "not a neckhead dataset" in proc.stderr.read()
+
+
+def test_fine_tuning_on_extra_states_fits_them_and_exports(tiny_data: Path, tmp_path: Path) -> None:
+    from neckhead.trainer.finetune import fine_tune_on_states
+
+    train_run(str(tiny_data), tmp_path / "parent", small(finetune_max_epochs=3), progress=False)
+    rng = np.random.default_rng(5)
+    x = rng.normal(0.0, 0.2, size=(256, 74)).astype(np.float32)
+    x[:, 2:] = np.abs(x[:, 2:])
+    y = np.full((256, 72), 0.3, dtype=np.float32)  # states the static data never showed, with their labels
+    before = float(np.mean((ort.InferenceSession(str(tmp_path / "parent" / "model.onnx")).run(
+        None, {"input": x})[0] - y) ** 2))
+    result = fine_tune_on_states(tmp_path / "parent", str(tiny_data), x, y, tmp_path / "child", epochs=30,
+                                 lr=3e-3)
+    after = float(np.mean((ort.InferenceSession(str(tmp_path / "child" / "model.onnx")).run(
+        None, {"input": x})[0] - y) ** 2))
+    assert after < 0.5 * before
+    assert any(h["phase"] == "aggregate" for h in result.card["training"]["history"])
+
+
+def test_fine_tuning_refuses_states_of_the_wrong_width(tiny_data: Path, tmp_path: Path) -> None:
+    from neckhead.trainer.finetune import fine_tune_on_states
+
+    train_run(str(tiny_data), tmp_path / "parent", small(finetune_max_epochs=1), progress=False)
+    with pytest.raises(TrainingError, match="inputs"):
+        fine_tune_on_states(tmp_path / "parent", str(tiny_data), np.zeros((4, 7), np.float32),
+                            np.zeros((4, 72), np.float32), tmp_path / "child")

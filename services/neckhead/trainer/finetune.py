@@ -1,0 +1,89 @@
+"""Fine-tune a trained model on extra labelled states (the closed-loop aggregation of the control issue, DAgger).
+
+The control loop rolls a controller out, labels the states it visits with the static optimum of the desired pose,
+and calls `fine_tune_on_states` with those (input, target) rows: the model keeps learning from the static pairs
+too (`static_fraction` of every batch), so it does not forget them. The result is a new run directory with its
+own model.onnx and model card whose training history records the parent model.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from neckhead.modelcard.card import read_card
+from neckhead.trainer.config import TrainConfig
+from neckhead.trainer.loop import Trainer, TrainingError, load_data, mse
+from neckhead.trainer.run import RunResult, export_run, prepare_run_dir
+
+
+def fine_tune_on_states(parent_run: Path, data_url: str, inputs: np.ndarray, targets: np.ndarray, out_dir: Path,
+                        epochs: int = 5, lr: float = 5e-4, static_fraction: float = 0.5,
+                        progress: bool = False) -> RunResult:
+    """Continue training `parent_run`'s model on (inputs, targets) mixed with static pairs; export to `out_dir`."""
+    t0 = time.perf_counter()
+    parent_card = read_card(parent_run / "model.json")
+    blob = torch.load(parent_run / "checkpoint.pt", weights_only=True, map_location="cpu")
+    cfg = TrainConfig.from_dict(blob["config"])
+    inputs = np.ascontiguousarray(inputs, dtype=np.float32)
+    targets = np.ascontiguousarray(targets, dtype=np.float32)
+    if inputs.ndim != 2 or targets.ndim != 2 or len(inputs) != len(targets) or len(inputs) == 0:
+        raise TrainingError(f"extra states need matching (n, n_in) inputs and (n, n_out) targets, got "
+                            f"{inputs.shape} and {targets.shape}")
+    if not (np.isfinite(inputs).all() and np.isfinite(targets).all()):
+        raise TrainingError("extra states hold non-finite values")
+    if not 0.0 <= static_fraction < 1.0:
+        raise TrainingError(f"static_fraction must be in [0, 1), got {static_fraction}")
+    prepare_run_dir(out_dir, resume=False)
+    tune_cfg = replace(cfg, time_cap_s=0.0, pretrain=False)
+    data = load_data(data_url, tune_cfg, verify=False)
+    if data.dataset.manifest["model"]["anatomy_hash"] != parent_card["anatomy_hash"]:
+        raise TrainingError("anatomy hash mismatch between the dataset and the parent model: "
+                            f"{data.dataset.manifest['model']['anatomy_hash'][:12]} vs "
+                            f"{parent_card['anatomy_hash'][:12]}")
+    if inputs.shape[1] != data.n_in or targets.shape[1] != data.n_out:
+        raise TrainingError(f"extra states have {inputs.shape[1]} inputs / {targets.shape[1]} outputs, the model "
+                            f"takes {data.n_in} / {data.n_out}")
+    trainer = Trainer(data, tune_cfg, out_dir, data_url, progress=progress)
+    trainer.model.load_state_dict(blob["best"] or blob["model"])
+    model, device = trainer.model, trainer.device
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    rng = np.random.default_rng(cfg.seed + 17)
+    batch = cfg.batch_size
+    n_static = round(batch * static_fraction)
+    steps = max(1, math.ceil(epochs * len(inputs) / max(1, batch - n_static)))
+    history: list[dict[str, Any]] = [{"phase": "aggregate", "step": 0, "parent_model_sha256":
+                                      parent_card["onnx"]["sha256"], "extra_states": len(inputs)}]
+    for step in range(steps):
+        pick = rng.integers(0, len(inputs), batch - n_static)
+        xs, ys = [inputs[pick]], [targets[pick]]
+        if n_static:
+            sx, sy = data.train.sample(n_static, rng)
+            xs.append(sx)
+            ys.append(sy)
+        x = torch.from_numpy(np.concatenate(xs)).to(device)
+        y = torch.from_numpy(np.concatenate(ys)).to(device)
+        model.train()
+        loss = nn.functional.mse_loss(model(x), y)
+        if not torch.isfinite(loss):
+            raise TrainingError(f"loss became {float(loss)} while fine-tuning; nothing was written")
+        opt.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        opt.step()
+        if (step + 1) % max(1, steps // epochs) == 0:
+            history.append({"phase": "aggregate", "step": step + 1, "loss": float(loss.detach()),
+                            "states_mse": mse(model, inputs, targets, device),
+                            "val_mse": mse(model, *data.val, device)})
+    trainer.state.history = [*blob["state"]["history"], *history]
+    trainer.state.phase = "done"
+    trainer.save()
+    metrics = trainer.evaluate()
+    metrics["states_mse"] = mse(model, inputs, targets, device)
+    return export_run(trainer, metrics, data_url, time.perf_counter() - t0)
