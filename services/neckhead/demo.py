@@ -62,15 +62,16 @@ def run_demo(quick: bool = False, data_dir: Path = DEMO_DATA, run_dir: Path = DE
 
 
 def train_small_model(data_dir: Path, run_dir: Path, quick: bool) -> int:
-    """The paper's SdA (5 x 400, layer-wise pretraining, fine-tuning) on a short schedule, exported to ONNX."""
+    """A small SdA (2 x 400: layer-wise denoising pretraining, then fine-tuning) on a one-minute schedule, exported
+    to ONNX; the paper's 5 x 400 needs the longer `fast` preset (Fig. 4: deep sigmoid nets start slowly)."""
     import shutil
 
     from neckhead.trainer.config import preset_config
     from neckhead.trainer.run import train_run
 
-    pairs = 20_000 if quick else 100_000
-    cfg = preset_config("sda", "fast", pairs_per_epoch=pairs, finetune_max_epochs=2 if quick else 4,
-                        val_pairs=10_000, test_pairs=10_000, time_cap_s=180.0)
+    pairs = 20_000 if quick else 200_000
+    cfg = preset_config("sda", "fast", hidden=(400, 400), pairs_per_epoch=pairs, finetune_max_epochs=2 if quick else 5,
+                        finetune_lr=5e-3, val_pairs=10_000, test_pairs=10_000, time_cap_s=180.0)
     print(f"\ntrainer: SdA {'x'.join(str(h) for h in cfg.hidden)}, pretraining 1 epoch/layer then fine-tuning "
           f"{cfg.finetune_max_epochs} epochs of {pairs:,} pairs -> {run_dir}")
     if run_dir.exists():

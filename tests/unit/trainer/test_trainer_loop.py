@@ -169,3 +169,25 @@ def test_fine_tuning_refuses_states_of_the_wrong_width(tiny_data: Path, tmp_path
     with pytest.raises(TrainingError, match="inputs"):
         fine_tune_on_states(tmp_path / "parent", str(tiny_data), np.zeros((4, 7), np.float32),
                             np.zeros((4, 72), np.float32), tmp_path / "child")
+
+
+def test_progress_events_are_published_on_redis(tiny_data: Path, tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    import redis
+
+    from neckhead.trainer.events import CHANNEL
+
+    client = redis.Redis.from_url("redis://127.0.0.1:6379/0", socket_connect_timeout=1.0)
+    pubsub = client.pubsub()
+    pubsub.subscribe(CHANNEL)
+    pubsub.get_message(timeout=1.0)  # the subscribe confirmation
+    monkeypatch.setenv("NECKHEAD_BROKER_URL", "redis://127.0.0.1:6379/0")
+    train_run(str(tiny_data), tmp_path / "evt", small(finetune_max_epochs=1), progress=False)
+    events = []
+    while (message := pubsub.get_message(timeout=0.5)) is not None:
+        if message["type"] == "message":
+            event = json.loads(message["data"])
+            if event["run"] == "evt":
+                events.append(event["event"])
+    pubsub.close()
+    assert events[0] == "start" and "epoch" in events and events[-1] == "exported"
