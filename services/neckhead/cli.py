@@ -239,7 +239,7 @@ def cmd_datagen(args: argparse.Namespace) -> int:
     settings = _datagen_settings(args)
     model = _model(args)
     spec = JobSpec(grid, ModelRef.of(model, args.mjcf, args.head_body, args.base_body), StaticsSettings())
-    workers = os.cpu_count() or 1 if args.workers is None else args.workers
+    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     print(f"datagen: grid {grid.name} ({grid.n_poses:,} poses, {len(grid.shards())} shards), model {model.name}, "
           f"job {spec.job_id}, broker {'embedded' if settings.embedded else settings.broker_url}, {workers} local "
           "worker process(es)", file=sys.stderr)
@@ -251,7 +251,7 @@ def cmd_datagen_resume(args: argparse.Namespace) -> int:
     from neckhead.datagen.coordinator import resume_job
 
     settings = _datagen_settings(args)
-    workers = os.cpu_count() or 1 if args.workers is None else args.workers
+    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     report = resume_job(str(args.dir), settings, workers, show_progress=not args.quiet)
     return _print_report(report, args.json)
 

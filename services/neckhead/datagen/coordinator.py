@@ -250,6 +250,7 @@ def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings
         done_storage = len(committed)
         done_map = dict(committed)
         snap_left = len(plans)
+        warned_no_workers = False
         dead_storage = 0
         with app.connection_for_read() as conn:
             while True:
@@ -266,6 +267,10 @@ def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings
                         raise core.DatagenError(f"lost the broker at {broker} ({exc}); every committed shard is "
                                                 f"kept: run `neckhead datagen resume {storage.url}`") from exc
                     continue
+                if not snap.workers and not warned_no_workers and now - t0 > 10.0:
+                    warned_no_workers = True
+                    bar.write(f"no worker process is alive: start one with `neckhead worker --broker {broker}` "
+                              "(same storage path), or rerun with --workers N")
                 if local is not None and local.supervise():
                     bar.write(f"local worker exited; restarted it ({local.restarts} restart(s))")
                 if now - last_storage_check > 1.0 or snap.done + snap.dead >= len(plans):
