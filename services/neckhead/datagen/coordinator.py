@@ -202,10 +202,6 @@ def resume_job(out: str, settings: DatagenSettings, workers: int, show_progress:
     return _drive(storage, manifest, settings, store, workers, show_progress, on_started)
 
 
-def _committed(storage: Storage, job_id: str) -> dict[int, dict[str, Any]]:
-    return mf.committed_shards(storage, job_id)
-
-
 def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings, store: Progress, workers: int,
            show_progress: bool, on_started: Callable[[LocalWorkers | None], None] | None) -> JobReport:
     job_id = manifest["job_id"]
@@ -214,7 +210,7 @@ def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings
     missing = core.missing_shards(storage, manifest)
     _check_storage(storage, manifest, missing)
     run_id = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
-    committed = _committed(storage, job_id)
+    committed = mf.committed_shards(storage, job_id)
     core.clear_dead_letters(storage, missing)
     store.start_job(job_id, {s: r["poses"] for s, r in committed.items()}, [p.shard_id for p in missing],
                     {"out": storage.url, "run_id": run_id, "shards": len(plans), "poses": grid.n_poses})
@@ -336,7 +332,7 @@ def job_status(out: str, settings: DatagenSettings, verify: bool = False) -> dic
         raise core.DatagenError(str(exc)) from exc
     job_id = manifest["job_id"]
     grid = GridSpec.from_dict(manifest["grid"])
-    done = _committed(storage, job_id)
+    done = mf.committed_shards(storage, job_id)
     dead = {s: d for s, d in mf.dead_letters(storage, job_id).items() if s not in done}
     out_status: dict[str, Any] = {
         "out": storage.url, "job_id": job_id, "manifest_status": manifest.get("status"), "grid": grid.name,

@@ -20,7 +20,7 @@ from torch import nn
 
 from neckhead.modelcard.card import read_card
 from neckhead.trainer.config import TrainConfig
-from neckhead.trainer.loop import Trainer, TrainingError, load_data, mse
+from neckhead.trainer.loop import Trainer, TrainingError, _descend, load_data, mse
 from neckhead.trainer.run import RunResult, export_run, prepare_run_dir
 
 
@@ -74,9 +74,7 @@ def fine_tune_on_states(parent_run: Path, data_url: str, inputs: np.ndarray, tar
         loss = nn.functional.mse_loss(model(x), y)
         if not torch.isfinite(loss):
             raise TrainingError(f"loss became {float(loss)} while fine-tuning; nothing was written")
-        opt.zero_grad(set_to_none=True)
-        loss.backward()  # type: ignore[no-untyped-call]
-        opt.step()
+        _descend(opt, loss)
         if (step + 1) % max(1, steps // epochs) == 0:
             history.append({"phase": "aggregate", "step": step + 1, "loss": float(loss.detach()),
                             "states_mse": mse(model, inputs, targets, device),

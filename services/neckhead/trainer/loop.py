@@ -139,6 +139,14 @@ def _batches(sampler: PairSampler, cfg: TrainConfig, rng: np.random.Generator, d
         remaining -= n
 
 
+def _descend(opt: torch.optim.Optimizer, loss: torch.Tensor) -> float:
+    """One gradient step on `loss`; returns its value."""
+    opt.zero_grad(set_to_none=True)
+    loss.backward()  # type: ignore[no-untyped-call]
+    opt.step()
+    return float(loss.detach())
+
+
 @torch.no_grad()
 def mse(model: nn.Module, x: np.ndarray, y: np.ndarray, device: torch.device) -> float:
     model.eval()
@@ -259,11 +267,7 @@ class Trainer:
             with torch.no_grad():
                 h = self.model.encode(x, k)
             stage.train()
-            loss = nn.functional.mse_loss(stage(h), h)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()  # type: ignore[no-untyped-call]
-            opt.step()
-            return float(loss.detach())
+            return _descend(opt, nn.functional.mse_loss(stage(h), h))
 
         loss = self._epoch(f"pretrain layer {k + 1}/{len(self.cfg.hidden)} epoch {self.state.epoch + 1}", step)
         self._record("pretrain", layer=k + 1, loss=loss)
@@ -282,11 +286,7 @@ class Trainer:
 
         def step(x: torch.Tensor, y: torch.Tensor) -> float:
             model.train()
-            loss = nn.functional.mse_loss(model(x), y)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()  # type: ignore[no-untyped-call]
-            opt.step()
-            return float(loss.detach())
+            return _descend(opt, nn.functional.mse_loss(model(x), y))
 
         loss = self._epoch(f"finetune epoch {self.state.epoch + 1}", step)
         val = mse(model, *self.data.val, self.device)
@@ -320,7 +320,8 @@ class Trainer:
 
     def run(self) -> dict[str, Any]:
         """Phases 1-3; returns the evaluation metrics."""
-        self._make_stage_and_opt() if self.opt is None and self.state.phase != "evaluate" else None
+        if self.opt is None and self.state.phase != "evaluate":
+            self._make_stage_and_opt()
         self.log.emit("start", phase=self.state.phase, config=self.cfg.to_dict())
         while self.state.phase in ("pretrain", "finetune"):
             if self.state.phase == "pretrain":
