@@ -48,3 +48,10 @@ def test_unknown_arch_or_preset_in_preset_config_is_refused() -> None:
         preset_config("cnn", "fast")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="unknown preset"):
         preset_config("sda", "slow")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("arch", ["mlp", "state"])
+def test_fast_preset_trains_unpretrained_silu_nets_at_a_stable_learning_rate(arch: str) -> None:
+    """At the SdA's 2e-3 the 5 x 400 SiLU nets diverge on the paper dataset (stuck at 0.115 RMSE); 3e-4 learns."""
+    assert preset_config(arch, "fast").finetune_lr == pytest.approx(3e-4)  # type: ignore[arg-type]
+    assert preset_config("sda", "fast").finetune_lr == pytest.approx(2e-3)
