@@ -1,4 +1,4 @@
-"""A real tiny dataset (1,089 poses through the data core) for the trainer tests."""
+"""A real tiny dataset (1,089 poses through the data core), shared by the trainer, control and inference tests."""
 
 from __future__ import annotations
 

@@ -1,0 +1,163 @@
+"""Writes the scenario library (services/neckhead/biomech/scenarios/*.json) of neckhead; reproducible, no randomness.
+
+Run from the repo root: .venv/bin/python scripts/gen_scenarios.py [--check] (--check: the shipped JSON matches)
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from neckhead.biomech.scenario import (EYE_MIDPOINT_NEUTRAL_M, Scenario, direction_vectors, dumps_scenario,
+                                       loads_scenario)
+
+OUT = Path("services/neckhead/biomech/scenarios")
+EYE = EYE_MIDPOINT_NEUTRAL_M
+TAU = 2 * math.pi
+
+
+def grid(duration_s: float, step_s: float) -> np.ndarray:
+    n = round(duration_s / step_s)
+    return np.arange(n + 1) * step_s
+
+
+def from_eyes(t, yaw_deg, pitch_deg, dist_m):
+    p = EYE + direction_vectors(yaw_deg, pitch_deg) * np.asarray(dist_m, dtype=float).reshape(-1, 1)
+    return np.round(np.column_stack([t, p]), 5)
+
+
+def lissajous(duration_s, yaw_amp, pitch_amp, yaw_c=0.0, pitch_c=0.0, f_yaw=0.1, f_pitch=0.15, step=0.05,
+              dist=(0.9, 0.1, 0.05)):
+    t = grid(duration_s, step)
+    yaw = yaw_c + yaw_amp * np.sin(TAU * f_yaw * t)
+    pitch = pitch_c + pitch_amp * np.sin(TAU * f_pitch * t)
+    r = dist[0] + dist[1] * np.sin(TAU * dist[2] * t)
+    return from_eyes(t, yaw, pitch, r)
+
+
+def fixed(pitch, roll):
+    return np.array([[0.0, pitch, roll]])
+
+
+def make() -> list[Scenario]:
+    out = []
+    out.append(Scenario(
+        name="level_doll_orbit", duration_s=20.0, target_keys=lissajous(20.0, 35.0, 20.0), shoulder_keys=fixed(0, 0),
+        description="Level shoulders; the doll circles in front of the head 0.8-1.0 m from the eyes (Lissajous "
+                    "±35° yaw at 0.1 Hz, ±20° pitch at 0.15 Hz), as in the gaze demonstration of Lee & "
+                    "Terzopoulos 2006, Fig. 10.", tags=("level",)))
+    tilts = {"tilt_forward_25": (25.0, 0.0, "forward (pitch +25°)"), "tilt_back_25": (-25.0, 0.0, "back (pitch -25°)"),
+             "tilt_left_25": (0.0, 25.0, "left shoulder up (roll +25°)"),
+             "tilt_right_25": (0.0, -25.0, "right shoulder up (roll -25°)")}
+    amps = {"tilt_forward_25": (30.0, 10.0), "tilt_back_25": (30.0, 10.0), "tilt_left_25": (32.0, 14.0),
+            "tilt_right_25": (32.0, 14.0)}
+    for name, (pitch, roll, what) in tilts.items():
+        ya, pa = amps[name]
+        out.append(Scenario(
+            name=name, duration_s=20.0, target_keys=lissajous(20.0, ya, pa), shoulder_keys=fixed(pitch, roll),
+            description=f"Shoulders fixed {what}; the doll circles in front of the eyes at eye level (Lissajous ±{ya:g}° "
+                        f"yaw, ±{pa:g}° pitch in the world, 0.8-1.0 m), so the neck must hold the tilt's offset.",
+            tags=("fixed_tilt",)))
+    ts = grid(30.0, 0.1)
+    sh = np.round(np.column_stack([ts, 25.0 * np.sin(TAU * 0.13 * ts), 25.0 * np.sin(TAU * 0.21 * ts + 1.0)]), 4)
+    out.append(Scenario(
+        name="varying_shoulders", duration_s=30.0,
+        target_keys=lissajous(30.0, 25.0, 8.0, f_yaw=0.1, f_pitch=0.17, dist=(0.95, 0.1, 0.04)), shoulder_keys=sh,
+        description="Both shoulder axes sway continuously within ±25° (pitch at 0.13 Hz, roll at 0.21 Hz: "
+                    "incommensurate, the wagon) while the doll moves in front of the eyes (±25° yaw at 0.1 Hz, ±8° "
+                    "pitch at 0.17 Hz, 0.85-1.05 m).",
+        tags=("varying_shoulders",)))
+    for name, sh_keys, pitch_c, what in (("gaze_steps_40", fixed(0, 0), 0.0, "Level shoulders"),
+                                         ("gaze_steps_40_tilted", fixed(15.0, -10.0), 0.0,
+                                          "Shoulders fixed at pitch 15°, roll -10°")):
+        out.append(Scenario(name=name, duration_s=12.0, target_keys=gaze_steps(pitch_c), shoulder_keys=sh_keys,
+                            description=f"{what}; the doll jumps by 40° (keys 1 ms apart) at 1.5, 3, 5.5, 7, 9 and "
+                                        "10.5 s: yaw -20°<->+20°, pitch -20°<->+20°, diagonal, 1 m "
+                                        "from the eyes; the glides between the pairs "
+                                        "take 0.5 s and are not steps.", tags=("gaze_steps",)))
+    out.append(doll_face())
+    return out
+
+
+def diag_half_deg() -> float:
+    lo, hi = 10.0, 20.0
+    for _ in range(100):
+        d = 0.5 * (lo + hi)
+        u = direction_vectors(np.array([-d, d]), np.array([-d, d]))
+        ang = math.degrees(math.acos(float(np.dot(u[0], u[1]))))
+        lo, hi = (d, hi) if ang < 40.0 else (lo, d)
+    return 0.5 * (lo + hi)
+
+
+def gaze_steps(pitch_c: float) -> np.ndarray:
+    d = diag_half_deg()
+    # (time, yaw, pitch) holds; a step = the previous direction until t, the new one from t + 1 ms
+    plan = [(0.0, -20, 0, "hold"), (1.5, 20, 0, "step"), (3.0, -20, 0, "step"), (4.0, -20, 0, "hold"),
+            (4.5, 0, -20, "glide"), (5.5, 0, 20, "step"), (7.0, 0, -20, "step"), (7.5, 0, -20, "hold"),
+            (8.0, -d, -d, "glide"), (9.0, d, d, "step"), (10.5, -d, -d, "step"), (12.0, -d, -d, "hold")]
+    rows = []
+    prev = None
+    for t, yaw, pitch, kind in plan:
+        if kind == "step":
+            rows.append((t, *prev))
+            rows.append((t + 0.001, yaw, pitch))
+        else:
+            rows.append((t, yaw, pitch))
+        prev = (yaw, pitch)
+    a = np.array(rows, dtype=float)
+    return from_eyes(a[:, 0], a[:, 1], a[:, 2] + pitch_c, np.ones(len(a)))
+
+
+def smoothstep(x):
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def doll_face() -> Scenario:
+    t = np.unique(np.round(np.concatenate([grid(25.0, 0.05), np.arange(600, 901) * 0.01]), 5))
+    # eye level, 1 m ahead, a gentle sway (±1.5 cm at 0.15 Hz: < 0.015 m/s)
+    x = np.full_like(t, 1.0)
+    y = 0.015 * np.sin(TAU * 0.15 * t)
+    z = np.zeros_like(t)
+    # 6-9 s: shaken side to side, ±4 cm at 4.5 Hz, and ±1.5 cm up-down at 4.5 Hz
+    shake = (t >= 6.0) & (t <= 9.0)
+    ts = t[shake] - 6.0
+    y[shake] += 0.04 * np.sin(TAU * 4.5 * ts)
+    z[shake] += 0.01 * np.cos(TAU * 4.5 * ts)
+    # 10-12 s: raised to 38° of elevation (0.8 m ahead), held until 17 s, lowered by 19 s
+    up = smoothstep((t - 10.0) / 2.0) - smoothstep((t - 17.0) / 2.0)
+    elev = math.radians(38.0)
+    x = x + up * (0.8 * math.cos(elev) - 1.0)
+    z = z + up * 0.8 * math.sin(elev)
+    keys = np.round(np.column_stack([t, EYE[0] + x, EYE[1] + y, EYE[2] + z]), 5)
+    return Scenario(
+        name="doll_face", duration_s=25.0, target_keys=keys, shoulder_keys=fixed(0, 0),
+        description="Level shoulders; the doll is held calmly at eye level 1 m ahead (0-6 s: pleasure), shaken "
+                    "±4 cm side to side (and ±1 cm up and down) at 4.5 Hz (6-9 s: anger), raised to 38° above the eye line and held (10-17 s: awe), "
+                    "brought back to eye level by 19 s and held calmly (pleasure).",
+        tags=("face",), expect_expressions=((1.0, 6.0, "pleasure"), (6.5, 9.0, "anger"), (12.0, 17.0, "awe"),
+                                            (20.0, 25.0, "pleasure")))
+
+
+def main() -> None:
+    check = "--check" in sys.argv
+    for s in make():
+        text = dumps_scenario(s)
+        assert loads_scenario(text, s.name) == s
+        path = OUT / f"{s.name}.json"
+        if check:
+            assert path.read_text() == text, f"{path} differs from the generator"
+        else:
+            OUT.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+        rel = {e: s.relative_angles_deg(s.sample_times_s(), e) for e in ("neutral", "carried")}
+        def ext(a):
+            return f"yaw [{a[:,0].min():6.1f},{a[:,0].max():5.1f}] pitch [{a[:,1].min():6.1f},{a[:,1].max():5.1f}]"
+        print(f"{s.name:22s} {s.duration_s:4.0f}s keys {len(s.target_keys):4d} {len(text)/1024:5.1f} kB  "
+              f"neutral {ext(rel['neutral'])}  carried {ext(rel['carried'])}")
+
+
+if __name__ == "__main__":
+    main()

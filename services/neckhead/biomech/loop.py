@@ -1,0 +1,504 @@
+"""The online control loop (paper §2, Fig. 3): gaze tracking of a moving target on a moving shoulder base.
+
+Every control tick (e.g. 100 Hz):
+  1. the target's egocentric error (θe, φe) is read in the head frame and clamped to the look-ahead bound;
+  2. the desired head direction is the current one turned by that clamped error; relative to the shoulder base
+     (whose orientation the body senses) it gives, through the IK, the desired pose and its muscle lengths;
+  3. the voluntary controller maps its observation (the network's inputs) to 72 activations.
+Every physics step (e.g. 1 ms) the stretch reflex adds its length/velocity term against the desired lengths,
+MuJoCo steps with activation dynamics on, and the kinematic eyes follow the target.
+
+A run stops early, reported as collapsed with its time and reason, when the state turns non-finite, a neck joint
+sits at its limit for over `collapse_joint_limit_s`, or the head error exceeds `collapse_head_error_deg` for over
+`collapse_head_error_s` (DESIGN §4). Nothing here knows about networks: controllers implement
+`VoluntaryController` (the ONNX and inference-API ones live in `neckhead.control`).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal, Protocol
+
+import mujoco
+import numpy as np
+
+from neckhead.biomech.face import EXPRESSIONS, FaceExpression
+from neckhead.biomech.gaze import (
+    Eyes,
+    angle_between,
+    clamp_error,
+    direction_angles,
+    egocentric_error,
+    forward_from_angles,
+)
+from neckhead.biomech.ik import PoseRangeError
+from neckhead.biomech.model import NeckModel
+from neckhead.biomech.reflex import ReflexGains, StretchReflex
+from neckhead.biomech.scenario import Scenario
+from neckhead.biomech.statics import StaticOptimizer, StaticProblem
+
+_BALL = int(mujoco.mjtJoint.mjJNT_BALL)
+_GRAVITY_WORLD = np.array([0.0, 0.0, -1.0])
+_BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+Setpoint = Literal["sensed", "level"]
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """Loop timing, reflex gains, look-ahead bound and collapse rules (DESIGN §5: kp 50, kd 2, 10°, 100 Hz)."""
+
+    physics_dt_s: float = 0.001
+    control_hz: float = 100.0
+    kp: float = 50.0
+    kd: float = 2.0
+    look_ahead_deg: float = 10.0
+    saccade_speed_deg_s: float = 600.0
+    head_range_deg: float = 50.0
+    """Desired head directions relative to the base are kept within this (the training grid's range)."""
+    setpoint: Setpoint = "sensed"
+    """"sensed": the desired head direction (the current one turned by the clamped egocentric error) is taken
+    relative to the sensed shoulder base. "level", the 2006 system's assumption: a desired head orientation moves
+    toward the target's direction (seen from the eyes, at most look_ahead_deg per tick, like that system's slerped
+    trajectory) and is used as if the shoulders were level, so a tilt of the base becomes an error of the head."""
+    collapse_head_error_deg: float = 45.0
+    collapse_head_error_s: float = 2.0
+    collapse_joint_limit_s: float = 1.0
+    joint_limit_margin_deg: float = 0.25
+
+    def __post_init__(self) -> None:
+        numbers = {k: v for k, v in asdict(self).items() if k != "setpoint"}
+        for name, value in numbers.items():
+            if not (isinstance(value, int | float) and math.isfinite(value)) or value < 0:
+                raise ValueError(f"loop setting {name} must be a finite number >= 0, got {value!r}")
+        if not 0.0002 <= self.physics_dt_s <= 0.005:
+            raise ValueError(f"physics_dt_s must be in [0.0002, 0.005] s, got {self.physics_dt_s}")
+        if not 1.0 <= self.control_hz <= 1.0 / self.physics_dt_s:
+            raise ValueError(f"control_hz must be in [1, 1/physics_dt_s], got {self.control_hz}")
+        if not 0.0 < self.look_ahead_deg <= 40.0:
+            raise ValueError(f"look_ahead_deg must be in (0, 40], got {self.look_ahead_deg}")
+        if not 0.0 < self.head_range_deg <= 90.0:
+            raise ValueError(f"head_range_deg must be in (0, 90], got {self.head_range_deg}")
+        if self.setpoint not in ("sensed", "level"):
+            raise ValueError(f"setpoint must be 'sensed' or 'level', got {self.setpoint!r}")
+
+    @property
+    def steps_per_tick(self) -> int:
+        return max(1, round(1.0 / (self.control_hz * self.physics_dt_s)))
+
+    @property
+    def gains(self) -> ReflexGains:
+        return ReflexGains(self.kp, self.kd)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class Observation:
+    """What a voluntary controller may use at a control tick (all angles in radians, relative to the base)."""
+
+    t_s: float
+    ego_error_rad: np.ndarray
+    """(θe, φe) of the target in the head frame, clamped to the look-ahead bound (the paper's input)."""
+    activations: np.ndarray
+    """The muscles' current activation state (MuJoCo `act`), the paper's other input."""
+    head_yaw_rad: float
+    head_pitch_rad: float
+    gravity_base: np.ndarray
+    """Unit gravity direction in the shoulder base's frame (the vestibular sense)."""
+    desired_yaw_rad: float
+    desired_pitch_rad: float
+    desired_forward_world: np.ndarray
+    """Desired head direction in the world: relative to a level base, what the 2006 system takes as its input."""
+    shoulder_pitch_rad: float
+    shoulder_roll_rad: float
+    desired_lengths: np.ndarray
+    """Muscle lengths of the desired pose: the reflex setpoint."""
+    _optimum: Callable[[], np.ndarray] = field(repr=False, default=lambda: np.zeros(0))
+
+    def static_optimum(self) -> np.ndarray:
+        """The minimum-||a||² activations that hold the desired pose at the sensed tilt (the oracle; cached)."""
+        return self._optimum()
+
+
+class VoluntaryController(Protocol):
+    """The high-level controller: observation -> 72 voluntary activations, once per control tick."""
+
+    name: str
+
+    def reset(self) -> None: ...
+
+    def activations(self, obs: Observation) -> np.ndarray: ...
+
+    def describe(self) -> dict[str, Any]: ...
+
+
+class OracleController:
+    """The static optimum of the desired pose each tick: the floor any learned controller can reach."""
+
+    name = "oracle"
+
+    def reset(self) -> None:
+        pass
+
+    def activations(self, obs: Observation) -> np.ndarray:
+        return obs.static_optimum()
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "kind": "oracle"}
+
+
+class ReflexOnlyController:
+    """No voluntary drive: the stretch reflex alone holds and moves the head."""
+
+    name = "reflex_only"
+
+    def __init__(self, n_muscles: int) -> None:
+        self._zeros = np.zeros(n_muscles)
+
+    def reset(self) -> None:
+        pass
+
+    def activations(self, obs: Observation) -> np.ndarray:
+        return self._zeros
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "kind": "reflex_only"}
+
+
+class World:
+    """The scripted world (a scenario's doll and wagon paths) with optional live overrides of either."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.target_override_m: np.ndarray | None = None
+        self.shoulders_override_rad: tuple[float, float] | None = None
+
+    def command_target(self, position_m: np.ndarray | None) -> None:
+        """Move the doll to a live position (None: back to the scripted path)."""
+        self.target_override_m = None if position_m is None else np.asarray(position_m, dtype=np.float64).copy()
+
+    def command_shoulders(self, pitch_rad: float | None, roll_rad: float | None = 0.0) -> None:
+        self.shoulders_override_rad = None if pitch_rad is None else (float(pitch_rad), float(roll_rad or 0.0))
+
+    def target_m(self, t_s: float) -> np.ndarray:
+        return self.target_override_m if self.target_override_m is not None else self.scenario.target_m(t_s)
+
+    def shoulders_rad(self, t_s: float) -> tuple[float, float]:
+        if self.shoulders_override_rad is not None:
+            return self.shoulders_override_rad
+        return self.scenario.shoulders_rad(t_s)
+
+    def target_path_m(self, t_s: np.ndarray) -> np.ndarray:
+        """(n, 3) targets at many times at once (one interpolation per control tick, not per physics step)."""
+        if self.target_override_m is not None:
+            return np.broadcast_to(self.target_override_m, (len(t_s), 3))
+        return self.scenario.target_path_m(t_s)
+
+    def shoulders_path_rad(self, t_s: np.ndarray) -> np.ndarray:
+        """(n, 2) shoulder pitch and roll at many times at once."""
+        if self.shoulders_override_rad is not None:
+            return np.broadcast_to(np.asarray(self.shoulders_override_rad), (len(t_s), 2))
+        return self.scenario.shoulders_path_rad(t_s)
+
+
+@dataclass
+class TickState:
+    """The state after one control tick (what metrics, plots and the streaming service read)."""
+
+    t_s: float
+    head_error_deg: float
+    gaze_error_deg: float
+    saccade: bool
+    ego_error_deg: tuple[float, float]
+    head_yaw_world_deg: float
+    head_pitch_world_deg: float
+    shoulder_pitch_deg: float
+    shoulder_roll_deg: float
+    target_m: np.ndarray
+    face: dict[str, float]
+    collapsed: bool = False
+    collapse_reason: str = ""
+
+
+@dataclass
+class Rollout:
+    """A whole run, one row per control tick; `inputs`/`labels` only when labelling (DAgger)."""
+
+    scenario: str
+    settings: LoopSettings
+    controller: dict[str, Any]
+    t_s: np.ndarray
+    head_error_deg: np.ndarray
+    gaze_error_deg: np.ndarray
+    saccade: np.ndarray
+    shoulder_deg: np.ndarray
+    """(n, 2) pitch, roll."""
+    head_world_deg: np.ndarray
+    """(n, 2) head yaw, pitch in the world."""
+    ego_error_deg: np.ndarray
+    face: np.ndarray
+    """(n, len(EXPRESSIONS)) blend weights."""
+    collapsed: bool
+    collapse_time_s: float | None
+    collapse_reason: str
+    wall_s: float
+    sim_s: float
+    observations: list[Observation] = field(default_factory=list, repr=False)
+    labels: np.ndarray | None = None
+
+
+class ClosedLoop:
+    """One model, one controller, one world: reset, then tick (or run a whole scenario)."""
+
+    def __init__(self, model: NeckModel, controller: VoluntaryController, settings: LoopSettings | None = None) -> None:
+        self.model = model
+        self.controller = controller
+        self.settings = settings or LoopSettings()
+        self.mj = copy.deepcopy(model.mj)  # a private copy: the loop's time step must not leak into the shared model
+        self.mj.opt.timestep = self.settings.physics_dt_s
+        self.data = mujoco.MjData(self.mj)
+        self.optimizer = StaticOptimizer(model)
+        self.reflex = StretchReflex(model, self.settings.gains)
+        self.eyes = Eyes(model, self.settings.saccade_speed_deg_s, self.settings.physics_dt_s)
+        self.face = FaceExpression()
+        self.world: World | None = None
+        self._bound_rad = math.radians(self.settings.look_ahead_deg)
+        self._range_rad = math.radians(self.settings.head_range_deg)
+        if model.anatomy is not None:
+            hr = model.anatomy.head_range
+            self._yaw_lim = min(self._range_rad, math.radians(hr.yaw_deg))
+            self._pitch_lo = -min(self._range_rad, math.radians(hr.pitch_down_deg))
+            self._pitch_hi = min(self._range_rad, math.radians(hr.pitch_up_deg))
+        else:
+            self._yaw_lim, self._pitch_lo, self._pitch_hi = self._range_rad, -self._range_rad, self._range_rad
+        d = mujoco.MjData(self.mj)
+        mujoco.mj_kinematics(self.mj, d)
+        self._base_rot0 = d.xmat[model.base_body_id].reshape(3, 3).copy()
+        m = self.mj
+        self._limit_joints = [(int(m.jnt_qposadr[j]), float(m.jnt_range[j, 1])) for j in model.chain_joint_ids
+                              if m.jnt_limited[j] and m.jnt_type[j] == _BALL]
+        self._margin_rad = math.radians(self.settings.joint_limit_margin_deg)
+        self._act_adr = m.actuator_actadr[model.muscle_ids]
+        self.t_s = 0.0
+        self._over_error_s = 0.0
+        self._at_limit_s = 0.0
+        self._last_qpos_d: np.ndarray | None = None
+        self._level_desired: tuple[float, float] | None = None
+
+    # --- frames ---
+    def base_frame(self) -> np.ndarray:
+        """The shoulder base's anatomical frame in the world (identity when level)."""
+        out: np.ndarray = self.data.xmat[self.model.base_body_id].reshape(3, 3) @ self._base_rot0.T
+        return out
+
+    def _clamp_range(self, yaw: float, pitch: float) -> tuple[float, float]:
+        return min(max(yaw, -self._yaw_lim), self._yaw_lim), min(max(pitch, self._pitch_lo), self._pitch_hi)
+
+    def _pose(self, yaw: float, pitch: float, tilt: tuple[float, float]) -> StaticProblem:
+        """IK + moment balance of a head direction relative to the base (the last good pose if IK refuses)."""
+        try:
+            qpos = self.optimizer.pose_qpos(yaw, pitch)
+            self._last_qpos_d = qpos
+        except PoseRangeError:
+            if self._last_qpos_d is None:
+                raise
+            qpos = self._last_qpos_d
+        return self.optimizer.problem(qpos, *tilt)
+
+    # --- run ---
+    def reset(self, world: World) -> TickState:
+        """Start facing the target's initial direction, holding it with its static optimum, eyes on target."""
+        m, d, model = self.mj, self.data, self.model
+        self.world = world
+        self.t_s = 0.0
+        self._over_error_s = 0.0
+        self._at_limit_s = 0.0
+        self._last_qpos_d = None
+        self._level_desired = None
+        mujoco.mj_resetData(m, d)
+        tilt = world.shoulders_rad(0.0)
+        model.set_shoulder_tilt(d, *tilt)
+        mujoco.mj_kinematics(m, d)
+        target = world.target_m(0.0)
+        base = self.base_frame()
+        yaw, pitch = self._clamp_range(*direction_angles(base.T @ (target - self.eyes.eye_point(d))))
+        qpos = self.optimizer.pose_qpos(yaw, pitch)
+        prob = self.optimizer.problem(qpos, *tilt)
+        act, _res, _ok, _it = self.optimizer.solve_problem(prob)
+        d.qpos[:] = qpos
+        d.qvel[:] = 0.0
+        d.act[self._act_adr] = act
+        d.ctrl[model.muscle_ids] = act
+        self.reflex.set_target(act, prob.muscle_lengths)
+        mujoco.mj_kinematics(m, d)
+        self.eyes.aim_at(d, target)
+        mujoco.mj_forward(m, d)
+        self.controller.reset()
+        self.face.reset()
+        return self._state(target, tilt, (0.0, 0.0), saccade=False)
+
+    def observe(self) -> Observation:
+        """Steps 1–2 of a tick: the observation, with the desired pose's muscle lengths and static optimum."""
+        assert self.world is not None, "call reset() first"
+        d = self.data
+        t = self.t_s
+        target = self.world.target_m(t)
+        tilt = self.world.shoulders_rad(t)
+        head = self.eyes.head_frame(d)
+        base = self.base_frame()
+        theta, phi = clamp_error(*egocentric_error(head, self.eyes.eye_point(d), target), self._bound_rad)
+        desired_world = head @ forward_from_angles(theta, phi)
+        if self.settings.setpoint == "sensed":
+            yaw_d, pitch_d = self._clamp_range(*direction_angles(base.T @ desired_world))
+            prob = self._pose(yaw_d, pitch_d, tilt)
+        else:
+            yaw_d, pitch_d = self._advance_level_desired(target)
+            desired_world = forward_from_angles(yaw_d, pitch_d)
+            prob = self._pose(yaw_d, pitch_d, (0.0, 0.0))
+        head_yaw, head_pitch = direction_angles(base.T @ head[:, 0])
+        cache: list[np.ndarray] = []
+
+        def optimum() -> np.ndarray:
+            if not cache:
+                cache.append(self.optimizer.solve_problem(prob)[0])
+            return cache[0]
+
+        obs = Observation(t_s=t, ego_error_rad=np.array([theta, phi]), activations=d.act[self._act_adr].copy(),
+                          head_yaw_rad=head_yaw, head_pitch_rad=head_pitch, gravity_base=base.T @ _GRAVITY_WORLD,
+                          desired_yaw_rad=yaw_d, desired_pitch_rad=pitch_d, desired_forward_world=desired_world,
+                          shoulder_pitch_rad=tilt[0], shoulder_roll_rad=tilt[1], desired_lengths=prob.muscle_lengths,
+                          _optimum=optimum)
+        return obs
+
+    def _advance_level_desired(self, target: np.ndarray) -> tuple[float, float]:
+        """The "level" setpoint: move the desired orientation toward the target by at most the look-ahead bound."""
+        yaw_t, pitch_t = direction_angles(target - self.eyes.eye_point(self.data))
+        if self._level_desired is None:
+            self._level_desired = (yaw_t, pitch_t)
+        yaw, pitch = self._level_desired
+        step_yaw, step_pitch = clamp_error(yaw_t - yaw, pitch_t - pitch, self._bound_rad)
+        self._level_desired = self._clamp_range(yaw + step_yaw, pitch + step_pitch)
+        return self._level_desired
+
+    def tick(self, obs: Observation | None = None, voluntary: np.ndarray | None = None) -> TickState:
+        """One control tick (from `obs` if already observed); `voluntary` overrides the controller."""
+        assert self.world is not None, "call reset() first"
+        m, d, model, s = self.mj, self.data, self.model, self.settings
+        obs = self.observe() if obs is None else obs
+        a_vol = self.controller.activations(obs) if voluntary is None else voluntary
+        a_vol = np.asarray(a_vol, dtype=np.float64)
+        if a_vol.shape != (model.n_muscles,) or not np.all(np.isfinite(a_vol)):
+            return self._collapse(f"controller returned invalid activations (shape {a_vol.shape})")
+        self.reflex.set_target(np.clip(a_vol, 0.0, 1.0), obs.desired_lengths)
+        saccade = False
+        ids = model.muscle_ids
+        n = s.steps_per_tick
+        step_times = self.t_s + s.physics_dt_s * np.arange(n + 1)
+        tilts = self.world.shoulders_path_rad(step_times[:-1])
+        targets = self.world.target_path_m(step_times[1:])
+        for k in range(n):
+            model.set_shoulder_tilt(d, float(tilts[k, 0]), float(tilts[k, 1]))
+            mujoco.mj_step1(m, d)
+            d.ctrl[ids] = self.reflex.control(d)
+            mujoco.mj_step2(m, d)
+            saccade = self.eyes.track(d, targets[k]) or saccade
+        self.t_s = float(step_times[-1])
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act))):
+            return self._collapse("non-finite state")
+        if d.warning[_BAD_QACC].number > 0:  # MuJoCo resets a diverged simulation to qpos0 by itself: report it
+            return self._collapse("the simulation diverged (MuJoCo reset it after a non-finite acceleration)")
+        mujoco.mj_kinematics(m, d)
+        dt_tick = s.steps_per_tick * s.physics_dt_s
+        target = self.world.target_m(self.t_s)
+        tilt = self.world.shoulders_rad(self.t_s)
+        state = self._state(target, tilt, (math.degrees(obs.ego_error_rad[0]), math.degrees(obs.ego_error_rad[1])),
+                            saccade)
+        self._over_error_s = self._over_error_s + dt_tick if state.head_error_deg > s.collapse_head_error_deg else 0.0
+        self._at_limit_s = self._at_limit_s + dt_tick if self._joint_at_limit() else 0.0
+        if self._over_error_s > s.collapse_head_error_s:
+            state.collapsed, state.collapse_reason = True, (f"head error over {s.collapse_head_error_deg:g} deg for "
+                                                            f"over {s.collapse_head_error_s:g} s")
+        elif self._at_limit_s > s.collapse_joint_limit_s:
+            state.collapsed, state.collapse_reason = True, (f"a neck joint at its limit for over "
+                                                            f"{s.collapse_joint_limit_s:g} s")
+        return state
+
+    def _joint_at_limit(self) -> bool:
+        q = self.data.qpos
+        for adr, limit in self._limit_joints:
+            if 2.0 * math.acos(min(1.0, abs(float(q[adr])))) >= limit - self._margin_rad:
+                return True
+        return False
+
+    def _collapse(self, reason: str) -> TickState:
+        nan = float("nan")
+        return TickState(self.t_s, nan, nan, False, (nan, nan), nan, nan, nan, nan, np.full(3, nan),
+                         dict.fromkeys(EXPRESSIONS, nan), collapsed=True, collapse_reason=reason)
+
+    def _state(self, target: np.ndarray, tilt: tuple[float, float], ego_deg: tuple[float, float],
+               saccade: bool) -> TickState:
+        d = self.data
+        head = self.eyes.head_frame(d)
+        eye = self.eyes.eye_point(d)
+        head_err = math.degrees(angle_between(head[:, 0], target - eye))
+        gaze_err = math.degrees(self.eyes.gaze_error_rad(d, target))
+        yaw_w, pitch_w = direction_angles(head[:, 0])
+        face = self.face.update(self.t_s, target, eye)
+        return TickState(t_s=self.t_s, head_error_deg=head_err, gaze_error_deg=gaze_err, saccade=saccade,
+                         ego_error_deg=ego_deg, head_yaw_world_deg=math.degrees(yaw_w),
+                         head_pitch_world_deg=math.degrees(pitch_w), shoulder_pitch_deg=math.degrees(tilt[0]),
+                         shoulder_roll_deg=math.degrees(tilt[1]), target_m=np.array(target, dtype=np.float64),
+                         face=face)
+
+    def run(self, scenario: Scenario, *, label: bool = False, keep_observations: bool = False,
+            until_s: float | None = None, progress: Callable[[float], None] | None = None) -> Rollout:
+        """Run a scenario (to its end or `until_s`); with `label`, record each tick's observation and its static
+        optimum (DAgger)."""
+        states: list[TickState] = [self.reset(World(scenario))]
+        observations: list[Observation] = []
+        labels: list[np.ndarray] = []
+        end_s = scenario.duration_s if until_s is None else min(until_s, scenario.duration_s)
+        n_ticks = round(end_s * self.settings.control_hz)
+        collapsed, collapse_time, reason = False, None, ""
+        t0 = time.perf_counter()
+        for k in range(n_ticks):
+            obs = self.observe()
+            if label or keep_observations:
+                observations.append(obs)
+            if label:
+                labels.append(obs.static_optimum())
+            state = self.tick(obs)
+            if state.collapsed:
+                collapsed, collapse_time, reason = True, state.t_s, state.collapse_reason
+                if math.isfinite(state.head_error_deg):
+                    states.append(state)
+                break
+            states.append(state)
+            if progress is not None and k % 100 == 0:
+                progress(self.t_s)
+        wall = time.perf_counter() - t0
+        return _rollout(scenario.name, self.settings, self.controller.describe(), states, collapsed, collapse_time,
+                        reason, wall, self.t_s, observations, labels)
+
+
+def _rollout(name: str, settings: LoopSettings, controller: dict[str, Any], states: list[TickState], collapsed: bool,
+             collapse_time: float | None, reason: str, wall: float, sim: float, observations: list[Observation],
+             labels: list[np.ndarray]) -> Rollout:
+    return Rollout(
+        scenario=name, settings=settings, controller=controller,
+        t_s=np.array([s.t_s for s in states]),
+        head_error_deg=np.array([s.head_error_deg for s in states]),
+        gaze_error_deg=np.array([s.gaze_error_deg for s in states]),
+        saccade=np.array([s.saccade for s in states], dtype=bool),
+        shoulder_deg=np.array([[s.shoulder_pitch_deg, s.shoulder_roll_deg] for s in states]).reshape(-1, 2),
+        head_world_deg=np.array([[s.head_yaw_world_deg, s.head_pitch_world_deg] for s in states]).reshape(-1, 2),
+        ego_error_deg=np.array([s.ego_error_deg for s in states]).reshape(-1, 2),
+        face=np.array([[s.face[e] for e in EXPRESSIONS] for s in states]).reshape(-1, len(EXPRESSIONS)),
+        collapsed=collapsed, collapse_time_s=collapse_time, collapse_reason=reason, wall_s=wall, sim_s=sim,
+        observations=observations, labels=np.array(labels) if labels else None)

@@ -1,0 +1,720 @@
+"""Scenarios: a scripted doll (the gaze target) and shoulder-base path, the input of every closed-loop run.
+
+A scenario file (DESIGN §4) is JSON::
+
+    {"name": "level_doll_orbit", "duration_s": 20, "dt_s": 0.001,            # dt_s optional (physics step)
+     "description": "...", "tags": ["level"],                               # optional
+     "expect": {"expressions": [[t0_s, t1_s, "pleasure"], ...]},            # optional: dominant face expression
+     "target": {"keys": [[t_s, x_m, y_m, z_m], ...]},                       # world frame, the doll
+     "shoulders": {"keys": [[t_s, pitch_deg, roll_deg], ...]}}              # shoulder base tilt
+
+Both paths are interpolated linearly and held before the first and after the last key. Parsing is strict
+(unknown keys, wrong types, non-finite numbers, duplicate keys are refused) and every error names the file and
+the JSON path of the field. Beyond the format, a scenario must be physically sensible for the neck: the doll
+never comes within 0.25 m of the eyes (inside the head), the shoulders stay within ±30°, and the doll's
+direction relative to the tilted shoulder base, seen from the neutral eye midpoint, stays within the neck's
+±50° of yaw and pitch (the training grid's range) at every 10 ms of the path.
+
+Frames: world x forward, y left, z up, origin at the shoulder-base pivot; the base's orientation is
+R = R_y(pitch) · R_x(roll) (positive pitch tips the top forward, positive roll raises the left shoulder).
+The library (`scenario_names()`) keeps the relative angles within ±42° (`LIBRARY_RANGE_DEG`), seen both from
+the neutral eye midpoint and from the eye midpoint carried by the tilted base, so that the controller stays
+inside its training range with margin.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import re
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any, Final, Literal
+
+import numpy as np
+
+from neckhead.biomech.face import EXPRESSIONS
+
+EYE_MIDPOINT_NEUTRAL_M: Final = np.array([0.0946, 0.0, 0.170])
+"""Midpoint of the eyes of neck72 in the neutral posture (world frame, level shoulders)."""
+EYE_MIDPOINT_NEUTRAL_M.setflags(write=False)
+
+TAGS: Final = ("level", "fixed_tilt", "varying_shoulders", "gaze_steps", "face")
+NAME_PATTERN: Final = re.compile(r"[a-z0-9][a-z0-9_-]{0,63}")
+MAX_DURATION_S: Final = 3600.0
+DT_RANGE_S: Final = (0.0002, 0.005)
+MIN_EYE_DISTANCE_M: Final = 0.25
+"""Closer than this to the eye midpoint the doll would be inside the head."""
+MAX_SHOULDER_DEG: Final = 30.0
+RELATIVE_RANGE_DEG: Final = 50.0
+"""Yaw and pitch limit of the target relative to the shoulder base (the neck's range, the training grid)."""
+LIBRARY_RANGE_DEG: Final = 42.0
+"""The library's (and random_scenario's) stricter bound: the training range with margin."""
+CHECK_RATE_HZ: Final = 100.0
+STEP_RAMP_MAX_S: Final = 0.05
+"""A gaze step is a ramp whose consecutive keys are at most this far apart (see `Scenario.gaze_steps_s`)."""
+_TIME_EPS_S: Final = 1e-9
+
+_TOP_KEYS: Final = ("name", "duration_s", "dt_s", "description", "tags", "expect", "target", "shoulders")
+_TOP_REQUIRED: Final = ("name", "duration_s", "target", "shoulders")
+
+
+class ScenarioError(ValueError):
+    """Names the file and the field, e.g. "level_orbit.json: target.keys[3][0]: times must increase (2.0 after 2.5)"."""
+
+    def __init__(self, detail: str, *, source: str = "", path: str = "") -> None:
+        self.detail = detail
+        self.source = source
+        self.path = path
+        super().__init__(": ".join(part for part in (source, path, detail) if part))
+
+    def with_source(self, source: str) -> ScenarioError:
+        return ScenarioError(self.detail, source=source, path=self.path)
+
+
+def _fail(path: str, detail: str) -> ScenarioError:
+    return ScenarioError(detail, path=path)
+
+
+# --- geometry -------------------------------------------------------------------------------------------------
+
+
+def base_rotation(pitch_rad: float, roll_rad: float) -> np.ndarray:
+    """The shoulder base's orientation R_y(pitch) · R_x(roll) as a 3x3 matrix (world from base)."""
+    cp, sp, cr, sr = math.cos(pitch_rad), math.sin(pitch_rad), math.cos(roll_rad), math.sin(roll_rad)
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return np.asarray(ry @ rx)
+
+
+def to_base_frame(vectors: np.ndarray, pitch_rad: np.ndarray, roll_rad: np.ndarray) -> np.ndarray:
+    """World vectors (n, 3) expressed in the base frame, R^T v = R_x(-roll) · R_y(-pitch) · v, per row."""
+    v = np.asarray(vectors, dtype=np.float64)
+    cp, sp, cr, sr = np.cos(pitch_rad), np.sin(pitch_rad), np.cos(roll_rad), np.sin(roll_rad)
+    x1, y1, z1 = cp * v[:, 0] - sp * v[:, 2], v[:, 1], sp * v[:, 0] + cp * v[:, 2]
+    return np.column_stack([x1, cr * y1 + sr * z1, -sr * y1 + cr * z1])
+
+
+def to_world_frame(vectors: np.ndarray, pitch_rad: np.ndarray, roll_rad: np.ndarray) -> np.ndarray:
+    """Base-frame vectors (n, 3) in the world, R v = R_y(pitch) · R_x(roll) · v, per row."""
+    v = np.asarray(vectors, dtype=np.float64)
+    cp, sp, cr, sr = np.cos(pitch_rad), np.sin(pitch_rad), np.cos(roll_rad), np.sin(roll_rad)
+    x1, y1, z1 = v[:, 0], cr * v[:, 1] - sr * v[:, 2], sr * v[:, 1] + cr * v[:, 2]
+    return np.column_stack([cp * x1 + sp * z1, y1, -sp * x1 + cp * z1])
+
+
+def direction_angles_deg(vectors: np.ndarray) -> np.ndarray:
+    """(yaw, pitch) in degrees of direction vectors (n, 3): yaw positive left, pitch positive up."""
+    v = np.asarray(vectors, dtype=np.float64)
+    yaw = np.degrees(np.arctan2(v[:, 1], v[:, 0]))
+    pitch = np.degrees(np.arctan2(v[:, 2], np.hypot(v[:, 0], v[:, 1])))
+    return np.column_stack([yaw, pitch])
+
+
+def direction_vectors(yaw_deg: np.ndarray, pitch_deg: np.ndarray) -> np.ndarray:
+    """Unit vectors (n, 3) (cosφ cosθ, cosφ sinθ, sinφ) of yaw θ and pitch φ in degrees."""
+    th, ph = np.radians(np.asarray(yaw_deg, dtype=np.float64)), np.radians(np.asarray(pitch_deg, dtype=np.float64))
+    return np.column_stack([np.cos(ph) * np.cos(th), np.cos(ph) * np.sin(th), np.sin(ph)])
+
+
+def _angle_between_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle (deg) between row vectors, accurate at small and large angles."""
+    cross = np.linalg.norm(np.cross(a, b), axis=1)
+    return np.asarray(np.degrees(np.arctan2(cross, np.sum(a * b, axis=1))))
+
+
+def _interp_columns(t_s: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    return np.column_stack([np.interp(t_s, keys[:, 0], keys[:, k]) for k in range(1, keys.shape[1])])
+
+
+def _sample_times(duration_s: float, target_keys: np.ndarray, shoulder_keys: np.ndarray,
+                  rate_hz: float = CHECK_RATE_HZ) -> np.ndarray:
+    grid = np.arange(0.0, duration_s + _TIME_EPS_S, 1.0 / rate_hz)
+    keys = np.concatenate([target_keys[:, 0], shoulder_keys[:, 0]])
+    return np.union1d(np.minimum(grid, duration_s), keys[keys <= duration_s])
+
+
+def _relative_angles(target_keys: np.ndarray, shoulder_keys: np.ndarray, t: np.ndarray,
+                     eyes: Literal["neutral", "carried"] = "neutral") -> np.ndarray:
+    sh = np.radians(_interp_columns(t, shoulder_keys))
+    eye = np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(t), 3))
+    if eyes == "carried":
+        eye = to_world_frame(eye, sh[:, 0], sh[:, 1])
+    elif eyes != "neutral":
+        raise ValueError(f"eyes must be 'neutral' or 'carried', got {eyes!r}")
+    return direction_angles_deg(to_base_frame(_interp_columns(t, target_keys) - eye, sh[:, 0], sh[:, 1]))
+
+
+def _gaze_steps(keys: np.ndarray, eye_m: np.ndarray, threshold_deg: float) -> tuple[float, ...]:
+    if len(keys) < 2:
+        return ()
+    dirs = keys[:, 1:] - eye_m.reshape(1, 3)
+    dt = np.diff(keys[:, 0])
+    turn = _angle_between_deg(dirs[:-1], dirs[1:])
+    fast = (dt <= STEP_RAMP_MAX_S + _TIME_EPS_S) & (turn * STEP_RAMP_MAX_S >= threshold_deg * dt)
+    steps: list[float] = []
+    i = 0
+    while i < len(fast):
+        if not fast[i]:
+            i += 1
+            continue
+        j = i  # the ramp: intervals i..j, keys i..j+1
+        while j + 1 < len(fast) and fast[j + 1]:
+            j += 1
+        if float(_angle_between_deg(dirs[i:i + 1], dirs[j + 1:j + 2])[0]) >= threshold_deg:
+            steps.append(float(keys[i, 0]))
+        i = j + 1
+    return tuple(steps)
+
+
+# --- the scenario ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario (construction validates, so every Scenario obeys the rules of the module docstring)."""
+
+    name: str
+    duration_s: float
+    target_keys: np.ndarray
+    """(n, 4) float64: t_s, x_m, y_m, z_m (world frame, the doll), n >= 1; read-only."""
+    shoulder_keys: np.ndarray
+    """(m, 3) float64: t_s, pitch_deg, roll_deg, m >= 1; read-only."""
+    dt_s: float | None = None
+    """Physics step override (DESIGN: optional "dt_s")."""
+    description: str = ""
+    tags: tuple[str, ...] = ()
+    expect_expressions: tuple[tuple[float, float, str], ...] = ()
+    """(t0_s, t1_s, expression): the dominant face expression expected in that window."""
+
+    def __post_init__(self) -> None:
+        target = np.array(self.target_keys, dtype=np.float64)
+        shoulders = np.array(self.shoulder_keys, dtype=np.float64)
+        target.setflags(write=False)
+        shoulders.setflags(write=False)
+        object.__setattr__(self, "target_keys", target)
+        object.__setattr__(self, "shoulder_keys", shoulders)
+        object.__setattr__(self, "duration_s", float(self.duration_s))
+        if self.dt_s is not None:
+            object.__setattr__(self, "dt_s", float(self.dt_s))
+        object.__setattr__(self, "tags", tuple(self.tags))
+        object.__setattr__(self, "expect_expressions",
+                           tuple((float(a), float(b), str(e)) for a, b, e in self.expect_expressions))
+        try:
+            _validate(self)
+        except ScenarioError as exc:
+            raise exc.with_source(f"scenario {self.name!r}") from None
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return (self.name, self.duration_s, self.dt_s, self.description, self.tags, self.expect_expressions) == (
+            other.name, other.duration_s, other.dt_s, other.description, other.tags, other.expect_expressions
+        ) and np.array_equal(self.target_keys, other.target_keys) and np.array_equal(
+            self.shoulder_keys, other.shoulder_keys)
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.duration_s, self.dt_s, self.description, self.tags, self.expect_expressions,
+                     self.target_keys.tobytes(), self.shoulder_keys.tobytes()))
+
+    def __repr__(self) -> str:
+        return (f"Scenario(name={self.name!r}, duration_s={self.duration_s:g}, target_keys={len(self.target_keys)}, "
+                f"shoulder_keys={len(self.shoulder_keys)}, dt_s={self.dt_s}, tags={self.tags})")
+
+    def target_m(self, t_s: float) -> np.ndarray:
+        """The doll's position (3,) at t_s: linear between keys, held before the first and after the last."""
+        return np.asarray(self.target_path_m(np.array([float(t_s)]))[0])
+
+    def target_path_m(self, t_s: np.ndarray) -> np.ndarray:
+        """The doll's positions (n, 3) at the times t_s (n,)."""
+        return _interp_columns(np.asarray(t_s, dtype=np.float64), self.target_keys)
+
+    def shoulders_rad(self, t_s: float) -> tuple[float, float]:
+        """(pitch_rad, roll_rad) of the shoulder base at t_s (linear interpolation of the degree keys)."""
+        pitch, roll = self.shoulders_path_rad(np.array([float(t_s)]))[0]
+        return float(pitch), float(roll)
+
+    def shoulders_path_rad(self, t_s: np.ndarray) -> np.ndarray:
+        """(n, 2) pitch_rad, roll_rad at the times t_s (n,)."""
+        return np.asarray(np.radians(_interp_columns(np.asarray(t_s, dtype=np.float64), self.shoulder_keys)))
+
+    def sample_times_s(self, rate_hz: float = CHECK_RATE_HZ) -> np.ndarray:
+        """Times 0, 1/rate, ... up to duration_s, plus every key time (where a linear path turns)."""
+        return _sample_times(self.duration_s, self.target_keys, self.shoulder_keys, rate_hz)
+
+    def relative_angles_deg(self, t_s: np.ndarray, eyes: Literal["neutral", "carried"] = "neutral") -> np.ndarray:
+        """(n, 2) yaw, pitch (deg) of the doll relative to the shoulder base, seen from the eye midpoint.
+
+        "neutral": from EYE_MIDPOINT_NEUTRAL_M (the validation rule); "carried": from the neutral eye midpoint
+        carried by the tilted base (where the eyes are when the neck is straight on a tilted base).
+        """
+        return _relative_angles(self.target_keys, self.shoulder_keys, np.asarray(t_s, dtype=np.float64), eyes)
+
+    def gaze_steps_s(self, eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M,
+                     threshold_deg: float = 20.0) -> tuple[float, ...]:
+        """Start times of the gaze steps: the events whose settle time the evaluation measures.
+
+        A step is a ramp of consecutive target keys, each at most STEP_RAMP_MAX_S after the previous, that turn
+        the direction seen from eye_m at a rate of at least threshold_deg per STEP_RAMP_MAX_S (a jump of
+        threshold_deg within 50 ms, e.g. two keys 1 ms apart), and over which the direction turns by at least
+        threshold_deg in all. Smooth paths never come near that rate (the library's orbits: < 30°/s).
+        """
+        return _gaze_steps(self.target_keys, np.asarray(eye_m, dtype=np.float64), threshold_deg)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form (parse_scenario(s.to_dict()) == s)."""
+        out: dict[str, Any] = {"name": self.name, "duration_s": self.duration_s}
+        if self.dt_s is not None:
+            out["dt_s"] = self.dt_s
+        if self.description:
+            out["description"] = self.description
+        if self.tags:
+            out["tags"] = list(self.tags)
+        if self.expect_expressions:
+            out["expect"] = {"expressions": [[a, b, e] for a, b, e in self.expect_expressions]}
+        out["target"] = {"keys": self.target_keys.tolist()}
+        out["shoulders"] = {"keys": self.shoulder_keys.tolist()}
+        return out
+
+
+def dumps_scenario(scenario: Scenario) -> str:
+    """The scenario as JSON text, one key per line (how the library files are written)."""
+    d = scenario.to_dict()
+    head = {k: v for k, v in d.items() if k not in ("target", "shoulders")}
+    lines = ["{"] + [f"  {json.dumps(k)}: {json.dumps(v, ensure_ascii=False)}," for k, v in head.items()]
+    for section in ("target", "shoulders"):
+        rows = [json.dumps(row) for row in d[section]["keys"]]
+        lines.append(f'  "{section}": {{"keys": [')
+        lines += [f"    {row}," for row in rows[:-1]] + [f"    {rows[-1]}"]
+        lines.append("  ]}," if section == "target" else "  ]}")
+    return "\n".join([*lines, "}", ""])
+
+
+# --- validation of a constructed scenario (shared by parse_scenario and Scenario.__post_init__) ------------------
+
+
+def _validate(s: Scenario) -> None:
+    if not isinstance(s.name, str) or not NAME_PATTERN.fullmatch(s.name):
+        raise _fail("name", f"{s.name!r} must match {NAME_PATTERN.pattern} (lower case, digits, _ and -)")
+    if not math.isfinite(s.duration_s) or not 0.0 < s.duration_s <= MAX_DURATION_S:
+        raise _fail("duration_s", f"must be in (0, {MAX_DURATION_S:g}] s, got {s.duration_s:g}")
+    if s.dt_s is not None and not (math.isfinite(s.dt_s) and DT_RANGE_S[0] <= s.dt_s <= DT_RANGE_S[1]):
+        raise _fail("dt_s", f"must be in [{DT_RANGE_S[0]:g}, {DT_RANGE_S[1]:g}] s, got {s.dt_s:g}")
+    if not isinstance(s.description, str):
+        raise _fail("description", f"must be a string, got {type(s.description).__name__}")
+    for i, tag in enumerate(s.tags):
+        if tag not in TAGS:
+            raise _fail(f"tags[{i}]", f"unknown tag {tag!r} (known: {', '.join(TAGS)})")
+        if tag in s.tags[:i]:
+            raise _fail(f"tags[{i}]", f"duplicate tag {tag!r}")
+    _validate_keys(s.target_keys, "target.keys", 4, s.duration_s)
+    _validate_keys(s.shoulder_keys, "shoulders.keys", 3, s.duration_s)
+    over = np.argwhere(np.abs(s.shoulder_keys[:, 1:]) > MAX_SHOULDER_DEG)
+    if over.size:
+        i, col = int(over[0][0]), int(over[0][1]) + 1
+        raise _fail(f"shoulders.keys[{i}][{col}]", f"shoulder {('pitch', 'roll')[col - 1]} "
+                    f"{s.shoulder_keys[i, col]:g}° is beyond ±{MAX_SHOULDER_DEG:g}°")
+    _validate_head_clearance(s.target_keys)
+    _validate_expect(s)
+    _validate_relative_range(s)
+
+
+def _validate_keys(keys: np.ndarray, path: str, width: int, duration_s: float) -> None:
+    if keys.ndim != 2 or keys.shape[0] < 1 or keys.shape[1] != width:
+        raise _fail(path, f"must be a non-empty list of rows of {width} numbers, got shape {keys.shape}")
+    bad = np.argwhere(~np.isfinite(keys))
+    if bad.size:
+        i, j = (int(v) for v in bad[0])
+        raise _fail(f"{path}[{i}][{j}]", f"must be a finite number, got {keys[i, j]}")
+    t = keys[:, 0]
+    if t[0] < 0.0:
+        raise _fail(f"{path}[0][0]", f"the first key's time must be >= 0, got {t[0]:g}")
+    back = np.flatnonzero(np.diff(t) <= 0.0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise _fail(f"{path}[{i}][0]", f"times must increase ({t[i]:g} after {t[i - 1]:g})")
+    if t[-1] > duration_s + _TIME_EPS_S:
+        i = int(np.flatnonzero(t > duration_s + _TIME_EPS_S)[0])
+        raise _fail(f"{path}[{i}][0]", f"time {t[i]:g} is beyond duration_s {duration_s:g}")
+
+
+def _validate_head_clearance(keys: np.ndarray) -> None:
+    """Every key and every segment between keys stays MIN_EYE_DISTANCE_M from the neutral eye midpoint."""
+    p = keys[:, 1:]
+    eye = EYE_MIDPOINT_NEUTRAL_M
+    dist = np.linalg.norm(p - eye, axis=1)
+    close = np.flatnonzero(dist < MIN_EYE_DISTANCE_M)
+    if close.size:
+        i = int(close[0])
+        raise _fail(f"target.keys[{i}]", f"the target ({', '.join(f'{v:g}' for v in p[i])}) m is {dist[i]:.3f} m "
+                    f"from the eye midpoint, inside the head (targets must stay >= {MIN_EYE_DISTANCE_M:g} m away)")
+    if len(p) < 2:
+        return
+    a, b = p[:-1], p[1:]
+    ab = b - a
+    length2 = np.sum(ab * ab, axis=1)
+    u = np.clip(np.sum((eye - a) * ab, axis=1) / np.where(length2 > 0.0, length2, 1.0), 0.0, 1.0)
+    seg = np.linalg.norm(a + u[:, None] * ab - eye, axis=1)
+    close = np.flatnonzero(seg < MIN_EYE_DISTANCE_M)
+    if close.size:
+        i = int(close[0])
+        t = keys[i, 0] + u[i] * (keys[i + 1, 0] - keys[i, 0])
+        raise _fail(f"target.keys[{i}..{i + 1}]", f"the path between these keys passes {seg[i]:.3f} m from the eye "
+                    f"midpoint at t={t:.3f} s, inside the head (targets must stay >= {MIN_EYE_DISTANCE_M:g} m away)")
+
+
+def _validate_expect(s: Scenario) -> None:
+    windows = s.expect_expressions
+    for i, (t0, t1, expression) in enumerate(windows):
+        path = f"expect.expressions[{i}]"
+        if not (math.isfinite(t0) and math.isfinite(t1)):
+            raise _fail(path, f"window times must be finite, got [{t0}, {t1}]")
+        if not t0 < t1:
+            raise _fail(path, f"the window must have t0 < t1, got [{t0:g}, {t1:g}]")
+        if t0 < 0.0:
+            raise _fail(f"{path}[0]", f"{t0:g} is before the start (0 s)")
+        if t1 > s.duration_s + _TIME_EPS_S:
+            raise _fail(f"{path}[1]", f"{t1:g} is beyond duration_s {s.duration_s:g}")
+        if expression not in EXPRESSIONS:
+            raise _fail(f"{path}[2]", f"unknown expression {expression!r} (known: {', '.join(EXPRESSIONS)})")
+        for k, (u0, u1, _) in enumerate(windows[:i]):
+            if t0 < u1 and u0 < t1:
+                raise _fail(path, f"window [{t0:g}, {t1:g}] overlaps expect.expressions[{k}] [{u0:g}, {u1:g}]")
+
+
+def _validate_relative_range(s: Scenario) -> None:
+    t = s.sample_times_s()
+    angles = s.relative_angles_deg(t)
+    excess = np.abs(angles) - RELATIVE_RANGE_DEG
+    over = np.flatnonzero(np.max(excess, axis=1) > 0.0)
+    if not over.size:
+        return
+    i = int(over[0])
+    axis = int(np.argmax(excess[i]))
+    worst = int(np.argmax(np.max(excess, axis=1)))
+    waxis = int(np.argmax(excess[worst]))
+    label = ("yaw", "pitch")
+    k = int(np.searchsorted(s.target_keys[:, 0], t[i], side="right")) - 1
+    on_key = k >= 0 and s.target_keys[k, 0] == t[i]
+    if k < 0:
+        path = "target.keys[0]"
+    elif on_key or k == len(s.target_keys) - 1:
+        path = f"target.keys[{k}]"
+    else:
+        path = f"target.keys[{k}..{k + 1}]"
+    pitch_deg, roll_deg = np.degrees(s.shoulders_path_rad(t[i:i + 1])[0])
+    raise _fail(path, f"at t={t[i]:.2f} s the target is at {label[axis]} {angles[i, axis]:.1f}° relative to the "
+                f"shoulder base (pitch {pitch_deg:.1f}°, roll {roll_deg:.1f}°), seen from the eyes: "
+                f"{excess[i, axis]:.1f}° beyond the neck's ±{RELATIVE_RANGE_DEG:g}° "
+                f"(worst: {label[waxis]} {angles[worst, waxis]:.1f}° at t={t[worst]:.2f} s)")
+
+
+# --- parsing --------------------------------------------------------------------------------------------------
+
+
+class _NonFinite:
+    """What json.loads makes of NaN / Infinity, so that the validator can say where it was."""
+
+    def __init__(self, literal: str) -> None:
+        self.literal = literal
+
+
+class _DuplicateKeys(dict[str, Any]):
+    """A JSON object that repeated a key (json keeps the last silently; we refuse it)."""
+
+    def __init__(self, pairs: list[tuple[str, Any]], duplicates: list[str]) -> None:
+        super().__init__(pairs)
+        self.duplicates = duplicates
+
+
+def _object_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    seen: set[str] = set()
+    duplicates: list[str] = []
+    for key, _ in pairs:
+        if key in seen:
+            duplicates.append(key)
+        seen.add(key)
+    return _DuplicateKeys(pairs, duplicates) if duplicates else dict(pairs)
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, _NonFinite):
+        return value.literal
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f"a string ({value[:40]!r})"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, dict):
+        return "an object"
+    return repr(value)
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _object(value: Any, path: str, allowed: tuple[str, ...], required: tuple[str, ...]) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        what = path or "the scenario"
+        raise _fail(path, f"{what} must be a JSON object, got {_describe(value)}")
+    if isinstance(value, _DuplicateKeys):
+        raise _fail(_join(path, value.duplicates[0]), "duplicate key")
+    for key in value:
+        if key not in allowed:
+            raise _fail(_join(path, str(key)), f"unknown key (allowed: {', '.join(allowed)})")
+    for key in required:
+        if key not in value:
+            raise _fail(_join(path, key), "missing (required)")
+    return value
+
+
+def _number(value: Any, path: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _fail(path, f"must be a number, got {_describe(value)}")
+    try:
+        x = float(value)
+    except OverflowError:
+        raise _fail(path, f"must be a finite number, got {value}") from None
+    if not math.isfinite(x):
+        raise _fail(path, f"must be a finite number, got {value}")
+    return x
+
+
+def _string(value: Any, path: str) -> str:
+    if not isinstance(value, str):
+        raise _fail(path, f"must be a string, got {_describe(value)}")
+    return value
+
+
+def _list(value: Any, path: str) -> list[Any]:
+    if not isinstance(value, list):
+        raise _fail(path, f"must be an array, got {_describe(value)}")
+    return value
+
+
+def _keys(value: Any, path: str, width: int, columns: str) -> np.ndarray:
+    section = _object(value, path, ("keys",), ("keys",))
+    rows = _list(section["keys"], f"{path}.keys")
+    if not rows:
+        raise _fail(f"{path}.keys", f"must have at least one key [{columns}]")
+    out = np.empty((len(rows), width))
+    for i, row in enumerate(rows):
+        rpath = f"{path}.keys[{i}]"
+        if not isinstance(row, list) or len(row) != width:
+            got = f"{len(row)} values" if isinstance(row, list) else _describe(row)
+            raise _fail(rpath, f"must be [{columns}] ({width} numbers), got {got}")
+        for j, v in enumerate(row):
+            out[i, j] = _number(v, f"{rpath}[{j}]")
+    return out
+
+
+def parse_scenario(obj: Any, source: str = "<scenario>") -> Scenario:
+    """A Scenario from its decoded JSON form; ScenarioError naming source and field when anything is wrong."""
+    try:
+        top = _object(obj, "", _TOP_KEYS, _TOP_REQUIRED)
+        name = _string(top["name"], "name")
+        duration_s = _number(top["duration_s"], "duration_s")
+        dt_s = _number(top["dt_s"], "dt_s") if "dt_s" in top else None
+        description = _string(top["description"], "description") if "description" in top else ""
+        tags = tuple(_string(v, f"tags[{i}]") for i, v in enumerate(_list(top.get("tags", []), "tags")))
+        expect: list[tuple[float, float, str]] = []
+        if "expect" in top:
+            windows = _list(_object(top["expect"], "expect", ("expressions",), ("expressions",))["expressions"],
+                            "expect.expressions")
+            for i, w in enumerate(windows):
+                wpath = f"expect.expressions[{i}]"
+                if not isinstance(w, list) or len(w) != 3:
+                    got = f"{len(w)} values" if isinstance(w, list) else _describe(w)
+                    raise _fail(wpath, f"must be [t0_s, t1_s, expression], got {got}")
+                expect.append((_number(w[0], f"{wpath}[0]"), _number(w[1], f"{wpath}[1]"),
+                               _string(w[2], f"{wpath}[2]")))
+        target = _keys(top["target"], "target", 4, "t_s, x_m, y_m, z_m")
+        shoulders = _keys(top["shoulders"], "shoulders", 3, "t_s, pitch_deg, roll_deg")
+        return Scenario(name=name, duration_s=duration_s, target_keys=target, shoulder_keys=shoulders, dt_s=dt_s,
+                        description=description, tags=tags, expect_expressions=tuple(expect))
+    except ScenarioError as exc:
+        raise exc.with_source(source) from None
+
+
+def _reject_constant(literal: str) -> _NonFinite:
+    return _NonFinite(literal)
+
+
+def loads_scenario(text: str, source: str = "<scenario>") -> Scenario:
+    """Parse scenario JSON text (NaN, Infinity and duplicate keys, which json accepts, are refused)."""
+    try:
+        obj = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_object_pairs)
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}",
+                            source=source) from None
+    return parse_scenario(obj, source)
+
+
+def _read(path: Path, source: str) -> Scenario:
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ScenarioError("no such file", source=source) from None
+    except IsADirectoryError:
+        raise ScenarioError("is a directory, not a scenario file", source=source) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", source=source) from None
+    except OSError as exc:
+        raise ScenarioError(f"cannot read: {exc.strerror}", source=source) from None
+    return loads_scenario(text, source)
+
+
+# --- the library ----------------------------------------------------------------------------------------------
+
+
+@functools.cache
+def _library() -> dict[str, Scenario]:
+    folder = resources.files("neckhead.biomech") / "scenarios"
+    out: dict[str, Scenario] = {}
+    entries = [e for e in folder.iterdir() if e.name.endswith(".json")] if folder.is_dir() else []
+    if not entries:
+        raise ScenarioError("no scenario files: the package data biomech/scenarios/*.json is missing from this "
+                            "installation", source=str(folder))
+    for entry in entries:
+        stem = entry.name[: -len(".json")]
+        try:
+            text = entry.read_bytes().decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ScenarioError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", source=entry.name) from None
+        scenario = loads_scenario(text, entry.name)
+        if scenario.name != stem:
+            raise ScenarioError(f"{scenario.name!r} differs from the file name", source=entry.name, path="name")
+        out[stem] = scenario
+    return dict(sorted(out.items()))
+
+
+def scenario_names() -> tuple[str, ...]:
+    """Names of the library scenarios, sorted."""
+    return tuple(_library())
+
+
+def library_scenarios() -> tuple[Scenario, ...]:
+    """Every library scenario, in the order of scenario_names()."""
+    return tuple(_library().values())
+
+
+def load_scenario(ref: str | Path) -> Scenario:
+    """A scenario from a path to a .json file, or the name of a library scenario."""
+    text = str(ref)
+    if not isinstance(ref, Path):
+        library = _library()
+        if text in library:
+            return library[text]
+        if not (text.endswith(".json") or "/" in text or "\\" in text or Path(text).is_file()):
+            raise ScenarioError(f"unknown scenario {text!r}: not a file, nor one of the library's "
+                                f"({', '.join(library)})")
+    return _read(Path(text), text)
+
+
+# --- randomized training scenarios ------------------------------------------------------------------------------
+
+
+def _sinusoids(rng: np.random.Generator, t: np.ndarray, amplitude: float, n: int, f_lo: float,
+               f_hi: float) -> np.ndarray:
+    """A sum of n random-phase sinusoids whose amplitudes sum to `amplitude` (so |value| <= amplitude)."""
+    weights = rng.uniform(0.3, 1.0, n)
+    weights *= amplitude / weights.sum()
+    freqs = rng.uniform(f_lo, f_hi, n)
+    phases = rng.uniform(0.0, 2.0 * math.pi, n)
+    return np.asarray(np.sum(weights[:, None] * np.sin(2.0 * math.pi * freqs[:, None] * t[None, :]
+                                                      + phases[:, None]), axis=0))
+
+
+def _key_grid(duration_s: float, step_s: float) -> np.ndarray:
+    """0, step, 2 step, ... and duration_s itself, no two closer than step/2."""
+    n = max(1, math.ceil(duration_s / step_s - 0.5))
+    return np.append(np.arange(n) * step_s, duration_s)
+
+
+def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float = 25.0) -> Scenario:
+    """A randomized training scenario for DAgger rollouts, deterministic for a seed and always valid.
+
+    Shoulders: level (20 %), a fixed random tilt (40 %) or both axes varying smoothly (40 %), within
+    ±max_tilt_deg. Doll: a sum of three random-phase sinusoids per axis in direction space relative to the
+    base (seen from the eyes carried by the base), 0.7–1.2 m from the eyes, and in half of the scenarios gaze
+    steps (keys 1 ms apart) of 25–40° every 1.5–4 s. Amplitudes are shrunk until the path keeps
+    LIBRARY_RANGE_DEG seen both from the neutral and from the carried eye midpoint.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+    if not (math.isfinite(duration_s) and 1.0 <= duration_s <= MAX_DURATION_S):
+        raise ValueError(f"duration_s must be in [1, {MAX_DURATION_S:g}] s, got {duration_s}")
+    if not (math.isfinite(max_tilt_deg) and 0.0 <= max_tilt_deg <= MAX_SHOULDER_DEG):
+        raise ValueError(f"max_tilt_deg must be in [0, {MAX_SHOULDER_DEG:g}], got {max_tilt_deg}")
+    rng = np.random.default_rng(seed)
+    mode = rng.choice(["level", "fixed_tilt", "varying_shoulders"], p=[0.2, 0.4, 0.4])
+    if mode == "level":
+        shoulder_keys = np.array([[0.0, 0.0, 0.0]])
+    elif mode == "fixed_tilt":
+        shoulder_keys = np.array([[0.0, *rng.uniform(-max_tilt_deg, max_tilt_deg, 2)]])
+    else:
+        ts = _key_grid(duration_s, 0.1)
+        axes = []
+        for _ in range(2):
+            tilt_center = rng.uniform(-0.4, 0.4) * max_tilt_deg
+            axes.append(tilt_center + _sinusoids(rng, ts, max_tilt_deg - abs(tilt_center), 2, 0.05, 0.25))
+        shoulder_keys = np.column_stack([ts, *axes])
+    shoulder_keys[:, 1:] = np.clip(np.round(shoulder_keys[:, 1:], 4), -max_tilt_deg, max_tilt_deg)
+
+    steps: list[float] = []
+    if rng.uniform() < 0.5:
+        t_next = rng.uniform(1.0, 3.0)
+        while t_next < duration_s - 1.0:
+            steps.append(round(float(t_next), 3))
+            t_next += rng.uniform(1.5, 4.0)
+    grid = _key_grid(duration_s, 0.05)
+    for ts_ in steps:
+        grid = grid[np.abs(grid - ts_ - 0.0005) > 0.011]
+    times = np.unique(np.concatenate([grid, steps, np.array(steps) + 0.001])) if steps else grid
+    center = rng.uniform(-5.0, 5.0, 2) if steps else rng.uniform(-10.0, 10.0, 2)
+    budget = LIBRARY_RANGE_DEG - 4.0 - np.abs(center)
+    smooth_share = 0.35 if steps else 1.0
+    yaw_s = _sinusoids(rng, times, 1.0, 3, 0.03, 0.3)
+    pitch_s = _sinusoids(rng, times, 1.0, 3, 0.03, 0.3)
+    distance = 0.95 + _sinusoids(rng, times, 0.25, 2, 0.02, 0.15)
+    offsets = np.zeros((len(times), 2))
+    box = (1.0 - smooth_share) * budget
+    offset = np.zeros(2)
+    for ts_ in steps:
+        for _ in range(100):
+            heading = rng.uniform(0.0, 2.0 * math.pi)
+            new = offset + rng.uniform(25.0, 40.0) * np.array([math.cos(heading), math.sin(heading)])
+            if np.all(np.abs(new) <= box):
+                break
+        else:  # the box corner farthest from here: at least half the box's diagonal (> 25°) away
+            new = -np.sign(offset + 1e-12) * box
+        offset = new
+        offsets[times > ts_ + 0.0005] = offset
+    shoulders_at = np.radians(_interp_columns(times, shoulder_keys))
+    eye_carried = to_world_frame(np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(times), 3)), shoulders_at[:, 0],
+                                 shoulders_at[:, 1])
+    for attempt in range(40):
+        smooth = smooth_share * 0.85**attempt  # shrink the smooth path first, the steps and the centre later
+        steps_scale = 0.9 ** max(0, attempt - 8)
+        yaw = steps_scale * (center[0] + offsets[:, 0]) + smooth * budget[0] * yaw_s
+        pitch = steps_scale * (center[1] + offsets[:, 1]) + smooth * budget[1] * pitch_s
+        rel = direction_vectors(yaw, pitch) * distance[:, None]
+        target = eye_carried + to_world_frame(rel, shoulders_at[:, 0], shoulders_at[:, 1])
+        keys = np.round(np.column_stack([times, target]), 5)
+        t = _sample_times(float(duration_s), keys, shoulder_keys)
+        worst = max(float(np.max(np.abs(_relative_angles(keys, shoulder_keys, t, eyes))))
+                    for eyes in ("neutral", "carried"))
+        if worst <= LIBRARY_RANGE_DEG:
+            found = _gaze_steps(keys, EYE_MIDPOINT_NEUTRAL_M, 20.0)
+            description = (f"random training scenario, seed {seed}: {mode.replace('_', ' ')} shoulders, a smooth "
+                           "doll path" + (f", gaze steps at {', '.join(f'{v:g}' for v in found)} s" if found else ""))
+            return Scenario(name=f"random-{seed}", duration_s=float(duration_s), target_keys=keys,
+                            shoulder_keys=shoulder_keys, description=description,
+                            tags=(str(mode), "gaze_steps") if found else (str(mode),))
+    raise AssertionError(f"random_scenario({seed}) found no path within ±{LIBRARY_RANGE_DEG}°")  # pragma: no cover
