@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[bench,peer,datagen,trainer,dev]"
+	$(BIN)/python -m pip install --quiet -e ".[bench,peer,datagen,trainer,inference,dev]"
 	touch $(STAMP)
 
 demo: setup

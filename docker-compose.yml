@@ -64,5 +64,35 @@ services:
         condition: service_healthy
     profiles: ["jobs"]
 
+  # The inference API (no torch in its image), models from the registry volume. It runs as prod, so it refuses to
+  # start unless NECKHEAD_API_KEY is set in the environment (a compose-level `:?` would block every other service).
+  inference:
+    build:
+      context: .
+      dockerfile: infra/Dockerfile
+      args:
+        EXTRAS: inference
+    command: ["serve", "--host", "0.0.0.0", "--port", "8000"]
+    environment:
+      NECKHEAD_ENV: ${NECKHEAD_ENV:-prod}
+      NECKHEAD_API_KEY: ${NECKHEAD_API_KEY:-}
+      NECKHEAD_MODELS: ${NECKHEAD_MODELS:-sda-fast}
+      NECKHEAD_REGISTRY_DIR: /models
+      NECKHEAD_DRAIN_TIMEOUT_S: "30"
+    volumes:
+      - models:/models
+    ports:
+      - "${NECKHEAD_INFERENCE_PORT:-8000}:8000"
+    healthcheck:
+      test: ["CMD", "python", "-c", "import sys, urllib.request; sys.exit(urllib.request.urlopen('http://127.0.0.1:8000/v2/health/ready', timeout=3).status != 200)"]
+      interval: 5s
+      timeout: 5s
+      retries: 6
+      start_period: 30s
+    stop_signal: SIGTERM
+    stop_grace_period: 40s
+    restart: unless-stopped
+
 volumes:
   datasets:
+  models:

@@ -6,7 +6,7 @@ ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
 WORKDIR /app
 COPY pyproject.toml README.md ./
 COPY services ./services
-RUN pip install ".[${EXTRAS}]" && useradd --create-home --uid 10001 neckhead && mkdir -p /data \
-    && chown neckhead /data
+RUN pip install ".[${EXTRAS}]" && useradd --create-home --uid 10001 neckhead && mkdir -p /data /models \
+    && chown neckhead /data /models
 USER neckhead
 ENTRYPOINT ["neckhead"]

@@ -52,3 +52,28 @@ def test_service_commands_are_real_neckhead_commands(compose: dict[str, Any]) ->
         service = compose["services"][name]
         entry = service.get("entrypoint", ["neckhead"])[1:]
         parser.parse_args([*entry, *service["command"]])  # SystemExit on an unknown command or option
+
+
+def test_inference_service_serves_from_the_registry_volume_without_torch(compose: dict[str, Any]) -> None:
+    service = compose["services"]["inference"]
+    assert service["build"]["args"]["EXTRAS"] == "inference"
+    args = build_parser().parse_args(service["command"])
+    assert args.command == "serve" and args.host == "0.0.0.0"
+    env = service["environment"]
+    mounts = {v.split(":")[1]: v.split(":")[0] for v in service["volumes"]}
+    assert env["NECKHEAD_REGISTRY_DIR"] in mounts and mounts[env["NECKHEAD_REGISTRY_DIR"]] in compose["volumes"]
+    assert any(p.endswith(":8000") for p in service["ports"])
+
+
+def test_inference_service_runs_as_prod_with_the_api_key_from_the_environment(compose: dict[str, Any]) -> None:
+    env = compose["services"]["inference"]["environment"]
+    assert env["NECKHEAD_ENV"].startswith("${NECKHEAD_ENV:-prod")
+    assert env["NECKHEAD_API_KEY"].startswith("${NECKHEAD_API_KEY")  # never a literal key in the file
+
+
+def test_inference_healthcheck_probes_readiness_and_shutdown_drains(compose: dict[str, Any]) -> None:
+    service = compose["services"]["inference"]
+    assert "/v2/health/ready" in " ".join(service["healthcheck"]["test"])
+    assert service["stop_signal"] == "SIGTERM"
+    grace = int(service["stop_grace_period"].rstrip("s"))
+    assert grace > float(service["environment"]["NECKHEAD_DRAIN_TIMEOUT_S"])

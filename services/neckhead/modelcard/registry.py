@@ -5,12 +5,15 @@ Layout:
     ROOT/<name>/v1/model.json     its model card (the sha256 of model.onnx among it)
     ROOT/<name>/v2/...
     ROOT/<name>/.incoming-<hex>/  a registration in progress (ignored; left behind only by a crash)
+    ROOT/<name>/promoted.json     the promoted version ({"name", "version", "promoted_utc"}), written atomically;
+                                  absent until `promote` is first called
 
 A version is copied into a temporary directory beside the versions, checked there, and renamed to `v<N>`: readers
 never see a partial version, and a rename onto an existing version fails, so two registrations at once get
 different numbers and an existing version is never overwritten.
 
-References (`Registry.resolve`): "name" or "name:latest" (the newest version), "name@v3", or a path to a
+References (`Registry.resolve`): "name" or "name:latest" (the newest version; with `promoted=True` a bare "name" is
+the promoted version when one is set), "name@v3", or a path to a
 directory holding model.onnx + model.json, or to a model.onnx with its model.json beside it. A reference is taken
 as a path when it contains a path separator, starts with "." or "~", or ends with ".onnx"; so a local directory
 `run1` is written `./run1`.
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import builtins
 import errno
+import json
 import os
 import re
 import shutil
@@ -30,12 +34,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from neckhead.modelcard.card import CARD_FILE, ONNX_FILE, ModelCardError, read_card, verify_onnx
+from neckhead.modelcard.card import (
+    CARD_FILE,
+    ONNX_FILE,
+    ModelCardError,
+    read_card,
+    utc_now,
+    verify_onnx,
+    write_bytes_atomic,
+)
 
 NAME_RE = re.compile(r"[a-z0-9][a-z0-9._-]{0,63}")
 _VERSION_RE = re.compile(r"v([1-9][0-9]*)")
 _REF_RE = re.compile(r"(?P<name>[^@:]+)(?:@v(?P<version>[1-9][0-9]*)|(?P<latest>:latest))?")
 _INCOMING = ".incoming-"
+PROMOTED_FILE = "promoted.json"
 _MAX_TRIES = 1000
 
 
@@ -172,8 +185,44 @@ class Registry:
         newest = self._version_dirs(name)[-1]
         return _load(name, newest, self.root / name / f"v{newest}", verify=True)
 
-    def resolve(self, ref: str | Path) -> ModelVersion:
-        """The model a reference names (see the module doc for the forms), its ONNX file checked against its card."""
+    def promote(self, name: str, version: int) -> ModelVersion:
+        """Make `version` of `name` its promoted version (what `serving` returns), persisted atomically.
+
+        The version must exist and its ONNX file must match its card. Returns that version.
+        """
+        promoted = self.version(name, version)
+        record = {"name": name, "version": version, "promoted_utc": utc_now()}
+        write_bytes_atomic(self.root / name / PROMOTED_FILE, (json.dumps(record, sort_keys=True) + "\n").encode())
+        return promoted
+
+    def promoted(self, name: str) -> int | None:
+        """The promoted version number of `name`, or None if none was ever promoted."""
+        self._version_dirs(name)  # raises for an unknown name
+        path = self.root / name / PROMOTED_FILE
+        try:
+            record = json.loads(path.read_bytes())
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError) as exc:
+            raise RegistryError(f"unreadable promotion record {path}: {exc}") from exc
+        number = record.get("version") if isinstance(record, dict) else None
+        if not isinstance(number, int) or isinstance(number, bool) or number < 1 or record.get("name") != name:
+            raise RegistryError(f"invalid promotion record {path}: {record!r}")
+        if not (self.root / name / f"v{number}").is_dir():
+            raise RegistryError(f"{path} promotes v{number} of {name!r}, which does not exist")
+        return number
+
+    def serving(self, name: str) -> ModelVersion:
+        """The version of `name` to serve: the promoted one when set, else the newest; ONNX checked against its card."""
+        number = self.promoted(name)
+        return self.latest(name) if number is None else self.version(name, number)
+
+    def resolve(self, ref: str | Path, *, promoted: bool = False) -> ModelVersion:
+        """The model a reference names (see the module doc for the forms), its ONNX file checked against its card.
+
+        With `promoted`, a bare name means `serving(name)` (the promoted version, else the newest); "name:latest"
+        is always the newest.
+        """
         if isinstance(ref, Path) or _looks_like_path(ref):
             return self._resolve_path(Path(ref).expanduser())
         match = _REF_RE.fullmatch(ref)
@@ -183,6 +232,8 @@ class Registry:
         name = check_name(match.group("name"))
         if match.group("version") is not None:
             return self.version(name, int(match.group("version")))
+        if promoted and match.group("latest") is None:
+            return self.serving(name)
         return self.latest(name)
 
     def _resolve_path(self, path: Path) -> ModelVersion:

@@ -1,0 +1,280 @@
+"""`/v1/activations` request fields, derived from a model card's input columns (no framework, numpy only).
+
+A model's input columns (`neckhead.data.pairs.input_columns`) are runs of known groups; each group is filled from
+one user-facing field, in degrees where the network wants radians:
+
+========================  =================================================  ==========================
+field                     columns                                            units, bounds
+========================  =================================================  ==========================
+``gaze_error_deg`` [2]    ego_yaw_error_rad, ego_pitch_error_rad             degrees; yaw ±180, pitch ±90
+``activations`` [72]      act_i:<muscle> for every output muscle, in order   0..1
+``head_direction_deg`` [2] yaw_i_rad, pitch_i_rad                            degrees; yaw ±180, pitch ±90
+``gravity_base`` [3]      gravity_base_x/_y/_z                               unit vector (norm 1 ± 0.01)
+``target_forward`` [3]    target_forward_x/_y/_z                             unit vector (norm 1 ± 0.01)
+========================  =================================================  ==========================
+
+So the paper's SdA (and the mlp) take ``gaze_error_deg`` + ``activations``, the proprioceptive ``state`` net takes
+``gaze_error_deg`` + ``head_direction_deg`` + ``gravity_base``, the shallow baseline ``target_forward``. A value is
+one state ([w]) or a batch ([B, w]); all fields of a request agree. Values are checked (numbers, not booleans or
+strings; finite; in bounds) before anything runs, so bad input is an error, never a silently wrong answer.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+ACT_PREFIX = "act_i:"
+UNIT_NORM_TOLERANCE = 0.01
+_NUMBER_TYPES = frozenset({int, float})
+
+
+class FieldError(ValueError):
+    """A request body that does not fit the model's fields (the message says exactly how)."""
+
+
+class BatchTooLargeError(ValueError):
+    """More rows than the server's batch limit (413)."""
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    name: str
+    columns: tuple[str, ...]
+    """The model columns this field fills, in order; empty for the activations (one per output muscle)."""
+    units: str
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+    scale: float = 1.0
+    """Multiplier from the field's units to the network's (degrees -> radians)."""
+    unit_norm: bool = False
+    description: str = ""
+
+
+DEG = math.pi / 180.0
+KNOWN_FIELDS: tuple[FieldSpec, ...] = (
+    FieldSpec("gaze_error_deg", ("ego_yaw_error_rad", "ego_pitch_error_rad"), "degrees", (-180.0, -90.0),
+              (180.0, 90.0), DEG, description="egocentric error (yaw, pitch) of the target seen from the head frame"),
+    FieldSpec("activations", (), "activation 0..1", (0.0,), (1.0,),
+              description="the current activation of every muscle, in the model's output (muscle) order"),
+    FieldSpec("head_direction_deg", ("yaw_i_rad", "pitch_i_rad"), "degrees", (-180.0, -90.0), (180.0, 90.0), DEG,
+              description="the head's direction (yaw, pitch) relative to the shoulder base"),
+    FieldSpec("gravity_base", ("gravity_base_x", "gravity_base_y", "gravity_base_z"), "unit vector",
+              (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0), unit_norm=True,
+              description="the direction of gravity in the shoulder-base frame"),
+    FieldSpec("target_forward", ("target_forward_x", "target_forward_y", "target_forward_z"), "unit vector",
+              (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0), unit_norm=True,
+              description="the target head's forward vector relative to the shoulder base"),
+)
+_BY_NAME = {spec.name: spec for spec in KNOWN_FIELDS}
+CONTROL_KEYS = frozenset({"model", "version"})
+
+
+@dataclass(frozen=True)
+class BoundField:
+    spec: FieldSpec
+    start: int
+    stop: int
+
+    @property
+    def width(self) -> int:
+        return self.stop - self.start
+
+    def describe(self) -> str:
+        return f"{self.spec.name} [{self.width}] ({self.spec.units})"
+
+
+@dataclass(frozen=True)
+class InputPlan:
+    """How a model's input row is assembled from request fields (with row-wide bounds and unit scales, so a request
+    is checked and converted in a handful of vectorized operations)."""
+
+    fields: tuple[BoundField, ...]
+    n_in: int
+    lo: np.ndarray = field(init=False, repr=False, compare=False)
+    hi: np.ndarray = field(init=False, repr=False, compare=False)
+    scale: np.ndarray = field(init=False, repr=False, compare=False)
+    unit_norm: tuple[BoundField, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        lo, hi, scale = np.empty(self.n_in), np.empty(self.n_in), np.empty(self.n_in)
+        for f in self.fields:
+            lo[f.start:f.stop], hi[f.start:f.stop], scale[f.start:f.stop] = f.spec.lo, f.spec.hi, f.spec.scale
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "hi", hi)
+        object.__setattr__(self, "scale", scale)
+        object.__setattr__(self, "unit_norm", tuple(f for f in self.fields if f.spec.unit_norm))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f.spec.name for f in self.fields)
+
+    def describe(self) -> str:
+        return ", ".join(f.describe() for f in self.fields)
+
+    def to_dict(self) -> list[dict[str, Any]]:
+        return [{"name": f.spec.name, "width": f.width, "units": f.spec.units, "columns": [f.start, f.stop],
+                 "description": f.spec.description} for f in self.fields]
+
+
+def plan_inputs(input_columns: Sequence[str], output_columns: Sequence[str]) -> InputPlan:
+    """The field plan of a model, or FieldError saying which columns have no /v1 field."""
+    columns, bound, i = list(input_columns), [], 0
+    used: set[str] = set()
+    while i < len(columns):
+        column = columns[i]
+        if column.startswith(ACT_PREFIX):
+            expected = [f"{ACT_PREFIX}{m}" for m in output_columns]
+            if columns[i:i + len(expected)] != expected:
+                raise FieldError(f"input columns {i}.. are activations but not one per output muscle in output order; "
+                                 "use /v2 with raw input tensors")
+            spec, width = _BY_NAME["activations"], len(expected)
+        else:
+            match = [s for s in KNOWN_FIELDS if s.columns and tuple(columns[i:i + len(s.columns)]) == s.columns]
+            if not match:
+                raise FieldError(f"input column {i} {column!r} has no /v1 field; use /v2 with raw input tensors")
+            spec, width = match[0], len(match[0].columns)
+        if spec.name in used:
+            raise FieldError(f"field {spec.name} would fill two column groups; use /v2 with raw input tensors")
+        used.add(spec.name)
+        bound.append(BoundField(spec, i, i + width))
+        i += width
+    return InputPlan(tuple(bound), len(columns))
+
+
+def _numbers(value: Any, name: str, width: int, max_batch: int) -> np.ndarray:
+    """A [width] or [B, width] JSON array of numbers as float64, or FieldError naming what is wrong."""
+    if not isinstance(value, list):
+        raise FieldError(f"{name} must be an array of {width} numbers or an array of such arrays, not "
+                         f"{_json_type(value)}")
+    if not value:
+        raise FieldError(f"{name} is empty: send [{width}] numbers for one state or [[{width}], ...] for a batch "
+                         "of at least one")
+    if isinstance(value[0], list):
+        if len(value) > max_batch:
+            raise BatchTooLargeError(f"a batch of {len(value)} exceeds the limit of {max_batch} states per request")
+        for r, row in enumerate(value):
+            if not isinstance(row, list) or len(row) != width:
+                got = f"{len(row)} values" if isinstance(row, list) else _json_type(row)
+                raise FieldError(f"{name}[{r}] must be {width} numbers, got {got}")
+            if not set(map(type, row)) <= _NUMBER_TYPES:
+                bad = next(v for v in row if type(v) not in _NUMBER_TYPES)
+                raise FieldError(f"{name}[{r}] must hold numbers only, found {_json_type(bad)}")
+    else:
+        if len(value) != width:
+            raise FieldError(f"{name} must be {width} numbers (or a batch [[{width}], ...]), got {len(value)} values")
+        if not set(map(type, value)) <= _NUMBER_TYPES:
+            bad = next(v for v in value if type(v) not in _NUMBER_TYPES)
+            raise FieldError(f"{name} must hold numbers only, found {_json_type(bad)}")
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (OverflowError, ValueError) as exc:
+        raise FieldError(f"{name}: {exc}") from exc
+
+
+def _json_type(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"a boolean ({str(value).lower()})"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, dict):
+        return "an object"
+    if isinstance(value, list):
+        return "an array"
+    return type(value).__name__
+
+
+def _diagnose(x: np.ndarray, plan: InputPlan, batched: bool) -> FieldError:
+    """The first bad value of an assembled (B, n_in) row block (user units), named by field and index."""
+    r, c = (int(k) for k in np.argwhere(~((x >= plan.lo) & (x <= plan.hi)))[0])
+    bound = next(f for f in plan.fields if f.start <= c < f.stop)
+    spec, j = bound.spec, c - bound.start
+    where = f"{spec.name}[{r}][{j}]" if batched else f"{spec.name}[{j}]"
+    value = float(x[r, c])
+    if not math.isfinite(value):
+        return FieldError(f"{where} is not a finite number")
+    lo, hi = plan.lo[c], plan.hi[c]
+    return FieldError(f"{where} = {value:g} is out of range: {spec.units}, [{lo:g}, {hi:g}]")
+
+
+def _check_unit_norm(x: np.ndarray, bound: BoundField, batched: bool) -> None:
+    norms = np.linalg.norm(x[:, bound.start:bound.stop], axis=1)
+    off = np.abs(norms - 1.0) > UNIT_NORM_TOLERANCE
+    if off.any():
+        r = int(np.argmax(off))
+        where = f"{bound.spec.name}[{r}]" if batched else bound.spec.name
+        raise FieldError(f"{where} must be a unit vector (norm 1 ± {UNIT_NORM_TOLERANCE:g}), its norm is "
+                         f"{float(norms[r]):.4g}")
+
+
+def assemble(plan: InputPlan, body: dict[str, Any], model_label: str, max_batch: int) -> tuple[np.ndarray, bool]:
+    """The (B, n_in) float32 network input from a /v1 request body, and whether the request was a batch.
+
+    Raises FieldError (unknown or missing fields, wrong shapes, non-numbers, out-of-range or non-finite values,
+    rows disagreeing) or BatchTooLargeError.
+    """
+    given = set(body) - CONTROL_KEYS
+    names = set(plan.names)
+    if given != names:
+        unknown, missing = sorted(given - names), [n for n in plan.names if n not in given]
+        parts = []
+        if missing:
+            parts.append(f"missing {', '.join(missing)}")
+        if unknown:
+            parts.append(f"unknown field{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}")
+        raise FieldError(f"model {model_label} takes {plan.describe()}: {'; '.join(parts)}")
+    x = _one_state(plan, body)
+    if x is not None:  # the control tick: one state, every field a flat list of numbers of the right length
+        batched = False
+    else:
+        x, batched = _rows(plan, body, max_batch)
+    if not ((x >= plan.lo) & (x <= plan.hi)).all():  # also false for NaN
+        raise _diagnose(x, plan, batched)
+    for bound in plan.unit_norm:
+        _check_unit_norm(x, bound, batched)
+    x *= plan.scale
+    return x.astype(np.float32), batched
+
+
+def _one_state(plan: InputPlan, body: dict[str, Any]) -> np.ndarray | None:
+    """(1, n_in) float64 when every field is a flat list of numbers of its width; None to take the general path
+    (batches, and every malformed request, whose error that path words)."""
+    flat: list[Any] = []
+    for bound in plan.fields:
+        value = body[bound.spec.name]
+        if type(value) is not list or len(value) != bound.width:
+            return None
+        flat += value
+    if not set(map(type, flat)) <= _NUMBER_TYPES:
+        return None
+    try:
+        return np.asarray(flat, dtype=np.float64).reshape(1, plan.n_in)
+    except (OverflowError, ValueError):
+        return None
+
+
+def _rows(plan: InputPlan, body: dict[str, Any], max_batch: int) -> tuple[np.ndarray, bool]:
+    arrays: list[tuple[BoundField, np.ndarray]] = []
+    batch, batched = 1, False
+    for i, bound in enumerate(plan.fields):
+        name = bound.spec.name
+        arr = _numbers(body[name], name, bound.width, max_batch)
+        is_batch, rows = arr.ndim == 2, arr.shape[0] if arr.ndim == 2 else 1
+        if i == 0:
+            batched, batch = is_batch, rows
+        elif is_batch != batched:
+            raise FieldError(f"{name} is {'a batch' if is_batch else 'one state'} but {arrays[0][0].spec.name} is "
+                             f"{'a batch' if batched else 'one state'}: send every field the same way")
+        elif rows != batch:
+            raise FieldError(f"{name} has {rows} rows but {arrays[0][0].spec.name} has {batch}")
+        arrays.append((bound, arr))
+    x = np.empty((batch, plan.n_in))
+    for bound, arr in arrays:
+        x[:, bound.start:bound.stop] = arr
+    return x, batched

@@ -1,0 +1,229 @@
+"""Real models for the inference tests: a tiny dataset through the data core, networks trained and exported by the
+trainer (seconds each), registered in a model registry. Shared by tests/unit/inference and
+tests/integration/inference (built once per test session, under pytest's base temp directory)."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import onnxruntime as ort
+
+SEEDS = {"v1": 0, "v2": 1}
+DEEP, SHALLOW, STATE = "sda-tiny", "shallow-tiny", "state-tiny"
+API_KEY = "k" * 24
+
+
+@dataclass(frozen=True)
+class ModelSet:
+    registry: Path
+    """sda-tiny v1 + v2 (other seeds: other answers), shallow-tiny v1, state-tiny v1."""
+    runs: dict[str, Path]
+    """"sda-v1", "sda-v2", "shallow-v1", "state-v1" -> the run directory (model.onnx + model.json)."""
+
+
+def make_tiny_data(root: Path) -> Path:
+    from neckhead.biomech.model import builtin_model
+    from neckhead.biomech.statics import StaticsSettings
+    from neckhead.data.grid import GRIDS
+    from neckhead.data.storage import Storage
+    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
+
+    model = builtin_model()
+    storage = Storage(str(root))
+    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
+                                                  StaticsSettings()), model)
+    serial_run(storage, manifest, model)
+    return root
+
+
+def _train(data: Path, out: Path, arch: str, seed: int) -> Path:
+    from neckhead.trainer.config import preset_config
+    from neckhead.trainer.run import train_run
+
+    hidden = (32, 32) if arch == "shallow" else (64, 64)
+    cfg = preset_config(arch, "fast", hidden=hidden, pairs_per_epoch=4096, batch_size=256,  # type: ignore[arg-type]
+                        pretrain_epochs_per_layer=1, finetune_max_epochs=2, val_pairs=1000, test_pairs=1000,
+                        threads=1, time_cap_s=0.0, seed=seed, device="cpu")
+    train_run(str(data), out, cfg, progress=False)
+    return out
+
+
+def build_models(base: Path, data: Path | None = None) -> ModelSet:
+    """Train and register the test models under `base` once (reused when `base` already holds them)."""
+    from neckhead.modelcard.registry import Registry
+
+    registry, runs_dir, done = base / "registry", base / "runs", base / "complete"
+    runs = {"sda-v1": runs_dir / "sda-v1", "sda-v2": runs_dir / "sda-v2", "shallow-v1": runs_dir / "shallow-v1",
+            "state-v1": runs_dir / "state-v1"}
+    if done.is_file():
+        return ModelSet(registry, runs)
+    shutil.rmtree(base, ignore_errors=True)
+    base.mkdir(parents=True)
+    data = data if data is not None else make_tiny_data(base / "data")
+    for key, arch, seed in (("sda-v1", "sda", 0), ("sda-v2", "sda", 1), ("shallow-v1", "shallow", 0),
+                            ("state-v1", "state", 0)):
+        _train(data, runs[key], arch, seed)
+    reg = Registry(registry)
+    reg.register(runs["sda-v1"], DEEP)
+    reg.register(runs["sda-v2"], DEEP)
+    reg.register(runs["shallow-v1"], SHALLOW)
+    reg.register(runs["state-v1"], STATE)
+    done.write_text("ok\n")
+    return ModelSet(registry, runs)
+
+
+def make_slow_model(directory: Path, like: Path, hidden: int = 2048, layers: int = 2) -> Path:
+    """A valid model (ONNX + card, the columns of the model at `like`) that takes a while per batch: 74 -> hidden
+    -> ... -> 72 with sigmoids, for tests that need requests to stay in flight."""
+    import hashlib
+
+    from onnx import TensorProto, helper, numpy_helper
+
+    from neckhead.modelcard.card import build_card, read_card, write_card
+
+    card = read_card(like / "model.json")
+    n_in, n_out = card["inputs"][0]["shape"][-1], card["outputs"][0]["shape"][-1]
+    rng = np.random.default_rng(0)
+    sizes = [n_in] + [hidden] * layers + [n_out]
+    nodes, inits, prev = [], [], "input"
+    for k, (a, b) in enumerate(itertools.pairwise(sizes)):
+        w = (rng.standard_normal((a, b)) / np.sqrt(a)).astype(np.float32)
+        inits.append(numpy_helper.from_array(w, f"w{k}"))
+        out = "activations" if k == len(sizes) - 2 else f"h{k}"
+        nodes += [helper.make_node("MatMul", [prev, f"w{k}"], [f"m{k}"]),
+                  helper.make_node("Sigmoid", [f"m{k}"], [out])]
+        prev = out
+    graph = helper.make_graph(nodes, "slow",
+                              [helper.make_tensor_value_info("input", TensorProto.FLOAT, ["batch", n_in])],
+                              [helper.make_tensor_value_info("activations", TensorProto.FLOAT, ["batch", n_out])],
+                              initializer=inits)
+    data = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 20)], ir_version=10).SerializeToString()
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "model.onnx").write_bytes(data)
+    slow = build_card(name="slow", arch=card["arch"], preset=card["preset"], anatomy_hash=card["anatomy_hash"],
+                      dataset=card["dataset"], inputs=card["inputs"], outputs=card["outputs"], metrics={},
+                      training={"config": {"hidden": hidden, "layers": layers}, "wall_s": 0.0, "device": "cpu",
+                                "epochs": 0},
+                      onnx={"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data), "opset": 20,
+                            "input_name": "input", "output_name": "activations", "n_inputs": n_in,
+                            "n_outputs": n_out})
+    write_card(slow, directory / "model.json")
+    return directory
+
+
+def make_settings(registry: Path, **overrides: object) -> Any:
+    """InferenceSettings for in-process apps: the three test models, quiet, quick warm-up."""
+    from neckhead.inference.settings import InferenceSettings
+
+    values: dict[str, object] = {"models": [DEEP, SHALLOW, STATE], "registry_dir": registry, "api_key": API_KEY,
+                                 "access_log": False, "warmup_iterations": 2}
+    values.update(overrides)
+    return InferenceSettings(**values)  # type: ignore[arg-type]
+
+
+def copy_registry(models: ModelSet, dest: Path) -> Path:
+    """A private copy of the registry (promotions write into it)."""
+    shutil.copytree(models.registry, dest)
+    return dest
+
+
+def ort_session(onnx_path: Path) -> ort.InferenceSession:
+    """A plain ONNX Runtime session, default options: what "a direct ONNX Runtime call" means in the tests."""
+    return ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+
+
+def ort_run(onnx_path: Path, x: np.ndarray) -> np.ndarray:
+    session = ort_session(onnx_path)
+    out: np.ndarray = session.run(None, {session.get_inputs()[0].name: np.asarray(x, dtype=np.float32)})[0]
+    return out
+
+
+def raw_inputs(n_in: int, rows: int, seed: int = 0) -> np.ndarray:
+    """Plausible raw inputs (angles in radians, activations 0..0.3)."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.0, 0.3, size=(rows, n_in)).astype(np.float32)
+    x[:, :2] = rng.uniform(-0.3, 0.3, size=(rows, 2))
+    return x
+
+
+def free_port() -> int:
+    from neckhead.bench.api import free_port as _free_port
+
+    return _free_port()
+
+
+@dataclass
+class Server:
+    proc: subprocess.Popen[bytes]
+    port: int
+    log: Path
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def log_text(self) -> str:
+        return self.log.read_text(errors="replace") if self.log.is_file() else ""
+
+
+def start_server(models: list[str], registry: Path, log: Path, env: dict[str, str] | None = None) -> Server:
+    """`python -m neckhead.cli serve` (the real command: uvicorn, one worker) on a free loopback port."""
+    port = free_port()
+    cmd = [sys.executable, "-m", "neckhead.cli", "serve", "--registry", str(registry), "--port", str(port),
+           "--host", "127.0.0.1"]
+    for ref in models:
+        cmd += ["--model", ref]
+    full_env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
+    full_env.update({"NECKHEAD_ENV": "dev", "NECKHEAD_API_KEY": API_KEY, **(env or {})})
+    with log.open("ab") as fh:
+        proc = subprocess.Popen(cmd, env=full_env, stdout=fh, stderr=fh)
+    return Server(proc, port, log)
+
+
+def wait_ready(server: Server, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if server.proc.poll() is not None:
+            raise AssertionError(f"server exited with {server.proc.returncode}:\n{server.log_text()}")
+        try:
+            if httpx.get(f"{server.url}/v2/health/ready", timeout=1.0).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.05)
+    raise AssertionError(f"server not ready within {timeout_s} s:\n{server.log_text()}")
+
+
+def stop_server(server: Server, timeout_s: float = 30.0) -> int:
+    if server.proc.poll() is None:
+        server.proc.send_signal(signal.SIGTERM)
+        try:
+            server.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            server.proc.kill()
+            server.proc.wait()
+    return int(server.proc.returncode)
+
+
+@contextmanager
+def running_server(models: list[str], registry: Path, log: Path, env: dict[str, str] | None = None
+                   ) -> Iterator[Server]:
+    server = start_server(models, registry, log, env)
+    try:
+        wait_ready(server)
+        yield server
+    finally:
+        stop_server(server)
