@@ -1,8 +1,9 @@
 """`make demo`: build the model, solve and hold a sweep of poses, then generate a training set on the data farm.
 
 The farm runs on its embedded default (no broker to install: kombu's filesystem transport, real Celery worker
-processes, one per core) unless `NECKHEAD_BROKER_URL` points at a Redis. Later stages (trainer, closed-loop gaze)
-extend this into the full pipeline.
+processes, one per core) unless `NECKHEAD_BROKER_URL` points at a Redis. Then a small SdA is trained on that
+dataset, given one round of closed-loop aggregation, and evaluated in the gaze-tracking loop on a scenario with
+moving shoulders next to the oracle and the reflex alone.
 """
 
 from __future__ import annotations
@@ -81,8 +82,53 @@ def train_small_model(data_dir: Path, run_dir: Path, quick: bool) -> int:
     print(f"test activation RMSE {m['test_rmse']:.4f} (level shoulders {m['test_rmse_level_shoulders']:.4f}, "
           f"tilted {m['test_rmse_tilted_shoulders']:.4f}) in {result.wall_s:.0f} s; model {run_dir / 'model.onnx'} "
           f"+ card {run_dir / 'model.json'}")
-    print("next: `neckhead train --data out/paper --out RUN` after `neckhead datagen --grid paper --out out/paper`")
+    return evaluate_in_the_loop(data_dir, run_dir, quick)
+
+
+def evaluate_in_the_loop(data_dir: Path, run_dir: Path, quick: bool) -> int:
+    """One aggregation round (skipped with --quick), then the closed loop on a scenario: a metrics table."""
+    from neckhead.biomech.loop import (
+        ClosedLoop,
+        LoopSettings,
+        OracleController,
+        ReflexOnlyController,
+        VoluntaryController,
+    )
+    from neckhead.biomech.scenario import load_scenario
+    from neckhead.control.aggregate import AggregateSettings, aggregate
+    from neckhead.control.controllers import onnx_controller
+    from neckhead.control.evaluate import rollout_metrics
+
+    model = builtin_model()
+    controllers: list[tuple[str, VoluntaryController]] = [
+        ("oracle", OracleController()), ("reflex alone", ReflexOnlyController(model.n_muscles)),
+        ("SdA (static pairs)", onnx_controller(run_dir, model))]
+    if not quick:
+        print("\nclosed-loop aggregation: 1 round on 4 random scenarios (roll out, label with the static optimum, "
+              "fine-tune)")
+        agg = aggregate(run_dir, str(data_dir), model, AggregateSettings(rounds=1, scenarios_per_round=4,
+                                                                          scenario_duration_s=8.0))
+        controllers.append(("SdA aggregated", onnx_controller(agg.final_dir, model)))
+    scenario = load_scenario("varying_shoulders")
+    until = 3.0 if quick else None
+    print(f"\nclosed loop: scenario {scenario.name} ({scenario.description or 'shoulders moving'}), "
+          f"{until or scenario.duration_s:g} s, 1 ms physics, 100 Hz control")
+    print(f"{'controller':>20} {'head RMS°':>10} {'p95°':>6} {'max°':>6} {'gaze RMS°':>10} {'collapsed':>10} "
+          f"{'real-time x':>12}")
+    for label, controller in controllers:
+        rollout = ClosedLoop(model, controller, LoopSettings()).run(scenario, until_s=until)
+        m = rollout_metrics(rollout, scenario)
+        he, ge = m["head_error_deg"], m["gaze_error_deg"]
+        collapsed = f"{m['collapse_time_s']:.1f} s" if m["collapsed"] else "no"
+        print(f"{label:>20} {_fmt(he['rms']):>10} {_fmt(he['p95']):>6} {_fmt(he['max']):>6} {_fmt(ge['rms']):>10} "
+              f"{collapsed:>10} {m['realtime_factor']:>12.1f}")
+    print("next: `neckhead train --data out/paper --out RUN --aggregate 2` after `neckhead datagen --grid paper "
+          "--out out/paper`, then `neckhead bench sim --sda RUN --out out/sim.json`")
     return 0
+
+
+def _fmt(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2f}"
 
 
 def generate_dataset(grid_name: str, out: Path) -> int:

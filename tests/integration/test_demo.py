@@ -9,7 +9,7 @@ import uuid
 from pathlib import Path
 
 
-def test_quick_demo_generates_a_dataset_through_the_farm(tmp_path: Path) -> None:
+def test_quick_demo_runs_from_the_farm_to_the_closed_loop(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
     env.update({"NECKHEAD_EMBEDDED_DIR": str(tmp_path / "embedded"), "NECKHEAD_QUEUE": f"demo-{uuid.uuid4().hex}"})
     result = subprocess.run([sys.executable, "-m", "neckhead.cli", "demo", "--quick", "--data", str(tmp_path / "d"),
@@ -21,3 +21,5 @@ def test_quick_demo_generates_a_dataset_through_the_farm(tmp_path: Path) -> None
     assert (tmp_path / "d" / "manifest.json").is_file()
     assert "test activation RMSE" in result.stdout
     assert (tmp_path / "r" / "model.onnx").is_file() and (tmp_path / "r" / "model.json").is_file()
+    assert "closed loop: scenario varying_shoulders" in result.stdout
+    assert "SdA (static pairs)" in result.stdout and "head RMS" in result.stdout

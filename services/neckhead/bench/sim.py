@@ -1,0 +1,239 @@
+"""`neckhead bench sim`: every library scenario with every controller, in the closed loop (paper §4.2 and beyond).
+
+Controllers: the oracle (static optimum of the desired pose each tick: the floor), the reflex alone, the paper's
+SdA as trained from static pairs, the SdA after closed-loop aggregation, the proprioceptive `state` variant, and
+the 2006 shallow baseline with a level-shoulder reflex setpoint (what that system assumed). Optionally the
+aggregated SdA again at a 2 ms physics step (the speed/accuracy trade). Runs go to worker processes (one core
+each); the JSON holds one row per (controller, scenario), a table, the acceptance checks of the issue, and plots.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from neckhead.biomech.loop import LoopSettings
+from neckhead.biomech.scenario import Scenario, library_scenarios, load_scenario
+
+_MODEL: Any = None
+
+
+def _init_worker() -> None:
+    global _MODEL
+    import onnxruntime  # noqa: F401  (load once per worker)
+
+    from neckhead.biomech.model import builtin_model
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _MODEL = builtin_model()
+
+
+def _run_one(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
+    label, spec, scenario_ref, loop_kw = job
+    from neckhead.control.controllers import build_controller
+    from neckhead.control.evaluate import evaluate, loop_settings_for
+
+    scenario = load_scenario(scenario_ref)
+    controller = build_controller(spec, _MODEL)
+    settings = loop_settings_for(controller, LoopSettings(**loop_kw), scenario)
+    if "physics_dt_s" in loop_kw:
+        settings = replace(settings, physics_dt_s=loop_kw["physics_dt_s"])
+    metrics, rollout = evaluate(_MODEL, controller, scenario, settings)
+    metrics["label"] = label
+    metrics["series"] = {"t_s": rollout.t_s[::5].round(3).tolist(),
+                         "head_error_deg": np.nan_to_num(rollout.head_error_deg[::5]).round(3).tolist()}
+    return metrics
+
+
+def controller_specs(sda: Path | None, state: Path | None, shallow: Path | None) -> list[tuple[str, str]]:
+    """(label, spec) of every controller the bench compares, in table order."""
+    specs: list[tuple[str, str]] = [("oracle", "oracle"), ("reflex_only", "reflex")]
+    if sda is not None:
+        specs.append(("sda_static", str(sda)))
+        if (sda / "aggregated" / "model.onnx").is_file():
+            specs.append(("sda_aggregated", str(sda / "aggregated")))
+    if state is not None:
+        specs.append(("state", str(state / "aggregated") if (state / "aggregated" / "model.onnx").is_file()
+                      else str(state)))
+    if shallow is not None:
+        specs.append(("shallow_level_setpoint", str(shallow)))
+    return specs
+
+
+def _row(m: dict[str, Any]) -> dict[str, Any]:
+    he, ge, hold = m["head_error_deg"], m["gaze_error_deg"], m["hold_head_error_deg"]
+    return {"controller": m["label"], "scenario": m["scenario"], "head_rms_deg": he["rms"], "head_p95_deg": he["p95"],
+            "head_max_deg": he["max"], "hold_rms_deg": hold["rms"], "gaze_rms_deg": ge["rms"],
+            "max_settle_s": m["steps"]["max_settle_s"], "steps": m["steps"]["count"],
+            "all_settled": m["steps"]["all_settled"], "collapsed": m["collapsed"],
+            "collapse_time_s": m["collapse_time_s"], "realtime_factor": m["realtime_factor"],
+            "physics_dt_s": m["loop"]["physics_dt_s"], "setpoint": m["loop"]["setpoint"],
+            "face": m["face"]}
+
+
+def _fmt(x: Any, digits: int = 2) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    return f"{x:.{digits}f}"
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    lines = ["| controller | scenario | head RMS° | p95° | max° | hold RMS° | gaze RMS° | max settle s | collapsed "
+             "| RTF |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        coll = f"at {r['collapse_time_s']:.1f} s" if r["collapsed"] else "no"
+        lines.append(f"| {r['controller']} | {r['scenario']} | {_fmt(r['head_rms_deg'])} | {_fmt(r['head_p95_deg'])} | "
+                     f"{_fmt(r['head_max_deg'])} | {_fmt(r['hold_rms_deg'])} | {_fmt(r['gaze_rms_deg'])} | "
+                     f"{_fmt(r['max_settle_s'])} | {coll} | {_fmt(r['realtime_factor'], 1)} |")
+    return "\n".join(lines)
+
+
+def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario]) -> dict[str, Any]:
+    """The issue's acceptance checks on this run's rows (pass/fail with the figures behind each)."""
+    by = {(r["controller"], r["scenario"]): r for r in rows}
+    tags = {s.name: set(s.tags) for s in scenarios}
+    deep = "sda_aggregated"
+    checks: dict[str, Any] = {}
+    deep_rows = [r for r in rows if r["controller"] == deep]
+    if not deep_rows:
+        return {"note": "no aggregated SdA in this run"}
+    checks["deep_never_collapses"] = {"pass": not any(r["collapsed"] for r in deep_rows),
+                                      "collapsed_on": [r["scenario"] for r in deep_rows if r["collapsed"]]}
+    ratio_checks = []
+    for r in deep_rows:
+        sc_tags = tags.get(r["scenario"], set())
+        oracle = by.get(("oracle", r["scenario"]))
+        if not ({"varying_shoulders", "fixed_tilt"} & sc_tags) or oracle is None:
+            continue
+        limit = 3.0 if "varying_shoulders" in sc_tags else 2.0
+        rms, floor = r["head_rms_deg"], oracle["head_rms_deg"]
+        ok = rms is not None and floor is not None and rms <= 1.5 * floor and rms <= limit
+        ratio_checks.append({"scenario": r["scenario"], "head_rms_deg": rms, "oracle_rms_deg": floor,
+                             "ratio": (rms / floor) if rms is not None and floor else None, "limit_deg": limit,
+                             "pass": bool(ok)})
+    checks["deep_head_rms_vs_oracle"] = {"pass": all(c["pass"] for c in ratio_checks), "rows": ratio_checks}
+    step_rows = [r for r in deep_rows if "gaze_steps" in tags.get(r["scenario"], set())]
+    checks["deep_steps_settle_within_0_4_s"] = {
+        "pass": all(r["all_settled"] and r["max_settle_s"] is not None and r["max_settle_s"] <= 0.4 for r in step_rows),
+        "rows": [{"scenario": r["scenario"], "max_settle_s": r["max_settle_s"]} for r in step_rows]}
+    checks["deep_gaze_rms_outside_saccades_le_1_deg"] = {
+        "pass": all(r["gaze_rms_deg"] is not None and r["gaze_rms_deg"] <= 1.0 for r in deep_rows),
+        "max_deg": max((r["gaze_rms_deg"] or 0.0) for r in deep_rows)}
+    shallow_checks = []
+    for r in rows:
+        if r["controller"] != "shallow_level_setpoint":
+            continue
+        if not ({"varying_shoulders", "fixed_tilt"} & tags.get(r["scenario"], set())):
+            continue
+        d = by.get((deep, r["scenario"]))
+        if d is None or d["head_rms_deg"] is None:
+            continue
+        ratio = None if r["head_rms_deg"] is None else r["head_rms_deg"] / d["head_rms_deg"]
+        worse = bool(r["collapsed"] or (ratio is not None and ratio >= 3))
+        shallow_checks.append({"scenario": r["scenario"], "collapsed": r["collapsed"],
+                               "head_rms_deg": r["head_rms_deg"], "ratio_to_deep": ratio, "pass": worse})
+    checks["shallow_collapses_or_3x_worse"] = {"pass": all(c["pass"] for c in shallow_checks), "rows": shallow_checks}
+    one_ms = [r["realtime_factor"] for r in deep_rows if math.isclose(r["physics_dt_s"], 0.001)]
+    checks["realtime_factor_ge_5"] = {"pass": bool(one_ms) and min(one_ms) >= 5.0,
+                                      "min_at_1ms": min(one_ms) if one_ms else None}
+    return checks
+
+
+def run_bench(out: Path, *, sda: Path | None, state: Path | None, shallow: Path | None,
+              scenario_refs: list[str] | None = None, workers: int = 2, dt2ms: bool = True,
+              loop: LoopSettings | None = None) -> dict[str, Any]:
+    loop = loop or LoopSettings()
+    scenarios = [load_scenario(s) for s in scenario_refs] if scenario_refs else list(library_scenarios())
+    refs = scenario_refs or [s.name for s in scenarios]
+    loop_kw = {k: v for k, v in loop.to_dict().items() if k != "setpoint"}
+    jobs: list[tuple[str, str, str, dict[str, Any]]] = []
+    specs = controller_specs(sda, state, shallow)
+    for label, spec in specs:
+        for ref in refs:
+            jobs.append((label, spec, ref, loop_kw))
+    if dt2ms and any(label == "sda_aggregated" for label, _ in specs):
+        spec = dict(specs)["sda_aggregated"]
+        for ref in refs:
+            jobs.append(("sda_aggregated@2ms", spec, ref, {**loop_kw, "physics_dt_s": 0.002}))
+    t0 = time.perf_counter()
+    results: list[dict[str, Any]] = []
+    with ProcessPoolExecutor(max_workers=max(1, workers), initializer=_init_worker) as pool:
+        for i, res in enumerate(pool.map(_run_one, jobs), start=1):
+            results.append(res)
+            r = _row(res)
+            print(f"[{i}/{len(jobs)}] {r['controller']:>24} {r['scenario']:<22} head RMS {_fmt(r['head_rms_deg'])} deg"
+                  f"{'  COLLAPSED' if r['collapsed'] else ''}  RTF {_fmt(r['realtime_factor'], 1)}", flush=True)
+    rows = [_row(m) for m in results]
+    report = {
+        "bench": "sim",
+        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                    "workers": workers},
+        "loop": loop.to_dict(),
+        "controllers": [{"label": label, "spec": spec} for label, spec in specs],
+        "scenarios": [{"name": s.name, "duration_s": s.duration_s, "tags": list(s.tags), "description": s.description}
+                      for s in scenarios],
+        "wall_s": time.perf_counter() - t0,
+        "rows": rows,
+        "acceptance": acceptance(rows, scenarios),
+        "table_markdown": table(rows),
+    }
+    plot_bench(results, rows, out.with_suffix(".png"))
+    report["plot"] = str(out.with_suffix(".png"))
+    return report
+
+
+def plot_bench(results: list[dict[str, Any]], rows: list[dict[str, Any]], path: Path) -> None:
+    """Head-error RMS per scenario and controller (bars; collapsed runs hatched), and error traces of two scenarios."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    by = {(r["controller"], r["scenario"]): r for r in rows}
+    fig, axes = plt.subplots(2, 1, figsize=(13, 9))
+    ax = axes[0]
+    width = 0.8 / max(1, len(controllers))
+    for i, c in enumerate(controllers):
+        vals, hatches = [], []
+        for s in scenarios:
+            r = by.get((c, s))
+            vals.append(min(r["head_rms_deg"] or 0.0, 30.0) if r else 0.0)
+            hatches.append(bool(r and r["collapsed"]))
+        xs = np.arange(len(scenarios)) + i * width
+        bars = ax.bar(xs, vals, width, label=c)
+        for bar, h in zip(bars, hatches, strict=True):
+            if h:
+                bar.set_hatch("xx")
+                bar.set_edgecolor("red")
+    ax.set_xticks(np.arange(len(scenarios)) + 0.4 - width / 2)
+    ax.set_xticklabels(scenarios, rotation=20, ha="right", fontsize=8)
+    ax.set_ylabel("head error RMS (deg, clipped at 30)")
+    ax.set_title("closed-loop head error per scenario (hatched red = collapsed)")
+    ax.legend(fontsize=7, ncol=4)
+    ax.grid(axis="y", alpha=0.3)
+    ax = axes[1]
+    pick = next((s for s in scenarios if "varying" in s), scenarios[0])
+    for m in results:
+        if m["scenario"] == pick and "@" not in m["label"]:
+            ax.plot(m["series"]["t_s"], m["series"]["head_error_deg"], label=m["label"], lw=1)
+    ax.set_title(f"head error over time: {pick}")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("head error (deg)")
+    ax.set_ylim(0, 30)
+    ax.legend(fontsize=7, ncol=3)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

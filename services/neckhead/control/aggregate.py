@@ -1,0 +1,154 @@
+"""Closing the distribution gap: DAgger-style aggregation of closed-loop states (beyond the paper).
+
+A network trained only on static pairs sees, in the loop, activations that carry the reflex correction and the
+activation lag, which static data never shows (DESIGN §5). Each round rolls the current model out on randomized
+scenarios (`random_scenario`, never the evaluation library), labels every visited state with the static optimum
+of the desired pose (what the oracle would command), adds these rows to everything collected so far, and fine-tunes
+the model on them mixed with static pairs (`neckhead.trainer.finetune.fine_tune_on_states`). The rounds, with their
+rollout figures, are recorded in the final model card under `training.aggregation`.
+
+Layout: RUN/ is the static run; round k writes RUN/aggregate/round-k/; the final model is also RUN/aggregated/.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from neckhead.biomech.loop import ClosedLoop, LoopSettings
+from neckhead.biomech.model import NeckModel
+from neckhead.biomech.scenario import random_scenario
+from neckhead.control.controllers import ControllerError, onnx_controller
+from neckhead.control.evaluate import rollout_metrics
+from neckhead.modelcard.card import read_card, validate_card, write_card
+
+
+@dataclass(frozen=True)
+class AggregateSettings:
+    """How many rounds, how much experience per round, and how hard to fine-tune on it."""
+
+    rounds: int = 2
+    scenarios_per_round: int = 8
+    scenario_duration_s: float = 12.0
+    max_tilt_deg: float = 25.0
+    epochs: int = 6
+    lr: float = 5e-4
+    static_fraction: float = 0.5
+    seed: int = 0
+    loop: LoopSettings = field(default_factory=LoopSettings)
+
+    def __post_init__(self) -> None:
+        if self.rounds < 1 or self.scenarios_per_round < 1 or self.epochs < 1:
+            raise ValueError("rounds, scenarios_per_round and epochs must be >= 1")
+        if not 1.0 <= self.scenario_duration_s <= 600.0:
+            raise ValueError(f"scenario_duration_s must be in [1, 600], got {self.scenario_duration_s}")
+        if not 0.0 < self.lr < 1.0 or not 0.0 <= self.static_fraction < 1.0:
+            raise ValueError("lr must be in (0, 1) and static_fraction in [0, 1)")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class AggregationResult:
+    final_dir: Path
+    rounds: list[dict[str, Any]]
+    wall_s: float
+
+
+def collect(model: NeckModel, model_dir: Path, seeds: list[int], settings: AggregateSettings,
+            log: Callable[[str], None] | None = None) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
+    """Roll the model out on one random scenario per seed; (inputs, labels, per-rollout figures)."""
+    controller = onnx_controller(model_dir, model)
+    loop_settings = settings.loop
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    runs: list[dict[str, Any]] = []
+    for seed in seeds:
+        scenario = random_scenario(seed, settings.scenario_duration_s, max_tilt_deg=settings.max_tilt_deg)
+        loop = ClosedLoop(model, controller, loop_settings)
+        rollout = loop.run(scenario, label=True)
+        if rollout.labels is not None and rollout.observations:
+            n = min(len(rollout.observations), len(rollout.labels))
+            xs.append(np.concatenate([controller.network_input(o) for o in rollout.observations[:n]]))
+            ys.append(np.asarray(rollout.labels[:n], dtype=np.float32))
+        met = rollout_metrics(rollout, scenario)
+        runs.append({"seed": seed, "head_error_rms_deg": met["head_error_deg"]["rms"],
+                     "collapsed": rollout.collapsed, "states": len(rollout.observations)})
+        if log is not None:
+            log(f"  rollout {len(runs)}/{len(seeds)} (seed {seed}): head error RMS "
+                f"{_fmt(met['head_error_deg']['rms'])} deg{', collapsed' if rollout.collapsed else ''}, "
+                f"{len(rollout.observations)} states")
+    if not xs:
+        raise ControllerError("the rollouts visited no states")
+    return np.concatenate(xs), np.concatenate(ys), runs
+
+
+def aggregate(run_dir: Path, data_url: str, model: NeckModel, settings: AggregateSettings,
+              log: Callable[[str], None] = print) -> AggregationResult:
+    """Run the rounds after training; returns the final model directory (RUN/aggregated)."""
+    from neckhead.trainer.finetune import fine_tune_on_states
+
+    t0 = time.perf_counter()
+    current = run_dir
+    all_x: list[np.ndarray] = []
+    all_y: list[np.ndarray] = []
+    rounds: list[dict[str, Any]] = []
+    for k in range(1, settings.rounds + 1):
+        r0 = time.perf_counter()
+        seeds = [settings.seed * 100_003 + k * 1_000 + j for j in range(settings.scenarios_per_round)]
+        x, y, runs = collect(model, current, seeds, settings, log)
+        all_x.append(x)
+        all_y.append(y)
+        rollout_s = time.perf_counter() - r0
+        out_dir = run_dir / "aggregate" / f"round-{k}"
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        result = fine_tune_on_states(current, data_url, np.concatenate(all_x), np.concatenate(all_y), out_dir,
+                                     epochs=settings.epochs, lr=settings.lr, static_fraction=settings.static_fraction)
+        errors = [r["head_error_rms_deg"] for r in runs if r["head_error_rms_deg"] is not None]
+        record = {"round": k, "parent": str(current), "new_states": len(x), "total_states": sum(map(len, all_x)),
+                  "rollouts": runs, "rollout_head_error_rms_deg_mean": float(np.mean(errors)) if errors else None,
+                  "rollouts_collapsed": sum(r["collapsed"] for r in runs), "states_mse": result.metrics["states_mse"],
+                  "test_rmse": result.metrics["test_rmse"], "rollout_s": rollout_s,
+                  "finetune_s": time.perf_counter() - r0 - rollout_s}
+        rounds.append(record)
+        _record_rounds(out_dir, rounds, settings)
+        log(f"aggregate round {k}/{settings.rounds}: {len(x)} new states ({record['total_states']} in all), "
+            f"rollout head error RMS {_fmt(record['rollout_head_error_rms_deg_mean'])} deg, "
+            f"{record['rollouts_collapsed']} collapsed; fine-tuned: states MSE {record['states_mse']:.2e}, "
+            f"static test RMSE {record['test_rmse']:.4f}")
+        current = out_dir
+    final = run_dir / "aggregated"
+    if final.exists():
+        shutil.rmtree(final)
+    final.mkdir()
+    for name in ("model.onnx", "metrics.json"):
+        if (current / name).is_file():
+            shutil.copy2(current / name, final / name)
+    card = read_card(current / "model.json")
+    card["name"] = f"{run_dir.name}-aggregated"
+    write_card(card, final / "model.json")
+    return AggregationResult(final, rounds, time.perf_counter() - t0)
+
+
+def _fmt(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2f}"
+
+
+def _record_rounds(model_dir: Path, rounds: list[dict[str, Any]], settings: AggregateSettings) -> None:
+    """Write the rounds so far into the model card (`training.aggregation`, `training.aggregation_settings`)."""
+    card = read_card(model_dir / "model.json")
+    card["training"]["aggregation"] = rounds
+    card["training"]["aggregation_settings"] = settings.to_dict()
+    last = rounds[-1]
+    card["metrics"]["aggregation_rounds"] = len(rounds)
+    card["metrics"]["aggregation_states"] = last["total_states"]
+    validate_card(card)
+    write_card(card, model_dir / "model.json")
