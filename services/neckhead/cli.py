@@ -317,19 +317,133 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.time_cap_min is not None:
         overrides["time_cap_s"] = 60.0 * args.time_cap_min
     cfg = preset_config(args.arch, args.preset, **overrides)
-    result = train_run(str(args.data), args.out, cfg, resume=args.resume, progress=not args.quiet,
-                       verify_data=not args.no_verify)
-    m = result.metrics
-    summary = {"run": str(result.run_dir), "arch": cfg.arch, "preset": cfg.preset, "wall_s": round(result.wall_s, 1),
-               "test_rmse": m["test_rmse"], "test_rmse_level_shoulders": m["test_rmse_level_shoulders"],
-               "test_rmse_tilted_shoulders": m["test_rmse_tilted_shoulders"], "time_capped": m["time_capped"],
-               "epochs": m["epochs"], "onnx_sha256": result.card["onnx"]["sha256"]}
+    if args.resume and args.aggregate and (args.out / "model.json").is_file():
+        # a finished run: only its aggregation rounds are left to do
+        from neckhead.modelcard.card import read_card
+
+        card = read_card(args.out / "model.json")
+        summary: dict[str, Any] = {"run": str(args.out), "arch": card["arch"], "preset": card["preset"],
+                                   "test_rmse": card["metrics"].get("test_rmse"), "trained": "earlier",
+                                   "onnx_sha256": card["onnx"]["sha256"]}
+    else:
+        result = train_run(str(args.data), args.out, cfg, resume=args.resume, progress=not args.quiet,
+                           verify_data=not args.no_verify)
+        m = result.metrics
+        summary = {"run": str(result.run_dir), "arch": cfg.arch, "preset": cfg.preset,
+                   "wall_s": round(result.wall_s, 1), "test_rmse": m["test_rmse"],
+                   "test_rmse_level_shoulders": m["test_rmse_level_shoulders"],
+                   "test_rmse_tilted_shoulders": m["test_rmse_tilted_shoulders"], "time_capped": m["time_capped"],
+                   "epochs": m["epochs"], "onnx_sha256": result.card["onnx"]["sha256"]}
+    model_dir = args.out
+    if args.aggregate:
+        from neckhead.control.aggregate import AggregateSettings, aggregate
+
+        agg = aggregate(args.out, str(args.data), _model(args),
+                        AggregateSettings(rounds=args.aggregate, scenarios_per_round=args.aggregate_scenarios,
+                                          scenario_duration_s=args.aggregate_duration_s, seed=args.seed))
+        model_dir = agg.final_dir
+        summary["aggregated"] = {"model": str(agg.final_dir), "rounds": len(agg.rounds), "wall_s": round(agg.wall_s, 1),
+                                 "states": agg.rounds[-1]["total_states"],
+                                 "rollout_head_error_rms_deg_by_round": [r["rollout_head_error_rms_deg_mean"]
+                                                                         for r in agg.rounds]}
     if args.register is not None:
         from neckhead.modelcard.registry import Registry
 
-        version = Registry(args.register).register(result.run_dir, args.name or f"{cfg.arch}-{cfg.preset}")
+        version = Registry(args.register).register(model_dir, args.name or f"{cfg.arch}-{cfg.preset}")
         summary["registered"] = f"{version.name}@v{version.version}"
     print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _loop_settings(args: argparse.Namespace) -> Any:
+    from neckhead.biomech.loop import LoopSettings
+
+    return LoopSettings(physics_dt_s=args.dt_s, control_hz=args.control_hz, kp=args.kp, kd=args.kd,
+                        look_ahead_deg=args.look_ahead_deg)
+
+
+def _add_loop_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--dt-s", type=_finite, default=0.001, help="physics step (s)")
+    p.add_argument("--control-hz", type=_finite, default=100.0, help="voluntary control rate")
+    p.add_argument("--kp", type=_finite, default=50.0, help="reflex length gain")
+    p.add_argument("--kd", type=_finite, default=2.0, help="reflex velocity gain")
+    p.add_argument("--look-ahead-deg", type=_finite, default=10.0, help="bound on the egocentric error input")
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from neckhead.biomech.scenario import load_scenario
+    from neckhead.control.controllers import build_controller
+    from neckhead.control.evaluate import evaluate, loop_settings_for, plot_rollout
+
+    scenario = load_scenario(args.scenario)
+    model = _model(args)
+    controller = build_controller(args.controller, model)
+    settings = loop_settings_for(controller, _loop_settings(args), scenario, args.setpoint)
+    metrics, rollout = evaluate(model, controller, scenario, settings)
+    _write_atomic(args.out, json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+    plot = args.plot or args.out.with_suffix(".png")
+    plot_rollout(rollout, metrics, plot)
+    he, ge = metrics["head_error_deg"], metrics["gaze_error_deg"]
+    print(f"{metrics['scenario']} with {metrics['controller']['name']}: head error RMS {_num(he['rms'])} / p95 "
+          f"{_num(he['p95'])} / max {_num(he['max'])} deg, gaze RMS {_num(ge['rms'])} deg, "
+          + (f"COLLAPSED at {metrics['collapse_time_s']:.2f} s ({metrics['collapse_reason']})"
+             if metrics["collapsed"] else "no collapse")
+          + f", real-time factor {metrics['realtime_factor']:.1f}; wrote {args.out} and {plot}")
+    return 0
+
+
+def _num(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2f}"
+
+
+def cmd_bench_sim(args: argparse.Namespace) -> int:
+    from neckhead.bench.sim import run_bench
+
+    report = run_bench(args.out, sda=args.sda, state=args.state, shallow=args.shallow, scenario_refs=args.scenario,
+                       workers=args.workers, dt2ms=args.dt2ms, loop=_loop_settings(args))
+    _write_atomic(args.out, json.dumps(report, indent=2, default=_json_default, allow_nan=False) + "\n")
+    print(report["table_markdown"])
+    for name, check in report["acceptance"].items():
+        if isinstance(check, dict):
+            print(f"{name}: {'PASS' if check.get('pass') else 'FAIL'}")
+    print(f"wrote {args.out} and {report['plot']} ({report['wall_s']:.0f} s)")
+    return 0
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from neckhead.inference.server import run
+    from neckhead.inference.settings import InferenceSettings
+
+    overrides: dict[str, Any] = {}
+    for flag, name in (("model", "models"), ("registry", "registry_dir"), ("host", "host"), ("port", "port")):
+        if getattr(args, flag) is not None:
+            overrides[name] = getattr(args, flag)
+    try:
+        settings = InferenceSettings(**overrides)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        raise CliError(f"invalid settings: {where + ': ' if where else ''}{first['msg']}") from exc
+    return run(settings)
+
+
+def cmd_bench_api(args: argparse.Namespace) -> int:
+    from neckhead.bench.api import ApiBenchConfig, ApiBenchError, run_api_bench
+
+    cfg = ApiBenchConfig(model=args.model, registry=args.registry, duration_s=args.duration_s,
+                         max_requests=args.requests, rate=args.rate, pin=args.pin, plot=args.out.with_suffix(".png"),
+                         server_log=args.out.with_suffix(".server.log"))
+    try:
+        result, _ = run_api_bench(cfg)
+    except ApiBenchError as exc:
+        raise CliError(str(exc)) from exc
+    _write_atomic(args.out, json.dumps(result, indent=2, default=_json_default) + "\n")
+    print(json.dumps(result["summary"], indent=2))
+    for name, check in result["pass"].items():
+        print(f"{name}: {'PASS' if check['pass'] else 'FAIL'} (measured {check['measured']}, target {check['target']})")
+    print(f"wrote {args.out}, {cfg.plot} and {cfg.server_log}")
     return 0
 
 
@@ -440,7 +554,36 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--register", type=Path, help="also add the model to this registry directory")
     train.add_argument("--name", help="registry name (default: ARCH-PRESET)")
     train.add_argument("--quiet", action="store_true")
+    train.add_argument("--aggregate", type=int, default=0, metavar="N",
+                       help="then N rounds of closed-loop aggregation (DAgger): roll out, label, fine-tune")
+    train.add_argument("--aggregate-scenarios", type=int, default=8, help="random scenarios per aggregation round")
+    train.add_argument("--aggregate-duration-s", type=_finite, default=12.0, help="length of each of them")
+    _add_model_args(train)
     train.set_defaults(func=cmd_train)
+
+    evaluate = sub.add_parser("eval", help="run a controller on a scenario in the closed loop: metrics JSON + plot")
+    evaluate.add_argument("--controller", required=True,
+                          help="oracle, reflex, a model directory or model.onnx, or http://HOST:PORT/MODEL[@vN]")
+    evaluate.add_argument("--scenario", required=True, help="a scenario .json or a library name")
+    evaluate.add_argument("--out", type=Path, required=True, help="metrics JSON")
+    evaluate.add_argument("--plot", type=Path, help="plot PNG (default: beside --out)")
+    evaluate.add_argument("--setpoint", choices=["sensed", "level"],
+                          help="reflex setpoint frame (default: level for the shallow baseline, else sensed)")
+    _add_loop_args(evaluate)
+    _add_model_args(evaluate)
+    evaluate.set_defaults(func=cmd_eval)
+
+    bsim = bench.add_parser("sim", help="every scenario x every controller in the closed loop (table + plots)")
+    bsim.add_argument("--out", type=Path, required=True)
+    bsim.add_argument("--sda", type=Path, help="SdA run directory (its aggregated/ model is used too)")
+    bsim.add_argument("--state", type=Path, help="proprioceptive-input run directory")
+    bsim.add_argument("--shallow", type=Path, help="shallow-baseline run directory")
+    bsim.add_argument("--scenario", action="append", help="only these scenarios (repeatable; default: the library)")
+    bsim.add_argument("--workers", type=int, default=2)
+    bsim.add_argument("--dt2ms", action=argparse.BooleanOptionalAction, default=True,
+                      help="also run the aggregated SdA at 2 ms physics steps")
+    _add_loop_args(bsim)
+    bsim.set_defaults(func=cmd_bench_sim)
 
     btrain = bench.add_parser("train", help="paper Fig. 4 (depth x pretraining) and a model's static accuracy")
     btrain.add_argument("--data", type=Path, required=True)
@@ -453,6 +596,28 @@ def build_parser() -> argparse.ArgumentParser:
     btrain.add_argument("--pairs-per-epoch", type=int, default=100_000)
     btrain.add_argument("--epochs", type=int, default=8)
     btrain.set_defaults(func=cmd_bench_train)
+
+    serve = sub.add_parser("serve", help="the inference API: OIP v2 + /v1/activations over FastAPI + ONNX Runtime")
+    serve.add_argument("--model", action="append", metavar="PATH_OR_NAME",
+                       help="registry NAME (its promoted version, else the newest), NAME@vN, NAME:latest, or a path to "
+                       "a model directory or model.onnx; repeat to serve several side by side (default: "
+                       "$NECKHEAD_MODELS)")
+    serve.add_argument("--registry", type=Path, help="model registry directory (default: $NECKHEAD_REGISTRY_DIR, "
+                       "else out/registry)")
+    serve.add_argument("--host", help="listen address (default: $NECKHEAD_HOST, else 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="listen port (default: $NECKHEAD_PORT, else 8000)")
+    serve.set_defaults(func=cmd_serve)
+
+    bapi = bench.add_parser("api", help="the inference API under load (real uvicorn on loopback) vs raw ONNX Runtime")
+    bapi.add_argument("--out", type=Path, required=True)
+    bapi.add_argument("--model", required=True, help="registry reference or model path (as for `serve --model`)")
+    bapi.add_argument("--registry", type=Path, help="model registry directory (default: out/registry)")
+    bapi.add_argument("--duration-s", type=_finite, default=5.0, help="length of each measured phase")
+    bapi.add_argument("--requests", type=int, default=50_000, help="cap on the requests of each phase")
+    bapi.add_argument("--rate", type=_finite, default=500.0, help="open-loop rate of the batch-1 latency phase")
+    bapi.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
+                      help="server on core 0, load generator on core 1")
+    bapi.set_defaults(func=cmd_bench_api)
 
     demo = sub.add_parser("demo", help="solve and hold a sweep of poses and print a report")
     demo.add_argument("--quick", action="store_true", help="coarser sweep and the tiny grid")
@@ -467,14 +632,26 @@ def args_need_trainer(argv: Sequence[str] | None) -> bool:
     return bool(words) and words[0] == "train"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from neckhead.biomech.anatomy import AnatomyError
-    from neckhead.biomech.ik import PoseRangeError
-    from neckhead.biomech.model import ModelError
-    from neckhead.datagen.core import DatagenError
+def args_serve_inference(argv: Sequence[str] | None) -> bool:
+    """`serve` and `bench api` run in an inference-only install: no MuJoCo, no torch imported for them."""
+    words = list(sys.argv[1:] if argv is None else argv)
+    return words[:1] == ["serve"] or words[:2] == ["bench", "api"]
 
-    errors: tuple[type[BaseException], ...] = (CliError, ModelError, PoseRangeError, AnatomyError, DatagenError,
-                                               ValueError, OSError)
+
+def main(argv: Sequence[str] | None = None) -> int:
+    errors: tuple[type[BaseException], ...] = (CliError, ValueError, OSError)
+    if args_serve_inference(argv):
+        from neckhead.inference.models import ModelLoadError
+        from neckhead.modelcard.registry import RegistryError
+
+        errors = (*errors, ModelLoadError, RegistryError)
+    else:
+        from neckhead.biomech.anatomy import AnatomyError
+        from neckhead.biomech.ik import PoseRangeError
+        from neckhead.biomech.model import ModelError
+        from neckhead.datagen.core import DatagenError
+
+        errors = (*errors, ModelError, PoseRangeError, AnatomyError, DatagenError)
     if args_need_trainer(argv):
         from neckhead.modelcard.card import ModelCardError
         from neckhead.trainer.export import ExportError
