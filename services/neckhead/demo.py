@@ -111,7 +111,7 @@ def evaluate_in_the_loop(data_dir: Path, run_dir: Path, quick: bool) -> int:
         controllers.append(("SdA aggregated", onnx_controller(agg.final_dir, model)))
     scenario = load_scenario("varying_shoulders")
     until = 3.0 if quick else None
-    print(f"\nclosed loop: scenario {scenario.name} ({scenario.description or 'shoulders moving'}), "
+    print(f"\nclosed loop: scenario {scenario.name} (both shoulder axes within ±25°, the doll moving), "
           f"{until or scenario.duration_s:g} s, 1 ms physics, 100 Hz control")
     print(f"{'controller':>20} {'head RMS°':>10} {'p95°':>6} {'max°':>6} {'gaze RMS°':>10} {'collapsed':>10} "
           f"{'real-time x':>12}")
