@@ -456,8 +456,8 @@ class ClosedLoop:
                          shoulder_roll_deg=math.degrees(tilt[1]), target_m=np.array(target, dtype=np.float64),
                          face=face)
 
-    def run(self, scenario: Scenario, *, label: bool = False, keep_observations: bool = False,
-            until_s: float | None = None, progress: Callable[[float], None] | None = None) -> Rollout:
+    def run(self, scenario: Scenario, *, label: bool = False, until_s: float | None = None,
+            progress: Callable[[float], None] | None = None) -> Rollout:
         """Run a scenario (to its end or `until_s`); with `label`, record each tick's observation and its static
         optimum (DAgger)."""
         states: list[TickState] = [self.reset(World(scenario))]
@@ -469,9 +469,8 @@ class ClosedLoop:
         t0 = time.perf_counter()
         for k in range(n_ticks):
             obs = self.observe()
-            if label or keep_observations:
-                observations.append(obs)
             if label:
+                observations.append(obs)
                 labels.append(obs.static_optimum())
             state = self.tick(obs)
             if state.collapsed:
