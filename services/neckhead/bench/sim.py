@@ -32,7 +32,6 @@ def _init_worker() -> None:
 
     from neckhead.biomech.model import builtin_model
 
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     _MODEL = builtin_model()
 
 

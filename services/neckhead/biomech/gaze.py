@@ -93,7 +93,6 @@ class Eyes:
         self.model = model
         self.eyes = find_eyes(model)
         self.max_step_rad = math.radians(saccade_speed_deg_s) * (step_s or model.mj.opt.timestep)
-        self._head_rot0 = np.eye(3)
         d = mujoco.MjData(model.mj)
         mujoco.mj_kinematics(model.mj, d)
         self._head_rot0 = d.xmat[model.head_body_id].reshape(3, 3).copy()

@@ -66,13 +66,12 @@ def collect(model: NeckModel, model_dir: Path, seeds: list[int], settings: Aggre
             log: Callable[[str], None] | None = None) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
     """Roll the model out on one random scenario per seed; (inputs, labels, per-rollout figures)."""
     controller = onnx_controller(model_dir, model)
-    loop_settings = settings.loop
+    loop = ClosedLoop(model, controller, settings.loop)  # one loop for all rollouts: run() resets it
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     runs: list[dict[str, Any]] = []
     for seed in seeds:
         scenario = random_scenario(seed, settings.scenario_duration_s, max_tilt_deg=settings.max_tilt_deg)
-        loop = ClosedLoop(model, controller, loop_settings)
         rollout = loop.run(scenario, label=True)
         if rollout.labels is not None and rollout.observations:
             n = min(len(rollout.observations), len(rollout.labels))

@@ -18,9 +18,7 @@ from neckhead.biomech.loop import Observation, OracleController, ReflexOnlyContr
 from neckhead.biomech.model import NeckModel
 from neckhead.data.pairs import input_columns
 from neckhead.modelcard.card import ModelCardError, read_card, verify_onnx
-
-PAIR_INPUTS_BY_ARCH = {"sda": "activations", "mlp": "activations", "state": "state", "shallow": "target"}
-"""Which pair inputs each arch was trained on (the trainer's `PAIR_INPUTS`, repeated: the loop needs no torch)."""
+from neckhead.trainer.config import PAIR_INPUTS  # torch-free: the trainer's config module imports no torch
 
 
 class ControllerError(ValueError):
@@ -29,7 +27,7 @@ class ControllerError(ValueError):
 
 def input_row(arch: str, obs: Observation) -> np.ndarray:
     """The network input (1, n_in) float32 for an observation, in the column order of `input_columns`."""
-    variant = PAIR_INPUTS_BY_ARCH[arch]
+    variant = PAIR_INPUTS[arch]
     if variant == "activations":
         row = np.concatenate([obs.ego_error_rad, obs.activations])
     elif variant == "state":
@@ -46,12 +44,12 @@ def check_card_fits(card: dict[str, Any], model: NeckModel, source: str) -> None
                               f"the simulated model {model.name!r} ({model.anatomy_hash[:12]}...): the network was "
                               "trained on another anatomy")
     arch = card["arch"]
-    if arch not in PAIR_INPUTS_BY_ARCH:
+    if arch not in PAIR_INPUTS:
         raise ControllerError(f"{source}: unknown arch {arch!r} in the model card")
     outputs = card["outputs"][0]["columns"]
     if list(outputs) != list(model.muscle_names):
         raise ControllerError(f"{source}: the card's output columns are not the model's muscle order")
-    want = input_columns(PAIR_INPUTS_BY_ARCH[arch], model.muscle_names)  # type: ignore[arg-type]
+    want = input_columns(PAIR_INPUTS[arch], model.muscle_names)  # type: ignore[arg-type]
     if list(card["inputs"][0]["columns"]) != want:
         raise ControllerError(f"{source}: the card's input columns are not those of arch {arch!r}")
 

@@ -14,8 +14,7 @@ from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 MIN_API_KEY_CHARS = 16
-PLACEHOLDER_KEYS = frozenset({"changeme", "change-me", "secret", "password", "dev", "test", "admin", "apikey",
-                              "api-key", "default"})
+"""Shorter keys are refused outside dev; that also refuses the usual placeholders ("changeme", "secret", ...)."""
 
 
 class InferenceSettings(BaseSettings):
@@ -85,7 +84,7 @@ class InferenceSettings(BaseSettings):
             if not key.strip():
                 raise ValueError(f"NECKHEAD_API_KEY must be set when NECKHEAD_ENV={self.env} (the admin routes need "
                                  "it); only NECKHEAD_ENV=dev may run without one")
-            if len(key) < MIN_API_KEY_CHARS or key.lower() in PLACEHOLDER_KEYS:
+            if len(key) < MIN_API_KEY_CHARS:
                 raise ValueError(f"NECKHEAD_API_KEY is too weak for NECKHEAD_ENV={self.env}: use at least "
                                  f"{MIN_API_KEY_CHARS} random characters (e.g. `openssl rand -hex 24`)")
         if self.inline_max_batch > self.max_batch:
