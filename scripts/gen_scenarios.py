@@ -1,4 +1,4 @@
-"""Writes the scenario library (services/neckhead/biomech/scenarios/*.json) of neckhead; reproducible, no randomness.
+"""Writes the scenario library (services/neckhead/simulation/scenarios/*.json) of neckhead; reproducible, no randomness.
 
 Run from the repo root: .venv/bin/python scripts/gen_scenarios.py [--check] (--check: the shipped JSON matches)
 """
@@ -10,10 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
-from neckhead.biomech.scenario import (EYE_MIDPOINT_NEUTRAL_M, Scenario, direction_vectors, dumps_scenario,
-                                       loads_scenario)
+from neckhead.simulation.scenario import (
+    EYE_MIDPOINT_NEUTRAL_M,
+    Scenario,
+    direction_vectors,
+    dumps_scenario,
+    loads_scenario,
+)
 
-OUT = Path("services/neckhead/biomech/scenarios")
+OUT = Path("services/neckhead/simulation/scenarios")
 EYE = EYE_MIDPOINT_NEUTRAL_M
 TAU = 2 * math.pi
 

@@ -356,7 +356,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def _loop_settings(args: argparse.Namespace) -> Any:
-    from neckhead.biomech.loop import LoopSettings
+    from neckhead.simulation.loop import LoopSettings
 
     return LoopSettings(physics_dt_s=args.dt_s, control_hz=args.control_hz, kp=args.kp, kd=args.kd,
                         look_ahead_deg=args.look_ahead_deg)
@@ -371,9 +371,9 @@ def _add_loop_args(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from neckhead.biomech.scenario import load_scenario
     from neckhead.control.controllers import build_controller
     from neckhead.control.evaluate import evaluate, loop_settings_for, plot_rollout
+    from neckhead.simulation.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     model = _model(args)

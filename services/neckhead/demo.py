@@ -87,17 +87,17 @@ def train_small_model(data_dir: Path, run_dir: Path, quick: bool) -> int:
 
 def evaluate_in_the_loop(data_dir: Path, run_dir: Path, quick: bool) -> int:
     """One aggregation round (skipped with --quick), then the closed loop on a scenario: a metrics table."""
-    from neckhead.biomech.loop import (
+    from neckhead.control.aggregate import AggregateSettings, aggregate
+    from neckhead.control.controllers import onnx_controller
+    from neckhead.control.evaluate import rollout_metrics
+    from neckhead.simulation.loop import (
         ClosedLoop,
         LoopSettings,
         OracleController,
         ReflexOnlyController,
         VoluntaryController,
     )
-    from neckhead.biomech.scenario import load_scenario
-    from neckhead.control.aggregate import AggregateSettings, aggregate
-    from neckhead.control.controllers import onnx_controller
-    from neckhead.control.evaluate import rollout_metrics
+    from neckhead.simulation.scenario import load_scenario
 
     model = builtin_model()
     controllers: list[tuple[str, VoluntaryController]] = [

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from neckhead.biomech.loop import LoopSettings
-from neckhead.biomech.scenario import Scenario, library_scenarios, load_scenario
+from neckhead.simulation.loop import LoopSettings
+from neckhead.simulation.scenario import Scenario, library_scenarios, load_scenario
 
 _MODEL: Any = None
 

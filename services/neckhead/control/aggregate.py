@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from neckhead.biomech.loop import ClosedLoop, LoopSettings
 from neckhead.biomech.model import NeckModel
-from neckhead.biomech.scenario import random_scenario
 from neckhead.control.controllers import ControllerError, onnx_controller
 from neckhead.control.evaluate import rollout_metrics
+from neckhead.control.training_scenarios import random_scenario
 from neckhead.modelcard.card import read_card, validate_card, write_card
+from neckhead.simulation.loop import ClosedLoop, LoopSettings
 
 
 @dataclass(frozen=True)

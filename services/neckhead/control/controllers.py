@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from neckhead.biomech.loop import Observation, OracleController, ReflexOnlyController, Setpoint, VoluntaryController
 from neckhead.biomech.model import NeckModel
 from neckhead.data.pairs import input_columns
 from neckhead.modelcard.card import ModelCardError, read_card, verify_onnx
+from neckhead.simulation.loop import Observation, OracleController, ReflexOnlyController, Setpoint, VoluntaryController
 from neckhead.trainer.config import PAIR_INPUTS  # torch-free: the trainer's config module imports no torch
 
 

@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from neckhead.biomech.face import EXPRESSIONS
-from neckhead.biomech.loop import ClosedLoop, LoopSettings, Rollout, VoluntaryController
 from neckhead.biomech.model import NeckModel
-from neckhead.biomech.scenario import Scenario
+from neckhead.simulation.face import EXPRESSIONS
+from neckhead.simulation.loop import ClosedLoop, LoopSettings, Rollout, VoluntaryController
+from neckhead.simulation.scenario import Scenario
 
 SETTLE_DEG = 5.0
 STEP_TRANSIENT_S = 0.5

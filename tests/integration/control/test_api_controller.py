@@ -13,11 +13,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "unit" / "inference
 
 from inference_fixtures import DEEP, ModelSet, Server, build_models, running_server
 
-from neckhead.biomech.loop import ClosedLoop, LoopSettings
 from neckhead.biomech.model import NeckModel, builtin_model
-from neckhead.biomech.scenario import load_scenario
 from neckhead.control.controllers import ControllerError, api_controller, onnx_controller
 from neckhead.modelcard.registry import Registry
+from neckhead.simulation.loop import ClosedLoop, LoopSettings
+from neckhead.simulation.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

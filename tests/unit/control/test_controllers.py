@@ -11,11 +11,11 @@ import numpy as np
 import onnxruntime as ort
 import pytest
 
-from neckhead.biomech.loop import ClosedLoop, OracleController, ReflexOnlyController
 from neckhead.biomech.model import NeckModel
-from neckhead.biomech.scenario import load_scenario
 from neckhead.control.controllers import ControllerError, build_controller, input_row, onnx_controller
 from neckhead.data.pairs import input_columns
+from neckhead.simulation.loop import ClosedLoop, OracleController, ReflexOnlyController
+from neckhead.simulation.scenario import load_scenario
 
 
 @pytest.mark.parametrize("arch", ["sda", "state", "shallow"])
@@ -31,7 +31,7 @@ def test_onnx_controller_answers_what_onnx_runtime_answers(model72: NeckModel, t
 
 
 def _world():  # type: ignore[no-untyped-def]
-    from neckhead.biomech.loop import World
+    from neckhead.simulation.loop import World
 
     return World(load_scenario("tilt_left_25"))
 

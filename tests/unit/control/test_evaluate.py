@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from neckhead.biomech.loop import LoopSettings, OracleController, ReflexOnlyController
 from neckhead.biomech.model import NeckModel
-from neckhead.biomech.scenario import load_scenario, parse_scenario
 from neckhead.control.evaluate import evaluate, loop_settings_for, plot_rollout, settle_times
+from neckhead.simulation.loop import LoopSettings, OracleController, ReflexOnlyController
+from neckhead.simulation.scenario import load_scenario, parse_scenario
 
 
 def test_settle_time_is_when_the_error_stays_below_the_bound() -> None:

@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from neckhead.biomech.loop import (
+from neckhead.biomech.model import NeckModel
+from neckhead.simulation.loop import (
     ClosedLoop,
     LoopSettings,
     Observation,
@@ -16,8 +17,7 @@ from neckhead.biomech.loop import (
     ReflexOnlyController,
     World,
 )
-from neckhead.biomech.model import NeckModel
-from neckhead.biomech.scenario import Scenario, library_scenarios, load_scenario, parse_scenario, scenario_names
+from neckhead.simulation.scenario import Scenario, library_scenarios, load_scenario, parse_scenario, scenario_names
 
 
 def _still(name: str = "still", pitch_deg: float = 0.0, roll_deg: float = 0.0, duration_s: float = 1.0) -> Scenario:

@@ -26,8 +26,12 @@ from typing import Any, Literal, Protocol
 import mujoco
 import numpy as np
 
-from neckhead.biomech.face import EXPRESSIONS, FaceExpression
-from neckhead.biomech.gaze import (
+from neckhead.biomech.ik import PoseRangeError
+from neckhead.biomech.model import NeckModel
+from neckhead.biomech.reflex import ReflexGains, StretchReflex
+from neckhead.biomech.statics import StaticOptimizer, StaticProblem
+from neckhead.simulation.face import EXPRESSIONS, FaceExpression
+from neckhead.simulation.gaze import (
     Eyes,
     angle_between,
     clamp_error,
@@ -35,11 +39,7 @@ from neckhead.biomech.gaze import (
     egocentric_error,
     forward_from_angles,
 )
-from neckhead.biomech.ik import PoseRangeError
-from neckhead.biomech.model import NeckModel
-from neckhead.biomech.reflex import ReflexGains, StretchReflex
-from neckhead.biomech.scenario import Scenario
-from neckhead.biomech.statics import StaticOptimizer, StaticProblem
+from neckhead.simulation.scenario import Scenario
 
 _BALL = int(mujoco.mjtJoint.mjJNT_BALL)
 _GRAVITY_WORLD = np.array([0.0, 0.0, -1.0])

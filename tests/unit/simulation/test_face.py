@@ -8,8 +8,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from neckhead.biomech.face import EXPRESSIONS, FaceExpression, FaceSettings
-from neckhead.biomech.scenario import EYE_MIDPOINT_NEUTRAL_M, Scenario, load_scenario, random_scenario, scenario_names
+from neckhead.control.training_scenarios import random_scenario
+from neckhead.simulation.face import EXPRESSIONS, FaceExpression, FaceSettings
+from neckhead.simulation.scenario import EYE_MIDPOINT_NEUTRAL_M, Scenario, load_scenario, scenario_names
 
 EYE = EYE_MIDPOINT_NEUTRAL_M
 AHEAD = EYE + np.array([1.0, 0.0, 0.0])

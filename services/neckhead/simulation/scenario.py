@@ -35,7 +35,7 @@ from typing import Any, Final, Literal
 
 import numpy as np
 
-from neckhead.biomech.face import EXPRESSIONS
+from neckhead.simulation.face import EXPRESSIONS
 
 EYE_MIDPOINT_NEUTRAL_M: Final = np.array([0.0946, 0.0, 0.170])
 """Midpoint of the eyes of neck72 in the neutral posture (world frame, level shoulders)."""
@@ -51,7 +51,7 @@ MAX_SHOULDER_DEG: Final = 30.0
 RELATIVE_RANGE_DEG: Final = 50.0
 """Yaw and pitch limit of the target relative to the shoulder base (the neck's range, the training grid)."""
 LIBRARY_RANGE_DEG: Final = 42.0
-"""The library's (and random_scenario's) stricter bound: the training range with margin."""
+"""The library's (and the training scenarios') stricter bound: the training range with margin."""
 CHECK_RATE_HZ: Final = 100.0
 STEP_RAMP_MAX_S: Final = 0.05
 """A gaze step is a ramp whose consecutive keys are at most this far apart (see `Scenario.gaze_steps_s`)."""
@@ -125,29 +125,29 @@ def _angle_between_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.asarray(np.degrees(np.arctan2(cross, np.sum(a * b, axis=1))))
 
 
-def _interp_columns(t_s: np.ndarray, keys: np.ndarray) -> np.ndarray:
+def interp_columns(t_s: np.ndarray, keys: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(t_s, keys[:, 0], keys[:, k]) for k in range(1, keys.shape[1])])
 
 
-def _sample_times(duration_s: float, target_keys: np.ndarray, shoulder_keys: np.ndarray,
+def sample_times(duration_s: float, target_keys: np.ndarray, shoulder_keys: np.ndarray,
                   rate_hz: float = CHECK_RATE_HZ) -> np.ndarray:
     grid = np.arange(0.0, duration_s + _TIME_EPS_S, 1.0 / rate_hz)
     keys = np.concatenate([target_keys[:, 0], shoulder_keys[:, 0]])
     return np.union1d(np.minimum(grid, duration_s), keys[keys <= duration_s])
 
 
-def _relative_angles(target_keys: np.ndarray, shoulder_keys: np.ndarray, t: np.ndarray,
+def relative_angles(target_keys: np.ndarray, shoulder_keys: np.ndarray, t: np.ndarray,
                      eyes: Literal["neutral", "carried"] = "neutral") -> np.ndarray:
-    sh = np.radians(_interp_columns(t, shoulder_keys))
+    sh = np.radians(interp_columns(t, shoulder_keys))
     eye = np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(t), 3))
     if eyes == "carried":
         eye = to_world_frame(eye, sh[:, 0], sh[:, 1])
     elif eyes != "neutral":
         raise ValueError(f"eyes must be 'neutral' or 'carried', got {eyes!r}")
-    return direction_angles_deg(to_base_frame(_interp_columns(t, target_keys) - eye, sh[:, 0], sh[:, 1]))
+    return direction_angles_deg(to_base_frame(interp_columns(t, target_keys) - eye, sh[:, 0], sh[:, 1]))
 
 
-def _gaze_steps(keys: np.ndarray, eye_m: np.ndarray, threshold_deg: float) -> tuple[float, ...]:
+def find_gaze_steps(keys: np.ndarray, eye_m: np.ndarray, threshold_deg: float) -> tuple[float, ...]:
     if len(keys) < 2:
         return ()
     dirs = keys[:, 1:] - eye_m.reshape(1, 3)
@@ -229,7 +229,7 @@ class Scenario:
 
     def target_path_m(self, t_s: np.ndarray) -> np.ndarray:
         """The doll's positions (n, 3) at the times t_s (n,)."""
-        return _interp_columns(np.asarray(t_s, dtype=np.float64), self.target_keys)
+        return interp_columns(np.asarray(t_s, dtype=np.float64), self.target_keys)
 
     def shoulders_rad(self, t_s: float) -> tuple[float, float]:
         """(pitch_rad, roll_rad) of the shoulder base at t_s (linear interpolation of the degree keys)."""
@@ -238,11 +238,11 @@ class Scenario:
 
     def shoulders_path_rad(self, t_s: np.ndarray) -> np.ndarray:
         """(n, 2) pitch_rad, roll_rad at the times t_s (n,)."""
-        return np.asarray(np.radians(_interp_columns(np.asarray(t_s, dtype=np.float64), self.shoulder_keys)))
+        return np.asarray(np.radians(interp_columns(np.asarray(t_s, dtype=np.float64), self.shoulder_keys)))
 
     def sample_times_s(self, rate_hz: float = CHECK_RATE_HZ) -> np.ndarray:
         """Times 0, 1/rate, ... up to duration_s, plus every key time (where a linear path turns)."""
-        return _sample_times(self.duration_s, self.target_keys, self.shoulder_keys, rate_hz)
+        return sample_times(self.duration_s, self.target_keys, self.shoulder_keys, rate_hz)
 
     def relative_angles_deg(self, t_s: np.ndarray, eyes: Literal["neutral", "carried"] = "neutral") -> np.ndarray:
         """(n, 2) yaw, pitch (deg) of the doll relative to the shoulder base, seen from the eye midpoint.
@@ -250,7 +250,7 @@ class Scenario:
         "neutral": from EYE_MIDPOINT_NEUTRAL_M (the validation rule); "carried": from the neutral eye midpoint
         carried by the tilted base (where the eyes are when the neck is straight on a tilted base).
         """
-        return _relative_angles(self.target_keys, self.shoulder_keys, np.asarray(t_s, dtype=np.float64), eyes)
+        return relative_angles(self.target_keys, self.shoulder_keys, np.asarray(t_s, dtype=np.float64), eyes)
 
     def gaze_steps_s(self, eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M,
                      threshold_deg: float = 20.0) -> tuple[float, ...]:
@@ -261,7 +261,7 @@ class Scenario:
         threshold_deg within 50 ms, e.g. two keys 1 ms apart), and over which the direction turns by at least
         threshold_deg in all. Smooth paths never come near that rate (the library's orbits: < 30°/s).
         """
-        return _gaze_steps(self.target_keys, np.asarray(eye_m, dtype=np.float64), threshold_deg)
+        return find_gaze_steps(self.target_keys, np.asarray(eye_m, dtype=np.float64), threshold_deg)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form (parse_scenario(s.to_dict()) == s)."""
@@ -575,11 +575,11 @@ def _read(path: Path, source: str) -> Scenario:
 
 @functools.cache
 def _library() -> dict[str, Scenario]:
-    folder = resources.files("neckhead.biomech") / "scenarios"
+    folder = resources.files("neckhead.simulation") / "scenarios"
     out: dict[str, Scenario] = {}
     entries = [e for e in folder.iterdir() if e.name.endswith(".json")] if folder.is_dir() else []
     if not entries:
-        raise ScenarioError("no scenario files: the package data biomech/scenarios/*.json is missing from this "
+        raise ScenarioError("no scenario files: the package data simulation/scenarios/*.json is missing from this "
                             "installation", source=str(folder))
     for entry in entries:
         stem = entry.name[: -len(".json")]
@@ -615,106 +615,3 @@ def load_scenario(ref: str | Path) -> Scenario:
             raise ScenarioError(f"unknown scenario {text!r}: not a file, nor one of the library's "
                                 f"({', '.join(library)})")
     return _read(Path(text), text)
-
-
-# --- randomized training scenarios ------------------------------------------------------------------------------
-
-
-def _sinusoids(rng: np.random.Generator, t: np.ndarray, amplitude: float, n: int, f_lo: float,
-               f_hi: float) -> np.ndarray:
-    """A sum of n random-phase sinusoids whose amplitudes sum to `amplitude` (so |value| <= amplitude)."""
-    weights = rng.uniform(0.3, 1.0, n)
-    weights *= amplitude / weights.sum()
-    freqs = rng.uniform(f_lo, f_hi, n)
-    phases = rng.uniform(0.0, 2.0 * math.pi, n)
-    return np.asarray(np.sum(weights[:, None] * np.sin(2.0 * math.pi * freqs[:, None] * t[None, :]
-                                                      + phases[:, None]), axis=0))
-
-
-def _key_grid(duration_s: float, step_s: float) -> np.ndarray:
-    """0, step, 2 step, ... and duration_s itself, no two closer than step/2."""
-    n = max(1, math.ceil(duration_s / step_s - 0.5))
-    return np.append(np.arange(n) * step_s, duration_s)
-
-
-def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float = 25.0) -> Scenario:
-    """A randomized training scenario for DAgger rollouts, deterministic for a seed and always valid.
-
-    Shoulders: level (20 %), a fixed random tilt (40 %) or both axes varying smoothly (40 %), within
-    ±max_tilt_deg. Doll: a sum of three random-phase sinusoids per axis in direction space relative to the
-    base (seen from the eyes carried by the base), 0.7–1.2 m from the eyes, and in half of the scenarios gaze
-    steps (keys 1 ms apart) of 25–40° every 1.5–4 s. Amplitudes are shrunk until the path keeps
-    LIBRARY_RANGE_DEG seen both from the neutral and from the carried eye midpoint.
-    """
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be an int >= 0, got {seed!r}")
-    if not (math.isfinite(duration_s) and 1.0 <= duration_s <= MAX_DURATION_S):
-        raise ValueError(f"duration_s must be in [1, {MAX_DURATION_S:g}] s, got {duration_s}")
-    if not (math.isfinite(max_tilt_deg) and 0.0 <= max_tilt_deg <= MAX_SHOULDER_DEG):
-        raise ValueError(f"max_tilt_deg must be in [0, {MAX_SHOULDER_DEG:g}], got {max_tilt_deg}")
-    rng = np.random.default_rng(seed)
-    mode = rng.choice(["level", "fixed_tilt", "varying_shoulders"], p=[0.2, 0.4, 0.4])
-    if mode == "level":
-        shoulder_keys = np.array([[0.0, 0.0, 0.0]])
-    elif mode == "fixed_tilt":
-        shoulder_keys = np.array([[0.0, *rng.uniform(-max_tilt_deg, max_tilt_deg, 2)]])
-    else:
-        ts = _key_grid(duration_s, 0.1)
-        axes = []
-        for _ in range(2):
-            tilt_center = rng.uniform(-0.4, 0.4) * max_tilt_deg
-            axes.append(tilt_center + _sinusoids(rng, ts, max_tilt_deg - abs(tilt_center), 2, 0.05, 0.25))
-        shoulder_keys = np.column_stack([ts, *axes])
-    shoulder_keys[:, 1:] = np.clip(np.round(shoulder_keys[:, 1:], 4), -max_tilt_deg, max_tilt_deg)
-
-    steps: list[float] = []
-    if rng.uniform() < 0.5:
-        t_next = rng.uniform(1.0, 3.0)
-        while t_next < duration_s - 1.0:
-            steps.append(round(float(t_next), 3))
-            t_next += rng.uniform(1.5, 4.0)
-    grid = _key_grid(duration_s, 0.05)
-    for ts_ in steps:
-        grid = grid[np.abs(grid - ts_ - 0.0005) > 0.011]
-    times = np.unique(np.concatenate([grid, steps, np.array(steps) + 0.001])) if steps else grid
-    center = rng.uniform(-5.0, 5.0, 2) if steps else rng.uniform(-10.0, 10.0, 2)
-    budget = LIBRARY_RANGE_DEG - 4.0 - np.abs(center)
-    smooth_share = 0.35 if steps else 1.0
-    yaw_s = _sinusoids(rng, times, 1.0, 3, 0.03, 0.3)
-    pitch_s = _sinusoids(rng, times, 1.0, 3, 0.03, 0.3)
-    distance = 0.95 + _sinusoids(rng, times, 0.25, 2, 0.02, 0.15)
-    offsets = np.zeros((len(times), 2))
-    box = (1.0 - smooth_share) * budget
-    offset = np.zeros(2)
-    for ts_ in steps:
-        for _ in range(100):
-            heading = rng.uniform(0.0, 2.0 * math.pi)
-            new = offset + rng.uniform(25.0, 40.0) * np.array([math.cos(heading), math.sin(heading)])
-            if np.all(np.abs(new) <= box):
-                break
-        else:  # the box corner farthest from here: at least half the box's diagonal (> 25°) away
-            new = -np.sign(offset + 1e-12) * box
-        offset = new
-        offsets[times > ts_ + 0.0005] = offset
-    shoulders_at = np.radians(_interp_columns(times, shoulder_keys))
-    eye_carried = to_world_frame(np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(times), 3)), shoulders_at[:, 0],
-                                 shoulders_at[:, 1])
-    for attempt in range(40):
-        smooth = smooth_share * 0.85**attempt  # shrink the smooth path first, the steps and the centre later
-        steps_scale = 0.9 ** max(0, attempt - 8)
-        yaw = steps_scale * (center[0] + offsets[:, 0]) + smooth * budget[0] * yaw_s
-        pitch = steps_scale * (center[1] + offsets[:, 1]) + smooth * budget[1] * pitch_s
-        rel = direction_vectors(yaw, pitch) * distance[:, None]
-        target = eye_carried + to_world_frame(rel, shoulders_at[:, 0], shoulders_at[:, 1])
-        keys = np.round(np.column_stack([times, target]), 5)
-        t = _sample_times(float(duration_s), keys, shoulder_keys)
-        worst = max(float(np.max(np.abs(_relative_angles(keys, shoulder_keys, t, eyes))))
-                    for eyes in ("neutral", "carried"))
-        if worst <= LIBRARY_RANGE_DEG:
-            found = _gaze_steps(keys, EYE_MIDPOINT_NEUTRAL_M, 20.0)
-            description = (f"random training scenario, seed {seed}: {mode.replace('_', ' ')} shoulders, a smooth "
-                           "doll path" + (f", gaze steps at {', '.join(f'{v:g}' for v in found)} s" if found else ""))
-            return Scenario(name=f"random-{seed}", duration_s=float(duration_s), target_keys=keys,
-                            shoulder_keys=shoulder_keys, description=description,
-                            tags=(str(mode), "gaze_steps") if found else (str(mode),))
-    raise AssertionError(f"random_scenario({seed}) found no path within ±{LIBRARY_RANGE_DEG}°")  # pragma: no cover

@@ -8,11 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from neckhead.biomech.gaze import Eyes, angle_between, clamp_error, direction_angles, egocentric_error
 from neckhead.biomech.model import NeckModel
 from neckhead.biomech.statics import StaticOptimizer
 from neckhead.data.pairs import egocentric_error as pair_egocentric_error
 from neckhead.data.pairs import forward_vectors
+from neckhead.simulation.gaze import Eyes, angle_between, clamp_error, direction_angles, egocentric_error
 
 
 @pytest.mark.parametrize(("yaw_i", "pitch_i", "yaw_j", "pitch_j"),

@@ -1,0 +1,124 @@
+"""Randomized training scenarios for closed-loop aggregation (DAgger rollouts), never the evaluation library.
+
+Each is deterministic for its seed and always valid under the scenario rules of `neckhead.simulation.scenario`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from neckhead.simulation.scenario import (
+    EYE_MIDPOINT_NEUTRAL_M,
+    LIBRARY_RANGE_DEG,
+    MAX_DURATION_S,
+    MAX_SHOULDER_DEG,
+    Scenario,
+    direction_vectors,
+    find_gaze_steps,
+    interp_columns,
+    relative_angles,
+    sample_times,
+    to_world_frame,
+)
+
+
+def _sinusoids(rng: np.random.Generator, t: np.ndarray, amplitude: float, n: int, f_lo: float,
+               f_hi: float) -> np.ndarray:
+    """A sum of n random-phase sinusoids whose amplitudes sum to `amplitude` (so |value| <= amplitude)."""
+    weights = rng.uniform(0.3, 1.0, n)
+    weights *= amplitude / weights.sum()
+    freqs = rng.uniform(f_lo, f_hi, n)
+    phases = rng.uniform(0.0, 2.0 * math.pi, n)
+    return np.asarray(np.sum(weights[:, None] * np.sin(2.0 * math.pi * freqs[:, None] * t[None, :]
+                                                      + phases[:, None]), axis=0))
+
+
+def _key_grid(duration_s: float, step_s: float) -> np.ndarray:
+    """0, step, 2 step, ... and duration_s itself, no two closer than step/2."""
+    n = max(1, math.ceil(duration_s / step_s - 0.5))
+    return np.append(np.arange(n) * step_s, duration_s)
+
+
+def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float = 25.0) -> Scenario:
+    """A randomized training scenario for DAgger rollouts, deterministic for a seed and always valid.
+
+    Shoulders: level (20 %), a fixed random tilt (40 %) or both axes varying smoothly (40 %), within
+    ±max_tilt_deg. Doll: a sum of three random-phase sinusoids per axis in direction space relative to the
+    base (seen from the eyes carried by the base), 0.7–1.2 m from the eyes, and in half of the scenarios gaze
+    steps (keys 1 ms apart) of 25–40° every 1.5–4 s. Amplitudes are shrunk until the path keeps
+    LIBRARY_RANGE_DEG seen both from the neutral and from the carried eye midpoint.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+    if not (math.isfinite(duration_s) and 1.0 <= duration_s <= MAX_DURATION_S):
+        raise ValueError(f"duration_s must be in [1, {MAX_DURATION_S:g}] s, got {duration_s}")
+    if not (math.isfinite(max_tilt_deg) and 0.0 <= max_tilt_deg <= MAX_SHOULDER_DEG):
+        raise ValueError(f"max_tilt_deg must be in [0, {MAX_SHOULDER_DEG:g}], got {max_tilt_deg}")
+    rng = np.random.default_rng(seed)
+    mode = rng.choice(["level", "fixed_tilt", "varying_shoulders"], p=[0.2, 0.4, 0.4])
+    if mode == "level":
+        shoulder_keys = np.array([[0.0, 0.0, 0.0]])
+    elif mode == "fixed_tilt":
+        shoulder_keys = np.array([[0.0, *rng.uniform(-max_tilt_deg, max_tilt_deg, 2)]])
+    else:
+        ts = _key_grid(duration_s, 0.1)
+        axes = []
+        for _ in range(2):
+            tilt_center = rng.uniform(-0.4, 0.4) * max_tilt_deg
+            axes.append(tilt_center + _sinusoids(rng, ts, max_tilt_deg - abs(tilt_center), 2, 0.05, 0.25))
+        shoulder_keys = np.column_stack([ts, *axes])
+    shoulder_keys[:, 1:] = np.clip(np.round(shoulder_keys[:, 1:], 4), -max_tilt_deg, max_tilt_deg)
+
+    steps: list[float] = []
+    if rng.uniform() < 0.5:
+        t_next = rng.uniform(1.0, 3.0)
+        while t_next < duration_s - 1.0:
+            steps.append(round(float(t_next), 3))
+            t_next += rng.uniform(1.5, 4.0)
+    grid = _key_grid(duration_s, 0.05)
+    for ts_ in steps:
+        grid = grid[np.abs(grid - ts_ - 0.0005) > 0.011]
+    times = np.unique(np.concatenate([grid, steps, np.array(steps) + 0.001])) if steps else grid
+    center = rng.uniform(-5.0, 5.0, 2) if steps else rng.uniform(-10.0, 10.0, 2)
+    budget = LIBRARY_RANGE_DEG - 4.0 - np.abs(center)
+    smooth_share = 0.35 if steps else 1.0
+    yaw_s = _sinusoids(rng, times, 1.0, 3, 0.03, 0.3)
+    pitch_s = _sinusoids(rng, times, 1.0, 3, 0.03, 0.3)
+    distance = 0.95 + _sinusoids(rng, times, 0.25, 2, 0.02, 0.15)
+    offsets = np.zeros((len(times), 2))
+    box = (1.0 - smooth_share) * budget
+    offset = np.zeros(2)
+    for ts_ in steps:
+        for _ in range(100):
+            heading = rng.uniform(0.0, 2.0 * math.pi)
+            new = offset + rng.uniform(25.0, 40.0) * np.array([math.cos(heading), math.sin(heading)])
+            if np.all(np.abs(new) <= box):
+                break
+        else:  # the box corner farthest from here: at least half the box's diagonal (> 25°) away
+            new = -np.sign(offset + 1e-12) * box
+        offset = new
+        offsets[times > ts_ + 0.0005] = offset
+    shoulders_at = np.radians(interp_columns(times, shoulder_keys))
+    eye_carried = to_world_frame(np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(times), 3)), shoulders_at[:, 0],
+                                 shoulders_at[:, 1])
+    for attempt in range(40):
+        smooth = smooth_share * 0.85**attempt  # shrink the smooth path first, the steps and the centre later
+        steps_scale = 0.9 ** max(0, attempt - 8)
+        yaw = steps_scale * (center[0] + offsets[:, 0]) + smooth * budget[0] * yaw_s
+        pitch = steps_scale * (center[1] + offsets[:, 1]) + smooth * budget[1] * pitch_s
+        rel = direction_vectors(yaw, pitch) * distance[:, None]
+        target = eye_carried + to_world_frame(rel, shoulders_at[:, 0], shoulders_at[:, 1])
+        keys = np.round(np.column_stack([times, target]), 5)
+        t = sample_times(float(duration_s), keys, shoulder_keys)
+        worst = max(float(np.max(np.abs(relative_angles(keys, shoulder_keys, t, eyes))))
+                    for eyes in ("neutral", "carried"))
+        if worst <= LIBRARY_RANGE_DEG:
+            found = find_gaze_steps(keys, EYE_MIDPOINT_NEUTRAL_M, 20.0)
+            description = (f"random training scenario, seed {seed}: {mode.replace('_', ' ')} shoulders, a smooth "
+                           "doll path" + (f", gaze steps at {', '.join(f'{v:g}' for v in found)} s" if found else ""))
+            return Scenario(name=f"random-{seed}", duration_s=float(duration_s), target_keys=keys,
+                            shoulder_keys=shoulder_keys, description=description,
+                            tags=(str(mode), "gaze_steps") if found else (str(mode),))
+    raise AssertionError(f"random_scenario({seed}) found no path within ±{LIBRARY_RANGE_DEG}°")  # pragma: no cover
