@@ -46,10 +46,11 @@ from typing import Any, cast
 import numpy as np
 import orjson
 
+from neckhead.errors import NeckheadError
 from neckhead.modelcard.registry import ModelVersion, Registry
 
 
-class ApiBenchError(RuntimeError):
+class ApiBenchError(NeckheadError, RuntimeError):
     """The benchmark could not run: the server did not start or become ready, or the load generator failed."""
 
 

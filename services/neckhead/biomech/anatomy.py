@@ -17,11 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from neckhead.biomech import names
+from neckhead.errors import NeckheadError
 
 Vec3 = tuple[float, float, float]
 
 
-class AnatomyError(ValueError):
+class AnatomyError(NeckheadError, ValueError):
     """The anatomy table is malformed or inconsistent."""
 
 

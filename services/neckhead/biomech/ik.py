@@ -18,6 +18,8 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from neckhead.errors import NeckheadError
+
 if TYPE_CHECKING:
     from neckhead.biomech.anatomy import Anatomy, Joint
     from neckhead.biomech.model import NeckModel
@@ -28,7 +30,7 @@ _SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
-class PoseRangeError(ValueError):
+class PoseRangeError(NeckheadError, ValueError):
     """A requested pose lies outside the model's range of motion (or is not finite)."""
 
 

@@ -22,13 +22,14 @@ import numpy as np
 from neckhead.biomech import names
 from neckhead.biomech.anatomy import Anatomy, load_anatomy
 from neckhead.biomech.mjcf import build_mjcf
+from neckhead.errors import NeckheadError
 
 _BALL = int(mujoco.mjtJoint.mjJNT_BALL)
 _HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
 _SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
 
 
-class ModelError(ValueError):
+class ModelError(NeckheadError, ValueError):
     """The model cannot be used: unknown name, missing muscles or bodies, unsupported structure."""
 
 

@@ -23,10 +23,12 @@ import httpx
 import numpy as np
 from numpy.typing import ArrayLike
 
+from neckhead.errors import NeckheadError
+
 HEADER_LENGTH = "Inference-Header-Content-Length"
 
 
-class InferenceError(RuntimeError):
+class InferenceError(NeckheadError, RuntimeError):
     """The server refused a request (status and its message), or could not be reached (status None)."""
 
     def __init__(self, message: str, status: int | None = None, url: str | None = None) -> None:

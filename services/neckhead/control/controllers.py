@@ -16,12 +16,13 @@ import numpy as np
 
 from neckhead.biomech.model import NeckModel
 from neckhead.data.pairs import input_columns
+from neckhead.errors import NeckheadError
 from neckhead.modelcard.card import ModelCardError, read_card, verify_onnx
 from neckhead.simulation.loop import Observation, OracleController, ReflexOnlyController, Setpoint, VoluntaryController
 from neckhead.trainer.config import PAIR_INPUTS  # torch-free: the trainer's config module imports no torch
 
 
-class ControllerError(ValueError):
+class ControllerError(NeckheadError, ValueError):
     """A controller that cannot drive this model: unknown spec, missing files, or a card for another anatomy."""
 
 

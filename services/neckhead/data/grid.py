@@ -16,12 +16,14 @@ from typing import Any
 
 import numpy as np
 
+from neckhead.errors import NeckheadError
+
 MAX_HEAD_DEG = 90.0
 MAX_SHOULDER_DEG = 45.0
 MAX_POSES = 100_000_000
 
 
-class GridError(ValueError):
+class GridError(NeckheadError, ValueError):
     """An invalid or unknown grid specification."""
 
 

@@ -16,6 +16,7 @@ import json
 from typing import Any
 
 from neckhead.data.storage import Storage
+from neckhead.errors import NeckheadError
 
 FORMAT = "neckhead.dataset/1"
 MANIFEST = "manifest.json"
@@ -24,7 +25,7 @@ DEAD_LETTERS = "deadletter"
 RUNS = "runs"
 
 
-class ManifestError(ValueError):
+class ManifestError(NeckheadError, ValueError):
     """A manifest or commit record that is missing, malformed or from another job."""
 
 

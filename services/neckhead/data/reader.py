@@ -13,9 +13,10 @@ from neckhead.data import shard as shard_format
 from neckhead.data.grid import GridSpec
 from neckhead.data.split import SPLITS, split_codes
 from neckhead.data.storage import Storage
+from neckhead.errors import NeckheadError
 
 
-class DatasetError(ValueError):
+class DatasetError(NeckheadError, ValueError):
     """The dataset is incomplete, corrupt or not what the caller asked for."""
 
 

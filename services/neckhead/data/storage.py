@@ -16,10 +16,12 @@ from pathlib import Path
 import fsspec
 from fsspec.implementations.local import LocalFileSystem
 
+from neckhead.errors import NeckheadError
+
 TMP_MARK = ".tmp-"
 
 
-class StorageError(OSError):
+class StorageError(NeckheadError, OSError):
     """Storage refused an operation (unwritable, full, unreachable); retrying may help."""
 
 

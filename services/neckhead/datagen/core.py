@@ -26,9 +26,10 @@ from neckhead.data import shard as shard_format
 from neckhead.data import split
 from neckhead.data.grid import GridSpec, ShardPlan
 from neckhead.data.storage import Storage, StorageError
+from neckhead.errors import NeckheadError
 
 
-class DatagenError(Exception):
+class DatagenError(NeckheadError):
     """A user-facing data-generation error (bad output dir, job mismatch, unreachable broker...)."""
 
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import onnxruntime as ort
 
+from neckhead.errors import NeckheadError
 from neckhead.inference.fields import FieldError, InputPlan, plan_inputs
 from neckhead.modelcard.card import utc_now
 from neckhead.modelcard.registry import ModelVersion, Registry, RegistryError
@@ -34,12 +35,12 @@ ORT_TO_OIP = {"tensor(float)": "FP32", "tensor(double)": "FP64", "tensor(float16
               "tensor(string)": "BYTES", "tensor(bfloat16)": "BF16"}
 
 
-class ModelLoadError(RuntimeError):
+class ModelLoadError(NeckheadError, RuntimeError):
     """A model that cannot be served: unknown reference, files that disagree with the card, a bad interface, or a
     failed warm-up."""
 
 
-class UnknownModelError(LookupError):
+class UnknownModelError(NeckheadError, LookupError):
     """No such model or version is served (404)."""
 
 

@@ -26,6 +26,7 @@ from jsonschema import Draft202012Validator
 from jsonschema.exceptions import best_match
 
 from neckhead import __version__
+from neckhead.errors import NeckheadError
 
 FORMAT = "neckhead.model/1"
 CARD_FILE = "model.json"
@@ -115,7 +116,7 @@ MODEL_CARD_SCHEMA: dict[str, Any] = {
 _VALIDATOR = Draft202012Validator(MODEL_CARD_SCHEMA)
 
 
-class ModelCardError(ValueError):
+class ModelCardError(NeckheadError, ValueError):
     """A model card that is missing, malformed, invalid, or does not belong to the ONNX file beside it."""
 
 

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from neckhead.errors import NeckheadError
 from neckhead.modelcard.card import (
     CARD_FILE,
     ONNX_FILE,
@@ -52,7 +53,7 @@ PROMOTED_FILE = "promoted.json"
 _MAX_TRIES = 1000
 
 
-class RegistryError(LookupError):
+class RegistryError(NeckheadError, LookupError):
     """An unknown model or version, an invalid name or reference, or a model whose files do not agree."""
 
 

@@ -35,6 +35,7 @@ from typing import Any, Final, Literal
 
 import numpy as np
 
+from neckhead.errors import NeckheadError
 from neckhead.simulation.face import EXPRESSIONS
 
 EYE_MIDPOINT_NEUTRAL_M: Final = np.array([0.0946, 0.0, 0.170])
@@ -61,7 +62,7 @@ _TOP_KEYS: Final = ("name", "duration_s", "dt_s", "description", "tags", "expect
 _TOP_REQUIRED: Final = ("name", "duration_s", "target", "shoulders")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(NeckheadError, ValueError):
     """Names the file and the field, e.g. "level_orbit.json: target.keys[3][0]: times must increase (2.0 after 2.5)"."""
 
     def __init__(self, detail: str, *, source: str = "", path: str = "") -> None:

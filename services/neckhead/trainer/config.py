@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
+from neckhead.errors import NeckheadError
+
 Arch = Literal["sda", "shallow", "mlp", "state"]
 Preset = Literal["paper", "fast"]
 ARCHS: tuple[Arch, ...] = ("sda", "shallow", "mlp", "state")
@@ -13,7 +15,7 @@ PRESETS: tuple[Preset, ...] = ("paper", "fast")
 PAIR_INPUTS = {"sda": "activations", "mlp": "activations", "state": "state", "shallow": "target"}
 
 
-class ConfigError(ValueError):
+class ConfigError(NeckheadError, ValueError):
     """An invalid training configuration."""
 
 

@@ -24,6 +24,7 @@ import onnx
 import onnxruntime as ort
 import torch
 
+from neckhead.errors import NeckheadError
 from neckhead.modelcard.card import write_bytes_atomic
 
 OPSET = 20
@@ -33,7 +34,7 @@ OPSET = 20
 _NOISY_LOGGERS = ("torch.onnx._internal.exporter._registration",)
 
 
-class ExportError(RuntimeError):
+class ExportError(NeckheadError, RuntimeError):
     """The module could not be exported, or the ONNX graph does not compute what the module computes."""
 
 

@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from neckhead.data.pairs import PairSampler, PairSpec, PoseTable, input_columns
 from neckhead.data.reader import Dataset, DatasetError
+from neckhead.errors import NeckheadError
 from neckhead.trainer.config import TrainConfig
 from neckhead.trainer.events import ProgressLog
 from neckhead.trainer.models import ActivationNet, build_model, dae_stage
@@ -40,7 +41,7 @@ CHUNK_PAIRS = 65_536
 """Pairs are sampled in chunks of this many and then cut into mini-batches."""
 
 
-class TrainingError(Exception):
+class TrainingError(NeckheadError):
     """A user-facing training failure (bad dataset, incompatible checkpoint, NaN loss...)."""
 
 
