@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.setup-stamp
 
-.PHONY: setup demo test lint typecheck unit bench-statics bench-datagen clean
+.PHONY: setup demo test lint typecheck unit bench-statics bench-datagen proto clean
 
 setup: $(STAMP)
 
@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[bench,peer,datagen,trainer,inference,dev]"
+	$(BIN)/python -m pip install --quiet -e ".[bench,peer,datagen,trainer,inference,sim,dev]"
 	touch $(STAMP)
 
 demo: setup
@@ -39,6 +39,10 @@ bench-statics: setup
 bench-datagen: setup
 	mkdir -p out
 	$(BIN)/neckhead bench datagen --out out/datagen.json
+
+# Regenerate the Python protobuf code of proto/neckhead/v1/sim.proto (committed; a unit test checks it is current).
+proto: setup
+	$(BIN)/python scripts/gen_proto.py
 
 clean:
 	rm -rf $(VENV) out .mypy_cache .ruff_cache .pytest_cache
