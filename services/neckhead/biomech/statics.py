@@ -46,15 +46,33 @@ class StaticsSettings:
     infeasible_penalty: float = 1e6
     """Weight w of the moment residual in the penalized least-squares fallback."""
     warm_start: bool = True
+    passive_fibre_force: bool = True
+    """Count the muscles' passive fibre force (their force at activation 0). False drops it, as OpenSim's Static
+    Optimization does (the `bench statics --vs-opensim` equal-assumptions mode)."""
+    min_activation: float = 0.0
+    """Lower bound of every activation; OpenSim's SO uses its muscles' minimum control (0.01 for Millard muscles).
+    The cost is min sum(a^2) either way, which is OpenSim's default (activation exponent 2)."""
 
     def __post_init__(self) -> None:
         if self.solver not in ("daqp", "osqp", "quadprog"):
             raise ValueError(f"unknown solver {self.solver!r}; choose daqp, osqp or quadprog")
         if not self.feasibility_tol_nm > 0 or not self.infeasible_penalty > 0:
             raise ValueError("feasibility_tol_nm and infeasible_penalty must be positive")
+        if not 0.0 <= self.min_activation < 1.0:
+            raise ValueError(f"min_activation must be in [0, 1), got {self.min_activation}")
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The settings as saved with a dataset; the OpenSim-assumption fields only when they differ from their
+        defaults, so the job identity of every default dataset stays what it was."""
+        d = asdict(self)
+        for name in _ASSUMPTION_FIELDS:
+            if d[name] == _DEFAULTS[name]:
+                del d[name]
+        return d
+
+
+_ASSUMPTION_FIELDS = ("passive_fibre_force", "min_activation")
+_DEFAULTS: dict[str, Any] = {"passive_fibre_force": True, "min_activation": 0.0}
 
 
 @dataclass
@@ -93,7 +111,7 @@ class StaticOptimizer:
         self.numeric_ik = None if self.split_ik is not None else NumericIK(model)
         self._moment = np.zeros((m.nu, m.nv))
         n = model.n_muscles
-        self._lower = np.zeros(n)
+        self._lower = np.full(n, self.settings.min_activation)
         self._upper = np.ones(n)
         self._hessian = np.eye(n)
         self._last_x: np.ndarray | None = None
@@ -130,6 +148,8 @@ class StaticOptimizer:
         d.ctrl[ids] = 1.0
         mujoco.mj_fwdActuation(m, d)
         gain = d.actuator_force[ids] - bias
+        if not self.settings.passive_fibre_force:
+            bias = np.zeros_like(bias)
         mujoco.mju_sparse2dense(self._moment, d.actuator_moment, d.moment_rownnz, d.moment_rowadr, d.moment_colind)
         moment = self._moment[np.ix_(ids, model.neck_dofs)]  # (n_muscles, n_neck_dofs)
         tau = d.qfrc_bias[model.neck_dofs] - d.qfrc_passive[model.neck_dofs]
