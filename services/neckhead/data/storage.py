@@ -16,9 +16,11 @@ from pathlib import Path
 import fsspec
 from fsspec.implementations.local import LocalFileSystem
 
+from neckhead.atomic import TMP_MARK, write_bytes_atomic
 from neckhead.errors import NeckheadError
 
-TMP_MARK = ".tmp-"
+__all__ = ["TMP_MARK", "Storage", "StorageError"]
+
 
 
 class StorageError(NeckheadError, OSError):
@@ -87,7 +89,11 @@ class Storage:
             raise StorageError(f"cannot create {self.path(rel)}: {exc}") from exc
 
     def write_atomic(self, rel: str, data: bytes) -> None:
-        """Write all of `data` or nothing under `rel`."""
+        """Write all of `data` or nothing under `rel`.
+
+        Local: `neckhead.atomic.write_bytes_atomic` (a unique temporary beside the target, renamed over it). A
+        remote store (s3://, memory://, ...) keeps its own path: one PUT, which object stores make atomic.
+        """
         target = self.path(rel)
         if not self.is_local:
             try:
@@ -95,25 +101,9 @@ class Storage:
             except OSError as exc:
                 raise StorageError(f"cannot write {target}: {exc}") from exc
             return
-        directory = os.path.dirname(target)
-        tmp = os.path.join(directory, f".{os.path.basename(target)}{TMP_MARK}{uuid.uuid4().hex}")
         try:
-            os.makedirs(directory, exist_ok=True)
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-            try:
-                view = memoryview(data)
-                while view:
-                    view = view[os.write(fd, view):]
-                if self.fsync:
-                    os.fsync(fd)
-            finally:
-                os.close(fd)
-            os.replace(tmp, target)
-        except BaseException as exc:
-            with contextlib.suppress(OSError):
-                Path(tmp).unlink(missing_ok=True)
-            if not isinstance(exc, OSError):
-                raise
+            write_bytes_atomic(target, data, fsync=self.fsync, make_parents=True)
+        except OSError as exc:
             reason = "storage is full" if exc.errno == errno.ENOSPC else str(exc)
             raise StorageError(f"cannot write {target}: {reason}") from exc
 

@@ -14,8 +14,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import uuid
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path, PurePath
@@ -26,6 +24,7 @@ from jsonschema import Draft202012Validator
 from jsonschema.exceptions import best_match
 
 from neckhead import __version__
+from neckhead.atomic import write_bytes_atomic
 from neckhead.errors import NeckheadError
 
 FORMAT = "neckhead.model/1"
@@ -246,29 +245,10 @@ def dumps(card: dict[str, Any]) -> bytes:
     return (json.dumps(card, indent=2, sort_keys=True, allow_nan=False, ensure_ascii=False) + "\n").encode()
 
 
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """All of `data` at `path` or nothing: a temporary file beside it, fsynced, then renamed over it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex}"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-    try:
-        try:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(fd, view):]
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def write_card(card: dict[str, Any], path: Path) -> None:
     """Validate `card` and write it to `path` atomically (see `dumps` for the layout)."""
     validate_card(card)
-    write_bytes_atomic(Path(path), dumps(card))
+    write_bytes_atomic(Path(path), dumps(card), make_parents=True)
 
 
 def read_card(path: Path) -> dict[str, Any]:

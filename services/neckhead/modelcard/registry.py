@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from neckhead.atomic import write_bytes_atomic
 from neckhead.errors import NeckheadError
 from neckhead.modelcard.card import (
     CARD_FILE,
@@ -42,7 +43,6 @@ from neckhead.modelcard.card import (
     read_card,
     utc_now,
     verify_onnx,
-    write_bytes_atomic,
 )
 
 NAME_RE = re.compile(r"[a-z0-9][a-z0-9._-]{0,63}")

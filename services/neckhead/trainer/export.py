@@ -24,8 +24,8 @@ import onnx
 import onnxruntime as ort
 import torch
 
+from neckhead.atomic import write_bytes_atomic
 from neckhead.errors import NeckheadError
-from neckhead.modelcard.card import write_bytes_atomic
 
 OPSET = 20
 """The ONNX opset of every export (torch 2.13's default; ONNX Runtime 1.31 runs it)."""
@@ -194,5 +194,5 @@ def export_onnx(module: torch.nn.Module, example_inputs: np.ndarray, path: Path,
         "n_inputs": int(x.shape[1]),
         "n_outputs": int(expected.shape[1]),
     }
-    write_bytes_atomic(Path(path), data)
+    write_bytes_atomic(Path(path), data, make_parents=True)
     return summary

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -30,6 +29,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from neckhead.atomic import atomic_write
 from neckhead.data.pairs import PairSampler, PairSpec, PoseTable, input_columns
 from neckhead.data.reader import Dataset, DatasetError
 from neckhead.errors import NeckheadError
@@ -67,14 +67,8 @@ def _device(cfg: TrainConfig) -> torch.device:
 
 
 def _save_atomic(obj: dict[str, Any], path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path) as fh:
+        torch.save(obj, fh)
 
 
 @dataclass

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -13,6 +12,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from neckhead.atomic import write_text_atomic
 from neckhead.modelcard.card import build_card, write_card
 from neckhead.trainer.config import TrainConfig
 from neckhead.trainer.export import export_onnx
@@ -31,9 +31,8 @@ class RunResult:
 
 
 def _write_json(path: Path, obj: dict[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
-    os.replace(tmp, path)
+    """`obj` as indented JSON at `path`, atomically (a unique temporary, removed if anything fails)."""
+    write_text_atomic(path, json.dumps(obj, indent=2) + "\n")
 
 
 def prepare_run_dir(run_dir: Path, resume: bool) -> None:
