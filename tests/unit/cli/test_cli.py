@@ -52,11 +52,10 @@ def test_bad_input_exits_nonzero_with_a_clear_message(args: list[str], message: 
     assert message in capsys.readouterr().err
 
 
-def test_nan_angle_is_rejected_by_the_parser(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["solve", "--yaw-deg", "nan", "--pitch-deg", "0"])
-    assert exc.value.code == 2
-    assert "must be finite" in capsys.readouterr().err
+def test_nan_angle_is_rejected_by_the_parser_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["solve", "--yaw-deg", "nan", "--pitch-deg", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("neckhead: error: solve: argument --yaw-deg: must be finite") and err.count("\n") == 1
 
 
 def test_export_with_unknown_body_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

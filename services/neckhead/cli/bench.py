@@ -1,0 +1,177 @@
+"""`neckhead bench statics | datagen | train | sim | api`: benchmarks writing JSON (+ plots); flags checked first."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from neckhead.cli.common import (
+    CliError,
+    _check_model_args,
+    _model,
+    check_dataset,
+    check_model_dir,
+    check_out_dir,
+    check_out_file,
+    is_nonempty_dir,
+    write_json,
+)
+from neckhead.cli.eval import _loop_settings
+
+DEFAULT_BENCH_BROKER = "redis://127.0.0.1:6379/0"
+MAX_HEAD_RANGE_DEG = 90.0
+
+
+def cmd_bench_statics(args: argparse.Namespace) -> int:
+    from neckhead.bench.statics import StaticsBenchConfig, run_statics_bench
+
+    check_out_file(args.out, "--out")
+    if not 0.0 < args.head_range_deg <= MAX_HEAD_RANGE_DEG:
+        raise CliError(f"--head-range-deg must be in (0, {MAX_HEAD_RANGE_DEG:g}], got {args.head_range_deg:g}")
+    _check_model_args(args)
+    model = _model(args)
+    if args.vs_opensim:
+        from neckhead.bench.opensim_peer import INSTALL_HINT, opensim_available
+
+        if not opensim_available():
+            raise CliError(f"--vs-opensim needs OpenSim: {INSTALL_HINT}")
+        if model.name != "neck6d":
+            raise CliError("--vs-opensim compares on neck6d: pass --mjcf .../neck6d.xml --head-body skull "
+                           "--base-body spine")
+    tilt = args.mjcf is None if args.tilt is None else args.tilt
+    cfg = StaticsBenchConfig(samples=args.samples, hold_poses=args.hold_poses, tilt_shoulders=tilt,
+                             head_range_deg=args.head_range_deg, seed=args.seed, vs_opensim=args.vs_opensim,
+                             plot=args.out.with_suffix(".png"))
+    result = run_statics_bench(model, cfg)
+    write_json(args.out, result)
+    print(json.dumps(result["summary"], indent=2))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _check_keep(keep: Path) -> None:
+    """--keep is emptied first: only a directory that is new, empty or an earlier bench's dataset."""
+    from neckhead.data.manifest import MANIFEST
+
+    check_out_dir(keep, "--keep")
+    if is_nonempty_dir(keep) and not (keep / MANIFEST).is_file():
+        raise CliError(f"--keep: {keep} is not empty and not a neckhead dataset; the bench would delete it")
+
+
+def cmd_bench_datagen(args: argparse.Namespace) -> int:
+    from urllib.parse import urlsplit
+
+    from neckhead.bench.datagen import DatagenBenchConfig, run_datagen_bench
+
+    check_out_file(args.out, "--out")
+    broker = args.broker or os.environ.get("NECKHEAD_BROKER_URL") or DEFAULT_BENCH_BROKER
+    if urlsplit(broker).scheme not in ("redis", "rediss"):
+        raise CliError(f"--broker: the datagen bench measures Celery on Redis: need redis://HOST:PORT/DB, got "
+                       f"{broker!r}")
+    if args.keep is not None:
+        _check_keep(args.keep)
+    cfg = DatagenBenchConfig(broker_url=broker, workers=args.workers, grid=args.grid, keep_dir=args.keep,
+                             plot=args.out.with_suffix(".png"))
+    result = run_datagen_bench(cfg)
+    write_json(args.out, result)
+    print(json.dumps(result["summary"], indent=2))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_bench_train(args: argparse.Namespace) -> int:
+    from neckhead.bench.train import Fig4Config, StaticAccuracyConfig, fig4_curves, static_accuracy
+
+    check_out_file(args.out, "--out")
+    check_dataset(args.data, "--data")
+    if args.model is not None:
+        check_model_dir(args.model, "--model")
+    if args.model is None and not args.fig4 and not args.paper_timing:
+        raise CliError("nothing to measure: pass --model, or leave --fig4 or --paper-timing on")
+    result: dict[str, Any] = {"data": str(args.data)}
+    if args.model is not None:
+        print(f"static accuracy of {args.model} on {args.pairs} test pairs ...")
+        result["static_accuracy"] = static_accuracy(args.model, str(args.data), StaticAccuracyConfig(pairs=args.pairs))
+        sa = result["static_accuracy"]
+        print(f"  network: median {sa['network']['median_deg']:.3f}°, p95 {sa['network']['p95_deg']:.3f}°; "
+              f"oracle median {sa['oracle']['median_deg']:.3f}°")
+        metrics_file = args.model / "metrics.json"
+        result["model_metrics"] = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+    if args.paper_timing:
+        from neckhead.bench.train import paper_preset_timing
+
+        print("timing the paper preset (SGD, batch 32, one thread) per layer ...")
+        result["paper_preset_timing"] = paper_preset_timing(str(args.data))
+        print(f"  pretraining projected to {result['paper_preset_timing']['pretraining_projected_h']:.1f} h")
+    if args.fig4:
+        cfg = Fig4Config(pairs_per_epoch=args.pairs_per_epoch, finetune_epochs=args.epochs)
+        print(f"Fig. 4: depths {cfg.depths}, with/without pretraining, {cfg.finetune_epochs} epochs of "
+              f"{cfg.pairs_per_epoch:,} pairs ...")
+        with tempfile.TemporaryDirectory(prefix="neckhead-fig4-") as work:
+            result["fig4"] = fig4_curves(str(args.data), cfg, Path(work))
+        from neckhead.bench.plots import plot_fig4
+
+        plot_fig4(result["fig4"], args.out.with_suffix(".png"))
+    write_json(args.out, result)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _check_bench_sim(args: argparse.Namespace) -> None:
+    """Every controller loads and fits the model, every scenario parses, before the worker pool starts."""
+    from neckhead.bench.sim import controller_specs
+    from neckhead.biomech.model import builtin_model
+    from neckhead.control.controllers import build_controller
+    from neckhead.simulation.scenario import load_scenario
+
+    check_out_file(args.out, "--out")
+    for flag, run in (("--sda", args.sda), ("--state", args.state), ("--shallow", args.shallow)):
+        if run is not None:
+            check_model_dir(run, flag)
+    for ref in args.scenario or []:
+        load_scenario(ref)
+    model = builtin_model()
+    for _label, spec in controller_specs(args.sda, args.state, args.shallow):
+        build_controller(spec, model)
+    if args.dt2ms:
+        _loop_settings(args, physics_dt_s=0.002)
+
+
+def cmd_bench_sim(args: argparse.Namespace) -> int:
+    from neckhead.bench.sim import run_bench
+
+    loop = _loop_settings(args)
+    _check_bench_sim(args)
+    report = run_bench(args.out, sda=args.sda, state=args.state, shallow=args.shallow, scenario_refs=args.scenario,
+                       workers=args.workers, dt2ms=args.dt2ms, loop=loop)
+    write_json(args.out, report, allow_nan=False)
+    print(report["table_markdown"])
+    for name, check in report["acceptance"].items():
+        if isinstance(check, dict):
+            print(f"{name}: {'PASS' if check.get('pass') else 'FAIL'}")
+    print(f"wrote {args.out} and {report['plot']} ({report['wall_s']:.0f} s)")
+    return 0
+
+
+def cmd_bench_api(args: argparse.Namespace) -> int:
+    from neckhead.bench.api import ApiBenchConfig, run_api_bench
+    from neckhead.modelcard.registry import Registry
+
+    check_out_file(args.out, "--out")
+    if args.registry is not None and not args.registry.is_dir():
+        raise CliError(f"--registry: no registry directory at {args.registry}")
+    Registry(args.registry or Path("out/registry")).resolve(args.model, promoted=True)
+    cfg = ApiBenchConfig(model=args.model, registry=args.registry, duration_s=args.duration_s,
+                         max_requests=args.requests, rate=args.rate, pin=args.pin, plot=args.out.with_suffix(".png"),
+                         server_log=args.out.with_suffix(".server.log"))
+    result, _ = run_api_bench(cfg)
+    write_json(args.out, result)
+    print(json.dumps(result["summary"], indent=2))
+    for name, check in result["pass"].items():
+        print(f"{name}: {'PASS' if check['pass'] else 'FAIL'} (measured {check['measured']}, target {check['target']})")
+    print(f"wrote {args.out}, {cfg.plot} and {cfg.server_log}")
+    return 0

@@ -1,0 +1,258 @@
+"""The argument parser, one `add_*_parser(sub)` per command group, in the order `neckhead --help` lists them."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import NoReturn, TypeAlias
+
+from neckhead import __version__
+from neckhead.cli import bench, datagen, demo, model, serve, sim, solve, train
+from neckhead.cli import eval as eval_cmd
+from neckhead.cli.common import _add_model_args, _count, _count0, _finite, _non_negative, _port, _positive
+from neckhead.errors import NeckheadError
+
+DESCRIPTION = "The `neckhead` command: thin wrappers over the core; every failure is a clear message and exit code 2."
+
+
+Sub: TypeAlias = "argparse._SubParsersAction[Parser]"
+
+
+class UsageError(NeckheadError):
+    """A command line argparse refuses (unknown flag, missing argument, bad value)."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, except that a bad command line is a UsageError (one line, exit 2) instead of usage + SystemExit."""
+
+    def error(self, message: str) -> NoReturn:
+        command = self.prog.removeprefix("neckhead").strip()
+        where = f"{command}: " if command else ""
+        raise UsageError(f"{where}{message} (see `{self.prog} --help`)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(prog="neckhead", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"neckhead {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_model_parser(sub)
+    add_solve_parser(sub)
+    bench_sub = add_bench_parser(sub)
+    add_bench_statics_parser(bench_sub)
+    add_datagen_parser(sub)
+    add_worker_parser(sub)
+    add_bench_datagen_parser(bench_sub)
+    add_train_parser(sub)
+    add_eval_parser(sub)
+    add_bench_sim_parser(bench_sub)
+    add_bench_train_parser(bench_sub)
+    add_serve_parser(sub)
+    add_bench_api_parser(bench_sub)
+    add_sim_parser(sub)
+    add_demo_parser(sub)
+    return parser
+
+
+def add_model_parser(sub: Sub) -> None:
+    group = sub.add_parser("model", help="inspect or export the neck-head model").add_subparsers(dest="model_cmd",
+                                                                                              required=True)
+    info = group.add_parser("info", help="bodies, DOFs, muscles per layer, anatomy hash")
+    info.add_argument("--json", action="store_true")
+    _add_model_args(info)
+    info.set_defaults(func=model.cmd_model_info)
+    export = group.add_parser("export", help="write a standalone MJCF (opens in python -m mujoco.viewer)")
+    export.add_argument("out", type=Path)
+    _add_model_args(export)
+    export.set_defaults(func=model.cmd_model_export)
+
+
+def add_solve_parser(sub: Sub) -> None:
+    p = sub.add_parser("solve", help="IK + static optimization of one pose (angles relative to the shoulders)")
+    p.add_argument("--yaw-deg", type=_finite, required=True)
+    p.add_argument("--pitch-deg", type=_finite, required=True)
+    p.add_argument("--shoulder-pitch-deg", type=_finite, default=0.0)
+    p.add_argument("--shoulder-roll-deg", type=_finite, default=0.0)
+    p.add_argument("--solver", choices=["daqp", "osqp", "quadprog"], default="daqp")
+    p.add_argument("--hold-s", type=_non_negative, default=0.0, help="then simulate this long with the reflex")
+    p.add_argument("--kp", type=_non_negative, default=20.0)
+    p.add_argument("--kd", type=_non_negative, default=1.0)
+    p.add_argument("--json", action="store_true")
+    _add_model_args(p)
+    p.set_defaults(func=solve.cmd_solve)
+
+
+def add_bench_parser(sub: Sub) -> Sub:
+    return sub.add_parser("bench", help="benchmarks (JSON out)").add_subparsers(dest="bench_cmd", required=True)
+
+
+def add_bench_statics_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser("statics", help="IK + statics speed, QP solvers, pose hold")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--samples", type=_count, default=20_000)
+    p.add_argument("--hold-poses", type=_count0, default=200)
+    p.add_argument("--head-range-deg", type=_positive, default=50.0)
+    p.add_argument("--seed", type=_count0, default=0)
+    p.add_argument("--tilt", action=argparse.BooleanOptionalAction, default=None,
+                   help="tilt the shoulders over the paper grid (default: on for neck72, off for --mjcf)")
+    p.add_argument("--vs-opensim", action="store_true", help="also run OpenSim's Static Optimization")
+    _add_model_args(p)
+    p.set_defaults(func=bench.cmd_bench_statics)
+
+
+def add_datagen_parser(sub: Sub) -> None:
+    p = sub.add_parser("datagen", help="generate a training set on the Celery farm (see also: status, resume)")
+    p.add_argument("--grid", help="tiny, small, paper, a grid .json or inline head=A:B:S,shoulders=A:B:S,shard=K")
+    p.add_argument("--out", help="dataset directory or fsspec URL (e.g. s3://bucket/prefix)")
+    p.add_argument("--broker", help="redis://host:port/db (default: $NECKHEAD_BROKER_URL, else 'embedded')")
+    p.add_argument("--workers", type=_count0, help="local worker processes to start (default: CPU count; 0 = "
+                   "only remote workers)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_model_args(p)
+    p.set_defaults(func=datagen.cmd_datagen)
+    datagen_sub = p.add_subparsers(dest="datagen_cmd")
+    resume = datagen_sub.add_parser("resume", help="re-enqueue exactly the shards that storage lacks")
+    resume.add_argument("dir")
+    resume.add_argument("--broker")
+    resume.add_argument("--workers", type=_count0)
+    resume.add_argument("--json", action="store_true")
+    resume.add_argument("--quiet", action="store_true")
+    resume.set_defaults(func=datagen.cmd_datagen_resume)
+    status = datagen_sub.add_parser("status", help="what storage holds and what the farm is doing")
+    status.add_argument("dir")
+    status.add_argument("--broker")
+    status.add_argument("--json", action="store_true")
+    status.add_argument("--verify", action="store_true", help="also check every shard's sha256")
+    status.set_defaults(func=datagen.cmd_datagen_status)
+
+
+def add_worker_parser(sub: Sub) -> None:
+    p = sub.add_parser("worker", help="a data-farm worker: joins the broker's queue (run one per machine)")
+    p.add_argument("--broker", help="redis://host:port/db (default: $NECKHEAD_BROKER_URL, else 'embedded')")
+    p.add_argument("--concurrency", type=_count, help="pool processes (default: CPU count)")
+    p.add_argument("--loglevel", default="INFO")
+    p.add_argument("--check", action="store_true", help="health check: exit 0 if this host's pool processes "
+                   "heartbeat (for container healthchecks)")
+    p.set_defaults(func=datagen.cmd_worker)
+
+
+def add_bench_datagen_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser("datagen", help="the paper grid through Celery + Redis vs the raw statics rate")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--broker", help="redis URL (default: $NECKHEAD_BROKER_URL or redis://127.0.0.1:6379/0)")
+    p.add_argument("--workers", type=_count, default=2)
+    p.add_argument("--grid", choices=["tiny", "small", "paper"], default="paper")
+    p.add_argument("--keep", type=Path, help="keep the generated dataset in this directory")
+    p.set_defaults(func=bench.cmd_bench_datagen)
+
+
+def add_train_parser(sub: Sub) -> None:
+    p = sub.add_parser("train", help="train a controller network on a dataset and export ONNX + model card")
+    p.add_argument("--data", type=Path, required=True, help="dataset directory written by `neckhead datagen`")
+    p.add_argument("--out", type=Path, required=True, help="run directory (checkpoint, progress, model)")
+    p.add_argument("--arch", choices=["sda", "shallow", "mlp", "state"], default="sda")
+    p.add_argument("--preset", choices=["paper", "fast"], default="fast")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    p.add_argument("--time-cap-min", type=_positive, help="stop training after this long, then evaluate/export")
+    p.add_argument("--pairs-per-epoch", type=_count)
+    p.add_argument("--pretrain-epochs-per-layer", type=_count0)
+    p.add_argument("--finetune-max-epochs", type=_count)
+    p.add_argument("--batch-size", type=_count)
+    p.add_argument("--seed", type=_count0, default=0)
+    p.add_argument("--threads", type=_count0, default=0, help="torch CPU threads (0: one per core)")
+    p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="auto")
+    p.add_argument("--no-verify", action="store_true", help="skip the dataset's sha256 check")
+    p.add_argument("--register", type=Path, help="also add the model to this registry directory")
+    p.add_argument("--name", help="registry name (default: ARCH-PRESET)")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--aggregate", type=_count0, default=0, metavar="N",
+                   help="then N rounds of closed-loop aggregation (DAgger): roll out, label, fine-tune")
+    p.add_argument("--aggregate-scenarios", type=_count, default=8, help="random scenarios per aggregation round")
+    p.add_argument("--aggregate-duration-s", type=_positive, default=12.0, help="length of each of them")
+    _add_model_args(p)
+    p.set_defaults(func=train.cmd_train)
+
+
+def add_eval_parser(sub: Sub) -> None:
+    p = sub.add_parser("eval", help="run a controller on a scenario in the closed loop: metrics JSON + plot")
+    p.add_argument("--controller", required=True,
+                   help="oracle, reflex, a model directory or model.onnx, or http://HOST:PORT/MODEL[@vN]")
+    p.add_argument("--scenario", required=True, help="a scenario .json or a library name")
+    p.add_argument("--out", type=Path, required=True, help="metrics JSON")
+    p.add_argument("--plot", type=Path, help="plot PNG (default: beside --out)")
+    p.add_argument("--setpoint", choices=["sensed", "level"],
+                   help="reflex setpoint frame (default: level for the shallow baseline, else sensed)")
+    eval_cmd._add_loop_args(p)
+    _add_model_args(p)
+    p.set_defaults(func=eval_cmd.cmd_eval)
+
+
+def add_bench_sim_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser("sim", help="every scenario x every controller in the closed loop (table + plots)")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--sda", type=Path, help="SdA run directory (its aggregated/ model is used too)")
+    p.add_argument("--state", type=Path, help="proprioceptive-input run directory")
+    p.add_argument("--shallow", type=Path, help="shallow-baseline run directory")
+    p.add_argument("--scenario", action="append", help="only these scenarios (repeatable; default: the library)")
+    p.add_argument("--workers", type=_count, default=2)
+    p.add_argument("--dt2ms", action=argparse.BooleanOptionalAction, default=True,
+                   help="also run the aggregated SdA at 2 ms physics steps")
+    eval_cmd._add_loop_args(p)
+    p.set_defaults(func=bench.cmd_bench_sim)
+
+
+def add_bench_train_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser("train", help="paper Fig. 4 (depth x pretraining) and a model's static accuracy")
+    p.add_argument("--data", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--model", type=Path, help="a run or model directory (model.onnx + model.json) to check")
+    p.add_argument("--pairs", type=_count, default=500, help="test pairs for the static accuracy")
+    p.add_argument("--fig4", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument("--paper-timing", action=argparse.BooleanOptionalAction, default=True,
+                   help="time the paper preset per layer and project its full schedule")
+    p.add_argument("--pairs-per-epoch", type=_count, default=100_000)
+    p.add_argument("--epochs", type=_count, default=8)
+    p.set_defaults(func=bench.cmd_bench_train)
+
+
+def add_serve_parser(sub: Sub) -> None:
+    p = sub.add_parser("serve", help="the inference API: OIP v2 + /v1/activations over FastAPI + ONNX Runtime")
+    p.add_argument("--model", action="append", metavar="PATH_OR_NAME",
+                   help="registry NAME (its promoted version, else the newest), NAME@vN, NAME:latest, or a path to "
+                   "a model directory or model.onnx; repeat to serve several side by side (default: $NECKHEAD_MODELS)")
+    p.add_argument("--registry", type=Path, help="model registry directory (default: $NECKHEAD_REGISTRY_DIR, "
+                   "else out/registry)")
+    p.add_argument("--host", help="listen address (default: $NECKHEAD_HOST, else 127.0.0.1)")
+    p.add_argument("--port", type=_port, help="listen port (default: $NECKHEAD_PORT, else 8000)")
+    p.set_defaults(func=serve.cmd_serve)
+
+
+def add_bench_api_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser("api", help="the inference API under load (real uvicorn on loopback) vs raw ONNX Runtime")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--model", required=True, help="registry reference or model path (as for `serve --model`)")
+    p.add_argument("--registry", type=Path, help="model registry directory (default: out/registry)")
+    p.add_argument("--duration-s", type=_positive, default=5.0, help="length of each measured phase")
+    p.add_argument("--requests", type=_count, default=50_000, help="cap on the requests of each phase")
+    p.add_argument("--rate", type=_positive, default=500.0, help="open-loop rate of the batch-1 latency phase")
+    p.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
+                   help="server on core 0, load generator on core 1")
+    p.set_defaults(func=bench.cmd_bench_api)
+
+
+def add_sim_parser(sub: Sub) -> None:
+    p = sub.add_parser("sim", help="the simulation service: the closed loop live, streamed to the browser viewer")
+    p.add_argument("--host", help="listen address (default: the service's)")
+    p.add_argument("--port", type=_port, help="listen port (default: the service's)")
+    p.add_argument("--controller", help="oracle, reflex, a model directory or model.onnx, or "
+                   "http://HOST:PORT/MODEL[@vN] (default: the service's)")
+    p.add_argument("--model", metavar="NAME", help="registered neck-head model, e.g. neck72 (default: the service's)")
+    p.set_defaults(func=sim.cmd_sim)
+
+
+def add_demo_parser(sub: Sub) -> None:
+    p = sub.add_parser("demo", help=demo.DEMO_HELP)
+    p.add_argument("--quick", action="store_true", help="coarser sweep and the tiny grid")
+    p.add_argument("--data", type=Path, default=Path("out") / "demo-data", help="where the farm writes the dataset")
+    p.add_argument("--run", type=Path, default=Path("out") / "demo-run", help="where the demo model is trained")
+    p.set_defaults(func=demo.cmd_demo)
