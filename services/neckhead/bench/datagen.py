@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from neckhead.bench.report import check, verdict
 from neckhead.biomech.model import builtin_model
 from neckhead.biomech.statics import StaticOptimizer, StaticsSettings
 from neckhead.data.grid import GRIDS, GridSpec, ShardPlan
@@ -43,6 +44,32 @@ class DatagenBenchConfig:
     keep_dir: Path | None = None
     """Keep the paper dataset here (default: a temporary directory, deleted)."""
     plot: Path | None = None
+
+
+TARGETS = {"paper_wall_s": 300.0, "overhead_ratio": 1.15, "speedup_2_vs_1": 1.7}
+
+
+def acceptance(result: dict[str, Any]) -> dict[str, Any]:
+    """The farm's targets on a result (pure: the result dict in, checks out; a part that did not run is
+    `not measured`, never a pass)."""
+    farm, scaling, embedded = result.get("farm"), result.get("scaling"), result.get("embedded")
+    grid = result.get("grid", {}).get("name")
+    checks: dict[str, Any] = {}
+    wall = farm.get("wall_s") if farm and grid == "paper" else None
+    checks["paper_wall_s"] = check(None if wall is None else wall <= TARGETS["paper_wall_s"],
+                                   target=TARGETS["paper_wall_s"], measured=wall, grid=grid)
+    ratio = farm.get("overhead_ratio") if farm else None
+    checks["overhead_ratio"] = check(None if ratio is None else ratio <= TARGETS["overhead_ratio"],
+                                     target=TARGETS["overhead_ratio"], measured=ratio)
+    speedup = scaling.get("speedup_2_vs_1") if scaling else None
+    checks["speedup_2_vs_1"] = check(None if speedup is None else speedup >= TARGETS["speedup_2_vs_1"],
+                                     target=TARGETS["speedup_2_vs_1"], measured=speedup)
+    problems = farm.get("verify_problems") if farm else None
+    checks["dataset_verifies"] = check(None if problems is None else not problems, target=[], measured=problems)
+    identical = embedded.get("identical_to_redis_run") if embedded else None
+    checks["embedded_identical"] = check(identical, target=True, measured=identical)
+    checks["verdict"] = verdict(c for c in checks.values())
+    return checks
 
 
 def _sample(grid: GridSpec, n: int) -> list[ShardPlan]:
@@ -165,6 +192,8 @@ def run_datagen_bench(cfg: DatagenBenchConfig, log: Callable[[str], None] = prin
         "embedded_identical": result.get("embedded", {}).get("identical_to_redis_run"),
         "paper_days": 6.5, "speedup_vs_paper": round(6.5 * 86400 / farm["wall_s"]),
     }
+    result["acceptance"] = acceptance(result)
+    result["summary"]["verdict"] = result["acceptance"]["verdict"]
     if cfg.plot is not None:
         from neckhead.bench.plots import plot_datagen
 

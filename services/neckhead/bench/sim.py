@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from neckhead.bench.report import check, check_all, fmt, verdict
 from neckhead.simulation.loop import LoopSettings
 from neckhead.simulation.scenario import Scenario, library_scenarios, load_scenario
 
@@ -47,21 +48,25 @@ def _run_one(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
         settings = replace(settings, physics_dt_s=loop_kw["physics_dt_s"])
     metrics, rollout = evaluate(_MODEL, controller, scenario, settings)
     metrics["label"] = label
+    metrics["model_dir"] = spec if spec not in ("oracle", "reflex") else None
     metrics["series"] = {"t_s": rollout.t_s[::5].round(3).tolist(),
                          "head_error_deg": np.nan_to_num(rollout.head_error_deg[::5]).round(3).tolist()}
     return metrics
 
 
 def controller_specs(sda: Path | None, state: Path | None, shallow: Path | None) -> list[tuple[str, str]]:
-    """(label, spec) of every controller the bench compares, in table order."""
+    """(label, spec) of every controller the bench compares, in table order. A run directory's `aggregated/` model
+    is used when it exists, and then the label says so."""
     specs: list[tuple[str, str]] = [("oracle", "oracle"), ("reflex_only", "reflex")]
     if sda is not None:
         specs.append(("sda_static", str(sda)))
         if (sda / "aggregated" / "model.onnx").is_file():
             specs.append(("sda_aggregated", str(sda / "aggregated")))
     if state is not None:
-        specs.append(("state", str(state / "aggregated") if (state / "aggregated" / "model.onnx").is_file()
-                      else str(state)))
+        if (state / "aggregated" / "model.onnx").is_file():
+            specs.append(("state (aggregated)", str(state / "aggregated")))
+        else:
+            specs.append(("state", str(state)))
     if shallow is not None:
         specs.append(("shallow_level_setpoint", str(shallow)))
     return specs
@@ -69,7 +74,8 @@ def controller_specs(sda: Path | None, state: Path | None, shallow: Path | None)
 
 def _row(m: dict[str, Any]) -> dict[str, Any]:
     he, ge, hold = m["head_error_deg"], m["gaze_error_deg"], m["hold_head_error_deg"]
-    return {"controller": m["label"], "scenario": m["scenario"], "head_rms_deg": he["rms"], "head_p95_deg": he["p95"],
+    return {"controller": m["label"], "model_dir": m.get("model_dir"), "scenario": m["scenario"],
+            "head_rms_deg": he["rms"], "head_p95_deg": he["p95"],
             "head_max_deg": he["max"], "hold_rms_deg": hold["rms"], "gaze_rms_deg": ge["rms"],
             "max_settle_s": m["steps"]["max_settle_s"], "steps": m["steps"]["count"],
             "all_settled": m["steps"]["all_settled"], "collapsed": m["collapsed"],
@@ -78,36 +84,29 @@ def _row(m: dict[str, Any]) -> dict[str, Any]:
             "face": m["face"]}
 
 
-def _fmt(x: Any, digits: int = 2) -> str:
-    if x is None:
-        return "–"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    return f"{x:.{digits}f}"
-
-
 def table(rows: list[dict[str, Any]]) -> str:
     lines = ["| controller | scenario | head RMS° | p95° | max° | hold RMS° | gaze RMS° | max settle s | collapsed "
              "| RTF |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         coll = f"at {r['collapse_time_s']:.1f} s" if r["collapsed"] else "no"
-        lines.append(f"| {r['controller']} | {r['scenario']} | {_fmt(r['head_rms_deg'])} | {_fmt(r['head_p95_deg'])} | "
-                     f"{_fmt(r['head_max_deg'])} | {_fmt(r['hold_rms_deg'])} | {_fmt(r['gaze_rms_deg'])} | "
-                     f"{_fmt(r['max_settle_s'])} | {coll} | {_fmt(r['realtime_factor'], 1)} |")
+        lines.append(f"| {r['controller']} | {r['scenario']} | {fmt(r['head_rms_deg'])} | {fmt(r['head_p95_deg'])} | "
+                     f"{fmt(r['head_max_deg'])} | {fmt(r['hold_rms_deg'])} | {fmt(r['gaze_rms_deg'])} | "
+                     f"{fmt(r['max_settle_s'])} | {coll} | {fmt(r['realtime_factor'], 1)} |")
     return "\n".join(lines)
 
 
 def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario]) -> dict[str, Any]:
-    """The issue's acceptance checks on this run's rows (pass/fail with the figures behind each)."""
+    """The issue's acceptance checks on this run's rows (pure: rows in, checks out). Each check is pass, fail or
+    `not measured` (none of the rows it needs ran: e.g. no aggregated SdA, no shallow baseline, only level
+    scenarios); `verdict` is pass only when every check passed."""
     by = {(r["controller"], r["scenario"]): r for r in rows}
     tags = {s.name: set(s.tags) for s in scenarios}
     deep = "sda_aggregated"
     checks: dict[str, Any] = {}
     deep_rows = [r for r in rows if r["controller"] == deep]
-    if not deep_rows:
-        return {"note": "no aggregated SdA in this run"}
-    checks["deep_never_collapses"] = {"pass": not any(r["collapsed"] for r in deep_rows),
-                                      "collapsed_on": [r["scenario"] for r in deep_rows if r["collapsed"]]}
+    checks["deep_never_collapses"] = check(not any(r["collapsed"] for r in deep_rows) if deep_rows else None,
+                                           rows=len(deep_rows),
+                                           collapsed_on=[r["scenario"] for r in deep_rows if r["collapsed"]])
     ratio_checks = []
     for r in deep_rows:
         sc_tags = tags.get(r["scenario"], set())
@@ -120,14 +119,17 @@ def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario]) -> dict[st
         ratio_checks.append({"scenario": r["scenario"], "head_rms_deg": rms, "oracle_rms_deg": floor,
                              "ratio": (rms / floor) if rms is not None and floor else None, "limit_deg": limit,
                              "pass": bool(ok)})
-    checks["deep_head_rms_vs_oracle"] = {"pass": all(c["pass"] for c in ratio_checks), "rows": ratio_checks}
+    checks["deep_head_rms_vs_oracle"] = check_all(ratio_checks, rows=ratio_checks)
     step_rows = [r for r in deep_rows if "gaze_steps" in tags.get(r["scenario"], set())]
-    checks["deep_steps_settle_within_0_4_s"] = {
-        "pass": all(r["all_settled"] and r["max_settle_s"] is not None and r["max_settle_s"] <= 0.4 for r in step_rows),
-        "rows": [{"scenario": r["scenario"], "max_settle_s": r["max_settle_s"]} for r in step_rows]}
-    checks["deep_gaze_rms_outside_saccades_le_1_deg"] = {
-        "pass": all(r["gaze_rms_deg"] is not None and r["gaze_rms_deg"] <= 1.0 for r in deep_rows),
-        "max_deg": max((r["gaze_rms_deg"] or 0.0) for r in deep_rows)}
+    checks["deep_steps_settle_within_0_4_s"] = check(
+        all(r["all_settled"] and r["max_settle_s"] is not None and r["max_settle_s"] <= 0.4 for r in step_rows)
+        if step_rows else None,
+        rows=[{"scenario": r["scenario"], "max_settle_s": r["max_settle_s"]} for r in step_rows])
+    gaze = [r["gaze_rms_deg"] for r in deep_rows]
+    checks["deep_gaze_rms_outside_saccades_le_1_deg"] = check(
+        all(g is not None and g <= 1.0 for g in gaze) if gaze else None,
+        rows=len(gaze), max_deg=None if not gaze or None in gaze else max(gaze),
+        unmeasured_scenarios=[r["scenario"] for r in deep_rows if r["gaze_rms_deg"] is None])
     shallow_checks = []
     for r in rows:
         if r["controller"] != "shallow_level_setpoint":
@@ -141,10 +143,11 @@ def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario]) -> dict[st
         worse = bool(r["collapsed"] or (ratio is not None and ratio >= 3))
         shallow_checks.append({"scenario": r["scenario"], "collapsed": r["collapsed"],
                                "head_rms_deg": r["head_rms_deg"], "ratio_to_deep": ratio, "pass": worse})
-    checks["shallow_collapses_or_3x_worse"] = {"pass": all(c["pass"] for c in shallow_checks), "rows": shallow_checks}
+    checks["shallow_collapses_or_3x_worse"] = check_all(shallow_checks, rows=shallow_checks)
     one_ms = [r["realtime_factor"] for r in deep_rows if math.isclose(r["physics_dt_s"], 0.001)]
-    checks["realtime_factor_ge_5"] = {"pass": bool(one_ms) and min(one_ms) >= 5.0,
-                                      "min_at_1ms": min(one_ms) if one_ms else None}
+    checks["realtime_factor_ge_5"] = check(min(one_ms) >= 5.0 if one_ms else None,
+                                           min_at_1ms=min(one_ms) if one_ms else None)
+    checks["verdict"] = verdict(checks.values())
     return checks
 
 
@@ -170,8 +173,8 @@ def run_bench(out: Path, *, sda: Path | None, state: Path | None, shallow: Path 
         for i, res in enumerate(pool.map(_run_one, jobs), start=1):
             results.append(res)
             r = _row(res)
-            print(f"[{i}/{len(jobs)}] {r['controller']:>24} {r['scenario']:<22} head RMS {_fmt(r['head_rms_deg'])} deg"
-                  f"{'  COLLAPSED' if r['collapsed'] else ''}  RTF {_fmt(r['realtime_factor'], 1)}", flush=True)
+            print(f"[{i}/{len(jobs)}] {r['controller']:>24} {r['scenario']:<22} head RMS {fmt(r['head_rms_deg'])} deg"
+                  f"{'  COLLAPSED' if r['collapsed'] else ''}  RTF {fmt(r['realtime_factor'], 1)}", flush=True)
     rows = [_row(m) for m in results]
     report = {
         "bench": "sim",

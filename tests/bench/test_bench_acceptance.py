@@ -1,0 +1,208 @@
+"""The benches' acceptance checks, fed synthetic result rows: each check can pass, can fail, and says
+`not measured` (never pass) when the rows it needs are not in the run."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import pytest
+
+from neckhead.bench.datagen import acceptance as datagen_acceptance
+from neckhead.bench.report import FAIL, NOT_MEASURED, PASS, check, fmt, spread, verdict
+from neckhead.bench.sim import acceptance as sim_acceptance
+from neckhead.bench.sim import controller_specs
+from neckhead.bench.train import acceptance as train_acceptance
+from neckhead.simulation.scenario import Scenario, library_scenarios
+
+SIM_CHECKS = ("deep_never_collapses", "deep_head_rms_vs_oracle", "deep_steps_settle_within_0_4_s",
+              "deep_gaze_rms_outside_saccades_le_1_deg", "shallow_collapses_or_3x_worse", "realtime_factor_ge_5")
+
+
+def _scenario(name: str, *tags: str) -> Scenario:
+    template = next(iter(library_scenarios()))
+    return replace(template, name=name, tags=tuple(tags))
+
+
+SCENARIOS = [_scenario("level", "level"), _scenario("moving", "varying_shoulders"),
+             _scenario("tilted", "fixed_tilt"), _scenario("steps", "gaze_steps")]
+
+
+def _row(controller: str, scenario: str, **kw: Any) -> dict[str, Any]:
+    row: dict[str, Any] = {"controller": controller, "model_dir": None, "scenario": scenario, "head_rms_deg": 1.0,
+                           "head_p95_deg": 2.0, "head_max_deg": 3.0, "hold_rms_deg": 0.5, "gaze_rms_deg": 0.5,
+                           "max_settle_s": 0.3, "steps": 2, "all_settled": True, "collapsed": False,
+                           "collapse_time_s": None, "realtime_factor": 8.0, "physics_dt_s": 0.001,
+                           "setpoint": "sensed", "face": None}
+    row.update(kw)
+    return row
+
+
+def _good_run() -> list[dict[str, Any]]:
+    rows = []
+    for s in SCENARIOS:
+        rows.append(_row("oracle", s.name, head_rms_deg=0.9))
+        rows.append(_row("sda_aggregated", s.name, head_rms_deg=1.0))
+        rows.append(_row("shallow_level_setpoint", s.name, head_rms_deg=5.0))
+    return rows
+
+
+def _statuses(checks: dict[str, Any]) -> dict[str, str]:
+    return {name: checks[name]["status"] for name in SIM_CHECKS}
+
+
+# ---- the shared helpers ---------------------------------------------------------------------------------------
+def test_verdict_is_pass_only_when_every_check_passed() -> None:
+    assert verdict([check(True), check(True)]) == PASS
+    assert verdict([check(True), check(None)]) == NOT_MEASURED
+    assert verdict([check(None), check(False)]) == FAIL
+    assert verdict([]) == NOT_MEASURED
+    assert check(None)["pass"] is False and check(None)["status"] == NOT_MEASURED
+
+
+def test_spread_reports_median_and_quartiles_of_the_measured_runs() -> None:
+    s = spread([3.0, 1.0, None, 2.0])
+    assert s["median"] == 2.0 and s["min"] == 1.0 and s["max"] == 3.0
+    assert s["p25"] == pytest.approx(1.5) and s["p75"] == pytest.approx(2.5)
+    assert s["runs"] == 4 and s["measured_runs"] == 3
+    assert spread([None])["median"] is None
+
+
+def test_fmt_is_the_one_number_formatter() -> None:
+    assert fmt(None) == "–" and fmt(True) == "yes" and fmt(1.23456) == "1.23" and fmt(2.0, 1) == "2.0"
+
+
+# ---- bench sim ------------------------------------------------------------------------------------------------
+def test_sim_acceptance_passes_on_a_good_run() -> None:
+    checks = sim_acceptance(_good_run(), SCENARIOS)
+    assert set(_statuses(checks).values()) == {PASS}
+    assert checks["verdict"] == PASS
+
+
+def test_sim_acceptance_without_shallow_rows_is_not_measured() -> None:
+    rows = [r for r in _good_run() if r["controller"] != "shallow_level_setpoint"]
+    checks = sim_acceptance(rows, SCENARIOS)
+    assert checks["shallow_collapses_or_3x_worse"]["status"] == NOT_MEASURED
+    assert checks["shallow_collapses_or_3x_worse"]["pass"] is False
+    assert checks["verdict"] == NOT_MEASURED
+
+
+def test_sim_acceptance_without_the_aggregated_sda_measures_nothing() -> None:
+    rows = [r for r in _good_run() if r["controller"] != "sda_aggregated"]
+    checks = sim_acceptance(rows, SCENARIOS)
+    assert set(_statuses(checks).values()) == {NOT_MEASURED}
+    assert checks["verdict"] == NOT_MEASURED
+
+
+def test_sim_acceptance_with_only_level_scenarios_is_not_measured() -> None:
+    level = [s for s in SCENARIOS if s.name == "level"]
+    rows = [r for r in _good_run() if r["scenario"] == "level"]
+    checks = sim_acceptance(rows, level)
+    assert checks["deep_head_rms_vs_oracle"]["status"] == NOT_MEASURED
+    assert checks["deep_steps_settle_within_0_4_s"]["status"] == NOT_MEASURED
+    assert checks["shallow_collapses_or_3x_worse"]["status"] == NOT_MEASURED
+    assert checks["verdict"] == NOT_MEASURED
+
+
+def test_sim_acceptance_fails_when_sda_exceeds_oracle_ratio() -> None:
+    rows = [_row(r["controller"], r["scenario"], head_rms_deg=1.5) if (r["controller"], r["scenario"]) ==
+            ("sda_aggregated", "tilted") else r for r in _good_run()]  # 1.5 > 1.5 x 0.9
+    checks = sim_acceptance(rows, SCENARIOS)
+    assert checks["deep_head_rms_vs_oracle"]["status"] == FAIL
+    assert checks["verdict"] == FAIL
+
+
+def test_sim_acceptance_fails_when_sda_exceeds_the_absolute_limit() -> None:
+    rows = [_row(r["controller"], r["scenario"], head_rms_deg=2.5 if r["controller"] == "oracle" else 2.6)
+            if r["scenario"] == "tilted" and r["controller"] != "shallow_level_setpoint" else r for r in _good_run()]
+    assert sim_acceptance(rows, SCENARIOS)["deep_head_rms_vs_oracle"]["status"] == FAIL  # 2.6 > 2.0 on a fixed tilt
+
+
+def test_sim_acceptance_fails_when_the_deep_controller_collapses() -> None:
+    rows = [_row("sda_aggregated", "level", collapsed=True, collapse_time_s=3.0) if
+            (r["controller"], r["scenario"]) == ("sda_aggregated", "level") else r for r in _good_run()]
+    checks = sim_acceptance(rows, SCENARIOS)
+    assert checks["deep_never_collapses"]["status"] == FAIL
+    assert checks["deep_never_collapses"]["collapsed_on"] == ["level"]
+
+
+def test_sim_acceptance_fails_on_slow_steps_poor_gaze_slow_physics_and_a_good_shallow_baseline() -> None:
+    rows = []
+    for r in _good_run():
+        if r["controller"] == "sda_aggregated":
+            r = {**r, "max_settle_s": 0.5, "gaze_rms_deg": 1.2, "realtime_factor": 4.0}
+        elif r["controller"] == "shallow_level_setpoint":
+            r = {**r, "head_rms_deg": 2.0}  # only 2x the deep controller, not collapsed
+        rows.append(r)
+    statuses = _statuses(sim_acceptance(rows, SCENARIOS))
+    assert statuses["deep_steps_settle_within_0_4_s"] == FAIL
+    assert statuses["deep_gaze_rms_outside_saccades_le_1_deg"] == FAIL
+    assert statuses["realtime_factor_ge_5"] == FAIL
+    assert statuses["shallow_collapses_or_3x_worse"] == FAIL
+
+
+def test_sim_acceptance_without_one_ms_rows_does_not_pass_the_realtime_check() -> None:
+    rows = [{**r, "physics_dt_s": 0.002} for r in _good_run()]
+    assert sim_acceptance(rows, SCENARIOS)["realtime_factor_ge_5"]["status"] == NOT_MEASURED
+
+
+def test_sim_labels_the_aggregated_state_model_and_records_its_directory(tmp_path: Any) -> None:
+    state = tmp_path / "state"
+    assert ("state", str(state)) in controller_specs(None, state, None)
+    (state / "aggregated").mkdir(parents=True)
+    (state / "aggregated" / "model.onnx").write_bytes(b"")
+    specs = controller_specs(None, state, None)
+    assert ("state (aggregated)", str(state / "aggregated")) in specs
+    assert all(label != "state" for label, _ in specs)
+
+
+# ---- bench datagen --------------------------------------------------------------------------------------------
+def _datagen_result(**changes: Any) -> dict[str, Any]:
+    result: dict[str, Any] = {"grid": {"name": "paper"},
+                              "farm": {"wall_s": 47.6, "overhead_ratio": 1.06, "verify_problems": []},
+                              "scaling": {"speedup_2_vs_1": 1.79}, "embedded": {"identical_to_redis_run": True}}
+    for key, value in changes.items():
+        if value is None:
+            result.pop(key)
+        else:
+            result[key] = {**result[key], **value}
+    return result
+
+
+def test_datagen_acceptance_passes_on_the_readme_run() -> None:
+    checks = datagen_acceptance(_datagen_result())
+    assert checks["verdict"] == PASS
+    assert all(c["status"] == PASS for k, c in checks.items() if k != "verdict")
+
+
+def test_datagen_acceptance_fails_on_low_speedup() -> None:
+    checks = datagen_acceptance(_datagen_result(scaling={"speedup_2_vs_1": 1.5}))
+    assert checks["speedup_2_vs_1"]["status"] == FAIL and checks["verdict"] == FAIL
+
+
+def test_datagen_acceptance_fails_on_overhead_wall_time_bad_bytes_or_a_bad_dataset() -> None:
+    assert datagen_acceptance(_datagen_result(farm={"overhead_ratio": 1.2}))["overhead_ratio"]["status"] == FAIL
+    assert datagen_acceptance(_datagen_result(farm={"wall_s": 301.0}))["paper_wall_s"]["status"] == FAIL
+    assert datagen_acceptance(_datagen_result(embedded={"identical_to_redis_run": False})
+                              )["embedded_identical"]["status"] == FAIL
+    assert datagen_acceptance(_datagen_result(farm={"verify_problems": ["shard 3: sha256"]})
+                              )["dataset_verifies"]["status"] == FAIL
+
+
+def test_datagen_acceptance_without_the_embedded_run_or_on_another_grid_is_not_measured() -> None:
+    checks = datagen_acceptance(_datagen_result(embedded=None))
+    assert checks["embedded_identical"]["status"] == NOT_MEASURED and checks["verdict"] == NOT_MEASURED
+    small = datagen_acceptance(_datagen_result(grid={"name": "small"}))
+    assert small["paper_wall_s"]["status"] == NOT_MEASURED and small["verdict"] == NOT_MEASURED
+    assert datagen_acceptance({})["verdict"] == NOT_MEASURED
+
+
+# ---- bench train ----------------------------------------------------------------------------------------------
+def test_train_acceptance_passes_fails_and_is_not_measured_without_a_model() -> None:
+    good = {"static_accuracy": {"network": {"median_deg": 0.08, "p95_deg": 0.62}}}
+    assert train_acceptance(good)["verdict"] == PASS
+    bad = {"static_accuracy": {"network": {"median_deg": 1.2, "p95_deg": 0.62}}}
+    assert train_acceptance(bad)["static_accuracy_median_deg"]["status"] == FAIL
+    assert train_acceptance(bad)["verdict"] == FAIL
+    none = train_acceptance({"fig4": {}})
+    assert none["static_accuracy_p95_deg"]["status"] == NOT_MEASURED and none["verdict"] == NOT_MEASURED
