@@ -33,6 +33,7 @@ __all__ = [
     "INSTALL_HINT",
     "MIN_FRAMES",
     "OpenSimStaticsResult",
+    "marginal_ms_per_frame",
     "opensim_available",
     "run_opensim_static_optimization",
 ]
@@ -62,7 +63,9 @@ class OpenSimStaticsResult:
     """OpenSim's per-frame Static Optimization solution and its cost, for the peer comparison."""
 
     n_frames: int
-    wall_s: float  # wall time of the SO run only (AnalyzeTool.run), not model loading or assembly
+    wall_s: float
+    """Wall time of AnalyzeTool.run(): not the model loading, but its own initSystem() and the assembly of every
+    frame are in it, so ms_per_frame is a total; see `marginal_ms_per_frame` for the cost of one more frame."""
     ms_per_frame: float
     activations: FloatArray  # (n_frames, n_muscles), OpenSim's solved activations, .osim muscle order
     muscle_names: tuple[str, ...]
@@ -321,3 +324,12 @@ def run_opensim_static_optimization(
         opensim_version=version,
         unsolved_frames=_unsolved_frames(log_path.read_text(encoding="utf-8", errors="replace"), times),
     )
+
+
+def marginal_ms_per_frame(short: OpenSimStaticsResult, long: OpenSimStaticsResult) -> float:
+    """The cost of one more frame, (t_long - t_short) / (n_long - n_short) in ms, from two runs of the same tool in
+    one process: the set-up inside AnalyzeTool.run() (initSystem and the like) cancels out, the per-frame work
+    (assembly, splines, the optimization) stays."""
+    if long.n_frames <= short.n_frames:
+        raise ValueError(f"the long run needs more frames than the short one ({long.n_frames} <= {short.n_frames})")
+    return 1e3 * (long.wall_s - short.wall_s) / (long.n_frames - short.n_frames)

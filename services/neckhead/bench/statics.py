@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
+from neckhead.bench.report import fmt as _fmt
 from neckhead.biomech.ik import PoseRangeError
 from neckhead.biomech.model import NeckModel
 from neckhead.biomech.reflex import ReflexGains, StretchReflex, hold_pose
@@ -185,23 +186,17 @@ def run_hold(model: NeckModel, arrays: dict[str, np.ndarray], poses: np.ndarray,
     }
 
 
-def run_vs_opensim(model: NeckModel, cfg: StaticsBenchConfig, rng: np.random.Generator) -> dict[str, Any]:
-    """OpenSim's Static Optimization and ours on the same neck6d poses (independent coordinates), ms/frame."""
-    from neckhead.bench.opensim_peer import run_opensim_static_optimization
-    from neckhead.biomech.registry import neck6d_path
+OPENSIM_EQUAL_ASSUMPTIONS = StaticsSettings(passive_fibre_force=False, min_activation=0.01)
+"""Our statics under OpenSim SO's assumptions: no passive fibre force, activations bounded below by 0.01 (its
+Millard muscles' minimum control), and its default cost min sum(a^2) (activation exponent 2), which is ours too."""
 
-    osim = neck6d_path().parent / "osim" / "neck6d.osim"
+
+def _ours_on_frames(model: NeckModel, joint_ids: list[int], coords: np.ndarray, settings: StaticsSettings
+                    ) -> tuple[np.ndarray, int, float]:
+    """(activations (n, n_muscles), feasible frames, ms per frame): problem build + QP per frame, no IK."""
     m = model.mj
-    names = [m.joint(int(j)).name for j in model.chain_joint_ids
-             if int(m.jnt_qposadr[j]) in set(model.independent_qadr.tolist())]
-    joint_ids = [m.joint(n).id for n in names]
-    lo = np.array([m.jnt_range[j, 0] for j in joint_ids])
-    hi = np.array([m.jnt_range[j, 1] for j in joint_ids])
-    n = cfg.opensim_frames
-    # a slow quasi-static sweep (OpenSim takes accelerations from splines of the motion)
-    phase = np.linspace(0.0, 2 * np.pi, n)[:, None] * rng.uniform(0.5, 1.5, len(names))[None, :]
-    coords = 0.5 * (lo + hi) + 0.4 * (hi - lo) * np.sin(phase + rng.uniform(0, 2 * np.pi, len(names)))
-    opt = StaticOptimizer(model)
+    opt = StaticOptimizer(model, settings)
+    n = len(coords)
     ours = np.zeros((n, model.n_muscles))
     feasible = 0
     t0 = time.perf_counter()
@@ -213,19 +208,86 @@ def run_vs_opensim(model: NeckModel, cfg: StaticsBenchConfig, rng: np.random.Gen
         act, _res, ok, _ = opt.solve_problem(opt.problem(qpos))
         ours[i] = act
         feasible += ok
-    ours_ms = 1e3 * (time.perf_counter() - t0) / n
+    return ours, feasible, 1e3 * (time.perf_counter() - t0) / n
+
+
+def activation_correlations(ours: np.ndarray, peer: np.ndarray) -> list[float]:
+    """Per-frame Pearson correlation of two (frames, muscles) activation arrays (frames where either is constant or
+    not finite are skipped)."""
+    out = []
+    for a, b in zip(ours, peer, strict=True):
+        keep = np.isfinite(a) & np.isfinite(b)
+        if keep.sum() > 1 and np.std(a[keep]) > 0 and np.std(b[keep]) > 0:
+            out.append(float(np.corrcoef(a[keep], b[keep])[0, 1]))
+    return out
+
+
+def _corr_summary(corr: list[float]) -> dict[str, Any]:
+    if not corr:
+        return {"frames": 0, "median": None, "p10": None, "min": None}
+    c = np.asarray(corr)
+    return {"frames": int(c.size), "median": float(np.median(c)), "p10": float(np.percentile(c, 10)),
+            "min": float(c.min())}
+
+
+def run_vs_opensim(model: NeckModel, cfg: StaticsBenchConfig, rng: np.random.Generator) -> dict[str, Any]:
+    """OpenSim's Static Optimization and ours on the same neck6d poses (independent coordinates), ms/frame.
+
+    OpenSim's AnalyzeTool.run() calls initSystem() and assembles every frame, so its time per frame is reported two
+    ways: the total of an n-frame run divided by n, and the marginal cost of one more frame, from a second run of
+    MIN_FRAMES frames in the same process ((t_n - t_short) / (n - n_short)). Ours runs twice: in its default mode
+    and under OpenSim's assumptions (`OPENSIM_EQUAL_ASSUMPTIONS`), each with its per-frame activation correlation
+    to OpenSim's, so the speed-up line compares like with like.
+    """
+    from neckhead.bench.opensim_peer import MIN_FRAMES, marginal_ms_per_frame, run_opensim_static_optimization
+    from neckhead.biomech.registry import neck6d_path
+
+    osim = neck6d_path().parent / "osim" / "neck6d.osim"
+    m = model.mj
+    names = [m.joint(int(j)).name for j in model.chain_joint_ids
+             if int(m.jnt_qposadr[j]) in set(model.independent_qadr.tolist())]
+    joint_ids = [m.joint(n).id for n in names]
+    lo = np.array([m.jnt_range[j, 0] for j in joint_ids])
+    hi = np.array([m.jnt_range[j, 1] for j in joint_ids])
+    n = cfg.opensim_frames
+    if n <= MIN_FRAMES:
+        raise ValueError(f"opensim_frames must exceed {MIN_FRAMES} (the short run of the marginal timing)")
+    # a slow quasi-static sweep (OpenSim takes accelerations from splines of the motion)
+    phase = np.linspace(0.0, 2 * np.pi, n)[:, None] * rng.uniform(0.5, 1.5, len(names))[None, :]
+    coords = 0.5 * (lo + hi) + 0.4 * (hi - lo) * np.sin(phase + rng.uniform(0, 2 * np.pi, len(names)))
+    ours, feasible, ours_ms = _ours_on_frames(model, joint_ids, coords, StaticsSettings())
+    equal, equal_feasible, equal_ms = _ours_on_frames(model, joint_ids, coords, OPENSIM_EQUAL_ASSUMPTIONS)
     with tempfile.TemporaryDirectory() as work:
-        peer = run_opensim_static_optimization(osim, dict(zip(names, coords.T, strict=True)), Path(work))
-    corr = [float(np.corrcoef(ours[i], peer.activations[i])[0, 1]) for i in range(n)
-            if np.std(ours[i]) > 0 and np.std(peer.activations[i]) > 0]
+        short = run_opensim_static_optimization(osim, dict(zip(names, coords[:MIN_FRAMES].T, strict=True)),
+                                                Path(work) / "short")
+        peer = run_opensim_static_optimization(osim, dict(zip(names, coords.T, strict=True)), Path(work) / "long")
+    marginal = marginal_ms_per_frame(short, peer)
+    corr_default = _corr_summary(activation_correlations(ours, peer.activations))
+    corr_equal = _corr_summary(activation_correlations(equal, peer.activations))
     return {
         "frames": n, "coordinates": names, "opensim_version": peer.opensim_version,
-        "opensim_ms_per_frame": peer.ms_per_frame, "opensim_all_solved": peer.all_solved,
+        "opensim_ms_per_frame": peer.ms_per_frame,
+        "opensim_ms_per_frame_total": peer.ms_per_frame,
+        "opensim_ms_per_frame_marginal": marginal,
+        "opensim_short_run": {"frames": short.n_frames, "wall_s": short.wall_s},
+        "opensim_all_solved": peer.all_solved, "opensim_unsolved_frames": list(peer.unsolved_frames),
         "neckhead_ms_per_frame": ours_ms, "neckhead_feasible_frames": feasible,
         "speedup_vs_opensim": peer.ms_per_frame / ours_ms,
-        "activation_correlation_median": float(np.median(corr)) if corr else None,
-        "note": "OpenSim's SO ignores passive fibre force and bounds activation below by 0.01, and the MuJoCo "
-                "conversion moves joint centres and drops bushings (NOTES.md): activations are not expected to match",
+        "speedup_vs_opensim_marginal": marginal / ours_ms,
+        "activation_correlation_median": corr_default["median"],
+        "activation_correlation": corr_default,
+        "equal_assumptions": {
+            "settings": OPENSIM_EQUAL_ASSUMPTIONS.to_dict(),
+            "neckhead_ms_per_frame": equal_ms, "neckhead_feasible_frames": equal_feasible,
+            "speedup_vs_opensim_total": peer.ms_per_frame / equal_ms,
+            "speedup_vs_opensim_marginal": marginal / equal_ms,
+            "activation_correlation": corr_equal,
+        },
+        "note": "OpenSim's time is AnalyzeTool.run() (its initSystem and every frame's assembly included: 'total'); "
+                "'marginal' is the cost of one more frame. The default mode counts passive fibre force and lets "
+                "activations reach 0; the equal-assumptions mode drops passive fibre force and bounds activations "
+                "below by 0.01, as OpenSim's SO does (both minimize sum(a^2)). The MuJoCo conversion also moves joint "
+                "centres and drops bushings (NOTES.md), so even equal assumptions need not give equal activations.",
     }
 
 
@@ -269,9 +331,14 @@ def _run_statics_bench(model: NeckModel, cfg: StaticsBenchConfig, log: Callable[
     }
     if cfg.vs_opensim:
         result["vs_opensim"] = run_vs_opensim(model, cfg, rng)
-        log(f"  OpenSim {result['vs_opensim']['opensim_ms_per_frame']:.1f} ms/frame vs "
-            f"{result['vs_opensim']['neckhead_ms_per_frame']:.3f} ms/frame: "
-            f"x{result['vs_opensim']['speedup_vs_opensim']:.0f}")
+        vs = result["vs_opensim"]
+        eq = vs["equal_assumptions"]
+        log(f"  OpenSim {vs['opensim_ms_per_frame_total']:.1f} ms/frame total, "
+            f"{vs['opensim_ms_per_frame_marginal']:.1f} marginal; ours {vs['neckhead_ms_per_frame']:.3f} ms/frame "
+            f"(x{vs['speedup_vs_opensim']:.0f} total, x{vs['speedup_vs_opensim_marginal']:.0f} marginal; activation r "
+            f"{_fmt(vs['activation_correlation']['median'], 3)}), equal assumptions {eq['neckhead_ms_per_frame']:.3f} "
+            f"ms/frame (x{eq['speedup_vs_opensim_marginal']:.0f} marginal; r "
+            f"{_fmt(eq['activation_correlation']['median'], 3)})")
     result["summary"] = {
         "samples_per_s": throughput["samples_per_s"],
         "feasible_fraction": throughput["feasible_fraction"],
