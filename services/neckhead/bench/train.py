@@ -14,11 +14,26 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from neckhead.bench.report import check, verdict
 from neckhead.biomech.model import NeckModel, builtin_model
 from neckhead.biomech.reflex import ReflexGains, StretchReflex
 from neckhead.biomech.statics import StaticOptimizer, tilt_rotations
 from neckhead.data.pairs import PairSampler, PairSpec, PoseTable, forward_vectors
 from neckhead.data.reader import Dataset
+
+TARGETS = {"static_accuracy_median_deg": 1.0, "static_accuracy_p95_deg": 3.0}
+
+
+def acceptance(result: dict[str, Any]) -> dict[str, Any]:
+    """The static-accuracy targets on a `bench train` result (pure; `not measured` without a `--model` run)."""
+    network = (result.get("static_accuracy") or {}).get("network")
+    checks: dict[str, Any] = {}
+    for name, key in (("static_accuracy_median_deg", "median_deg"), ("static_accuracy_p95_deg", "p95_deg")):
+        value = None if network is None else network.get(key)
+        ok = None if value is None else math.isfinite(value) and value <= TARGETS[name]
+        checks[name] = check(ok, target=TARGETS[name], measured=value)
+    checks["verdict"] = verdict(checks.values())
+    return checks
 
 
 @dataclass(frozen=True)
@@ -128,7 +143,8 @@ class Fig4Config:
     depths: tuple[int, ...] = (1, 2, 3, 4, 5)
     width: int = 400
     pairs_per_epoch: int = 100_000
-    finetune_epochs: int = 8
+    finetune_epochs: int = 6
+    """The README's Fig. 4 table: 6 fine-tuning epochs of 100,000 pairs."""
     pretrain_epochs_per_layer: int = 1
     batch_size: int = 1024
     include_shallow: bool = True
