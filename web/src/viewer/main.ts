@@ -1,0 +1,412 @@
+// The viewer page (/): attach to a session (?session=ID) or create one (POST /v1/sessions, ?controller= and
+// ?scenario= optional), draw its Scene, pose it from its Frames, and send the user's commands.
+import * as THREE from "three";
+import "./style.css";
+import type { Frame, Scene, ServerMessage } from "../gen/neckhead/v1/sim_pb";
+import { ApiError, SimApi, apiPrefix } from "../shared/api";
+import { viridisCss } from "../shared/colormap";
+import type { Command } from "../shared/decode";
+import { SessionStream, type ConnectionState } from "../shared/socket";
+import { Character } from "./character";
+import { ErrorCharts } from "./charts";
+import { controllerLabel } from "./labels";
+import { View } from "./view";
+
+const $ = <T extends HTMLElement = HTMLElement>(id: string): T => {
+  const el = document.getElementById(id);
+  if (!el) throw new Error(`missing #${id}`);
+  return el as T;
+};
+
+interface NoticeEntry {
+  kind: "error" | "notice" | "client";
+  level: string;
+  field: string;
+  message: string;
+  commandSeq: number;
+  at: number;
+}
+
+const state = {
+  connected: false,
+  sessionId: "",
+  framesReceived: 0,
+  lastFrame: undefined as Frame | undefined,
+  scene: undefined as Scene | undefined,
+  notices: [] as NoticeEntry[],
+  arrivals: [] as number[],
+  connection: { kind: "closed" } as ConnectionState,
+};
+
+const params = new URLSearchParams(location.search);
+const api = new SimApi(apiPrefix(location.search));
+const canvas = $<HTMLCanvasElement>("view");
+let view: View | undefined;
+let webglError = "";
+try {
+  view = new View(canvas);
+} catch (err) {
+  webglError = String(err);
+}
+const charts = new ErrorCharts($("charts"));
+let character: Character | undefined;
+let stream: SessionStream | undefined;
+let pendingFrame: Frame | undefined;
+
+// --- notices -------------------------------------------------------------------------------------------------
+
+function toast(entry: NoticeEntry): void {
+  state.notices.push(entry);
+  if (state.notices.length > 200) state.notices.splice(0, state.notices.length - 200);
+  const el = document.createElement("div");
+  el.className = `toast ${entry.kind === "error" ? "error" : entry.level}`;
+  el.setAttribute("role", entry.kind === "error" ? "alert" : "status");
+  const title = document.createElement("b");
+  title.textContent = entry.kind === "error" ? `Refused: ${entry.field || "message"}` : entry.level || "notice";
+  const body = document.createElement("span");
+  body.textContent = entry.message;
+  el.append(title, body);
+  $("toasts").append(el);
+  setTimeout(() => el.remove(), entry.kind === "error" ? 9000 : 6000);
+}
+
+function clientNotice(message: string, level = "error"): void {
+  toast({ kind: "client", level, field: "", message, commandSeq: 0, at: Date.now() });
+}
+
+// --- commands ------------------------------------------------------------------------------------------------
+
+function send(command: Command): number {
+  if (!stream) return 0;
+  const seq = stream.send(command);
+  if (seq === 0) clientNotice("not connected: the command was not sent", "warning");
+  return seq;
+}
+
+let lastDragSend = 0;
+let dragTimer: ReturnType<typeof setTimeout> | undefined;
+function sendTarget(p: THREE.Vector3, force = false): void {
+  const now = performance.now();
+  const go = () => {
+    lastDragSend = performance.now();
+    send({ case: "moveTarget", value: { positionM: [p.x, p.y, p.z] } });
+  };
+  if (dragTimer) clearTimeout(dragTimer);
+  if (force || now - lastDragSend > 33) go();
+  else dragTimer = setTimeout(go, 33 - (now - lastDragSend));
+}
+
+if (view) {
+  view.onDrag = (p) => sendTarget(p);
+  view.onDragEnd = (p) => sendTarget(p, true);
+  view.onRelease = () => send({ case: "releaseTarget", value: {} });
+}
+
+// --- controls ------------------------------------------------------------------------------------------------
+
+const pitch = $<HTMLInputElement>("pitch"), roll = $<HTMLInputElement>("roll");
+const lastTouched = new Map<HTMLElement, number>();
+function touched(el: HTMLElement): boolean {
+  return document.activeElement === el || performance.now() - (lastTouched.get(el) ?? -1e9) < 1500;
+}
+function shoulders(): void {
+  lastTouched.set(pitch, performance.now());
+  lastTouched.set(roll, performance.now());
+  $("pitch-out").textContent = `${pitch.value}°`;
+  $("roll-out").textContent = `${roll.value}°`;
+  send({ case: "setShoulders", value: { pitchDeg: Number(pitch.value), rollDeg: Number(roll.value) } });
+}
+pitch.addEventListener("input", shoulders);
+roll.addEventListener("input", shoulders);
+
+const timeScale = $<HTMLInputElement>("time-scale");
+timeScale.addEventListener("input", () => {
+  lastTouched.set(timeScale, performance.now());
+  $("time-scale-out").textContent = `${Number(timeScale.value).toFixed(1)}×`;
+  send({ case: "setTimeScale", value: { scale: Number(timeScale.value) } });
+});
+$<HTMLSelectElement>("stream-rate").addEventListener("change", (e) => {
+  send({ case: "setStreamRate", value: { hz: Number((e.target as HTMLSelectElement).value) } });
+});
+const controllerSel = $<HTMLSelectElement>("controller");
+controllerSel.addEventListener("change", () => {
+  lastTouched.set(controllerSel, performance.now());
+  send({ case: "switchController", value: { controller: controllerSel.value } });
+});
+const scenarioSel = $<HTMLSelectElement>("scenario");
+$("play").addEventListener("click", () => {
+  if (scenarioSel.value) send({ case: "playScenario", value: { source: { case: "name", value: scenarioSel.value } } });
+});
+$("pause").addEventListener("click", () => {
+  if (state.lastFrame?.paused) send({ case: "resume", value: {} });
+  else send({ case: "pause", value: {} });
+});
+$("reset").addEventListener("click", () => send({ case: "reset", value: {} }));
+$("step").addEventListener("click", () => send({ case: "step", value: { ticks: 1 } }));
+$("release").addEventListener("click", () => send({ case: "releaseTarget", value: {} }));
+$<HTMLInputElement>("scenario-file").addEventListener("change", async (e) => {
+  const input = e.target as HTMLInputElement;
+  const file = input.files?.[0];
+  if (!file) return;
+  const text = await file.text();
+  send({ case: "playScenario", value: { source: { case: "json", value: text } } });
+  input.value = "";
+});
+$("legend-bar").style.background = viridisCss();
+
+function fillSelect(sel: HTMLSelectElement, names: readonly string[], label: (n: string) => string): void {
+  const current = sel.value;
+  sel.replaceChildren(...names.map((n) => {
+    const o = document.createElement("option");
+    o.value = n;
+    o.textContent = label(n);
+    return o;
+  }));
+  if (names.includes(current)) sel.value = current;
+}
+
+function buildLayerToggles(scene: Scene): void {
+  const box = $("layers");
+  const layers = scene.layers.length ? scene.layers : [...new Set(scene.muscles.map((m) => m.layer))];
+  box.replaceChildren(...layers.map((layer) => {
+    const label = document.createElement("label");
+    const cb = document.createElement("input");
+    cb.type = "checkbox";
+    cb.checked = true;
+    cb.id = `layer-${layer}`;
+    cb.addEventListener("change", () => {
+      character?.setLayerVisible(layer, cb.checked);
+      view?.invalidate();
+    });
+    const count = scene.muscles.filter((m) => m.layer === layer).length;
+    label.append(cb, document.createTextNode(`${layer} (${count})`));
+    return label;
+  }));
+}
+
+// --- stream --------------------------------------------------------------------------------------------------
+
+function onScene(scene: Scene): void {
+  const same = state.scene && character && state.scene.anatomyHash === scene.anatomyHash &&
+    state.scene.muscles.length === scene.muscles.length && state.scene.bodies.length === scene.bodies.length;
+  state.scene = scene;
+  fillSelect(controllerSel, scene.controllers, controllerLabel);
+  fillSelect(scenarioSel, scene.scenarios, (n) => n);
+  $("hud-session").textContent = scene.sessionId ? `· ${scene.sessionId.slice(0, 8)}` : "";
+  if (same) return;
+  character = new Character(scene);
+  view?.setCharacter(character);
+  buildLayerToggles(scene);
+}
+
+function onFrame(frame: Frame): void {
+  state.framesReceived += 1;
+  const now = performance.now();
+  state.arrivals.push(now);
+  while (state.arrivals.length && state.arrivals[0]! < now - 1000) state.arrivals.shift();
+  state.lastFrame = frame;
+  pendingFrame = frame;
+  charts.push(frame.simTimeS, frame.headErrorDeg, frame.gazeErrorDeg);
+}
+
+function onMessage(msg: ServerMessage): void {
+  switch (msg.kind.case) {
+    case "scene":
+      onScene(msg.kind.value);
+      break;
+    case "frame":
+      onFrame(msg.kind.value);
+      break;
+    case "error": {
+      const e = msg.kind.value;
+      toast({ kind: "error", level: "error", field: e.field, message: e.message, commandSeq: Number(e.commandSeq), at: Date.now() });
+      break;
+    }
+    case "notice": {
+      const n = msg.kind.value;
+      toast({ kind: "notice", level: n.level || "info", field: "", message: n.message, commandSeq: 0, at: Date.now() });
+      break;
+    }
+    default:
+      break;
+  }
+}
+
+function onState(s: ConnectionState): void {
+  state.connection = s;
+  state.connected = s.kind === "open";
+  const banner = $("banner");
+  if (s.kind === "waiting") {
+    banner.hidden = false;
+    banner.textContent = `Connection lost (${s.reason}) — reconnecting in ${(s.delayMs / 1000).toFixed(1)} s (attempt ${s.attempt})`;
+  } else if (s.kind === "connecting" && s.attempt > 1) {
+    banner.hidden = false;
+    banner.textContent = `Reconnecting to session ${state.sessionId.slice(0, 8)}… (attempt ${s.attempt})`;
+  } else if (s.kind === "open") {
+    banner.hidden = true;
+  }
+}
+
+// --- drawing and the HUD -------------------------------------------------------------------------------------
+
+function fmt(x: number, digits = 1, unit = ""): string {
+  return Number.isFinite(x) ? `${x.toFixed(digits)}${unit}` : "–";
+}
+
+function updateHud(f: Frame): void {
+  $("hud-sim-time").textContent = fmt(f.simTimeS, 2, " s");
+  $("hud-rtf").textContent = fmt(f.realtimeFactor, 2, "×");
+  $("hud-fps").textContent = String(state.arrivals.length);
+  const c = f.controller;
+  $("hud-controller").textContent = c ? controllerLabel(c.active || c.requested) : "–";
+  $("hud-controller").title = c ? `requested: ${c.requested}\nactive: ${c.active}\nkind: ${c.kind}` : "";
+  $("hud-latency").textContent = fmt(f.controllerLatencyMs, 1, " ms");
+  $("hud-head-error").textContent = fmt(f.headErrorDeg, 1, "°");
+  $("hud-gaze-error").textContent = fmt(f.gazeErrorDeg, 1, "°");
+  $("hud-scenario").textContent = `${f.scenario || "–"}${f.paused ? " (paused)" : ""}`;
+  const fb = $("fallback-badge");
+  fb.hidden = !c?.fallback;
+  $("fallback-reason").textContent = c?.fallback ? c.reason : "";
+  $("collapse-badge").hidden = !f.collapsed;
+  $("collapse-reason").textContent = f.collapsed ? f.collapseReason : "";
+  $("pause").textContent = f.paused ? "Resume" : "Pause";
+  $<HTMLButtonElement>("step").disabled = !f.paused;
+  if (!touched(pitch)) {
+    pitch.value = String(Math.round(f.shoulderPitchDeg));
+    $("pitch-out").textContent = `${pitch.value}°`;
+  }
+  if (!touched(roll)) {
+    roll.value = String(Math.round(f.shoulderRollDeg));
+    $("roll-out").textContent = `${roll.value}°`;
+  }
+  if (!touched(timeScale) && f.timeScale > 0) {
+    timeScale.value = String(f.timeScale);
+    $("time-scale-out").textContent = `${f.timeScale.toFixed(1)}×`;
+  }
+}
+
+let lastHud = 0;
+function tick(): void {
+  const f = pendingFrame;
+  if (f && character && view) {
+    pendingFrame = undefined;
+    character.apply(f, view.dragging);
+    view.frameOnce();
+    view.invalidate();
+  }
+  const now = performance.now();
+  if (state.lastFrame && now - lastHud > 100) {
+    lastHud = now;
+    updateHud(state.lastFrame);
+  }
+  requestAnimationFrame(tick);
+}
+requestAnimationFrame(tick);
+// the HUD's frames/s also when the tab is hidden or drawing lags
+setInterval(() => {
+  const now = performance.now();
+  while (state.arrivals.length && state.arrivals[0]! < now - 1000) state.arrivals.shift();
+  $("hud-fps").textContent = String(state.arrivals.length);
+}, 500);
+
+// --- test hooks (read-only) ----------------------------------------------------------------------------------
+
+const MUSCLE_SAMPLE = [0, 7, 15, 23, 31, 39, 47, 55, 63, 71];
+
+const hooks = {
+  get connected() { return state.connected; },
+  get sessionId() { return state.sessionId; },
+  get framesReceived() { return state.framesReceived; },
+  get framesPerSecond() { return state.arrivals.length; },
+  get lastFrame() {
+    const f = state.lastFrame;
+    if (!f) return null;
+    return {
+      seq: Number(f.seq), simTime: f.simTimeS, headYawDeg: f.headYawDeg, headPitchDeg: f.headPitchDeg,
+      headErrorDeg: f.headErrorDeg, gazeErrorDeg: f.gazeErrorDeg, shoulderPitchDeg: f.shoulderPitchDeg,
+      shoulderRollDeg: f.shoulderRollDeg, targetM: [...f.targetM], eyeAnglesDeg: [...f.eyeAnglesDeg],
+      faceWeights: [...f.faceWeights], paused: f.paused, timeScale: f.timeScale, scenario: f.scenario,
+      lastCommandSeq: Number(f.lastCommandSeq), realtimeFactor: f.realtimeFactor,
+      controller: { requested: f.controller?.requested ?? "", active: f.controller?.active ?? "",
+        fallback: f.controller?.fallback ?? false, reason: f.controller?.reason ?? "", kind: f.controller?.kind ?? "" },
+    };
+  },
+  get baseQuat() { return character ? character.baseQuat() : null; },
+  get notices() { return state.notices.map((n) => ({ ...n })); },
+  get webgl() { return view ? { ...view.webgl } : { version: 0, renderer: "", vendor: "", error: webglError }; },
+  get connection() { return { ...state.connection }; },
+  get scene() {
+    const s = state.scene;
+    if (!s || !character) return null;
+    return {
+      muscles: character.muscles.length,
+      muscleObjects: character.root.children.filter((c) => c.name.startsWith("muscle:")).length,
+      visibleMuscles: character.muscles.filter((m) => m.line.visible).length,
+      skull: !!character.skull,
+      bodies: s.bodies.map((b) => b.name),
+      controllers: [...s.controllers],
+      scenarios: [...s.scenarios],
+      layers: [...s.layers],
+      expressions: [...(s.face?.expressions ?? [])],
+      eyes: [...(s.eyes?.bodies ?? [])],
+    };
+  },
+  get renders() { return view?.rendersDone ?? 0; },
+  muscleColorSample(): string[] {
+    return character ? MUSCLE_SAMPLE.filter((k) => k < character!.muscles.length).map((k) => character!.muscles[k]!.color) : [];
+  },
+  dollScreenPosition(): { x: number; y: number } | null {
+    return character && view ? view.screenOf(character.doll.getWorldPosition(new THREE.Vector3())) : null;
+  },
+  dollWorldPosition(): number[] | null {
+    return character ? character.doll.getWorldPosition(new THREE.Vector3()).toArray() : null;
+  },
+  /** Canvas pixel coordinates of a world point (metres). */
+  screenOf(p: number[]): { x: number; y: number } | null {
+    return view ? view.screenOf(new THREE.Vector3(p[0], p[1], p[2])) : null;
+  },
+  camera() {
+    if (!view) return null;
+    return { position: view.camera.position.toArray(), direction: view.camera.getWorldDirection(new THREE.Vector3()).toArray() };
+  },
+  headWorldPosition(): number[] | null {
+    return character ? character.headCentre().toArray() : null;
+  },
+};
+Object.defineProperty(window, "__neckhead", { value: Object.freeze(hooks), writable: false, configurable: false });
+
+// --- start ---------------------------------------------------------------------------------------------------
+
+async function start(): Promise<void> {
+  if (webglError) {
+    const b = $("banner");
+    b.hidden = false;
+    b.textContent = `No WebGL2 here: ${webglError}`;
+  }
+  let id = params.get("session") ?? "";
+  if (!id) {
+    try {
+      const info = await api.createSession({
+        controller: params.get("controller") ?? undefined,
+        scenario: params.get("scenario") ?? undefined,
+        model: params.get("model") ?? undefined,
+      });
+      id = info.id;
+      const u = new URL(location.href);
+      u.searchParams.set("session", id);
+      history.replaceState(null, "", u); // a reload re-attaches to the same session
+    } catch (err) {
+      const b = $("banner");
+      b.hidden = false;
+      b.textContent = err instanceof ApiError ? `Could not create a session: ${err.message}` : `Could not reach the service: ${String(err)}`;
+      return;
+    }
+  }
+  state.sessionId = id;
+  stream = new SessionStream(api.streamUrl(id), { backoff: { initialMs: 300, maxMs: 5000 } });
+  stream.onMessage = onMessage;
+  stream.onState = onState;
+  stream.onDecodeError = (err) => clientNotice(`a message from the server could not be read: ${String(err)}`);
+  stream.start();
+}
+void start();

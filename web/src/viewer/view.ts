@@ -1,0 +1,184 @@
+// The 3D view: renderer, lights, camera with OrbitControls, and the doll drag (in the camera-facing plane through
+// the doll). Renders only when something changed (software WebGL here is slow).
+import * as THREE from "three";
+import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
+import type { Character } from "./character";
+
+export interface WebGLInfo {
+  version: number;
+  renderer: string;
+  vendor: string;
+  error?: string;
+}
+
+export class View {
+  readonly renderer: THREE.WebGLRenderer;
+  readonly scene = new THREE.Scene();
+  readonly camera = new THREE.PerspectiveCamera(35, 1, 0.01, 20);
+  readonly controls: OrbitControls;
+  readonly webgl: WebGLInfo;
+  character: Character | undefined;
+  dragging = false;
+  /** Called with the doll's new world position while it is dragged (throttling is the caller's). */
+  onDrag: (p: THREE.Vector3) => void = () => {};
+  onDragEnd: (p: THREE.Vector3) => void = () => {};
+  onRelease: () => void = () => {};
+  private dirty = true;
+  private readonly raycaster = new THREE.Raycaster();
+  private readonly plane = new THREE.Plane();
+  private framed = false;
+  rendersDone = 0;
+
+  constructor(readonly canvas: HTMLCanvasElement) {
+    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: true, alpha: true, powerPreference: "high-performance" });
+    const gl = this.renderer.getContext();
+    const dbg = gl.getExtension("WEBGL_debug_renderer_info");
+    this.webgl = {
+      version: typeof WebGL2RenderingContext !== "undefined" && gl instanceof WebGL2RenderingContext ? 2 : 1,
+      renderer: String(dbg ? gl.getParameter(dbg.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER)),
+      vendor: String(dbg ? gl.getParameter(dbg.UNMASKED_VENDOR_WEBGL) : gl.getParameter(gl.VENDOR)),
+    };
+    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    this.renderer.outputColorSpace = THREE.SRGBColorSpace;
+    this.renderer.toneMapping = THREE.ACESFilmicToneMapping;
+    this.renderer.toneMappingExposure = 1.05;
+
+    this.camera.up.set(0, 0, 1);
+    this.camera.position.set(0.75, 0.5, 0.3);
+    this.controls = new OrbitControls(this.camera, canvas);
+    this.controls.enableDamping = false;
+    this.controls.target.set(0.05, 0, 0.12);
+    this.controls.addEventListener("change", () => this.invalidate());
+
+    this.scene.add(new THREE.HemisphereLight(0xe8eeff, 0x40362c, 1.25));
+    const key = new THREE.DirectionalLight(0xfff4e6, 2.4);
+    key.position.set(1.2, 0.9, 1.4);
+    const fill = new THREE.DirectionalLight(0xcfe0ff, 0.7);
+    fill.position.set(0.6, -1.2, 0.3);
+    const rim = new THREE.DirectionalLight(0xffffff, 1.1);
+    rim.position.set(-1.2, 0.2, 0.8);
+    this.scene.add(key, fill, rim);
+
+    // a soft floor disc under the shoulders
+    const floor = new THREE.Mesh(new THREE.CircleGeometry(0.6, 48),
+      new THREE.MeshStandardMaterial({ color: 0x313845, roughness: 0.95, transparent: true, opacity: 0.55 }));
+    floor.position.z = -0.13;
+    floor.name = "floor";
+    this.scene.add(floor);
+    const grid = new THREE.PolarGridHelper(0.6, 8, 4, 48, 0x4b5566, 0x3d4553);
+    grid.rotation.x = Math.PI / 2;
+    grid.position.z = -0.129;
+    this.scene.add(grid);
+
+    // capture: the doll grab runs before OrbitControls sees the press
+    canvas.addEventListener("pointerdown", (e) => this.pointerDown(e), { capture: true });
+    canvas.addEventListener("pointermove", (e) => this.pointerMove(e));
+    canvas.addEventListener("pointerup", (e) => this.pointerUp(e));
+    canvas.addEventListener("pointercancel", (e) => this.pointerUp(e));
+    canvas.addEventListener("dblclick", (e) => {
+      if (this.hitDoll(e)) this.onRelease();
+    });
+    new ResizeObserver(() => this.resize()).observe(canvas);
+    this.resize();
+    const loop = () => {
+      if (this.dirty) {
+        this.dirty = false;
+        this.renderer.render(this.scene, this.camera);
+        this.rendersDone += 1;
+      }
+      requestAnimationFrame(loop);
+    };
+    requestAnimationFrame(loop);
+  }
+
+  invalidate(): void {
+    this.dirty = true;
+  }
+
+  setCharacter(c: Character): void {
+    if (this.character) this.scene.remove(this.character.root);
+    this.character = c;
+    this.scene.add(c.root);
+    this.invalidate();
+  }
+
+  /** Point the camera at the head and the doll, once (after the first frame; the user's orbit is kept after). */
+  frameOnce(): void {
+    if (this.framed || !this.character) return;
+    this.framed = true;
+    const head = this.character.headCentre();
+    const doll = this.character.doll.position.clone();
+    const centre = head.clone().lerp(doll, 0.3);
+    const span = Math.max(0.35, head.distanceTo(doll));
+    // from the front-left and a little above: the face, the doll and the muscles on the left side all show
+    const dir = new THREE.Vector3(0.82, 0.52, 0.24).normalize();
+    this.camera.position.copy(centre).addScaledVector(dir, 1.9 * span + 0.35);
+    this.controls.target.copy(centre);
+    this.controls.update();
+    this.invalidate();
+  }
+
+  private resize(): void {
+    const w = this.canvas.clientWidth || 1, h = this.canvas.clientHeight || 1;
+    this.renderer.setSize(w, h, false);
+    this.camera.aspect = w / h;
+    this.camera.updateProjectionMatrix();
+    this.invalidate();
+  }
+
+  private ndc(e: { clientX: number; clientY: number }): THREE.Vector2 {
+    const r = this.canvas.getBoundingClientRect();
+    return new THREE.Vector2(((e.clientX - r.left) / r.width) * 2 - 1, -((e.clientY - r.top) / r.height) * 2 + 1);
+  }
+
+  private hitDoll(e: { clientX: number; clientY: number }): boolean {
+    if (!this.character) return false;
+    this.raycaster.setFromCamera(this.ndc(e), this.camera);
+    return this.raycaster.intersectObject(this.character.dollPick, false).length > 0;
+  }
+
+  private pointerDown(e: PointerEvent): void {
+    if (e.button !== 0 || !this.character || !this.hitDoll(e)) return;
+    this.dragging = true;
+    this.controls.enabled = false;
+    const normal = this.camera.getWorldDirection(new THREE.Vector3());
+    this.plane.setFromNormalAndCoplanarPoint(normal, this.character.doll.position);
+    this.canvas.setPointerCapture(e.pointerId);
+    this.canvas.style.cursor = "grabbing";
+    e.preventDefault();
+    e.stopImmediatePropagation();
+  }
+
+  private dragPoint(e: PointerEvent): THREE.Vector3 | undefined {
+    this.raycaster.setFromCamera(this.ndc(e), this.camera);
+    const p = new THREE.Vector3();
+    return this.raycaster.ray.intersectPlane(this.plane, p) ?? undefined;
+  }
+
+  private pointerMove(e: PointerEvent): void {
+    if (!this.dragging || !this.character) {
+      this.canvas.style.cursor = this.character && this.hitDoll(e) ? "grab" : "";
+      return;
+    }
+    const p = this.dragPoint(e);
+    if (!p) return;
+    this.character.doll.position.copy(p);
+    this.invalidate();
+    this.onDrag(p);
+  }
+
+  private pointerUp(e: PointerEvent): void {
+    if (!this.dragging || !this.character) return;
+    this.dragging = false;
+    this.controls.enabled = true;
+    this.canvas.style.cursor = "";
+    if (this.canvas.hasPointerCapture(e.pointerId)) this.canvas.releasePointerCapture(e.pointerId);
+    this.onDragEnd(this.character.doll.position.clone());
+  }
+
+  /** Canvas pixel coordinates (CSS pixels, origin top-left) of a world point. */
+  screenOf(p: THREE.Vector3): { x: number; y: number } {
+    const v = p.clone().project(this.camera);
+    return { x: ((v.x + 1) / 2) * this.canvas.clientWidth, y: ((1 - v.y) / 2) * this.canvas.clientHeight };
+  }
+}
