@@ -9,6 +9,7 @@ desired direction relative to level shoulders, and its reflex setpoint is level 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,7 @@ import numpy as np
 from neckhead.biomech.model import NeckModel
 from neckhead.data.pairs import input_columns
 from neckhead.errors import NeckheadError
-from neckhead.modelcard.card import ModelCardError, read_card, verify_onnx
+from neckhead.modelcard.card import ModelCard, ModelCardError, read_card, verify_onnx
 from neckhead.simulation.loop import Observation, OracleController, ReflexOnlyController, Setpoint, VoluntaryController
 from neckhead.trainer.config import PAIR_INPUTS  # torch-free: the trainer's config module imports no torch
 
@@ -38,20 +39,41 @@ def input_row(arch: str, obs: Observation) -> np.ndarray:
     return np.asarray(row, dtype=np.float32).reshape(1, -1)
 
 
-def check_card_fits(card: dict[str, Any], model: NeckModel, source: str) -> None:
+@dataclass(frozen=True)
+class NetworkFacts:
+    """What a controller needs to know about a network: from its model card, or from the API's model listing."""
+
+    name: str
+    arch: str
+    anatomy_hash: str
+    input_columns: tuple[str, ...]
+    output_columns: tuple[str, ...]
+    onnx_sha256: str
+    dataset_id: str
+    aggregation_rounds: int
+
+    @classmethod
+    def from_card(cls, card: ModelCard) -> NetworkFacts:
+        return cls(name=card["name"], arch=card["arch"], anatomy_hash=card["anatomy_hash"],
+                   input_columns=tuple(card["inputs"][0]["columns"]),
+                   output_columns=tuple(card["outputs"][0]["columns"]), onnx_sha256=card["onnx"]["sha256"],
+                   dataset_id=card["dataset"]["id"], aggregation_rounds=len(card["training"].get("aggregation", [])))
+
+
+def check_card_fits(card: ModelCard | NetworkFacts, model: NeckModel, source: str) -> None:
     """Refuse a model card whose anatomy, muscle order or input columns do not belong to `model`."""
-    if card["anatomy_hash"] != model.anatomy_hash:
-        raise ControllerError(f"{source}: model card anatomy_hash {card['anatomy_hash'][:12]}... does not match "
+    facts = card if isinstance(card, NetworkFacts) else NetworkFacts.from_card(card)
+    if facts.anatomy_hash != model.anatomy_hash:
+        raise ControllerError(f"{source}: model card anatomy_hash {facts.anatomy_hash[:12]}... does not match "
                               f"the simulated model {model.name!r} ({model.anatomy_hash[:12]}...): the network was "
                               "trained on another anatomy")
-    arch = card["arch"]
+    arch = facts.arch
     if arch not in PAIR_INPUTS:
         raise ControllerError(f"{source}: unknown arch {arch!r} in the model card")
-    outputs = card["outputs"][0]["columns"]
-    if list(outputs) != list(model.muscle_names):
+    if list(facts.output_columns) != list(model.muscle_names):
         raise ControllerError(f"{source}: the card's output columns are not the model's muscle order")
     want = input_columns(PAIR_INPUTS[arch], model.muscle_names)  # type: ignore[arg-type]
-    if list(card["inputs"][0]["columns"]) != want:
+    if list(facts.input_columns) != want:
         raise ControllerError(f"{source}: the card's input columns are not those of arch {arch!r}")
 
 
@@ -75,11 +97,12 @@ _Infer = Callable[[np.ndarray], np.ndarray]
 class NetworkController:
     """A trained network as the voluntary controller; `infer` maps (1, n_in) float32 to (1, n_muscles)."""
 
-    def __init__(self, card: dict[str, Any], infer: _Infer, model: NeckModel, source: str, kind: str) -> None:
-        check_card_fits(card, model, source)
-        self.card = card
-        self.arch: str = card["arch"]
-        self.name = f"{self.arch}:{card['name']}"
+    def __init__(self, card: ModelCard | NetworkFacts, infer: _Infer, model: NeckModel, source: str,
+                 kind: str) -> None:
+        self.facts = card if isinstance(card, NetworkFacts) else NetworkFacts.from_card(card)
+        check_card_fits(self.facts, model, source)
+        self.arch: str = self.facts.arch
+        self.name = f"{self.arch}:{self.facts.name}"
         self._infer = infer
         self._source = source
         self._kind = kind
@@ -102,8 +125,8 @@ class NetworkController:
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "kind": self._kind, "arch": self.arch, "source": self._source,
-                "onnx_sha256": self.card["onnx"]["sha256"], "dataset": self.card["dataset"]["id"],
-                "aggregation_rounds": len(self.card["training"].get("aggregation", []))}
+                "onnx_sha256": self.facts.onnx_sha256, "dataset": self.facts.dataset_id,
+                "aggregation_rounds": self.facts.aggregation_rounds}
 
 
 def onnx_controller(ref: str | Path, model: NeckModel, *, threads: int = 1) -> NetworkController:
@@ -128,8 +151,9 @@ def onnx_controller(ref: str | Path, model: NeckModel, *, threads: int = 1) -> N
     return NetworkController(card, infer, model, str(onnx_path), "onnx")
 
 
-def api_controller(url: str, model: NeckModel) -> NetworkController:
-    """The same network served by the inference API: `http://host:port/MODEL[@vN]` (OIP v2, binary tensors)."""
+def api_controller(url: str, model: NeckModel, *, timeout_s: float = 5.0) -> NetworkController:
+    """The same network served by the inference API: `http://host:port/MODEL[@vN]` (OIP v2, binary tensors);
+    `timeout_s` bounds every request (the simulation service uses a short one so a lost API never stalls it)."""
     from neckhead.clients.inference import InferenceClient, InferenceError
 
     base, _, name = url.rstrip("/").rpartition("/")
@@ -141,7 +165,7 @@ def api_controller(url: str, model: NeckModel) -> NetworkController:
         if not v.isdigit():
             raise ControllerError(f"bad model version in {url!r}")
         version = int(v)
-    client = InferenceClient(base, name, version=version)
+    client = InferenceClient(base, name, version=version, timeout_s=timeout_s)
     try:
         info = client.model_info()
     except InferenceError as exc:
@@ -149,10 +173,11 @@ def api_controller(url: str, model: NeckModel) -> NetworkController:
     missing = [k for k in ("arch", "anatomy_hash", "input_columns", "output_columns") if k not in info]
     if missing:
         raise ControllerError(f"{url}: the server's model listing lacks {', '.join(missing)}")
-    card = {"name": info.get("name", name), "arch": info["arch"], "anatomy_hash": info["anatomy_hash"],
-            "inputs": [{"columns": info["input_columns"]}], "outputs": [{"columns": info["output_columns"]}],
-            "onnx": {"sha256": info.get("sha256", "")}, "dataset": {"id": info.get("dataset_id", "")},
-            "training": {"aggregation": [None] * int(info.get("aggregation_rounds", 0) or 0)}}
+    facts = NetworkFacts(name=str(info.get("name", name)), arch=str(info["arch"]),
+                         anatomy_hash=str(info["anatomy_hash"]), input_columns=tuple(info["input_columns"]),
+                         output_columns=tuple(info["output_columns"]), onnx_sha256=str(info.get("sha256", "")),
+                         dataset_id=str(info.get("dataset_id", "")),
+                         aggregation_rounds=int(info.get("aggregation_rounds", 0) or 0))
 
     def infer(x: np.ndarray) -> np.ndarray:
         try:
@@ -160,16 +185,17 @@ def api_controller(url: str, model: NeckModel) -> NetworkController:
         except InferenceError as exc:  # a server that went away mid-run: stop with its message, not a traceback
             raise ControllerError(f"{url}: {exc}") from exc
 
-    return NetworkController(card, infer, model, url, "api")
+    return NetworkController(facts, infer, model, url, "api")
 
 
-def build_controller(spec: str, model: NeckModel) -> VoluntaryController:
-    """`oracle`, `reflex` (reflex alone), a model directory / model.onnx, or an API URL."""
+def build_controller(spec: str, model: NeckModel, *, api_timeout_s: float = 5.0) -> VoluntaryController:
+    """`oracle`, `reflex` (reflex alone), a model directory / model.onnx, or an API URL (requests bounded by
+    `api_timeout_s`)."""
     if spec == "oracle":
         return OracleController()
     if spec in ("reflex", "reflex_only"):
         return ReflexOnlyController(model.n_muscles)
     if spec.startswith(("http://", "https://")):
-        return api_controller(spec, model)
+        return api_controller(spec, model, timeout_s=api_timeout_s)
     return onnx_controller(spec, model)
 

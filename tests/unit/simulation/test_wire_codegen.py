@@ -1,4 +1,4 @@
-"""The committed protobuf code (neckhead.simulation.wire.sim_pb2) is what protoc makes of proto/neckhead/v1/sim.proto."""
+"""The committed protobuf code (neckhead.simulation.wire.sim_pb2) is protoc's output for proto/neckhead/v1/sim.proto."""
 
 from __future__ import annotations
 
