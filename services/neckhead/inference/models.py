@@ -24,7 +24,7 @@ import onnxruntime as ort
 
 from neckhead.errors import NeckheadError
 from neckhead.inference.fields import FieldError, InputPlan, plan_inputs
-from neckhead.modelcard.card import utc_now
+from neckhead.modelcard.card import ModelCard, TensorSpec, utc_now
 from neckhead.modelcard.registry import ModelVersion, Registry, RegistryError
 
 log = logging.getLogger("neckhead.inference.models")
@@ -63,6 +63,11 @@ class OrtOptions:
         return options
 
 
+def _features(spec: TensorSpec) -> int:
+    """The feature count of a card's (None, n) tensor (the schema makes every dimension after the batch an int)."""
+    return int(spec["shape"][-1] or 0)
+
+
 def _oip_shape(shape: Sequence[Any]) -> list[int]:
     return [d if isinstance(d, int) and d >= 0 else -1 for d in shape]
 
@@ -74,7 +79,7 @@ class LoadedModel:
     name: str
     version: int | None
     ref: str
-    card: dict[str, Any] = field(repr=False)
+    card: ModelCard = field(repr=False)
     session: ort.InferenceSession = field(repr=False)
     sha256: str
     onnx_path: Path
@@ -84,7 +89,7 @@ class LoadedModel:
     def __post_init__(self) -> None:
         (inp,), (out,) = self.session.get_inputs(), self.session.get_outputs()
         self.input_name, self.output_name = str(inp.name), str(out.name)
-        self.n_in, self.n_out = int(self.card["inputs"][0]["shape"][-1]), int(self.card["outputs"][0]["shape"][-1])
+        self.n_in, self.n_out = _features(self.card["inputs"][0]), _features(self.card["outputs"][0])
         self.input_columns: tuple[str, ...] = tuple(self.card["inputs"][0]["columns"])
         self.output_columns: tuple[str, ...] = tuple(self.card["outputs"][0]["columns"])
         self.oip_inputs = [{"name": inp.name, "datatype": ORT_TO_OIP.get(inp.type, inp.type),
@@ -101,7 +106,7 @@ class LoadedModel:
 
     @property
     def arch(self) -> str:
-        return str(self.card["arch"])
+        return self.card["arch"]
 
     @property
     def oip_version(self) -> str:

@@ -17,7 +17,7 @@ import math
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path, PurePath
-from typing import Any
+from typing import Any, Literal, TypedDict, cast
 
 import numpy as np
 from jsonschema import Draft202012Validator
@@ -73,6 +73,13 @@ MODEL_CARD_SCHEMA: dict[str, Any] = {
                 "wall_s": {"type": "number", "minimum": 0},
                 "device": _TEXT,
                 "epochs": {"type": "integer", "minimum": 0},
+                "torch": _TEXT,
+                "epochs_by_phase": {"type": "object", "additionalProperties": {"type": "integer", "minimum": 0}},
+                "time_capped": {"type": "boolean"},
+                "history": {"type": "array", "items": {"type": "object"}},
+                # Closed-loop aggregation (neckhead.control.aggregate): one record per round, and its settings.
+                "aggregation": {"type": "array", "items": {"$ref": "#/$defs/aggregation_round"}},
+                "aggregation_settings": {"type": "object"},
             },
         },
         "onnx": {
@@ -86,6 +93,8 @@ MODEL_CARD_SCHEMA: dict[str, Any] = {
                 "output_name": _TEXT,
                 "n_inputs": {"type": "integer", "minimum": 1},
                 "n_outputs": {"type": "integer", "minimum": 1},
+                "max_abs_diff": {"type": "number", "minimum": 0},
+                "checked_rows": {"type": "integer", "minimum": 1},
             },
         },
         "created_utc": {"type": "string", "pattern": r"^\d{4}-\d{2}-\d{2}T\d{2}:\d{2}:\d{2}(\.\d+)?Z$"},
@@ -109,8 +118,132 @@ MODEL_CARD_SCHEMA: dict[str, Any] = {
                 "columns": {"type": "array", "items": _TEXT, "uniqueItems": True},
             },
         },
+        "aggregation_round": {
+            "type": "object",
+            "required": ["round", "parent", "new_states", "total_states", "rollouts",
+                         "rollout_head_error_rms_deg_mean", "rollouts_collapsed", "states_mse", "test_rmse",
+                         "rollout_s", "finetune_s"],
+            "properties": {
+                "round": {"type": "integer", "minimum": 1},
+                "parent": _TEXT,
+                "new_states": {"type": "integer", "minimum": 0},
+                "total_states": {"type": "integer", "minimum": 0},
+                "rollouts": {"type": "array", "items": {"type": "object"}},
+                "rollout_head_error_rms_deg_mean": {"type": ["number", "null"]},
+                "rollouts_collapsed": {"type": "integer", "minimum": 0},
+                # MSE on the states the round fine-tuned on (all rounds' training states so far).
+                "states_mse": {"type": "number", "minimum": 0},
+                "test_rmse": {"type": "number", "minimum": 0},
+                "rollout_s": {"type": "number", "minimum": 0},
+                "finetune_s": {"type": "number", "minimum": 0},
+                # Held out (cards from before held-out states lack these): the states of this round's held-out
+                # rollouts, never trained on, and the fine-tuned model's MSE on them (null when none were held out).
+                "heldout_states": {"type": "integer", "minimum": 0},
+                "heldout_states_mse": {"type": ["number", "null"], "minimum": 0},
+                "heldout_rollouts": {"type": "array", "items": {"type": "object"}},
+            },
+        },
     },
 }
+
+
+# The card as Python types, mirroring MODEL_CARD_SCHEMA key for key (tests/unit/modelcard/test_modelcard_types.py
+# checks that they agree, nested objects included). A required key of the schema is a key of the TypedDict's
+# required base; an optional one is declared in its `total=False` subclass (the NotRequired of PEP 655, spelled
+# this way because Python 3.11's TypedDict cannot see NotRequired[...] under `from __future__ import annotations`).
+# The schema does not forbid extra keys, and a card keeps what it was built with: these types are for reading and
+# building, the bytes on disk are `dumps` of the same dict.
+
+
+class TensorSpec(TypedDict):
+    """One input or output tensor: `shape` is (None, features...), one column name per feature."""
+
+    name: str
+    shape: list[int | None]
+    dtype: Literal["float32"]
+    units: str
+    columns: list[str]
+
+
+class DatasetRef(TypedDict):
+    id: str
+    url: str
+    grid: str
+    n_samples: int
+
+
+class _AggregationRoundRequired(TypedDict):
+    round: int
+    parent: str
+    new_states: int
+    total_states: int
+    rollouts: list[dict[str, Any]]
+    rollout_head_error_rms_deg_mean: float | None
+    rollouts_collapsed: int
+    states_mse: float
+    test_rmse: float
+    rollout_s: float
+    finetune_s: float
+
+
+class AggregationRound(_AggregationRoundRequired, total=False):
+    """One closed-loop aggregation round (`training.aggregation[i]`); held-out figures since held-out states."""
+
+    heldout_states: int
+    heldout_states_mse: float | None
+    heldout_rollouts: list[dict[str, Any]]
+
+
+class _TrainingRequired(TypedDict):
+    config: dict[str, Any]
+    wall_s: float
+    device: str
+    epochs: int
+
+
+class TrainingInfo(_TrainingRequired, total=False):
+    torch: str
+    epochs_by_phase: dict[str, int]
+    time_capped: bool
+    history: list[dict[str, Any]]
+    aggregation: list[AggregationRound]
+    aggregation_settings: dict[str, Any]
+
+
+class _OnnxRequired(TypedDict):
+    sha256: str
+    bytes: int
+    opset: int
+
+
+class OnnxInfo(_OnnxRequired, total=False):
+    """What `neckhead.trainer.export.export_onnx` returns."""
+
+    input_name: str
+    output_name: str
+    n_inputs: int
+    n_outputs: int
+    max_abs_diff: float
+    checked_rows: int
+
+
+class ModelCard(TypedDict):
+    """A model card (model.json), every key required."""
+
+    format: str
+    neckhead_version: str
+    name: str
+    arch: str
+    preset: str
+    anatomy_hash: str
+    dataset: DatasetRef
+    inputs: list[TensorSpec]
+    outputs: list[TensorSpec]
+    metrics: dict[str, Any]
+    training: TrainingInfo
+    onnx: OnnxInfo
+    created_utc: str
+
 
 _VALIDATOR = Draft202012Validator(MODEL_CARD_SCHEMA)
 
@@ -215,7 +348,7 @@ def utc_now() -> str:
 def build_card(*, name: str, arch: str, preset: str, anatomy_hash: str, dataset: Mapping[str, Any],
                inputs: Sequence[Mapping[str, Any]], outputs: Sequence[Mapping[str, Any]],
                metrics: Mapping[str, Any], training: Mapping[str, Any], onnx: Mapping[str, Any],
-               created_utc: str | None = None) -> dict[str, Any]:
+               created_utc: str | None = None) -> ModelCard:
     """A validated model card. numpy scalars/arrays, tuples and paths are converted to plain JSON values.
 
     `onnx` is what `neckhead.trainer.export.export_onnx` returned (sha256, bytes, opset, names, sizes, ...): all of
@@ -236,22 +369,41 @@ def build_card(*, name: str, arch: str, preset: str, anatomy_hash: str, dataset:
         "onnx": dict(onnx),
         "created_utc": created_utc if created_utc is not None else utc_now(),
     })
-    validate_card(card)
-    return card
+    return as_card(card)
 
 
-def dumps(card: dict[str, Any]) -> bytes:
+def as_card(obj: Any) -> ModelCard:
+    """`obj` as a ModelCard once `validate_card` accepts it (ModelCardError otherwise); the same object."""
+    validate_card(obj)
+    return cast(ModelCard, obj)
+
+
+def dumps(card: ModelCard | Mapping[str, Any]) -> bytes:
     """The card's canonical bytes: sorted keys, indent 2, strict JSON, a final newline."""
     return (json.dumps(card, indent=2, sort_keys=True, allow_nan=False, ensure_ascii=False) + "\n").encode()
 
 
-def write_card(card: dict[str, Any], path: Path) -> None:
-    """Validate `card` and write it to `path` atomically (see `dumps` for the layout)."""
+def card_to_json(card: ModelCard) -> bytes:
+    """The validated card as its canonical bytes (what model.json holds; see `dumps`)."""
     validate_card(card)
-    write_bytes_atomic(Path(path), dumps(card), make_parents=True)
+    return dumps(card)
 
 
-def read_card(path: Path) -> dict[str, Any]:
+def card_from_json(data: bytes | str) -> ModelCard:
+    """The validated card in `data` (model.json's bytes); ModelCardError if it is not JSON or not a valid card."""
+    try:
+        obj = json.loads(data)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ModelCardError(f"not valid JSON: {exc}") from exc
+    return as_card(obj)
+
+
+def write_card(card: ModelCard, path: Path) -> None:
+    """Validate `card` and write it to `path` atomically (see `dumps` for the layout)."""
+    write_bytes_atomic(Path(path), card_to_json(card), make_parents=True)
+
+
+def read_card(path: Path) -> ModelCard:
     """The validated card at `path`; ModelCardError if it is missing, not JSON, or invalid."""
     path = Path(path)
     try:
@@ -263,11 +415,9 @@ def read_card(path: Path) -> dict[str, Any]:
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ModelCardError(f"{path} is not valid JSON: {exc}") from exc
     try:
-        validate_card(card)
+        return as_card(card)
     except ModelCardError as exc:
         raise ModelCardError(f"{path}: {exc}") from exc
-    result: dict[str, Any] = card
-    return result
 
 
 def sha256_file(path: Path, chunk: int = 1 << 20) -> str:

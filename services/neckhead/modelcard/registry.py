@@ -32,13 +32,13 @@ import shutil
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from neckhead.atomic import write_bytes_atomic
 from neckhead.errors import NeckheadError
 from neckhead.modelcard.card import (
     CARD_FILE,
     ONNX_FILE,
+    ModelCard,
     ModelCardError,
     read_card,
     utc_now,
@@ -65,7 +65,7 @@ class ModelVersion:
     version: int | None
     onnx_path: Path
     card_path: Path
-    card: dict[str, Any] = field(compare=False, repr=False)
+    card: ModelCard = field(compare=False, repr=False)
 
     @property
     def ref(self) -> str:
@@ -262,7 +262,7 @@ class Registry:
             verify_onnx(card, onnx_path)
         except ModelCardError as exc:
             raise RegistryError(str(exc)) from exc
-        name, version = str(card["name"]), None
+        name, version = card["name"], None
         registered = self._registered_as(onnx_path.parent)
         if registered is not None and onnx_path.name == ONNX_FILE:
             name, version = registered

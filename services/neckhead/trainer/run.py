@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from neckhead.atomic import write_text_atomic
-from neckhead.modelcard.card import build_card, write_card
+from neckhead.modelcard.card import ModelCard, build_card, write_card
 from neckhead.trainer.config import TrainConfig
 from neckhead.trainer.export import export_onnx
 from neckhead.trainer.loop import Trainer, TrainingError, load_data
@@ -26,7 +26,7 @@ OUTPUT_NAME = "activations"
 class RunResult:
     run_dir: Path
     metrics: dict[str, Any]
-    card: dict[str, Any]
+    card: ModelCard
     wall_s: float
 
 

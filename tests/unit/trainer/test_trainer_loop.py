@@ -17,7 +17,7 @@ import pytest
 import torch
 
 from neckhead.data.reader import Dataset
-from neckhead.modelcard.card import read_card, verify_onnx
+from neckhead.modelcard.card import card_from_json, card_to_json, read_card, verify_onnx
 from neckhead.trainer.config import TrainConfig, preset_config
 from neckhead.trainer.loop import TrainingError
 from neckhead.trainer.run import train_run
@@ -44,6 +44,8 @@ def test_training_learns_and_exports_a_checked_model(tiny_data: Path, tmp_path: 
     verify_onnx(card, tmp_path / "run" / "model.onnx")
     assert card["anatomy_hash"] == json.loads((tiny_data / "manifest.json").read_text())["model"]["anatomy_hash"]
     assert card["inputs"][0]["shape"] == [None, 74] and len(card["outputs"][0]["columns"]) == 72
+    raw = (tmp_path / "run" / "model.json").read_bytes()  # the typed card is the same dict: the same bytes
+    assert card == result.card and card_to_json(result.card) == raw == card_to_json(card_from_json(raw))
     events = [json.loads(line) for line in (tmp_path / "run" / "progress.jsonl").read_text().splitlines()]
     assert {"start", "epoch", "evaluate", "exported"} <= {e["event"] for e in events}
 
