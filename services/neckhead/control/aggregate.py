@@ -7,6 +7,10 @@ of the desired pose (what the oracle would command), adds these rows to everythi
 the model on them mixed with static pairs (`neckhead.trainer.finetune.fine_tune_on_states`). The rounds, with their
 rollout figures, are recorded in the final model card under `training.aggregation`.
 
+Each round also rolls out `heldout_scenarios` more random scenarios (their own seeds) whose states are labelled
+but never trained on, in that round or any later one: the fine-tuned model's MSE on them (`heldout_states_mse`) is
+the round's honest figure; `states_mse` is the MSE on the states it was just trained on, kept beside it.
+
 Layout: RUN/ is the static run; round k writes RUN/aggregate/round-k/; the final model is also RUN/aggregated/.
 """
 
@@ -25,8 +29,11 @@ from neckhead.biomech.model import NeckModel
 from neckhead.control.controllers import ControllerError, onnx_controller
 from neckhead.control.evaluate import rollout_metrics
 from neckhead.control.training_scenarios import random_scenario
-from neckhead.modelcard.card import read_card, validate_card, write_card
+from neckhead.modelcard.card import AggregationRound, read_card, validate_card, write_card
 from neckhead.simulation.loop import ClosedLoop, LoopSettings
+
+_SEED_STRIDE = 1_000
+"""Seeds of round k: base + k * stride + j (training scenarios first, then the held-out ones)."""
 
 
 @dataclass(frozen=True)
@@ -42,10 +49,15 @@ class AggregateSettings:
     static_fraction: float = 0.5
     seed: int = 0
     loop: LoopSettings = field(default_factory=LoopSettings)
+    heldout_scenarios: int = 1
+    """Scenarios per round rolled out and labelled for the held-out states MSE only (0: no held-out figure)."""
 
     def __post_init__(self) -> None:
         if self.rounds < 1 or self.scenarios_per_round < 1 or self.epochs < 1:
             raise ValueError("rounds, scenarios_per_round and epochs must be >= 1")
+        if self.heldout_scenarios < 0 or self.scenarios_per_round + self.heldout_scenarios > _SEED_STRIDE:
+            raise ValueError(f"heldout_scenarios must be >= 0, and scenarios_per_round + heldout_scenarios at most "
+                             f"{_SEED_STRIDE}")
         if not 1.0 <= self.scenario_duration_s <= 600.0:
             raise ValueError(f"scenario_duration_s must be in [1, 600], got {self.scenario_duration_s}")
         if not 0.0 < self.lr < 1.0 or not 0.0 <= self.static_fraction < 1.0:
@@ -58,13 +70,17 @@ class AggregateSettings:
 @dataclass
 class AggregationResult:
     final_dir: Path
-    rounds: list[dict[str, Any]]
+    rounds: list[AggregationRound]
     wall_s: float
 
 
 def collect(model: NeckModel, model_dir: Path, seeds: list[int], settings: AggregateSettings,
-            log: Callable[[str], None] | None = None) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
-    """Roll the model out on one random scenario per seed; (inputs, labels, per-rollout figures)."""
+            log: Callable[[str], None] | None = None, *, what: str = "rollout",
+            require_states: bool = True) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
+    """Roll the model out on one random scenario per seed; (inputs, labels, per-rollout figures).
+
+    No states at all is a ControllerError, unless `require_states` is False: then (0, 0)-shaped arrays.
+    """
     controller = onnx_controller(model_dir, model)
     loop = ClosedLoop(model, controller, settings.loop)  # one loop for all rollouts: run() resets it
     xs: list[np.ndarray] = []
@@ -81,10 +97,12 @@ def collect(model: NeckModel, model_dir: Path, seeds: list[int], settings: Aggre
         runs.append({"seed": seed, "head_error_rms_deg": met["head_error_deg"]["rms"],
                      "collapsed": rollout.collapsed, "states": len(rollout.observations)})
         if log is not None:
-            log(f"  rollout {len(runs)}/{len(seeds)} (seed {seed}): head error RMS "
+            log(f"  {what} {len(runs)}/{len(seeds)} (seed {seed}): head error RMS "
                 f"{_fmt(met['head_error_deg']['rms'])} deg{', collapsed' if rollout.collapsed else ''}, "
                 f"{len(rollout.observations)} states")
     if not xs:
+        if not require_states:
+            return np.empty((0, 0), np.float32), np.empty((0, 0), np.float32), runs
         raise ControllerError("the rollouts visited no states")
     return np.concatenate(xs), np.concatenate(ys), runs
 
@@ -98,30 +116,40 @@ def aggregate(run_dir: Path, data_url: str, model: NeckModel, settings: Aggregat
     current = run_dir
     all_x: list[np.ndarray] = []
     all_y: list[np.ndarray] = []
-    rounds: list[dict[str, Any]] = []
+    rounds: list[AggregationRound] = []
     for k in range(1, settings.rounds + 1):
         r0 = time.perf_counter()
-        seeds = [settings.seed * 100_003 + k * 1_000 + j for j in range(settings.scenarios_per_round)]
+        base = settings.seed * 100_003 + k * _SEED_STRIDE
+        seeds = [base + j for j in range(settings.scenarios_per_round)]
         x, y, runs = collect(model, current, seeds, settings, log)
         all_x.append(x)
         all_y.append(y)
+        heldout_seeds = [base + settings.scenarios_per_round + j for j in range(settings.heldout_scenarios)]
+        hx, hy, heldout_runs = (collect(model, current, heldout_seeds, settings, log, what="held-out rollout",
+                                        require_states=False) if heldout_seeds
+                                else (np.empty((0, 0), np.float32), np.empty((0, 0), np.float32), []))
         rollout_s = time.perf_counter() - r0
         out_dir = run_dir / "aggregate" / f"round-{k}"
         if out_dir.exists():
             shutil.rmtree(out_dir)
         result = fine_tune_on_states(current, data_url, np.concatenate(all_x), np.concatenate(all_y), out_dir,
-                                     epochs=settings.epochs, lr=settings.lr, static_fraction=settings.static_fraction)
+                                     epochs=settings.epochs, lr=settings.lr, static_fraction=settings.static_fraction,
+                                     heldout=(hx, hy) if len(hx) else None)
         errors = [r["head_error_rms_deg"] for r in runs if r["head_error_rms_deg"] is not None]
-        record = {"round": k, "parent": str(current), "new_states": len(x), "total_states": sum(map(len, all_x)),
-                  "rollouts": runs, "rollout_head_error_rms_deg_mean": float(np.mean(errors)) if errors else None,
-                  "rollouts_collapsed": sum(r["collapsed"] for r in runs), "states_mse": result.metrics["states_mse"],
-                  "test_rmse": result.metrics["test_rmse"], "rollout_s": rollout_s,
-                  "finetune_s": time.perf_counter() - r0 - rollout_s}
+        record: AggregationRound = {
+            "round": k, "parent": str(current), "new_states": len(x), "total_states": sum(map(len, all_x)),
+            "rollouts": runs, "rollout_head_error_rms_deg_mean": float(np.mean(errors)) if errors else None,
+            "rollouts_collapsed": sum(r["collapsed"] for r in runs), "states_mse": result.metrics["states_mse"],
+            "test_rmse": result.metrics["test_rmse"], "rollout_s": rollout_s,
+            "finetune_s": time.perf_counter() - r0 - rollout_s,
+            "heldout_states": len(hx), "heldout_states_mse": result.metrics.get("heldout_states_mse"),
+            "heldout_rollouts": heldout_runs}
         rounds.append(record)
         _record_rounds(out_dir, rounds, settings)
         log(f"aggregate round {k}/{settings.rounds}: {len(x)} new states ({record['total_states']} in all), "
             f"rollout head error RMS {_fmt(record['rollout_head_error_rms_deg_mean'])} deg, "
-            f"{record['rollouts_collapsed']} collapsed; fine-tuned: states MSE {record['states_mse']:.2e}, "
+            f"{record['rollouts_collapsed']} collapsed; fine-tuned: states MSE {_fmt_mse(record['states_mse'])} "
+            f"train, {_fmt_mse(record['heldout_states_mse'])} held-out ({len(hx)} states), "
             f"static test RMSE {record['test_rmse']:.4f}")
         current = out_dir
     final = run_dir / "aggregated"
@@ -141,7 +169,11 @@ def _fmt(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.2f}"
 
 
-def _record_rounds(model_dir: Path, rounds: list[dict[str, Any]], settings: AggregateSettings) -> None:
+def _fmt_mse(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2e}"
+
+
+def _record_rounds(model_dir: Path, rounds: list[AggregationRound], settings: AggregateSettings) -> None:
     """Write the rounds so far into the model card (`training.aggregation`, `training.aggregation_settings`)."""
     card = read_card(model_dir / "model.json")
     card["training"]["aggregation"] = rounds
@@ -149,5 +181,8 @@ def _record_rounds(model_dir: Path, rounds: list[dict[str, Any]], settings: Aggr
     last = rounds[-1]
     card["metrics"]["aggregation_rounds"] = len(rounds)
     card["metrics"]["aggregation_states"] = last["total_states"]
+    heldout_mse = last.get("heldout_states_mse")
+    if heldout_mse is not None:
+        card["metrics"]["aggregation_heldout_states_mse"] = heldout_mse
     validate_card(card)
     write_card(card, model_dir / "model.json")

@@ -26,8 +26,13 @@ from neckhead.trainer.run import RunResult, export_run, prepare_run_dir
 
 def fine_tune_on_states(parent_run: Path, data_url: str, inputs: np.ndarray, targets: np.ndarray, out_dir: Path,
                         epochs: int = 5, lr: float = 5e-4, static_fraction: float = 0.5,
-                        progress: bool = False) -> RunResult:
-    """Continue training `parent_run`'s model on (inputs, targets) mixed with static pairs; export to `out_dir`."""
+                        progress: bool = False,
+                        heldout: tuple[np.ndarray, np.ndarray] | None = None) -> RunResult:
+    """Continue training `parent_run`'s model on (inputs, targets) mixed with static pairs; export to `out_dir`.
+
+    The result's metrics hold `states_mse` (on the states it was trained on) and, when `heldout` (inputs, targets)
+    rows are given, `heldout_states_mse` on those: states it never trained on (the honest figure).
+    """
     t0 = time.perf_counter()
     parent_card = read_card(parent_run / "model.json")
     blob = torch.load(parent_run / "checkpoint.pt", weights_only=True, map_location="cpu")
@@ -39,6 +44,15 @@ def fine_tune_on_states(parent_run: Path, data_url: str, inputs: np.ndarray, tar
                             f"{inputs.shape} and {targets.shape}")
     if not (np.isfinite(inputs).all() and np.isfinite(targets).all()):
         raise TrainingError("extra states hold non-finite values")
+    if heldout is not None:
+        heldout = (np.ascontiguousarray(heldout[0], dtype=np.float32),
+                   np.ascontiguousarray(heldout[1], dtype=np.float32))
+        if heldout[0].shape[1:] != inputs.shape[1:] or heldout[1].shape[1:] != targets.shape[1:] \
+                or len(heldout[0]) != len(heldout[1]) or len(heldout[0]) == 0:
+            raise TrainingError(f"held-out states need (n, {inputs.shape[1]}) inputs and (n, {targets.shape[1]}) "
+                                f"targets, got {heldout[0].shape} and {heldout[1].shape}")
+        if not (np.isfinite(heldout[0]).all() and np.isfinite(heldout[1]).all()):
+            raise TrainingError("held-out states hold non-finite values")
     if not 0.0 <= static_fraction < 1.0:
         raise TrainingError(f"static_fraction must be in [0, 1), got {static_fraction}")
     prepare_run_dir(out_dir, resume=False)
@@ -84,4 +98,6 @@ def fine_tune_on_states(parent_run: Path, data_url: str, inputs: np.ndarray, tar
     trainer.save()
     metrics = trainer.evaluate()
     metrics["states_mse"] = mse(model, inputs, targets, device)
+    if heldout is not None:
+        metrics["heldout_states_mse"] = mse(model, *heldout, device)
     return export_run(trainer, metrics, data_url, time.perf_counter() - t0)
