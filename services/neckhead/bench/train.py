@@ -15,10 +15,11 @@ import mujoco
 import numpy as np
 
 from neckhead.bench.report import check, verdict
+from neckhead.biomech.frames import angle_between, angles_between, base_rotations, directions
 from neckhead.biomech.model import NeckModel, builtin_model
 from neckhead.biomech.reflex import ReflexGains, StretchReflex
-from neckhead.biomech.statics import StaticOptimizer, tilt_rotations
-from neckhead.data.pairs import PairSampler, PairSpec, PoseTable, forward_vectors
+from neckhead.biomech.statics import StaticOptimizer
+from neckhead.data.pairs import PairSampler, PairSpec, PoseTable
 from neckhead.data.reader import Dataset
 
 TARGETS = {"static_accuracy_median_deg": 1.0, "static_accuracy_p95_deg": 3.0}
@@ -69,8 +70,7 @@ def _simulate(model: NeckModel, opt: StaticOptimizer, data: mujoco.MjData, refle
     if not np.all(np.isfinite(data.qpos)):
         return math.inf
     fwd = data.xmat[model.head_body_id].reshape(3, 3) @ model.head_forward_local
-    cos = float(np.clip(fwd @ target_dir_world / np.linalg.norm(fwd), -1.0, 1.0))
-    return math.degrees(math.acos(cos))
+    return math.degrees(angle_between(fwd, target_dir_world))
 
 
 def _stats(errors: np.ndarray) -> dict[str, float]:
@@ -118,17 +118,16 @@ def static_accuracy(model_dir: Path, data_url: str, cfg: StaticAccuracyConfig = 
         qpos_i = opt.pose_qpos(float(table.yaw_rad[a]), float(table.pitch_rad[a]))
         qpos_j = opt.pose_qpos(float(table.yaw_rad[b]), float(table.pitch_rad[b]))
         lengths_j = opt.problem(qpos_j, *tilt).muscle_lengths
-        rot = tilt_rotations(np.array([tilt]))[0]
-        target = rot @ forward_vectors(table.yaw_rad[b:b + 1], table.pitch_rad[b:b + 1])[0]
+        rot = base_rotations(np.array([tilt[0]]), np.array([tilt[1]]))[0]
+        target = rot @ directions(table.yaw_rad[b:b + 1], table.pitch_rad[b:b + 1])[0]
         start_act = table.activations[a].astype(np.float64)
         for name, acts in variants.items():
             errors[name].append(_simulate(model, opt, data, reflex, qpos_i, start_act, acts[n], lengths_j, tilt,
                                           target, cfg.duration_s))
         if (n + 1) % 100 == 0:
             log(f"  static accuracy: {n + 1}/{len(i)} pairs, {time.perf_counter() - t0:.0f} s")
-    pair_error = np.degrees(np.arccos(np.clip(np.einsum(
-        "ij,ij->i", forward_vectors(table.yaw_rad[i], table.pitch_rad[i]),
-        forward_vectors(table.yaw_rad[j], table.pitch_rad[j])), -1.0, 1.0)))
+    pair_error = np.degrees(angles_between(directions(table.yaw_rad[i], table.pitch_rad[i]),
+                                           directions(table.yaw_rad[j], table.pitch_rad[j])))
     return {"pairs": len(i), "duration_s": cfg.duration_s, "reflex": cfg.gains.to_dict(),
             "start_error_deg": _stats(pair_error),
             **{name: _stats(np.asarray(e)) for name, e in errors.items()},

@@ -16,7 +16,7 @@ import numpy as np
 
 from neckhead.biomech import names
 from neckhead.biomech.anatomy import Anatomy, Body, Vec3
-from neckhead.biomech.ik import chain_order, split_head_rotation
+from neckhead.biomech.split_ik import chain_order, split_head_rotation
 
 LENGTH_RANGE_PADDING = 0.05
 """Fraction of the swept tendon-length span added on each side of a muscle's length range."""
@@ -77,10 +77,10 @@ def _add_body(parent_el: ET.Element, anatomy: Anatomy, body: Body, parent_origin
 def _add_visual_geoms(el: ET.Element, body: Body, origin: Vec3) -> None:
     com = _sub(body.com_m, origin)
     if body.mocap:
-        ET.SubElement(el, "geom", {"name": "thorax_geom", "type": "box", "size": "0.06 0.14 0.05",
+        ET.SubElement(el, "geom", {"name": f"{body.name}_geom", "type": "box", "size": "0.06 0.14 0.05",
                                    "pos": "-0.06 0 -0.07", "rgba": "0.8 0.7 0.6 0.4"})
     elif body.name == names.HEAD_BODY:
-        ET.SubElement(el, "geom", {"name": "skull_geom", "type": "ellipsoid", "size": "0.095 0.075 0.085",
+        ET.SubElement(el, "geom", {"name": f"{body.name}_geom", "type": "ellipsoid", "size": "0.095 0.075 0.085",
                                    "pos": _fmt(com), "rgba": "0.92 0.88 0.78 0.5"})
     else:
         ET.SubElement(el, "geom", {"name": f"{body.name}_geom", "type": "cylinder", "size": "0.012 0.006",

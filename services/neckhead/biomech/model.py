@@ -8,8 +8,8 @@ joint equality constraints such as neck6d's vertebral couplers make some coordin
 
 from __future__ import annotations
 
+import functools
 import hashlib
-import math
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -21,12 +21,14 @@ import numpy as np
 
 from neckhead.biomech import names
 from neckhead.biomech.anatomy import Anatomy, load_anatomy
+from neckhead.biomech.frames import base_quat
 from neckhead.biomech.mjcf import build_mjcf
 from neckhead.errors import NeckheadError
 
-_BALL = int(mujoco.mjtJoint.mjJNT_BALL)
-_HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
-_SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
+JNT_BALL = int(mujoco.mjtJoint.mjJNT_BALL)
+JNT_HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
+JNT_SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
+"""MuJoCo's joint types as the ints that `MjModel.jnt_type` holds (defined once; the IK and the loop use them)."""
 
 
 class ModelError(NeckheadError, ValueError):
@@ -75,8 +77,7 @@ class NeckModel:
         dofs: list[int] = []
         qadr: list[int] = []
         for j in self.chain_joint_ids:
-            width = {_BALL: 3, _HINGE: 1,
-                     _SLIDE: 1}.get(int(m.jnt_type[j]))
+            width = {JNT_BALL: 3, JNT_HINGE: 1, JNT_SLIDE: 1}.get(int(m.jnt_type[j]))
             if width is None:
                 raise ModelError(f"joint {m.joint(j).name!r} between base and head is a free joint")
             dofs += list(range(m.jnt_dofadr[j], m.jnt_dofadr[j] + width))
@@ -97,9 +98,21 @@ class NeckModel:
             return self.anatomy.digest()
         return hashlib.sha256(self.xml.encode()).hexdigest()
 
+    @functools.cached_property
+    def eye_midpoint_neutral_m(self) -> np.ndarray:
+        """World midpoint of the eyes at qpos0 on level shoulders (the head body's origin for a model without eyes):
+        where gaze is measured from before anything moves; read-only."""
+        data = mujoco.MjData(self.mj)
+        mujoco.mj_kinematics(self.mj, data)
+        m = self.mj
+        eyes = sorted({int(m.jnt_bodyid[m.actuator_trnid[a, 0]]) for a in self.eye_actuator_ids})
+        out: np.ndarray = data.xpos[eyes or [self.head_body_id]].mean(axis=0)
+        out.setflags(write=False)
+        return out
+
     @property
     def has_ball_chain(self) -> bool:
-        return all(self.mj.jnt_type[j] == _BALL for j in self.chain_joint_ids)
+        return all(self.mj.jnt_type[j] == JNT_BALL for j in self.chain_joint_ids)
 
     @property
     def n_muscles(self) -> int:
@@ -131,14 +144,14 @@ class NeckModel:
         m = self.mj
         dof_of_qadr: dict[int, int] = {}
         for j in self.chain_joint_ids:
-            if m.jnt_type[j] != _BALL:
+            if m.jnt_type[j] != JNT_BALL:
                 dof_of_qadr[int(m.jnt_qposadr[j])] = int(m.jnt_dofadr[j])
         col_of_dof: dict[int, int] = {}
         col = 0
         rows = {int(d): r for r, d in enumerate(self.neck_dofs)}
         for j in self.chain_joint_ids:
             qa = int(m.jnt_qposadr[j])
-            width = 3 if m.jnt_type[j] == _BALL else 1
+            width = 3 if m.jnt_type[j] == JNT_BALL else 1
             if width == 1 and qa not in self.independent_qadr:
                 continue
             for k in range(width):
@@ -160,7 +173,7 @@ class NeckModel:
         OpenSim y-up frame, rotated 90° in the world), so level shoulders keep the model's neutral posture.
         """
         mocap = self.mj.body_mocapid[self.base_body_id]
-        mujoco.mju_mulQuat(data.mocap_quat[mocap], shoulder_quat(pitch_rad, roll_rad),
+        mujoco.mju_mulQuat(data.mocap_quat[mocap], base_quat(pitch_rad, roll_rad),
                            self.mj.body_quat[self.base_body_id])
 
     def info(self) -> dict[str, Any]:
@@ -170,8 +183,7 @@ class NeckModel:
             for mus in self.anatomy.muscles:
                 layers[mus.layer] = layers.get(mus.layer, 0) + 1
         chain = [m.joint(j).name for j in self.chain_joint_ids]
-        types = {_BALL: "ball", _HINGE: "hinge",
-                 _SLIDE: "slide"}
+        types = {JNT_BALL: "ball", JNT_HINGE: "hinge", JNT_SLIDE: "slide"}
         return {
             "model": self.name,
             "source": self.source,
@@ -182,7 +194,7 @@ class NeckModel:
             "head_body": m.body(self.head_body_id).name,
             "neck_joints": [{"name": n, "type": types[int(m.jnt_type[j])]} for n, j in zip(chain, self.chain_joint_ids,
                                                                                        strict=True)],
-            "n_ball_joints": int(sum(m.jnt_type[j] == _BALL for j in self.chain_joint_ids)),
+            "n_ball_joints": int(sum(m.jnt_type[j] == JNT_BALL for j in self.chain_joint_ids)),
             "neck_dofs": len(self.neck_dofs),
             "independent_dofs": len(self.neck_dofs) - len(self.couplings),
             "coupling_constraints": len(self.couplings),
@@ -194,15 +206,6 @@ class NeckModel:
             "timestep_s": m.opt.timestep,
             "compat_fixes": list(self.compat_fixes),
         }
-
-
-def shoulder_quat(pitch_rad: float, roll_rad: float) -> np.ndarray:
-    """World orientation of the shoulder base (DESIGN: pitch about +y, roll about +x)."""
-    qp = np.array([math.cos(pitch_rad / 2), 0.0, math.sin(pitch_rad / 2), 0.0])
-    qr = np.array([math.cos(roll_rad / 2), math.sin(roll_rad / 2), 0.0, 0.0])
-    out = np.zeros(4)
-    mujoco.mju_mulQuat(out, qp, qr)
-    return out
 
 
 def _chain(m: mujoco.MjModel, base_id: int, head_id: int) -> tuple[int, ...]:

@@ -20,7 +20,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from neckhead.biomech.ik import quat_angle
+from neckhead.biomech.frames import quat_angle
 from neckhead.biomech.model import NeckModel
 
 

@@ -10,10 +10,16 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Final
 
+from neckhead.biomech import names
 from neckhead.biomech.model import ModelError, NeckModel, builtin_model, load_mjcf
 
 _REPO_ROOT = Path(__file__).resolve().parents[3]
+
+NECK6D_HEAD_BODY: Final = "skull"
+NECK6D_BASE_BODY: Final = "spine"
+"""neck6d's head and base bodies, as its MJCF names them."""
 
 
 def neck6d_path() -> Path:
@@ -32,9 +38,10 @@ class RegisteredModel:
 
 REGISTRY: dict[str, RegisteredModel] = {
     "neck72": RegisteredModel("neck72", "built-in 72-muscle, 8-ball-joint neck-head from the anatomy table",
-                              builtin_model, "skull", "thorax"),
+                              builtin_model, names.HEAD_BODY, names.BASE_BODY),
     "neck6d": RegisteredModel("neck6d", "HYOID 1.2 (Mortensen 2018) via MyoConverter, 6 independent DOFs",
-                              lambda: load_mjcf(neck6d_path(), "skull", "spine"), "skull", "spine"),
+                              lambda: load_mjcf(neck6d_path(), NECK6D_HEAD_BODY, NECK6D_BASE_BODY),
+                              NECK6D_HEAD_BODY, NECK6D_BASE_BODY),
 }
 
 

@@ -30,8 +30,10 @@ import daqp
 import mujoco
 import numpy as np
 
-from neckhead.biomech.ik import NumericIK, PoseRangeError, SplitIK, forward_angles
+from neckhead.biomech.frames import base_rotations, direction_angles, directions_angles
+from neckhead.biomech.ik import NumericIK, PoseRangeError
 from neckhead.biomech.model import NeckModel
+from neckhead.biomech.split_ik import SplitIK
 
 Solver = Literal["daqp", "osqp", "quadprog"]
 
@@ -211,7 +213,7 @@ class StaticOptimizer:
         prob = self.problem(qpos, shoulder_pitch_rad, shoulder_roll_rad)
         act, residual, feasible, iters = self.solve_problem(prob)
         fwd = self.data.xmat[self.model.head_body_id].reshape(3, 3) @ self.model.head_forward_local
-        yaw_w, pitch_w = forward_angles(fwd)
+        yaw_w, pitch_w = direction_angles(fwd)
         return StaticsResult(activations=act, residual_nm=residual, feasible=feasible,
                              muscle_lengths=prob.muscle_lengths, qpos=qpos, head_yaw_world_rad=yaw_w,
                              head_pitch_world_rad=pitch_w, iterations=iters)
@@ -237,19 +239,6 @@ class TiltSweep:
     feasible: np.ndarray
     head_yaw_world_rad: np.ndarray
     head_pitch_world_rad: np.ndarray
-
-
-def tilt_rotations(tilts_rad: np.ndarray) -> np.ndarray:
-    """(k, 3, 3) world rotations of the base for (shoulder pitch, roll) rows: R = R_y(pitch) R_x(roll)."""
-    pitch, roll = tilts_rad[:, 0], tilts_rad[:, 1]
-    cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
-    zero = np.zeros_like(pitch)
-    rot: np.ndarray = np.stack([
-        np.stack([cp, sp * sr, sp * cr], axis=-1),
-        np.stack([zero, cr, -sr], axis=-1),
-        np.stack([-sp, cp * sr, cp * cr], axis=-1),
-    ], axis=1)
-    return rot
 
 
 def snake_order(tilts_rad: np.ndarray) -> np.ndarray:
@@ -283,16 +272,16 @@ def _tilt_sweep(opt: StaticOptimizer, yaw_rad: float, pitch_rad: float, tilts_ra
     finally:
         m.opt.gravity[:] = gravity
     gravity_basis = coupling.T @ basis[model.neck_dofs]  # (n_independent, 3)
-    rot = tilt_rotations(tilts_rad)
+    rot = base_rotations(tilts_rad[:, 0], tilts_rad[:, 1])
     gravity_in_base = np.einsum("kji,j->ki", rot, gravity)  # R^T g per tilt
     rhs = (level.r - gravity_basis @ gravity)[None, :] + gravity_in_base @ gravity_basis.T  # (k, n_independent)
     fwd = rot @ fwd_level
+    head_yaw_world, head_pitch_world = directions_angles(fwd)
     E = np.ascontiguousarray(level.E)
     n, n_eq, k = E.shape[1], E.shape[0], len(tilts_rad)
     out = TiltSweep(qpos=qpos, muscle_lengths=level.muscle_lengths, activations=np.zeros((k, n)),
                     residual_nm=np.zeros(k), feasible=np.zeros(k, dtype=bool),
-                    head_yaw_world_rad=np.arctan2(fwd[:, 1], fwd[:, 0]),
-                    head_pitch_world_rad=np.arctan2(fwd[:, 2], np.hypot(fwd[:, 0], fwd[:, 1])))
+                    head_yaw_world_rad=head_yaw_world, head_pitch_world_rad=head_pitch_world)
     sense = np.concatenate([np.zeros(n, dtype=np.int32), np.full(n_eq, 5, dtype=np.int32)])
     upper = np.concatenate([opt._upper, np.zeros(n_eq)])
     lower = np.concatenate([opt._lower, np.zeros(n_eq)])

@@ -10,8 +10,10 @@ import pytest
 
 from neckhead.biomech import names
 from neckhead.biomech.anatomy import Anatomy
-from neckhead.biomech.ik import NumericIK, PoseRangeError, SplitIK, forward_angles, head_quat
+from neckhead.biomech.frames import direction_angles, head_quat
+from neckhead.biomech.ik import NumericIK, PoseRangeError
 from neckhead.biomech.model import NeckModel
+from neckhead.biomech.split_ik import SplitIK
 
 GRID_YAW_DEG = (-70.0, -50.0, -20.0, 0.0, 20.0, 50.0, 70.0)
 GRID_PITCH_DEG = (-60.0, -50.0, -20.0, 0.0, 20.0, 50.0, 59.0, 60.0)
@@ -49,7 +51,7 @@ def test_head_quat_yaw_turns_forward_axis_left_and_pitch_turns_it_up() -> None:
         forward = np.zeros(3)
         mujoco.mju_rotVecQuat(forward, np.array([1.0, 0.0, 0.0]), head_quat(math.radians(yaw_deg),
                                                                             math.radians(pitch_deg)))
-        yaw, pitch = forward_angles(forward)
+        yaw, pitch = direction_angles(forward)
         assert (math.degrees(yaw), math.degrees(pitch)) == pytest.approx((yaw_deg, pitch_deg), abs=1e-9)
 
 
@@ -161,7 +163,7 @@ def test_numeric_ik_yaw_and_pitch_are_the_world_angles_at_level_shoulders(regist
     registered_model.set_shoulder_tilt(data, 0.0, 0.0)
     mujoco.mj_kinematics(registered_model.mj, data)
     forward = data.xmat[registered_model.head_body_id].reshape(3, 3) @ registered_model.head_forward_local
-    world = tuple(math.degrees(a) for a in forward_angles(forward))
+    world = tuple(math.degrees(a) for a in direction_angles(forward))
     assert world == pytest.approx((yaw_deg, pitch_deg), abs=1e-6)
 
 

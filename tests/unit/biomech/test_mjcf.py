@@ -11,8 +11,8 @@ import pytest
 
 from neckhead.biomech import names
 from neckhead.biomech.anatomy import Anatomy
-from neckhead.biomech.ik import chain_order, split_head_rotation
 from neckhead.biomech.mjcf import build_mjcf
+from neckhead.biomech.split_ik import chain_order, split_head_rotation
 
 
 @pytest.fixture(scope="module")

@@ -156,3 +156,17 @@ def test_positive_shoulder_roll_raises_the_left_side(neck72: NeckModel) -> None:
     mujoco.mj_kinematics(neck72.mj, data)
     left, right = (data.xpos[neck72.mj.body(eye).id] for eye in names.EYES)
     assert left[2] > right[2]
+
+
+def test_eye_midpoint_neutral_is_the_mean_of_the_eye_centres_at_qpos0(neck72: NeckModel) -> None:
+    data = mujoco.MjData(neck72.mj)
+    mujoco.mj_kinematics(neck72.mj, data)
+    centres = [data.xpos[neck72.mj.body(eye).id] for eye in names.EYES]
+    np.testing.assert_allclose(neck72.eye_midpoint_neutral_m, np.mean(centres, axis=0), atol=1e-15)
+    assert not neck72.eye_midpoint_neutral_m.flags.writeable
+
+
+def test_eye_midpoint_neutral_of_a_model_without_eyes_is_the_head_origin(neck6d: NeckModel) -> None:
+    data = mujoco.MjData(neck6d.mj)
+    mujoco.mj_kinematics(neck6d.mj, data)
+    np.testing.assert_allclose(neck6d.eye_midpoint_neutral_m, data.xpos[neck6d.head_body_id], atol=1e-15)

@@ -10,8 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from neckhead.biomech.ik import head_quat
-from neckhead.biomech.statics import tilt_rotations
+from neckhead.biomech.frames import base_rotations, head_quat
 from neckhead.data import Dataset
 from neckhead.data.pairs import (
     FIELDS,
@@ -153,7 +152,7 @@ def test_state_variant_gives_head_angles_and_gravity_in_the_base_frame(table: Po
     x, y = s.make_inputs(i, j)
     np.testing.assert_allclose(x[:, 2], table.yaw_rad[i], atol=1e-6)
     np.testing.assert_allclose(x[:, 3], table.pitch_rad[i], atol=1e-6)
-    rot = tilt_rotations(np.column_stack([table.shoulder_pitch_rad[i], table.shoulder_roll_rad[i]]))
+    rot = base_rotations(table.shoulder_pitch_rad[i], table.shoulder_roll_rad[i])
     expected = np.einsum("kji,j->ki", rot, np.array([0.0, 0.0, -1.0]))
     np.testing.assert_allclose(x[:, 4:], expected, atol=1e-6)
     np.testing.assert_allclose(np.linalg.norm(x[:, 4:], axis=1), 1.0, atol=1e-6)
