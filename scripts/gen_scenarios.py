@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
+from neckhead.biomech.frames import angle_between, directions
 from neckhead.simulation.scenario import (
     EYE_MIDPOINT_NEUTRAL_M,
     Scenario,
-    direction_vectors,
     dumps_scenario,
     loads_scenario,
 )
@@ -29,7 +29,7 @@ def grid(duration_s: float, step_s: float) -> np.ndarray:
 
 
 def from_eyes(t, yaw_deg, pitch_deg, dist_m):
-    p = EYE + direction_vectors(yaw_deg, pitch_deg) * np.asarray(dist_m, dtype=float).reshape(-1, 1)
+    p = EYE + directions(np.radians(yaw_deg), np.radians(pitch_deg)) * np.asarray(dist_m, dtype=float).reshape(-1, 1)
     return np.round(np.column_stack([t, p]), 5)
 
 
@@ -62,8 +62,9 @@ def make() -> list[Scenario]:
         ya, pa = amps[name]
         out.append(Scenario(
             name=name, duration_s=20.0, target_keys=lissajous(20.0, ya, pa), shoulder_keys=fixed(pitch, roll),
-            description=f"Shoulders fixed {what}; the doll circles in front of the eyes at eye level (Lissajous ±{ya:g}° "
-                        f"yaw, ±{pa:g}° pitch in the world, 0.8-1.0 m), so the neck must hold the tilt's offset.",
+            description=f"Shoulders fixed {what}; the doll circles in front of the eyes at eye level "
+                        f"(Lissajous ±{ya:g}° yaw, ±{pa:g}° pitch in the world, 0.8-1.0 m), so the neck must hold "
+                        "the tilt's offset.",
             tags=("fixed_tilt",)))
     ts = grid(30.0, 0.1)
     sh = np.round(np.column_stack([ts, 25.0 * np.sin(TAU * 0.13 * ts), 25.0 * np.sin(TAU * 0.21 * ts + 1.0)]), 4)
@@ -90,8 +91,8 @@ def diag_half_deg() -> float:
     lo, hi = 10.0, 20.0
     for _ in range(100):
         d = 0.5 * (lo + hi)
-        u = direction_vectors(np.array([-d, d]), np.array([-d, d]))
-        ang = math.degrees(math.acos(float(np.dot(u[0], u[1]))))
+        u = directions(np.radians([-d, d]), np.radians([-d, d]))
+        ang = math.degrees(angle_between(u[0], u[1]))
         lo, hi = (d, hi) if ang < 40.0 else (lo, d)
     return 0.5 * (lo + hi)
 
@@ -140,7 +141,8 @@ def doll_face() -> Scenario:
     return Scenario(
         name="doll_face", duration_s=25.0, target_keys=keys, shoulder_keys=fixed(0, 0),
         description="Level shoulders; the doll is held calmly at eye level 1 m ahead (0-6 s: pleasure), shaken "
-                    "±4 cm side to side (and ±1 cm up and down) at 4.5 Hz (6-9 s: anger), raised to 38° above the eye line and held (10-17 s: awe), "
+                    "±4 cm side to side (and ±1 cm up and down) at 4.5 Hz (6-9 s: anger), raised to 38° above the eye "
+                    "line and held (10-17 s: awe), "
                     "brought back to eye level by 19 s and held calmly (pleasure).",
         tags=("face",), expect_expressions=((1.0, 6.0, "pleasure"), (6.5, 9.0, "anger"), (12.0, 17.0, "awe"),
                                             (20.0, 25.0, "pleasure")))

@@ -9,18 +9,17 @@ import math
 
 import numpy as np
 
+from neckhead.biomech.frames import base_to_world, directions
 from neckhead.simulation.scenario import (
     EYE_MIDPOINT_NEUTRAL_M,
     LIBRARY_RANGE_DEG,
     MAX_DURATION_S,
     MAX_SHOULDER_DEG,
     Scenario,
-    direction_vectors,
     find_gaze_steps,
     interp_columns,
     relative_angles,
     sample_times,
-    to_world_frame,
 )
 
 
@@ -101,15 +100,15 @@ def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float 
         offset = new
         offsets[times > ts_ + 0.0005] = offset
     shoulders_at = np.radians(interp_columns(times, shoulder_keys))
-    eye_carried = to_world_frame(np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(times), 3)), shoulders_at[:, 0],
+    eye_carried = base_to_world(np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(times), 3)), shoulders_at[:, 0],
                                  shoulders_at[:, 1])
     for attempt in range(40):
         smooth = smooth_share * 0.85**attempt  # shrink the smooth path first, the steps and the centre later
         steps_scale = 0.9 ** max(0, attempt - 8)
         yaw = steps_scale * (center[0] + offsets[:, 0]) + smooth * budget[0] * yaw_s
         pitch = steps_scale * (center[1] + offsets[:, 1]) + smooth * budget[1] * pitch_s
-        rel = direction_vectors(yaw, pitch) * distance[:, None]
-        target = eye_carried + to_world_frame(rel, shoulders_at[:, 0], shoulders_at[:, 1])
+        rel = directions(np.radians(yaw), np.radians(pitch)) * distance[:, None]
+        target = eye_carried + base_to_world(rel, shoulders_at[:, 0], shoulders_at[:, 1])
         keys = np.round(np.column_stack([times, target]), 5)
         t = sample_times(float(duration_s), keys, shoulder_keys)
         worst = max(float(np.max(np.abs(relative_angles(keys, shoulder_keys, t, eyes))))

@@ -29,6 +29,8 @@ from typing import Final
 
 import numpy as np
 
+from neckhead.biomech.frames import direction_angles
+
 EXPRESSIONS: Final = ("neutral", "awe", "anger", "pleasure")
 """The face's blend shapes, in the order of `FaceExpression.weights` (ties in `dominant` go to the first)."""
 _ACCEL_CAP: Final = 1.5
@@ -136,7 +138,7 @@ class FaceExpression:
 
         speed_rms, accel_rms = self._motion(t)
         d = p - e
-        elevation_deg = math.degrees(math.atan2(float(d[2]), math.hypot(float(d[0]), float(d[1]))))
+        elevation_deg = math.degrees(direction_angles(d)[1])
         awe = _ramp(elevation_deg, s.awe_onset_deg, s.awe_elevation_deg)
         anger = _ramp(accel_rms, 0.5 * s.shake_accel_m_per_s2, s.shake_accel_m_per_s2)
         level = 1.0 - _ramp(abs(elevation_deg), s.eye_level_band_deg, 2.0 * s.eye_level_band_deg)

@@ -18,13 +18,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from neckhead.biomech.frames import angle_between, direction_angles
 from neckhead.biomech.model import NeckModel
-
-
-def direction_angles(v: np.ndarray) -> tuple[float, float]:
-    """(yaw, pitch) radians of a direction: yaw about z (positive left), pitch up positive."""
-    x, y, z = float(v[0]), float(v[1]), float(v[2])
-    return math.atan2(y, x), math.atan2(z, math.hypot(x, y))
 
 
 def egocentric_error(head_rot: np.ndarray, eye_point_m: np.ndarray, target_m: np.ndarray) -> tuple[float, float]:
@@ -39,19 +34,6 @@ def clamp_error(theta_rad: float, phi_rad: float, bound_rad: float) -> tuple[flo
         return theta_rad, phi_rad
     scale = bound_rad / norm
     return theta_rad * scale, phi_rad * scale
-
-
-def forward_from_angles(yaw_rad: float, pitch_rad: float) -> np.ndarray:
-    cp = math.cos(pitch_rad)
-    return np.array([cp * math.cos(yaw_rad), cp * math.sin(yaw_rad), math.sin(pitch_rad)])
-
-
-def angle_between(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle (rad) between two vectors, robust near 0 and π."""
-    ax, ay, az = float(a[0]), float(a[1]), float(a[2])
-    bx, by, bz = float(b[0]), float(b[1]), float(b[2])
-    cross = math.sqrt((ay * bz - az * by) ** 2 + (az * bx - ax * bz) ** 2 + (ax * by - ay * bx) ** 2)
-    return math.atan2(cross, ax * bx + ay * by + az * bz)
 
 
 @dataclass(frozen=True)

@@ -26,22 +26,15 @@ from typing import Any, Literal, Protocol
 import mujoco
 import numpy as np
 
+from neckhead.biomech.frames import angle_between, direction, direction_angles, rotation_angle
 from neckhead.biomech.ik import PoseRangeError
-from neckhead.biomech.model import NeckModel
+from neckhead.biomech.model import JNT_BALL, NeckModel
 from neckhead.biomech.reflex import ReflexGains, StretchReflex
 from neckhead.biomech.statics import StaticOptimizer, StaticProblem
 from neckhead.simulation.face import EXPRESSIONS, FaceExpression
-from neckhead.simulation.gaze import (
-    Eyes,
-    angle_between,
-    clamp_error,
-    direction_angles,
-    egocentric_error,
-    forward_from_angles,
-)
+from neckhead.simulation.gaze import Eyes, clamp_error, egocentric_error
 from neckhead.simulation.scenario import Scenario
 
-_BALL = int(mujoco.mjtJoint.mjJNT_BALL)
 _GRAVITY_WORLD = np.array([0.0, 0.0, -1.0])
 _BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
@@ -282,7 +275,7 @@ class ClosedLoop:
         self._base_rot0 = d.xmat[model.base_body_id].reshape(3, 3).copy()
         m = self.mj
         self._limit_joints = [(int(m.jnt_qposadr[j]), float(m.jnt_range[j, 1])) for j in model.chain_joint_ids
-                              if m.jnt_limited[j] and m.jnt_type[j] == _BALL]
+                              if m.jnt_limited[j] and m.jnt_type[j] == JNT_BALL]
         self._margin_rad = math.radians(self.settings.joint_limit_margin_deg)
         self._act_adr = m.actuator_actadr[model.muscle_ids]
         self.t_s = 0.0
@@ -353,13 +346,13 @@ class ClosedLoop:
         head = self.eyes.head_frame(d)
         base = self.base_frame()
         theta, phi = clamp_error(*egocentric_error(head, self.eyes.eye_point(d), target), self._bound_rad)
-        desired_world = head @ forward_from_angles(theta, phi)
+        desired_world = head @ direction(theta, phi)
         if self.settings.setpoint == "sensed":
             yaw_d, pitch_d = self._clamp_range(*direction_angles(base.T @ desired_world))
             prob = self._pose(yaw_d, pitch_d, tilt)
         else:
             yaw_d, pitch_d = self._advance_level_desired(target)
-            desired_world = forward_from_angles(yaw_d, pitch_d)
+            desired_world = direction(yaw_d, pitch_d)
             prob = self._pose(yaw_d, pitch_d, (0.0, 0.0))
         head_yaw, head_pitch = direction_angles(base.T @ head[:, 0])
         cache: list[np.ndarray] = []
@@ -431,10 +424,7 @@ class ClosedLoop:
 
     def _joint_at_limit(self) -> bool:
         q = self.data.qpos
-        for adr, limit in self._limit_joints:
-            if 2.0 * math.acos(min(1.0, abs(float(q[adr])))) >= limit - self._margin_rad:
-                return True
-        return False
+        return any(rotation_angle(q[adr:adr + 4]) >= limit - self._margin_rad for adr, limit in self._limit_joints)
 
     def _collapse(self, reason: str) -> TickState:
         nan = float("nan")

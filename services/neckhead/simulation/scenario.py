@@ -15,11 +15,10 @@ never comes within 0.25 m of the eyes (inside the head), the shoulders stay with
 direction relative to the tilted shoulder base, seen from the neutral eye midpoint, stays within the neck's
 ±50° of yaw and pitch (the training grid's range) at every 10 ms of the path.
 
-Frames: world x forward, y left, z up, origin at the shoulder-base pivot; the base's orientation is
-R = R_y(pitch) · R_x(roll) (positive pitch tips the top forward, positive roll raises the left shoulder).
-The library (`scenario_names()`) keeps the relative angles within ±42° (`LIBRARY_RANGE_DEG`), seen both from
-the neutral eye midpoint and from the eye midpoint carried by the tilted base, so that the controller stays
-inside its training range with margin.
+Frames and angles are those of `neckhead.biomech.frames` (world x forward, y left, z up; the base's orientation
+R = R_y(pitch) · R_x(roll)); a scenario file states them in degrees. The library (`scenario_names()`) keeps the
+relative angles within ±42° (`LIBRARY_RANGE_DEG`), seen both from the neutral eye midpoint and from the eye
+midpoint carried by the tilted base, so that the controller stays inside its training range with margin.
 """
 
 from __future__ import annotations
@@ -35,11 +34,14 @@ from typing import Any, Final, Literal
 
 import numpy as np
 
+from neckhead.biomech.frames import angles_between, base_to_world, directions_angles, world_to_base
 from neckhead.errors import NeckheadError
 from neckhead.simulation.face import EXPRESSIONS
 
 EYE_MIDPOINT_NEUTRAL_M: Final = np.array([0.0946, 0.0, 0.170])
-"""Midpoint of the eyes of neck72 in the neutral posture (world frame, level shoulders)."""
+"""Midpoint of the eyes of neck72 in the neutral posture (world frame, level shoulders): a constant, so that the
+rules need no compiled model; the model's own value (`NeckModel.eye_midpoint_neutral_m`, z 0.1699) is within
+0.2 mm (a test keeps it so), and the library was generated with these numbers."""
 EYE_MIDPOINT_NEUTRAL_M.setflags(write=False)
 
 TAGS: Final = ("level", "fixed_tilt", "varying_shoulders", "gaze_steps", "face")
@@ -82,50 +84,6 @@ def _fail(path: str, detail: str) -> ScenarioError:
 # --- geometry -------------------------------------------------------------------------------------------------
 
 
-def base_rotation(pitch_rad: float, roll_rad: float) -> np.ndarray:
-    """The shoulder base's orientation R_y(pitch) · R_x(roll) as a 3x3 matrix (world from base)."""
-    cp, sp, cr, sr = math.cos(pitch_rad), math.sin(pitch_rad), math.cos(roll_rad), math.sin(roll_rad)
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return np.asarray(ry @ rx)
-
-
-def to_base_frame(vectors: np.ndarray, pitch_rad: np.ndarray, roll_rad: np.ndarray) -> np.ndarray:
-    """World vectors (n, 3) expressed in the base frame, R^T v = R_x(-roll) · R_y(-pitch) · v, per row."""
-    v = np.asarray(vectors, dtype=np.float64)
-    cp, sp, cr, sr = np.cos(pitch_rad), np.sin(pitch_rad), np.cos(roll_rad), np.sin(roll_rad)
-    x1, y1, z1 = cp * v[:, 0] - sp * v[:, 2], v[:, 1], sp * v[:, 0] + cp * v[:, 2]
-    return np.column_stack([x1, cr * y1 + sr * z1, -sr * y1 + cr * z1])
-
-
-def to_world_frame(vectors: np.ndarray, pitch_rad: np.ndarray, roll_rad: np.ndarray) -> np.ndarray:
-    """Base-frame vectors (n, 3) in the world, R v = R_y(pitch) · R_x(roll) · v, per row."""
-    v = np.asarray(vectors, dtype=np.float64)
-    cp, sp, cr, sr = np.cos(pitch_rad), np.sin(pitch_rad), np.cos(roll_rad), np.sin(roll_rad)
-    x1, y1, z1 = v[:, 0], cr * v[:, 1] - sr * v[:, 2], sr * v[:, 1] + cr * v[:, 2]
-    return np.column_stack([cp * x1 + sp * z1, y1, -sp * x1 + cp * z1])
-
-
-def direction_angles_deg(vectors: np.ndarray) -> np.ndarray:
-    """(yaw, pitch) in degrees of direction vectors (n, 3): yaw positive left, pitch positive up."""
-    v = np.asarray(vectors, dtype=np.float64)
-    yaw = np.degrees(np.arctan2(v[:, 1], v[:, 0]))
-    pitch = np.degrees(np.arctan2(v[:, 2], np.hypot(v[:, 0], v[:, 1])))
-    return np.column_stack([yaw, pitch])
-
-
-def direction_vectors(yaw_deg: np.ndarray, pitch_deg: np.ndarray) -> np.ndarray:
-    """Unit vectors (n, 3) (cosφ cosθ, cosφ sinθ, sinφ) of yaw θ and pitch φ in degrees."""
-    th, ph = np.radians(np.asarray(yaw_deg, dtype=np.float64)), np.radians(np.asarray(pitch_deg, dtype=np.float64))
-    return np.column_stack([np.cos(ph) * np.cos(th), np.cos(ph) * np.sin(th), np.sin(ph)])
-
-
-def _angle_between_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle (deg) between row vectors, accurate at small and large angles."""
-    cross = np.linalg.norm(np.cross(a, b), axis=1)
-    return np.asarray(np.degrees(np.arctan2(cross, np.sum(a * b, axis=1))))
-
-
 def interp_columns(t_s: np.ndarray, keys: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(t_s, keys[:, 0], keys[:, k]) for k in range(1, keys.shape[1])])
 
@@ -138,14 +96,18 @@ def sample_times(duration_s: float, target_keys: np.ndarray, shoulder_keys: np.n
 
 
 def relative_angles(target_keys: np.ndarray, shoulder_keys: np.ndarray, t: np.ndarray,
-                     eyes: Literal["neutral", "carried"] = "neutral") -> np.ndarray:
+                     eyes: Literal["neutral", "carried"] = "neutral",
+                     eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M) -> np.ndarray:
+    """(n, 2) yaw, pitch (deg) of the doll relative to the base at times t, seen from the neutral eye midpoint
+    `eye_m` (a model's own: `NeckModel.eye_midpoint_neutral_m`) or from it carried by the tilted base."""
     sh = np.radians(interp_columns(t, shoulder_keys))
-    eye = np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(t), 3))
+    eye = np.broadcast_to(np.asarray(eye_m, dtype=np.float64), (len(t), 3))
     if eyes == "carried":
-        eye = to_world_frame(eye, sh[:, 0], sh[:, 1])
+        eye = base_to_world(eye, sh[:, 0], sh[:, 1])
     elif eyes != "neutral":
         raise ValueError(f"eyes must be 'neutral' or 'carried', got {eyes!r}")
-    return direction_angles_deg(to_base_frame(interp_columns(t, target_keys) - eye, sh[:, 0], sh[:, 1]))
+    yaw, pitch = directions_angles(world_to_base(interp_columns(t, target_keys) - eye, sh[:, 0], sh[:, 1]))
+    return np.column_stack([np.degrees(yaw), np.degrees(pitch)])
 
 
 def find_gaze_steps(keys: np.ndarray, eye_m: np.ndarray, threshold_deg: float) -> tuple[float, ...]:
@@ -153,7 +115,7 @@ def find_gaze_steps(keys: np.ndarray, eye_m: np.ndarray, threshold_deg: float) -
         return ()
     dirs = keys[:, 1:] - eye_m.reshape(1, 3)
     dt = np.diff(keys[:, 0])
-    turn = _angle_between_deg(dirs[:-1], dirs[1:])
+    turn = np.degrees(angles_between(dirs[:-1], dirs[1:]))
     fast = (dt <= STEP_RAMP_MAX_S + _TIME_EPS_S) & (turn * STEP_RAMP_MAX_S >= threshold_deg * dt)
     steps: list[float] = []
     i = 0
@@ -164,7 +126,7 @@ def find_gaze_steps(keys: np.ndarray, eye_m: np.ndarray, threshold_deg: float) -
         j = i  # the ramp: intervals i..j, keys i..j+1
         while j + 1 < len(fast) and fast[j + 1]:
             j += 1
-        if float(_angle_between_deg(dirs[i:i + 1], dirs[j + 1:j + 2])[0]) >= threshold_deg:
+        if float(np.degrees(angles_between(dirs[i:i + 1], dirs[j + 1:j + 2]))[0]) >= threshold_deg:
             steps.append(float(keys[i, 0]))
         i = j + 1
     return tuple(steps)
@@ -245,13 +207,15 @@ class Scenario:
         """Times 0, 1/rate, ... up to duration_s, plus every key time (where a linear path turns)."""
         return sample_times(self.duration_s, self.target_keys, self.shoulder_keys, rate_hz)
 
-    def relative_angles_deg(self, t_s: np.ndarray, eyes: Literal["neutral", "carried"] = "neutral") -> np.ndarray:
+    def relative_angles_deg(self, t_s: np.ndarray, eyes: Literal["neutral", "carried"] = "neutral",
+                            eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M) -> np.ndarray:
         """(n, 2) yaw, pitch (deg) of the doll relative to the shoulder base, seen from the eye midpoint.
 
-        "neutral": from EYE_MIDPOINT_NEUTRAL_M (the validation rule); "carried": from the neutral eye midpoint
-        carried by the tilted base (where the eyes are when the neck is straight on a tilted base).
+        "neutral": from eye_m, the neutral eye midpoint (EYE_MIDPOINT_NEUTRAL_M: the validation rule); "carried":
+        from it carried by the tilted base (where the eyes are when the neck is straight on a tilted base).
         """
-        return relative_angles(self.target_keys, self.shoulder_keys, np.asarray(t_s, dtype=np.float64), eyes)
+        return relative_angles(self.target_keys, self.shoulder_keys, np.asarray(t_s, dtype=np.float64), eyes,
+                               eye_m)
 
     def gaze_steps_s(self, eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M,
                      threshold_deg: float = 20.0) -> tuple[float, ...]:

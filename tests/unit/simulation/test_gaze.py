@@ -8,11 +8,12 @@ import mujoco
 import numpy as np
 import pytest
 
+from neckhead.biomech.frames import angle_between, direction_angles
 from neckhead.biomech.model import NeckModel
 from neckhead.biomech.statics import StaticOptimizer
 from neckhead.data.pairs import egocentric_error as pair_egocentric_error
 from neckhead.data.pairs import forward_vectors
-from neckhead.simulation.gaze import Eyes, angle_between, clamp_error, direction_angles, egocentric_error
+from neckhead.simulation.gaze import Eyes, clamp_error, egocentric_error
 
 
 @pytest.mark.parametrize(("yaw_i", "pitch_i", "yaw_j", "pitch_j"),

@@ -12,14 +12,14 @@ from typing import Any
 import numpy as np
 import pytest
 
+from neckhead.biomech.frames import base_rotation, directions
+from neckhead.biomech.model import NeckModel
 from neckhead.simulation.scenario import (
     EYE_MIDPOINT_NEUTRAL_M,
     LIBRARY_RANGE_DEG,
     TAGS,
     Scenario,
     ScenarioError,
-    base_rotation,
-    direction_vectors,
     dumps_scenario,
     library_scenarios,
     load_scenario,
@@ -46,7 +46,7 @@ LIBRARY_DIR = Path(__file__).parents[3] / "services" / "neckhead" / "simulation"
 
 def _ahead(yaw_deg: float, pitch_deg: float, distance_m: float = 1.0) -> list[float]:
     """A point seen from the neutral eye midpoint at (yaw, pitch), world frame."""
-    p = EYE_MIDPOINT_NEUTRAL_M + distance_m * direction_vectors(np.array([yaw_deg]), np.array([pitch_deg]))[0]
+    p = EYE_MIDPOINT_NEUTRAL_M + distance_m * directions(np.radians([yaw_deg]), np.radians([pitch_deg]))[0]
     return [float(v) for v in p]
 
 
@@ -423,3 +423,17 @@ def test_to_dict_omits_defaults_and_keeps_optional_fields() -> None:
     assert s.to_dict() == parse_scenario(s.to_dict()).to_dict()
     assert s.to_dict()["dt_s"] == 0.002 and s.expect_expressions == ((0.5, 1.0, "neutral"),)
     assert set(parse_scenario(_base()).to_dict()) == {"name", "duration_s", "target", "shoulders"}
+
+
+def test_the_neutral_eye_midpoint_constant_is_neck72s_own_within_0_2_mm(neck72: NeckModel) -> None:
+    np.testing.assert_allclose(neck72.eye_midpoint_neutral_m, EYE_MIDPOINT_NEUTRAL_M, rtol=0.0, atol=2e-4)
+
+
+def test_relative_angles_can_be_seen_from_a_models_own_eye_midpoint(neck72: NeckModel) -> None:
+    s = load_scenario("tilt_forward_25")
+    t = s.sample_times_s()
+    own = s.relative_angles_deg(t, "carried", eye_m=neck72.eye_midpoint_neutral_m)
+    assert np.array_equal(s.relative_angles_deg(t, "carried", eye_m=EYE_MIDPOINT_NEUTRAL_M),
+                          s.relative_angles_deg(t, "carried"))
+    np.testing.assert_allclose(own, s.relative_angles_deg(t, "carried"), atol=0.05)
+    assert not np.array_equal(own, s.relative_angles_deg(t, "carried"))
