@@ -11,7 +11,7 @@ output is the 72 activations that hold pose j; its input is one of three variant
 * ``"target"`` (arch shallow, Lee & Terzopoulos 2006): R_rel(j) · e_x, the target's forward vector relative to the
   base; it carries no shoulder-tilt information, deliberately.
 
-Conventions (as `neckhead.biomech.ik.head_quat` and `neckhead.biomech.statics.tilt_rotations`, which this module
+Conventions (as `neckhead.biomech.frames.head_quat` and `neckhead.biomech.frames.base_rotations`, which this module
 may not import): R_rel(yaw, pitch) = Rz(yaw) · Ry(-pitch), forward axis +x, yaw positive to the left, pitch
 positive up; R_tilt = R_y(shoulder_pitch) · R_x(shoulder_roll). Angles in radians.
 
