@@ -10,9 +10,10 @@ run reports its time and reason. No NaN ever reaches the file: an empty statisti
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -26,7 +27,63 @@ STEP_TRANSIENT_S = 0.5
 """Ticks this long after a gaze step are left out of the hold error (a step's RMS is dominated by the step)."""
 
 
-def _stats(values: np.ndarray) -> dict[str, float | None]:
+class ErrorStats(TypedDict):
+    """An error's statistics over the run (degrees); null when no tick had a finite value."""
+
+    rms: float | None
+    p95: float | None
+    max: float | None
+
+
+class StepsReport(TypedDict):
+    count: int
+    times_s: list[float]
+    settle_s: list[float | None]
+    settle_deg: float
+    max_settle_s: float | None
+    all_settled: bool
+
+
+class FaceWindow(TypedDict):
+    t0_s: float
+    t1_s: float
+    expected: str
+    share: float
+    dominant: str
+
+
+class ShoulderRange(TypedDict):
+    pitch_min: float | None
+    pitch_max: float | None
+    roll_min: float | None
+    roll_max: float | None
+
+
+class EvalMetrics(TypedDict):
+    """The metrics file of `neckhead eval` (one run of one controller on one scenario), key for key."""
+
+    scenario: str
+    duration_s: float
+    simulated_s: float
+    head_error_deg: ErrorStats
+    gaze_error_deg: ErrorStats
+    gaze_error_all_ticks_deg: ErrorStats
+    hold_head_error_deg: ErrorStats
+    steps: StepsReport
+    face: list[FaceWindow]
+    shoulders_deg: ShoulderRange
+    collapsed: bool
+    collapse_time_s: float | None
+    collapse_reason: str | None
+    realtime_factor: float
+    wall_s: float
+    controller: dict[str, Any]
+    """The controller's `describe()` (name, kind, arch, ...)."""
+    loop: dict[str, Any]
+    """The loop settings of the run (`LoopSettings.to_dict()`)."""
+
+
+def _stats(values: np.ndarray) -> ErrorStats:
     v = values[np.isfinite(values)]
     if v.size == 0:
         return {"rms": None, "p95": None, "max": None}
@@ -56,7 +113,7 @@ def settle_times(t_s: np.ndarray, error_deg: np.ndarray, steps_s: tuple[float, .
     return out
 
 
-def rollout_metrics(rollout: Rollout, scenario: Scenario) -> dict[str, Any]:
+def rollout_metrics(rollout: Rollout, scenario: Scenario) -> EvalMetrics:
     """The metrics file's content for one run."""
     t, head, gaze = rollout.t_s, rollout.head_error_deg, rollout.gaze_error_deg
     steps = tuple(s for s in scenario.gaze_steps_s() if s < rollout.sim_s)
@@ -65,7 +122,7 @@ def rollout_metrics(rollout: Rollout, scenario: Scenario) -> dict[str, Any]:
         transient |= (t >= s) & (t < s + STEP_TRANSIENT_S)
     settle = settle_times(t, head, steps, rollout.sim_s + 1e-9)
     settled = [s for s in settle if s is not None]
-    face: list[dict[str, Any]] = []
+    face: list[FaceWindow] = []
     for t0, t1, want in scenario.expect_expressions:
         window = (t >= t0) & (t < t1)
         if not window.any():
@@ -121,13 +178,15 @@ def loop_settings_for(controller: VoluntaryController, settings: LoopSettings, s
 
 def evaluate(model: NeckModel, controller: VoluntaryController, scenario: Scenario, settings: LoopSettings,
              ) -> tuple[dict[str, Any], Rollout]:
-    """Run the scenario once and compute its metrics."""
+    """Run the scenario once and compute its metrics: an `EvalMetrics` as a plain dict, since callers extend the
+    record (bench sim adds its label and series); `rollout_metrics` gives it typed."""
     loop = ClosedLoop(model, controller, settings)
     rollout = loop.run(scenario)
-    return rollout_metrics(rollout, scenario), rollout
+    metrics: dict[str, Any] = {**rollout_metrics(rollout, scenario)}
+    return metrics, rollout
 
 
-def plot_rollout(rollout: Rollout, metrics: dict[str, Any], path: Path) -> None:
+def plot_rollout(rollout: Rollout, metrics: EvalMetrics | Mapping[str, Any], path: Path) -> None:
     """Head and gaze error, and the shoulder angles, over time (PNG)."""
     import matplotlib
 

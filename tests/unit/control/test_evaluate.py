@@ -5,12 +5,13 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any, get_args, get_origin, get_type_hints, is_typeddict
 
 import numpy as np
 import pytest
 
 from neckhead.biomech.model import NeckModel
-from neckhead.control.evaluate import evaluate, loop_settings_for, plot_rollout, settle_times
+from neckhead.control.evaluate import EvalMetrics, evaluate, loop_settings_for, plot_rollout, settle_times
 from neckhead.simulation.loop import LoopSettings, OracleController, ReflexOnlyController
 from neckhead.simulation.scenario import load_scenario, parse_scenario
 
@@ -39,6 +40,24 @@ def test_metrics_follow_the_contract_and_are_strict_json(model72: NeckModel) -> 
     assert metrics["steps"]["count"] == len(scenario.gaze_steps_s())
     assert metrics["steps"]["all_settled"]
     json.dumps(metrics, allow_nan=False)
+
+
+def _same_keys(value: Any, hint: Any, where: str) -> None:
+    """`value` has exactly the keys of the TypedDict `hint` (recursively, lists of TypedDicts included)."""
+    if is_typeddict(hint):
+        assert set(value) == set(get_type_hints(hint)), f"{where}: {sorted(value)} vs {sorted(get_type_hints(hint))}"
+        for key, sub in get_type_hints(hint).items():
+            _same_keys(value[key], sub, f"{where}.{key}")
+    elif get_origin(hint) is list and get_args(hint) and is_typeddict(get_args(hint)[0]):
+        for i, item in enumerate(value):
+            _same_keys(item, get_args(hint)[0], f"{where}[{i}]")
+
+
+def test_the_metrics_file_has_exactly_the_keys_of_eval_metrics(model72: NeckModel) -> None:
+    for name in ("gaze_steps_40", "doll_face"):  # the second one scores face windows
+        metrics, _ = evaluate(model72, OracleController(), load_scenario(name), LoopSettings())
+        _same_keys(metrics, EvalMetrics, name)
+    assert EvalMetrics.__required_keys__ == frozenset(get_type_hints(EvalMetrics))
 
 
 def test_a_collapsed_run_reports_its_time_and_keeps_metrics_finite(model72: NeckModel) -> None:
