@@ -7,7 +7,6 @@ may restart it) or the embedded farm, and compare what they write byte for byte 
 from __future__ import annotations
 
 import shutil
-import socket
 import subprocess
 import time
 import uuid
@@ -26,12 +25,6 @@ from neckhead.datagen.settings import DatagenSettings
 
 CHAOS_GRID = "head=-50:50:5,shoulders=-25:25:5,shard=9"
 """53,361 poses in 49 shards of ~0.1 s each: long enough to interrupt mid-job."""
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass

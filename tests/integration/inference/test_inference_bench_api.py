@@ -17,6 +17,8 @@ def test_bench_api_writes_figures_targets_and_a_plot(models: ModelSet, tmp_path:
     assert rc == 0
     result = json.loads(out.read_text())
     assert result["pass"]["answers_equal_raw_ort"]["pass"] is True
+    assert result["verify"]["v1_json_close"] is True  # /v1 (the headline route) is verified too
+    assert result["pass"]["batch1_p50_ms"]["judged_on"] == "median" and result["repeat"]["runs"] == 1
     assert result["pass"]["no_errors"]["measured"] == 0
     assert set(result["pass"]) >= {"batch1_p50_ms", "batch1_p99_ms", "max_rps", "batch256_states_per_s"}
     assert result["batch1_open_loop"]["requests"] > 0 and result["batch1_open_loop"]["p99_ms"] > 0

@@ -5,21 +5,18 @@ tests/integration/inference (built once per test session, under pytest's base te
 from __future__ import annotations
 
 import itertools
-import os
 import shutil
-import signal
-import subprocess
-import sys
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import httpx
 import numpy as np
 import onnxruntime as ort
+
+from neckhead.bench.server_process import ServerProcess, ServerStartError
+from neckhead.bench.server_process import free_port as free_port  # the one shared helper, re-exported for the tests
 
 SEEDS = {"v1": 0, "v2": 1}
 DEEP, SHALLOW, STATE = "sda-tiny", "shallow-tiny", "state-tiny"
@@ -159,63 +156,25 @@ def raw_inputs(n_in: int, rows: int, seed: int = 0) -> np.ndarray:
     return x
 
 
-def free_port() -> int:
-    from neckhead.bench.api import free_port as _free_port
-
-    return _free_port()
-
-
-@dataclass
-class Server:
-    proc: subprocess.Popen[bytes]
-    port: int
-    log: Path
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}"
-
-    def log_text(self) -> str:
-        return self.log.read_text(errors="replace") if self.log.is_file() else ""
+Server = ServerProcess
+"""A running `neckhead serve` (proc, port, url, log_text()): the bench's own ServerProcess."""
 
 
 def start_server(models: list[str], registry: Path, log: Path, env: dict[str, str] | None = None) -> Server:
-    """`python -m neckhead.cli serve` (the real command: uvicorn, one worker) on a free loopback port."""
-    port = free_port()
-    cmd = [sys.executable, "-m", "neckhead.cli", "serve", "--registry", str(registry), "--port", str(port),
-           "--host", "127.0.0.1"]
-    for ref in models:
-        cmd += ["--model", ref]
-    full_env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
-    full_env.update({"NECKHEAD_ENV": "dev", "NECKHEAD_API_KEY": API_KEY, **(env or {})})
-    with log.open("ab") as fh:
-        proc = subprocess.Popen(cmd, env=full_env, stdout=fh, stderr=fh)
-    return Server(proc, port, log)
+    """`python -m neckhead.cli serve` (the real command: uvicorn, one worker) on a free loopback port, with the
+    tests' admin key."""
+    return ServerProcess(models, registry, {"NECKHEAD_API_KEY": API_KEY, **(env or {})}, log_path=log)
 
 
 def wait_ready(server: Server, timeout_s: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if server.proc.poll() is not None:
-            raise AssertionError(f"server exited with {server.proc.returncode}:\n{server.log_text()}")
-        try:
-            if httpx.get(f"{server.url}/v2/health/ready", timeout=1.0).status_code == 200:
-                return
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.05)
-    raise AssertionError(f"server not ready within {timeout_s} s:\n{server.log_text()}")
+    try:
+        server.wait_ready(timeout_s)
+    except ServerStartError as exc:
+        raise AssertionError(str(exc)) from exc
 
 
 def stop_server(server: Server, timeout_s: float = 30.0) -> int:
-    if server.proc.poll() is None:
-        server.proc.send_signal(signal.SIGTERM)
-        try:
-            server.proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            server.proc.kill()
-            server.proc.wait()
-    return int(server.proc.returncode)
+    return server.stop(timeout_s)
 
 
 @contextmanager
