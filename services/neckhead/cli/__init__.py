@@ -10,14 +10,13 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
+from neckhead.cli.parser import build_parser
 from neckhead.errors import NeckheadError
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from neckhead.cli.parser import build_parser
-
     try:
         args = build_parser().parse_args(argv)
         code: int = args.func(args)

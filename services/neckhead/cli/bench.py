@@ -162,8 +162,6 @@ def cmd_bench_api(args: argparse.Namespace) -> int:
     from neckhead.modelcard.registry import Registry
 
     check_out_file(args.out, "--out")
-    if args.registry is not None and not args.registry.is_dir():
-        raise CliError(f"--registry: no registry directory at {args.registry}")
     Registry(args.registry or Path("out/registry")).resolve(args.model, promoted=True)
     cfg = ApiBenchConfig(model=args.model, registry=args.registry, duration_s=args.duration_s,
                          max_requests=args.requests, rate=args.rate, pin=args.pin, plot=args.out.with_suffix(".png"),

@@ -152,11 +152,8 @@ def check_dataset(ref: str | Path, flag: str) -> dict[str, Any]:
     from neckhead.data.manifest import read_manifest
     from neckhead.data.storage import Storage
 
-    text = str(ref)
-    if "://" not in text and not Path(text).is_dir():
-        raise CliError(f"{flag}: no dataset directory at {text}")
     try:
-        return read_manifest(Storage(text))
+        return read_manifest(Storage(str(ref)))
     except NeckheadError as exc:
         raise CliError(f"{flag}: {exc}") from exc
 
@@ -175,7 +172,8 @@ def settings_error(exc: ValidationError) -> CliError:
     first = exc.errors()[0]
     where = ".".join(str(p) for p in first.get("loc", ()))
     more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-    return CliError(f"invalid settings: {where + ': ' if where else ''}{first['msg']}{more}")
+    message = str(first["msg"]).removeprefix("Value error, ")
+    return CliError(f"invalid settings: {where + ': ' if where else ''}{message}{more}")
 
 
 # --- output --------------------------------------------------------------------------------------------------------
