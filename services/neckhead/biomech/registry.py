@@ -2,12 +2,15 @@
 
 neck6d lives in the project's shared material, never in the repo: its path comes from
 `NECKHEAD_NECK6D_MJCF`, else `../shared/reference-models/neck6d/neck6d.xml` beside the checkout.
+
+The environment is read in one place, `CoreSettings.from_env` (a frozen dataclass: the model core may not import
+pydantic; the services' settings are pydantic-settings classes).
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -22,9 +25,26 @@ NECK6D_BASE_BODY: Final = "spine"
 """neck6d's head and base bodies, as its MJCF names them."""
 
 
-def neck6d_path() -> Path:
-    env = os.environ.get("NECKHEAD_NECK6D_MJCF")
-    return Path(env) if env else _REPO_ROOT.parent / "shared" / "reference-models" / "neck6d" / "neck6d.xml"
+@dataclass(frozen=True)
+class CoreSettings:
+    """The model core's settings, from `NECKHEAD_*` environment variables.
+
+    neck6d_mjcf: NECKHEAD_NECK6D_MJCF, the neck6d MJCF file (unset or empty: the shared material's copy).
+    """
+
+    neck6d_mjcf: Path | None = None
+
+    @classmethod
+    def from_env(cls, environ: Mapping[str, str] | None = None) -> CoreSettings:
+        env = os.environ if environ is None else environ
+        mjcf = env.get("NECKHEAD_NECK6D_MJCF")
+        return cls(neck6d_mjcf=Path(mjcf) if mjcf else None)
+
+
+def neck6d_path(settings: CoreSettings | None = None) -> Path:
+    """Where neck6d's MJCF is: `settings` (default: read from the environment now), else the shared material."""
+    configured = (settings if settings is not None else CoreSettings.from_env()).neck6d_mjcf
+    return configured or _REPO_ROOT.parent / "shared" / "reference-models" / "neck6d" / "neck6d.xml"
 
 
 @dataclass(frozen=True)

@@ -1,22 +1,44 @@
-"""Training progress: a JSONL file in the run directory and, when a Redis is configured, a pub/sub channel."""
+"""Training progress: a JSONL file in the run directory and, when a Redis is configured, a pub/sub channel.
+
+The Redis comes from the caller, else from `TrainerSettings.from_env()` (NECKHEAD_BROKER_URL, the data farm's
+broker): a frozen dataclass, since the trainer's extra carries no pydantic-settings.
+"""
 
 from __future__ import annotations
 
 import json
 import os
 import time
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 CHANNEL = "neckhead:train:events"
 
 
+@dataclass(frozen=True)
+class TrainerSettings:
+    """The trainer's settings from `NECKHEAD_*` environment variables.
+
+    broker_url: NECKHEAD_BROKER_URL, the Redis that progress events are also published to (unset or empty: none).
+    """
+
+    broker_url: str | None = None
+
+    @classmethod
+    def from_env(cls, environ: Mapping[str, str] | None = None) -> TrainerSettings:
+        env = os.environ if environ is None else environ
+        return cls(broker_url=env.get("NECKHEAD_BROKER_URL") or None)
+
+
 class ProgressLog:
-    def __init__(self, run_dir: Path, run_id: str, redis_url: str | None = None) -> None:
+    def __init__(self, run_dir: Path, run_id: str, redis_url: str | None = None,
+                 settings: TrainerSettings | None = None) -> None:
         self.path = run_dir / "progress.jsonl"
         self.run_id = run_id
         self._redis: Any = None
-        url = redis_url if redis_url is not None else os.environ.get("NECKHEAD_BROKER_URL")
+        url = redis_url if redis_url is not None else (settings or TrainerSettings.from_env()).broker_url
         if url:
             try:
                 import redis

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
 
 from neckhead.biomech.model import ModelError, NeckModel
-from neckhead.biomech.registry import REGISTRY, load_registered
+from neckhead.biomech.registry import REGISTRY, CoreSettings, load_registered, neck6d_path
 
 
 def test_registry_holds_the_builtin_and_the_reference_model() -> None:
@@ -42,3 +44,14 @@ def test_unknown_registered_name_raises_listing_the_registry() -> None:
     with pytest.raises(ModelError, match="nope") as err:
         load_registered("nope")
     assert all(name in str(err.value) for name in REGISTRY)
+
+
+def test_core_settings_read_the_neck6d_path_from_the_environment(tmp_path: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    assert CoreSettings.from_env({"NECKHEAD_NECK6D_MJCF": str(tmp_path / "n.xml")}).neck6d_mjcf == tmp_path / "n.xml"
+    assert CoreSettings.from_env({}).neck6d_mjcf is None
+    assert CoreSettings.from_env({"NECKHEAD_NECK6D_MJCF": ""}).neck6d_mjcf is None
+    assert neck6d_path(CoreSettings(tmp_path / "x.xml")) == tmp_path / "x.xml"
+    assert neck6d_path(CoreSettings()).parts[-4:] == ("shared", "reference-models", "neck6d", "neck6d.xml")
+    monkeypatch.setenv("NECKHEAD_NECK6D_MJCF", str(tmp_path / "env.xml"))
+    assert neck6d_path() == tmp_path / "env.xml"  # read when asked, as before
