@@ -84,8 +84,6 @@ def cmd_bench_datagen(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_train(args: argparse.Namespace) -> int:
-    from neckhead.bench.train import Fig4Config, StaticAccuracyConfig, fig4_curves, static_accuracy
-
     check_out_file(args.out, "--out")
     check_dataset(args.data, "--data")
     if args.model is not None:
@@ -94,31 +92,48 @@ def cmd_bench_train(args: argparse.Namespace) -> int:
         raise CliError("nothing to measure: pass --model, or leave --fig4 or --paper-timing on")
     result: dict[str, Any] = {"data": str(args.data)}
     if args.model is not None:
-        print(f"static accuracy of {args.model} on {args.pairs} test pairs ...")
-        result["static_accuracy"] = static_accuracy(args.model, str(args.data), StaticAccuracyConfig(pairs=args.pairs))
-        sa = result["static_accuracy"]
-        print(f"  network: median {sa['network']['median_deg']:.3f}°, p95 {sa['network']['p95_deg']:.3f}°; "
-              f"oracle median {sa['oracle']['median_deg']:.3f}°")
-        metrics_file = args.model / "metrics.json"
-        result["model_metrics"] = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+        result.update(_static_accuracy(args.model, str(args.data), args.pairs))
     if args.paper_timing:
-        from neckhead.bench.train import paper_preset_timing
-
-        print("timing the paper preset (SGD, batch 32, one thread) per layer ...")
-        result["paper_preset_timing"] = paper_preset_timing(str(args.data))
-        print(f"  pretraining projected to {result['paper_preset_timing']['pretraining_projected_h']:.1f} h")
+        result["paper_preset_timing"] = _paper_timing(str(args.data))
     if args.fig4:
-        cfg = Fig4Config(pairs_per_epoch=args.pairs_per_epoch, finetune_epochs=args.epochs)
-        print(f"Fig. 4: depths {cfg.depths}, with/without pretraining, {cfg.finetune_epochs} epochs of "
-              f"{cfg.pairs_per_epoch:,} pairs ...")
-        with tempfile.TemporaryDirectory(prefix="neckhead-fig4-") as work:
-            result["fig4"] = fig4_curves(str(args.data), cfg, Path(work))
-        from neckhead.bench.plots import plot_fig4
-
-        plot_fig4(result["fig4"], args.out.with_suffix(".png"))
+        result["fig4"] = _fig4(str(args.data), args.pairs_per_epoch, args.epochs, args.out.with_suffix(".png"))
     write_json(args.out, result)
     print(f"wrote {args.out}")
     return 0
+
+
+def _static_accuracy(model: Path, data: str, pairs: int) -> dict[str, Any]:
+    from neckhead.bench.train import StaticAccuracyConfig, static_accuracy
+
+    print(f"static accuracy of {model} on {pairs} test pairs ...")
+    sa = static_accuracy(model, data, StaticAccuracyConfig(pairs=pairs))
+    print(f"  network: median {sa['network']['median_deg']:.3f}°, p95 {sa['network']['p95_deg']:.3f}°; "
+          f"oracle median {sa['oracle']['median_deg']:.3f}°")
+    metrics_file = model / "metrics.json"
+    return {"static_accuracy": sa,
+            "model_metrics": json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}}
+
+
+def _paper_timing(data: str) -> dict[str, Any]:
+    from neckhead.bench.train import paper_preset_timing
+
+    print("timing the paper preset (SGD, batch 32, one thread) per layer ...")
+    timing = paper_preset_timing(data)
+    print(f"  pretraining projected to {timing['pretraining_projected_h']:.1f} h")
+    return timing
+
+
+def _fig4(data: str, pairs_per_epoch: int, epochs: int, plot: Path) -> Any:
+    from neckhead.bench.plots import plot_fig4
+    from neckhead.bench.train import Fig4Config, fig4_curves
+
+    cfg = Fig4Config(pairs_per_epoch=pairs_per_epoch, finetune_epochs=epochs)
+    print(f"Fig. 4: depths {cfg.depths}, with/without pretraining, {cfg.finetune_epochs} epochs of "
+          f"{cfg.pairs_per_epoch:,} pairs ...")
+    with tempfile.TemporaryDirectory(prefix="neckhead-fig4-") as work:
+        curves = fig4_curves(data, cfg, Path(work))
+    plot_fig4(curves, plot)
+    return curves
 
 
 def _check_bench_sim(args: argparse.Namespace) -> None:

@@ -9,7 +9,15 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from neckhead.cli.common import CliError, _check_model_args, _json_default, _model, check_dataset, settings_error
+from neckhead.cli.common import (
+    CliError,
+    _check_model_args,
+    _json_default,
+    _model,
+    check_dataset,
+    check_out_dir,
+    settings_error,
+)
 
 if TYPE_CHECKING:
     from neckhead.datagen.settings import DatagenSettings
@@ -42,8 +50,7 @@ def _check_new_out(out: str, job_id: str) -> None:
     if "://" in out:
         return  # a remote store: checked by the coordinator before any shard is enqueued
     path = Path(out)
-    if path.exists() and not path.is_dir():
-        raise CliError(f"--out: {out} exists and is not a directory")
+    check_out_dir(path, "--out")
     if (path / MANIFEST).exists():
         existing = check_dataset(path, "--out")
         if existing.get("job_id") != job_id:
