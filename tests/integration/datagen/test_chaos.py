@@ -21,7 +21,7 @@ from neckhead.data.storage import Storage
 from neckhead.datagen.app import create_app
 from neckhead.datagen.coordinator import LocalWorkers, resume_job, run_job
 from neckhead.datagen.core import DatagenError, prepare_output, read_commit
-from neckhead.datagen.progress import progress_store
+from neckhead.datagen.progress import RedisProgress, progress_store
 
 
 def _committed(out: Path) -> int:
@@ -149,9 +149,21 @@ def test_sigterm_lets_the_running_shard_finish_before_the_worker_exits(
         deadline = time.monotonic() + 30
         while store.snapshot(spec.job_id).inflight == 0 and time.monotonic() < deadline:
             time.sleep(0.01)
+        # The test means something only if the signal lands while the shard runs: in flight, not yet committed.
+        assert store.snapshot(spec.job_id).inflight == 1, "the shard was never seen in flight"
+        assert read_commit(Storage(str(out)), str(manifest["job_id"]), plan) is None, \
+            "the shard was committed before SIGTERM was sent"
         assert local.proc is not None
+        signalled_at = time.time()
         os.kill(local.proc.pid, signal.SIGTERM)
         local.proc.wait(30)
     finally:
         local.stop()
     assert read_commit(Storage(str(out)), str(manifest["job_id"]), plan) is not None
+    record = out / "shards" / f"{plan.name}.json"
+    assert record.stat().st_mtime >= signalled_at, "the shard was committed before SIGTERM was sent"
+    # ... and completed exactly once: one attempt, done once, nothing left in flight.
+    assert isinstance(store, RedisProgress)
+    assert store.r.hget(store._k(spec.job_id, "attempts"), "0") == "1"
+    snapshot = store.snapshot(spec.job_id)
+    assert (snapshot.done, snapshot.inflight, snapshot.dead) == (1, 0, 0)
