@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ from neckhead.cli.common import (
     is_nonempty_dir,
     write_json,
 )
+from neckhead.cli.datagen import _datagen_settings
 from neckhead.cli.eval import _loop_settings
 
 DEFAULT_BENCH_BROKER = "redis://127.0.0.1:6379/0"
@@ -65,10 +65,10 @@ def _check_keep(keep: Path) -> None:
 def cmd_bench_datagen(args: argparse.Namespace) -> int:
     from urllib.parse import urlsplit
 
+    check_out_file(args.out, "--out")
+    broker = args.broker or _datagen_settings(argparse.Namespace()).broker_url or DEFAULT_BENCH_BROKER
     from neckhead.bench.datagen import DatagenBenchConfig, run_datagen_bench
 
-    check_out_file(args.out, "--out")
-    broker = args.broker or os.environ.get("NECKHEAD_BROKER_URL") or DEFAULT_BENCH_BROKER
     if urlsplit(broker).scheme not in ("redis", "rediss"):
         raise CliError(f"--broker: the datagen bench measures Celery on Redis: need redis://HOST:PORT/DB, got "
                        f"{broker!r}")

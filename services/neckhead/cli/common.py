@@ -7,6 +7,8 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -174,6 +176,18 @@ def settings_error(exc: ValidationError) -> CliError:
     more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
     message = str(first["msg"]).removeprefix("Value error, ")
     return CliError(f"invalid settings: {where + ': ' if where else ''}{message}{more}")
+
+
+@contextmanager
+def settings_checked() -> Iterator[None]:
+    """Invalid settings (pydantic, from flags or NECKHEAD_* variables) as a CliError: also around imports, since
+    the Celery app module reads its settings when imported."""
+    from pydantic import ValidationError
+
+    try:
+        yield
+    except ValidationError as exc:
+        raise settings_error(exc) from exc
 
 
 # --- output --------------------------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from neckhead.cli.common import (
     _model,
     check_dataset,
     check_out_dir,
-    settings_error,
+    settings_checked,
 )
 
 if TYPE_CHECKING:
@@ -26,17 +26,17 @@ LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
 
 
 def _datagen_settings(args: argparse.Namespace) -> DatagenSettings:
-    from pydantic import ValidationError
-
+    """The farm's settings (NECKHEAD_* variables, --broker over them), checked; and the Celery app module imported
+    under the same check, since it builds settings from the environment alone when imported."""
     from neckhead.datagen.settings import DatagenSettings
 
     overrides: dict[str, Any] = {}
     if getattr(args, "broker", None):
         overrides["broker_url"] = None if args.broker == "embedded" else args.broker
-    try:
-        return DatagenSettings(**overrides)
-    except ValidationError as exc:
-        raise settings_error(exc) from exc
+    with settings_checked():
+        settings = DatagenSettings(**overrides)
+        import neckhead.datagen.app  # noqa: F401
+    return settings
 
 
 def _workers(args: argparse.Namespace) -> int:
@@ -79,13 +79,13 @@ def _print_report(report: Any, as_json: bool) -> int:
 def cmd_datagen(args: argparse.Namespace) -> int:
     from neckhead.biomech.statics import StaticsSettings
     from neckhead.data.grid import parse_grid
-    from neckhead.datagen.coordinator import run_job
     from neckhead.datagen.core import JobSpec, ModelRef
 
     if args.grid is None or args.out is None:
         raise CliError("datagen needs --grid and --out (or a subcommand: status, resume)")
     grid = parse_grid(args.grid)
     settings = _datagen_settings(args)
+    from neckhead.datagen.coordinator import run_job
     _check_model_args(args)
     model = _model(args)
     spec = JobSpec(grid, ModelRef.of(model, args.mjcf, args.head_body, args.base_body), StaticsSettings())
@@ -99,18 +99,18 @@ def cmd_datagen(args: argparse.Namespace) -> int:
 
 
 def cmd_datagen_resume(args: argparse.Namespace) -> int:
+    settings = _datagen_settings(args)
     from neckhead.datagen.coordinator import resume_job
 
-    settings = _datagen_settings(args)
     check_dataset(args.dir, "DIR")
     report = resume_job(str(args.dir), settings, _workers(args), show_progress=not args.quiet)
     return _print_report(report, args.json)
 
 
 def cmd_datagen_status(args: argparse.Namespace) -> int:
+    settings = _datagen_settings(args)
     from neckhead.datagen.coordinator import job_status
 
-    settings = _datagen_settings(args)
     check_dataset(args.dir, "DIR")
     status = job_status(str(args.dir), settings, verify=args.verify)
     if args.json:

@@ -5,12 +5,10 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from neckhead.cli.common import settings_error
+from neckhead.cli.common import settings_checked
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    from pydantic import ValidationError
-
     from neckhead.inference.app import build_manager
     from neckhead.inference.server import run
     from neckhead.inference.settings import InferenceSettings
@@ -19,9 +17,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     for flag, name in (("model", "models"), ("registry", "registry_dir"), ("host", "host"), ("port", "port")):
         if getattr(args, flag) is not None:
             overrides[name] = getattr(args, flag)
-    try:
+    with settings_checked():
         settings = InferenceSettings(**overrides)
-    except ValidationError as exc:
-        raise settings_error(exc) from exc
     build_manager(settings).resolve_all(settings.models)  # a bad reference fails here, before logging is set up
     return run(settings)

@@ -237,6 +237,32 @@ def test_bad_input_fails_fast_in_one_line_and_writes_nothing(argv: list[str], ne
     assert elapsed < 1.0, f"validation took {elapsed:.2f} s: it should fail before any work"
 
 
+@pytest.mark.parametrize(("env", "argv", "needle"), [
+    pytest.param({"NECKHEAD_BROKER_URL": "amqp://h/0"}, ["datagen", "--grid", "tiny", "--out", "{tmp}/ds"],
+                 "broker_url must be redis://", id="datagen-env-broker-not-redis"),
+    pytest.param({"NECKHEAD_BROKER_URL": "amqp://h/0"}, ["datagen", "status", D], "broker_url must be redis://",
+                 id="datagen-status-env-broker-not-redis"),
+    pytest.param({"NECKHEAD_MAX_ATTEMPTS": "0"}, ["worker"], "max_attempts", id="worker-env-zero-attempts"),
+    pytest.param({"NECKHEAD_BROKER_URL": "amqp://h/0"}, ["bench", "datagen", "--out", "{tmp}/d.json"],
+                 "broker_url must be redis://", id="bench-datagen-env-broker-not-redis"),
+    pytest.param({"NECKHEAD_ENV": "prod"}, ["serve", "--model", "sda"], "NECKHEAD_API_KEY",
+                 id="serve-prod-without-key"),
+    pytest.param({"NECKHEAD_MAX_BATCH": "0"}, ["serve", "--model", "sda"], "max_batch", id="serve-env-zero-batch"),
+])
+def test_bad_settings_from_the_environment_fail_in_one_line(env: dict[str, str], argv: list[str], needle: str,
+                                                            scratch: dict[str, str], monkeypatch: pytest.MonkeyPatch,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    for name, value in env.items():
+        monkeypatch.setenv(name, value)
+    root = Path(scratch["tmp"])
+    before = listing(root)
+    rc = main([a.format(**scratch) for a in argv])
+    err = capsys.readouterr().err
+    assert_clean_failure(rc, err)
+    assert needle in err, err
+    assert listing(root) == before
+
+
 def test_register_with_a_bad_name_fails_before_training_on_a_real_dataset(tiny_data: Path, tmp_path: Path,
                                                                           capsys: pytest.CaptureFixture[str]) -> None:
     """The defect of issue 11: this trained for 17 minutes, then died with a traceback at registration."""
