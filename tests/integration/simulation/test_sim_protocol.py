@@ -207,7 +207,8 @@ def test_losing_the_inference_api_falls_back_with_a_notice_and_recovers(sim: Pro
 
 def test_prod_requires_the_token(tmp_path: Path) -> None:
     token = "t" * 24
-    p = start_sim(tmp_path / "prod.log", "--runner", "thread", env={"NECKHEAD_ENV": "prod", "NECKHEAD_SIM_TOKEN": token})
+    p = start_sim(tmp_path / "prod.log", "--runner", "thread",
+                  env={"NECKHEAD_ENV": "prod", "NECKHEAD_SIM_TOKEN": token})
     try:
         assert httpx.get(f"{p.url}/v1/health/live").status_code == 200
         assert httpx.post(f"{p.url}/v1/sessions", json={}).status_code == 401
