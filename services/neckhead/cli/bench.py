@@ -35,7 +35,10 @@ def cmd_bench_statics(args: argparse.Namespace) -> int:
     _check_model_args(args)
     model = _model(args)
     if args.vs_opensim:
-        from neckhead.bench.opensim_peer import INSTALL_HINT, opensim_available
+        from neckhead.bench.opensim_peer import INSTALL_HINT, MIN_FRAMES, opensim_available
+
+        if args.opensim_frames <= MIN_FRAMES:
+            raise CliError(f"--opensim-frames must exceed {MIN_FRAMES} (the short run of the marginal timing)")
 
         if not opensim_available():
             raise CliError(f"--vs-opensim needs OpenSim: {INSTALL_HINT}")
@@ -45,7 +48,7 @@ def cmd_bench_statics(args: argparse.Namespace) -> int:
     tilt = args.mjcf is None if args.tilt is None else args.tilt
     cfg = StaticsBenchConfig(samples=args.samples, hold_poses=args.hold_poses, tilt_shoulders=tilt,
                              head_range_deg=args.head_range_deg, seed=args.seed, vs_opensim=args.vs_opensim,
-                             plot=args.out.with_suffix(".png"))
+                             opensim_frames=args.opensim_frames, plot=args.out.with_suffix(".png"))
     result = run_statics_bench(model, cfg)
     write_json(args.out, result)
     print(json.dumps(result["summary"], indent=2))
@@ -97,7 +100,11 @@ def cmd_bench_train(args: argparse.Namespace) -> int:
         result["paper_preset_timing"] = _paper_timing(str(args.data))
     if args.fig4:
         result["fig4"] = _fig4(str(args.data), args.pairs_per_epoch, args.epochs, args.out.with_suffix(".png"))
+    from neckhead.bench.train import acceptance
+
+    result["acceptance"] = acceptance(result)
     write_json(args.out, result)
+    _print_checks(result["acceptance"])
     print(f"wrote {args.out}")
     return 0
 
@@ -165,9 +172,7 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
                        workers=args.workers, dt2ms=args.dt2ms, loop=loop)
     write_json(args.out, report, allow_nan=False)
     print(report["table_markdown"])
-    for name, check in report["acceptance"].items():
-        if isinstance(check, dict):
-            print(f"{name}: {'PASS' if check.get('pass') else 'FAIL'}")
+    _print_checks(report["acceptance"])
     print(f"wrote {args.out} and {report['plot']} ({report['wall_s']:.0f} s)")
     return 0
 
@@ -180,11 +185,20 @@ def cmd_bench_api(args: argparse.Namespace) -> int:
     Registry(args.registry or Path("out/registry")).resolve(args.model, promoted=True)
     cfg = ApiBenchConfig(model=args.model, registry=args.registry, duration_s=args.duration_s,
                          max_requests=args.requests, rate=args.rate, pin=args.pin, plot=args.out.with_suffix(".png"),
-                         server_log=args.out.with_suffix(".server.log"))
+                         server_log=args.out.with_suffix(".server.log"), repeat=args.repeat)
     result, _ = run_api_bench(cfg)
     write_json(args.out, result)
     print(json.dumps(result["summary"], indent=2))
-    for name, check in result["pass"].items():
-        print(f"{name}: {'PASS' if check['pass'] else 'FAIL'} (measured {check['measured']}, target {check['target']})")
+    _print_checks(result["pass"])
     print(f"wrote {args.out}, {cfg.plot} and {cfg.server_log}")
     return 0
+
+
+def _print_checks(checks: dict[str, Any]) -> None:
+    """One line per acceptance check: PASS, FAIL or NOT MEASURED (never a pass), then the verdict if there is one."""
+    for name, check in checks.items():
+        if isinstance(check, dict) and "status" in check:
+            figures = ", ".join(f"{k} {v}" for k, v in check.items() if k in ("measured", "median", "target"))
+            print(f"{name}: {str(check['status']).upper()}" + (f" ({figures})" if figures else ""))
+    if isinstance(checks.get("verdict"), str):
+        print(f"verdict: {checks['verdict'].upper()}")

@@ -95,6 +95,8 @@ def add_bench_statics_parser(bench_sub: Sub) -> None:
     p.add_argument("--tilt", action=argparse.BooleanOptionalAction, default=None,
                    help="tilt the shoulders over the paper grid (default: on for neck72, off for --mjcf)")
     p.add_argument("--vs-opensim", action="store_true", help="also run OpenSim's Static Optimization")
+    p.add_argument("--opensim-frames", type=_count, default=200,
+                   help="frames of the OpenSim comparison (its marginal cost per frame comes from a second, short run)")
     _add_model_args(p)
     p.set_defaults(func=bench.cmd_bench_statics)
 
@@ -211,7 +213,7 @@ def add_bench_train_parser(bench_sub: Sub) -> None:
     p.add_argument("--paper-timing", action=argparse.BooleanOptionalAction, default=True,
                    help="time the paper preset per layer and project its full schedule")
     p.add_argument("--pairs-per-epoch", type=_count, default=100_000)
-    p.add_argument("--epochs", type=_count, default=8)
+    p.add_argument("--epochs", type=_count, default=6, help="fine-tuning epochs per Fig. 4 network")
     p.set_defaults(func=bench.cmd_bench_train)
 
 
@@ -237,6 +239,8 @@ def add_bench_api_parser(bench_sub: Sub) -> None:
     p.add_argument("--rate", type=_positive, default=500.0, help="open-loop rate of the batch-1 latency phase")
     p.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
                    help="server on core 0, load generator on core 1")
+    p.add_argument("--repeat", type=_count, default=1,
+                   help="run the measured phases N times: each target is judged on the median, the spread beside it")
     p.set_defaults(func=bench.cmd_bench_api)
 
 

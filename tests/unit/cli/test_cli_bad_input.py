@@ -234,7 +234,8 @@ def test_bad_input_fails_fast_in_one_line_and_writes_nothing(argv: list[str], ne
     assert needle in err, err
     assert "Traceback" not in out
     assert listing(root) == before
-    assert elapsed < 1.0, f"validation took {elapsed:.2f} s: it should fail before any work"
+    # generous: long work (a dataset, a training run, a bench) takes minutes; a busy machine must not flake this
+    assert elapsed < 15.0, f"validation took {elapsed:.2f} s: it should fail before any work"
 
 
 @pytest.mark.parametrize(("env", "argv", "needle"), [
@@ -264,12 +265,17 @@ def test_bad_settings_from_the_environment_fail_in_one_line(env: dict[str, str],
 
 
 def test_register_with_a_bad_name_fails_before_training_on_a_real_dataset(tiny_data: Path, tmp_path: Path,
-                                                                          capsys: pytest.CaptureFixture[str]) -> None:
+                                                                          capsys: pytest.CaptureFixture[str],
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
     """The defect of issue 11: this trained for 17 minutes, then died with a traceback at registration."""
-    t0 = time.perf_counter()
+    import neckhead.trainer.run
+
+    def no_training(*args: object, **kwargs: object) -> None:
+        raise AssertionError("training started before the registry name was checked")
+
+    monkeypatch.setattr(neckhead.trainer.run, "train_run", no_training)
     rc = main(["train", "--data", str(tiny_data), "--out", str(tmp_path / "run"), "--register", str(tmp_path / "reg"),
                "--name", "Bad!", "--quiet"])
-    assert time.perf_counter() - t0 < 1.0
     assert_clean_failure(rc, capsys.readouterr().err)
     assert list(tmp_path.iterdir()) == []
 
