@@ -21,6 +21,11 @@ export class ApiError extends Error {
   }
 }
 
+/** The access token from `?token=` (the service requires one in prod), or "". */
+export function apiToken(search: string): string {
+  return new URLSearchParams(search).get("token") ?? "";
+}
+
 /** The API prefix from `?api=` ("" when absent), without a trailing slash. */
 export function apiPrefix(search: string): string {
   const raw = new URLSearchParams(search).get("api") ?? "";
@@ -29,7 +34,8 @@ export function apiPrefix(search: string): string {
 
 export class SimApi {
   /** `prefix`: "" (the service's own origin and root) or a path such as "/api/sim". */
-  constructor(readonly prefix: string, readonly base: string = globalThis.location?.href ?? "http://localhost/") {}
+  constructor(readonly prefix: string, readonly base: string = globalThis.location?.href ?? "http://localhost/",
+              readonly token = "") {}
 
   /** An absolute http(s) URL of an API path ("/v1/..."). */
   url(path: string): string {
@@ -41,6 +47,7 @@ export class SimApi {
   streamUrl(sessionId: string): string {
     const u = new URL(this.url(`/v1/sessions/${encodeURIComponent(sessionId)}/stream`));
     u.protocol = u.protocol === "https:" ? "wss:" : "ws:";
+    if (this.token) u.searchParams.set("token", this.token);
     return u.toString();
   }
 
@@ -48,7 +55,7 @@ export class SimApi {
     const clean = Object.fromEntries(Object.entries(body).filter(([, v]) => v !== undefined && v !== ""));
     const r = await fetch(this.url("/v1/sessions"), {
       method: "POST",
-      headers: { "content-type": "application/json" },
+      headers: { "content-type": "application/json", ...(this.token ? { authorization: `Bearer ${this.token}` } : {}) },
       body: JSON.stringify(clean),
     });
     if (r.status !== 201 && r.status !== 200) {

@@ -7,7 +7,7 @@ export type ConnectionState =
   | { kind: "connecting"; attempt: number }
   | { kind: "open" }
   | { kind: "waiting"; attempt: number; delayMs: number; reason: string }
-  | { kind: "closed" };
+  | { kind: "closed"; reason?: string };
 
 /** What the socket needs from a WebSocket (the browser's, or a fake in the unit tests). */
 export interface SocketLike {
@@ -31,6 +31,8 @@ export interface StreamOptions {
 }
 
 const OPEN = 1;
+/** Close codes after which the stream does not reconnect: 1008 policy (token, origin), 4404 no such session. */
+export const FINAL_CLOSE_CODES = new Set([1008, 4403, 4404]);
 
 export class SessionStream {
   onMessage: (msg: ServerMessage) => void = () => {};
@@ -126,6 +128,12 @@ export class SessionStream {
     ws.onclose = (ev) => {
       if (this.ws !== ws) return;
       this.ws = null;
+      if (FINAL_CLOSE_CODES.has(ev.code)) {
+        // the session is gone or we may not attach: retrying cannot help
+        this.stopped = true;
+        this.setState({ kind: "closed", reason: ev.reason || `closed (code ${ev.code})` });
+        return;
+      }
       this.retry(ev.reason || `closed (code ${ev.code})`);
     };
   }

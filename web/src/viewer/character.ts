@@ -79,7 +79,7 @@ export function geomMesh(g: Geom, scene: Scene, bone: boolean): THREE.Mesh | und
     roughness: bone ? 0.62 : 0.45,
     metalness: 0.0,
     transparent: alpha < 0.999,
-    opacity: alpha < 0.999 ? Math.max(alpha, 0.3) : 1,
+    opacity: alpha < 0.999 ? Math.max(alpha, bone ? 0.6 : 0.3) : 1,
     depthWrite: alpha >= 0.999,
     side: THREE.FrontSide,
   });

@@ -20,9 +20,9 @@ export class ErrorCharts {
       scales: { x: { time: false }, y: { range: (_u, _min, max) => [0, Math.max(5, Math.ceil((max || 0) * 1.15))] } },
       axes: [
         { stroke: "#aab3c2", grid: { stroke: "#2f3642", width: 1 }, ticks: { stroke: "#2f3642" }, size: 28,
-          values: (_u, vals) => vals.map((v) => `${v.toFixed(0)} s`) },
+          incrs: [1, 2, 5, 10, 20, 60], values: (_u, vals) => vals.map((v) => `${v.toFixed(0)} s`) },
         { stroke: "#aab3c2", grid: { stroke: "#2f3642", width: 1 }, ticks: { stroke: "#2f3642" }, size: 40,
-          values: (_u, vals) => vals.map((v) => `${v.toFixed(0)}°`) },
+          incrs: [1, 2, 5, 10, 20, 45, 90], values: (_u, vals) => vals.map((v) => `${v.toFixed(0)}°`) },
       ],
       series: [
         {},

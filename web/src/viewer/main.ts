@@ -3,7 +3,7 @@
 import * as THREE from "three";
 import "./style.css";
 import type { Frame, Scene, ServerMessage } from "../gen/neckhead/v1/sim_pb";
-import { ApiError, SimApi, apiPrefix } from "../shared/api";
+import { ApiError, SimApi, apiPrefix, apiToken } from "../shared/api";
 import { viridisCss } from "../shared/colormap";
 import type { Command } from "../shared/decode";
 import { SessionStream, type ConnectionState } from "../shared/socket";
@@ -39,12 +39,14 @@ const state = {
 };
 
 const params = new URLSearchParams(location.search);
-const api = new SimApi(apiPrefix(location.search));
+const api = new SimApi(apiPrefix(location.search), location.href, apiToken(location.search));
 const canvas = $<HTMLCanvasElement>("view");
 let view: View | undefined;
 let webglError = "";
 try {
   view = new View(canvas);
+  const fps = Number(params.get("fps"));
+  if (fps > 0) view.maxFps = fps;
 } catch (err) {
   webglError = String(err);
 }
@@ -244,6 +246,9 @@ function onState(s: ConnectionState): void {
     banner.textContent = `Reconnecting to session ${state.sessionId.slice(0, 8)}… (attempt ${s.attempt})`;
   } else if (s.kind === "open") {
     banner.hidden = true;
+  } else if (s.kind === "closed" && s.reason) {
+    banner.hidden = false;
+    banner.textContent = `Stream closed: ${s.reason}. Reload without ?session= to start a new session.`;
   }
 }
 
@@ -368,6 +373,18 @@ const hooks = {
   camera() {
     if (!view) return null;
     return { position: view.camera.position.toArray(), direction: view.camera.getWorldDirection(new THREE.Vector3()).toArray() };
+  },
+  /** The eyes' midpoint in the world (metres), from the drawn eye bodies. */
+  eyesWorldPosition(): number[] | null {
+    const eyes = (state.scene?.eyes?.bodies ?? []).map((b) => character?.bodies[b]).filter((g) => !!g);
+    if (!eyes.length) return null;
+    const m = new THREE.Vector3();
+    for (const e of eyes) m.add(e!.getWorldPosition(new THREE.Vector3()));
+    return m.multiplyScalar(1 / eyes.length).toArray();
+  },
+  /** The canvas as drawn (a PNG data URL), read back right after a render. */
+  canvasSnapshot(): string {
+    return view ? view.snapshot() : "";
   },
   headWorldPosition(): number[] | null {
     return character ? character.headCentre().toArray() : null;

@@ -28,6 +28,7 @@ export class View {
   private readonly plane = new THREE.Plane();
   private framed = false;
   rendersDone = 0;
+  maxFps = 30;
 
   constructor(readonly canvas: HTMLCanvasElement) {
     this.renderer = new THREE.WebGLRenderer({ canvas, antialias: true, alpha: true, powerPreference: "high-performance" });
@@ -61,11 +62,11 @@ export class View {
 
     // a soft floor disc under the shoulders
     const floor = new THREE.Mesh(new THREE.CircleGeometry(0.6, 48),
-      new THREE.MeshStandardMaterial({ color: 0x313845, roughness: 0.95, transparent: true, opacity: 0.55 }));
+      new THREE.MeshStandardMaterial({ color: 0x9aa4b2, roughness: 0.95, transparent: true, opacity: 0.45 }));
     floor.position.z = -0.13;
     floor.name = "floor";
     this.scene.add(floor);
-    const grid = new THREE.PolarGridHelper(0.6, 8, 4, 48, 0x4b5566, 0x3d4553);
+    const grid = new THREE.PolarGridHelper(0.6, 8, 4, 48, 0x7c8696, 0x8f99a8);
     grid.rotation.x = Math.PI / 2;
     grid.position.z = -0.129;
     this.scene.add(grid);
@@ -80,8 +81,11 @@ export class View {
     });
     new ResizeObserver(() => this.resize()).observe(canvas);
     this.resize();
-    const loop = () => {
-      if (this.dirty) {
+    // draw at most `maxFps` times a second (software WebGL is slow; the simulation shares the CPU)
+    let lastRender = 0;
+    const loop = (now: number) => {
+      if (this.dirty && now - lastRender >= 1000 / this.maxFps - 1) {
+        lastRender = now;
         this.dirty = false;
         this.renderer.render(this.scene, this.camera);
         this.rendersDone += 1;
@@ -89,6 +93,12 @@ export class View {
       requestAnimationFrame(loop);
     };
     requestAnimationFrame(loop);
+  }
+
+  /** Draw now and read the canvas back as a PNG data URL (in the same task, so the drawing buffer is intact). */
+  snapshot(): string {
+    this.renderer.render(this.scene, this.camera);
+    return this.canvas.toDataURL("image/png");
   }
 
   invalidate(): void {
@@ -108,11 +118,13 @@ export class View {
     this.framed = true;
     const head = this.character.headCentre();
     const doll = this.character.doll.position.clone();
-    const centre = head.clone().lerp(doll, 0.3);
-    const span = Math.max(0.35, head.distanceTo(doll));
-    // from the front-left and a little above: the face, the doll and the muscles on the left side all show
-    const dir = new THREE.Vector3(0.82, 0.52, 0.24).normalize();
-    this.camera.position.copy(centre).addScaledVector(dir, 1.9 * span + 0.35);
+    const centre = head.clone().lerp(doll, 0.22);
+    centre.z -= 0.04;
+    // from the front-right and a little above, close on the head: the face, the neck's muscles and (to the
+    // left, further off) the doll all show
+    const span = Math.min(0.9, Math.max(0.3, head.distanceTo(doll)));
+    const dir = new THREE.Vector3(0.8, -0.55, 0.22).normalize();
+    this.camera.position.copy(centre).addScaledVector(dir, 0.55 + 0.55 * span);
     this.controls.target.copy(centre);
     this.controls.update();
     this.invalidate();
