@@ -136,6 +136,7 @@ controllerSel.addEventListener("change", () => {
   send({ case: "switchController", value: { controller: controllerSel.value } });
 });
 const scenarioSel = $<HTMLSelectElement>("scenario");
+scenarioSel.addEventListener("change", () => lastTouched.set(scenarioSel, performance.now() + 10_000));
 $("play").addEventListener("click", () => {
   if (scenarioSel.value) send({ case: "playScenario", value: { source: { case: "name", value: scenarioSel.value } } });
 });
@@ -284,6 +285,9 @@ function updateHud(f: Frame): void {
     roll.value = String(Math.round(f.shoulderRollDeg));
     $("roll-out").textContent = `${roll.value}°`;
   }
+  const requested = c?.requested ?? "";
+  if (!touched(controllerSel) && requested && state.scene?.controllers.includes(requested)) controllerSel.value = requested;
+  if (!touched(scenarioSel) && f.scenario && state.scene?.scenarios.includes(f.scenario)) scenarioSel.value = f.scenario;
   if (!touched(timeScale) && f.timeScale > 0) {
     timeScale.value = String(f.timeScale);
     $("time-scale-out").textContent = `${f.timeScale.toFixed(1)}×`;

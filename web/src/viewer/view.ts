@@ -118,13 +118,22 @@ export class View {
     this.framed = true;
     const head = this.character.headCentre();
     const doll = this.character.doll.position.clone();
-    const centre = head.clone().lerp(doll, 0.22);
-    centre.z -= 0.04;
-    // from the front-right and a little above, close on the head: the face, the neck's muscles and (to the
-    // left, further off) the doll all show
-    const span = Math.min(0.9, Math.max(0.3, head.distanceTo(doll)));
-    const dir = new THREE.Vector3(0.8, -0.55, 0.22).normalize();
-    this.camera.position.copy(centre).addScaledVector(dir, 0.55 + 0.55 * span);
+    // from the front-left and a little above: the face in three-quarter view, the neck's left side and the doll
+    // all show, and dragging the doll to the left (towards the camera's side) stays on screen
+    const centre = head.clone().lerp(doll, 0.33);
+    centre.z -= 0.03;
+    const dir = new THREE.Vector3(0.55, 0.72, 0.3).normalize();
+    // the nearest camera that keeps head and doll inside the middle of the view (clear of the side panels)
+    for (let d = 0.45; d < 4; d += 0.05) {
+      this.camera.position.copy(centre).addScaledVector(dir, d);
+      this.camera.lookAt(centre);
+      this.camera.updateMatrixWorld(true);
+      const fits = [head, doll].every((p) => {
+        const v = p.clone().project(this.camera);
+        return Math.abs(v.x) < 0.58 && Math.abs(v.y) < 0.5 && v.z < 1;
+      });
+      if (fits) break;
+    }
     this.controls.target.copy(centre);
     this.controls.update();
     this.invalidate();
