@@ -202,3 +202,15 @@ def _print_checks(checks: dict[str, Any]) -> None:
             print(f"{name}: {str(check['status']).upper()}" + (f" ({figures})" if figures else ""))
     if isinstance(checks.get("verdict"), str):
         print(f"verdict: {checks['verdict'].upper()}")
+
+
+def cmd_bench_stream(args: argparse.Namespace) -> int:
+    from neckhead.bench.stream import run_stream_bench
+
+    check_out_file(args.out, "--out")
+    if args.model is not None:
+        check_model_dir(args.model, "--model")
+    report = run_stream_bench(args.out, duration_s=args.duration_s, model_dir=args.model)
+    _print_checks(report["acceptance"])
+    print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
+    return 0

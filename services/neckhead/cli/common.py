@@ -6,7 +6,6 @@ import argparse
 import json
 import math
 import os
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -14,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from neckhead.atomic import write_text_atomic
 from neckhead.errors import NeckheadError
 
 if TYPE_CHECKING:
@@ -194,18 +194,11 @@ def settings_checked() -> Iterator[None]:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    """Write next to the target and rename, so a failure never leaves a partial file."""
+    """Write next to the target and rename (`neckhead.atomic`), so a failure never leaves a partial file."""
     path = path.resolve()
     if not path.parent.is_dir():
         raise CliError(f"output directory does not exist: {path.parent}")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text_atomic(path, text)
 
 
 def _json_default(obj: object) -> object:

@@ -43,6 +43,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     check_out_file(plot, "--plot")
     if plot.absolute() == args.out.absolute():
         raise CliError("--plot and --out name the same file")
+    if args.record is not None:
+        check_out_file(args.record, "--record")
+        if args.record.suffix.lower() not in (".parquet", ".csv"):
+            raise CliError(f"--record: name a .parquet or .csv file, got {args.record}")
     _loop_settings(args)
     _check_model_args(args)
     scenario = load_scenario(args.scenario)
@@ -55,6 +59,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     metrics, rollout = evaluate(model, controller, scenario, settings)
     write_json(args.out, metrics, allow_nan=False)
     plot_rollout(rollout, metrics, plot)
+    if args.record is not None:
+        from neckhead.simulation.recording import rollout_table, write_recording
+
+        write_recording(rollout_table(rollout, model.muscle_names), args.record)
     he, ge = metrics["head_error_deg"], metrics["gaze_error_deg"]
     print(f"{metrics['scenario']} with {metrics['controller']['name']}: head error RMS {_num(he['rms'])} / p95 "
           f"{_num(he['p95'])} / max {_num(he['max'])} deg, gaze RMS {_num(ge['rms'])} deg, "

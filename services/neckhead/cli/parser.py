@@ -49,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_serve_parser(sub)
     add_bench_api_parser(bench_sub)
     add_sim_parser(sub)
+    add_bench_stream_parser(bench_sub)
     add_demo_parser(sub)
     return parser
 
@@ -184,6 +185,8 @@ def add_eval_parser(sub: Sub) -> None:
     p.add_argument("--plot", type=Path, help="plot PNG (default: beside --out)")
     p.add_argument("--setpoint", choices=["sensed", "level"],
                    help="reflex setpoint frame (default: level for the shallow baseline, else sensed)")
+    p.add_argument("--record", type=Path, metavar="FILE.parquet|FILE.csv",
+                   help="also write the per-tick table (the simulation service's recording format)")
     eval_cmd._add_loop_args(p)
     _add_model_args(p)
     p.set_defaults(func=eval_cmd.cmd_eval)
@@ -242,6 +245,15 @@ def add_bench_api_parser(bench_sub: Sub) -> None:
     p.add_argument("--repeat", type=_count, default=1,
                    help="run the measured phases N times: each target is judged on the median, the spread beside it")
     p.set_defaults(func=bench.cmd_bench_api)
+
+
+def add_bench_stream_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser("stream", help="the simulation service: 1, 2, 4 sessions via a real inference API")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--duration-s", type=_positive, default=8.0, help="length of each measured phase")
+    p.add_argument("--model", type=Path, help="a trained SdA run directory (default: a tiny one, trained first; "
+                   "speed depends on the architecture, not the training)")
+    p.set_defaults(func=bench.cmd_bench_stream)
 
 
 def add_sim_parser(sub: Sub) -> None:

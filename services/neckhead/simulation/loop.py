@@ -217,6 +217,10 @@ class TickState:
     face: dict[str, float]
     collapsed: bool = False
     collapse_reason: str = ""
+    activations: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """The muscles' activation state (MuJoCo `act`) after the tick, in the model's muscle order."""
+    target_base_deg: tuple[float, float] = (math.nan, math.nan)
+    """The doll's yaw and pitch seen from the eyes, in the shoulder base's frame (what the recording keeps)."""
 
 
 @dataclass
@@ -237,6 +241,10 @@ class Rollout:
     ego_error_deg: np.ndarray
     face: np.ndarray
     """(n, len(EXPRESSIONS)) blend weights."""
+    activations: np.ndarray
+    """(n, n_muscles) activation state after each tick."""
+    target_base_deg: np.ndarray
+    """(n, 2) the doll's yaw, pitch from the eyes in the shoulder base's frame."""
     collapsed: bool
     collapse_time_s: float | None
     collapse_reason: str
@@ -439,12 +447,14 @@ class ClosedLoop:
         head_err = math.degrees(angle_between(head[:, 0], target - eye))
         gaze_err = math.degrees(self.eyes.gaze_error_rad(d, target))
         yaw_w, pitch_w = direction_angles(head[:, 0])
+        yaw_t, pitch_t = direction_angles(self.base_frame().T @ (target - eye))
         face = self.face.update(self.t_s, target, eye)
         return TickState(t_s=self.t_s, head_error_deg=head_err, gaze_error_deg=gaze_err, saccade=saccade,
                          ego_error_deg=ego_deg, head_yaw_world_deg=math.degrees(yaw_w),
                          head_pitch_world_deg=math.degrees(pitch_w), shoulder_pitch_deg=math.degrees(tilt[0]),
                          shoulder_roll_deg=math.degrees(tilt[1]), target_m=np.array(target, dtype=np.float64),
-                         face=face)
+                         face=face, activations=d.act[self._act_adr].copy(),
+                         target_base_deg=(math.degrees(yaw_t), math.degrees(pitch_t)))
 
     def run(self, scenario: Scenario, *, label: bool = False, until_s: float | None = None,
             progress: Callable[[float], None] | None = None) -> Rollout:
@@ -489,5 +499,7 @@ def _rollout(name: str, settings: LoopSettings, controller: dict[str, Any], stat
         head_world_deg=np.array([[s.head_yaw_world_deg, s.head_pitch_world_deg] for s in states]).reshape(-1, 2),
         ego_error_deg=np.array([s.ego_error_deg for s in states]).reshape(-1, 2),
         face=np.array([[s.face[e] for e in EXPRESSIONS] for s in states]).reshape(-1, len(EXPRESSIONS)),
+        activations=np.array([s.activations for s in states]).reshape(len(states), -1),
+        target_base_deg=np.array([s.target_base_deg for s in states]).reshape(-1, 2),
         collapsed=collapsed, collapse_time_s=collapse_time, collapse_reason=reason, wall_s=wall, sim_s=sim,
         observations=observations, labels=np.array(labels) if labels else None)

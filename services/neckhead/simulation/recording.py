@@ -10,8 +10,7 @@ One row per control tick, float64, columns in this order:
     face_<expression> x len(EXPRESSIONS)         blend weights
 
 Written as parquet (pyarrow) or CSV. `RecordingRing` keeps the last N rows of a live session in a preallocated
-ring (memory bounded however long the session runs); `rollout_table` turns a loop `Rollout` into the same table
-(a Rollout does not carry activations nor the base-relative target direction: those columns are NaN there).
+ring (memory bounded however long the session runs); `rollout_table` turns a loop `Rollout` into the same table.
 Framework-free: numpy, and pyarrow only when parquet is written.
 """
 
@@ -105,7 +104,7 @@ def tick_row(*, t_s: float, head_yaw_deg: float, head_pitch_deg: float, target_y
 
 
 def rollout_table(rollout: Rollout, muscles: Sequence[str] | None = None) -> RecordingTable:
-    """A whole run's table. Columns a Rollout lacks (activations, target direction from the base) are NaN."""
+    """A whole run's table (what `neckhead eval --record FILE` writes)."""
     from neckhead.biomech.names import MUSCLES
 
     names = tuple(muscles) if muscles is not None else MUSCLES
@@ -114,9 +113,13 @@ def rollout_table(rollout: Rollout, muscles: Sequence[str] | None = None) -> Rec
     data = np.full((n, len(columns)), np.nan, dtype=np.float64)
     data[:, 0] = rollout.t_s
     data[:, 1:3] = rollout.head_world_deg
+    data[:, 3:5] = rollout.target_base_deg
     data[:, 5:7] = rollout.shoulder_deg
     data[:, 7] = rollout.head_error_deg
     data[:, 8] = rollout.gaze_error_deg
+    act0 = len(LEADING_COLUMNS)
+    if rollout.activations.shape == (n, len(names)):
+        data[:, act0:act0 + len(names)] = rollout.activations
     face0 = len(LEADING_COLUMNS) + len(names)
     data[:, face0:face0 + len(EXPRESSIONS)] = rollout.face
     return RecordingTable(columns, data)

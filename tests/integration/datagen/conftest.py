@@ -6,8 +6,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from farm_helpers import CHAOS_GRID, RedisServer, free_port, serial_dataset
+from farm_helpers import CHAOS_GRID, RedisServer, serial_dataset
 
+from neckhead.bench.server_process import free_port
 from neckhead.biomech.model import NeckModel, builtin_model
 
 

@@ -6,6 +6,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from neckhead.cli import main
@@ -65,3 +66,27 @@ def test_eval_of_an_unknown_library_scenario_lists_the_library(tmp_path: Path,
                                                               capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["eval", "--controller", "oracle", "--scenario", "no_such", "--out", str(tmp_path / "m.json")]) == 2
     assert "level_doll_orbit" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".csv"])
+def test_eval_record_writes_the_sessions_table_with_every_column_filled(tmp_path: Path, suffix: str) -> None:
+    from neckhead.biomech.names import MUSCLES
+    from neckhead.simulation.recording import read_recording, recording_columns
+
+    record = tmp_path / f"run{suffix}"
+    assert main(["eval", "--controller", "oracle", "--scenario", "tilt_left_25", "--out", str(tmp_path / "m.json"),
+                 "--record", str(record)]) == 0
+    table = read_recording(record.read_bytes(), "parquet" if suffix == ".parquet" else "csv")
+    metrics = json.loads((tmp_path / "m.json").read_text())
+    assert table.columns == recording_columns(MUSCLES)
+    assert table.rows == round(metrics["duration_s"] * 100) + 1  # every control tick and the initial state
+    assert bool(np.all(np.isfinite(table.data)))
+    assert float(np.max(table.column(MUSCLES[0]))) > 0.0
+    assert abs(float(np.median(table.column("shoulder_roll_deg")))) > 20.0  # tilted left 25 degrees
+
+
+def test_eval_record_refuses_an_unknown_format_before_running(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["eval", "--controller", "oracle", "--scenario", "tilt_left_25", "--out", str(tmp_path / "m.json"),
+                 "--record", str(tmp_path / "run.xlsx")]) == 2
+    assert "--record" in capsys.readouterr().err and list(tmp_path.iterdir()) == []

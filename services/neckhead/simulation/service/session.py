@@ -360,19 +360,14 @@ class Session:
         self.state = state
         self._record()
 
-    def _target_from_base_deg(self) -> tuple[float, float]:
-        d = self.loop.data
-        v = self.loop.base_frame().T @ (self.state.target_m - self.loop.eyes.eye_point(d))
-        return math.degrees(math.atan2(v[1], v[0])), math.degrees(math.atan2(v[2], math.hypot(v[0], v[1])))
-
     def _record(self) -> None:
         s = self.state
-        ty, tp = self._target_from_base_deg()
+        ty, tp = s.target_base_deg
         self.recording.append(tick_row(
             t_s=s.t_s, head_yaw_deg=s.head_yaw_world_deg, head_pitch_deg=s.head_pitch_world_deg, target_yaw_deg=ty,
             target_pitch_deg=tp, shoulder_pitch_deg=s.shoulder_pitch_deg, shoulder_roll_deg=s.shoulder_roll_deg,
             head_error_deg=s.head_error_deg, gaze_error_deg=s.gaze_error_deg,
-            activations=self.loop.data.act[self.layout.act_adr], face=s.face))
+            activations=s.activations, face=s.face))
 
     # --- frames ---
     def frame_state(self) -> dict[str, Any]:
