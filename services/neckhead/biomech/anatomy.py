@@ -236,26 +236,43 @@ def parse_anatomy(data: dict[str, Any]) -> Anatomy:
 
 def _check_consistency(anatomy: Anatomy) -> None:
     body_names = {b.name for b in anatomy.bodies}
+    _check_tree(anatomy, body_names)
+    _check_ik_fractions(anatomy)
+    _check_muscle_paths(anatomy, body_names)
+    if anatomy.name == names.MODEL_NAME:
+        _check_neck72_muscles(anatomy)
+
+
+def _check_tree(anatomy: Anatomy, body_names: set[str]) -> None:
     for b in anatomy.bodies:
         if b.parent != "world" and b.parent not in body_names:
             raise AnatomyError(f"body {b.name!r}: unknown parent {b.parent!r}")
     for j in anatomy.joints:
         if j.body not in body_names:
             raise AnatomyError(f"joint {j.name!r}: unknown body {j.body!r}")
+
+
+def _check_ik_fractions(anatomy: Anatomy) -> None:
     for axis in ("roll", "pitch", "yaw"):
         total = sum(getattr(j.ik_fraction, axis) for j in anatomy.joints)
         if abs(total - 1.0) > 0.01:
             raise AnatomyError(f"joint ik_fraction.{axis} sums to {total:.4f}, expected 1")
+
+
+def _check_muscle_paths(anatomy: Anatomy, body_names: set[str]) -> None:
     for m in anatomy.muscles:
         for p in m.path:
             if p.body not in body_names:
                 raise AnatomyError(f"muscle {m.name!r}: unknown body {p.body!r}")
+
+
+def _check_neck72_muscles(anatomy: Anatomy) -> None:
+    """The built-in model's muscle rows must be exactly names.MUSCLES, in order, with the documented layer counts."""
+    if tuple(m.name for m in anatomy.muscles) != names.MUSCLES:
+        raise AnatomyError("muscle rows do not match names.MUSCLES (order or names)")
     counts = {layer: sum(m.layer == layer for m in anatomy.muscles) for layer in names.LAYERS}
-    if anatomy.name == names.MODEL_NAME:
-        if tuple(m.name for m in anatomy.muscles) != names.MUSCLES:
-            raise AnatomyError("muscle rows do not match names.MUSCLES (order or names)")
-        if counts != names.LAYER_COUNTS:
-            raise AnatomyError(f"layer counts {counts} differ from {names.LAYER_COUNTS}")
+    if counts != names.LAYER_COUNTS:
+        raise AnatomyError(f"layer counts {counts} differ from {names.LAYER_COUNTS}")
 
 
 def default_table_path() -> Path:

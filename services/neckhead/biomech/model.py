@@ -303,40 +303,12 @@ def load_mjcf(path: Path, head_body: str, base_body: str) -> NeckModel:
     """
     if not path.is_file():
         raise ModelError(f"MJCF file not found: {path}")
-    text = path.read_text()
-    fixes: list[str] = []
-    try:
-        spec = mujoco.MjSpec.from_string(text)
-    except ValueError as exc:
-        text, fixes = _compat_xml(text)
-        if not fixes:
-            raise ModelError(f"{path}: MuJoCo cannot parse it: {exc}") from exc
-        try:
-            spec = mujoco.MjSpec.from_string(text)
-        except ValueError as exc2:
-            raise ModelError(f"{path}: MuJoCo cannot parse it even after {fixes}: {exc2}") from exc2
+    spec, fixes = _parse_spec(path)
     spec.meshdir = os.path.join(str(path.parent.resolve()), spec.meshdir or "")
     spec.texturedir = os.path.join(str(path.parent.resolve()), spec.texturedir or "")
-    base = spec.body(base_body)
-    if base is None:
-        known = ", ".join(b.name for b in spec.bodies if b.name)
-        raise ModelError(f"base body {base_body!r} not found in {path}; bodies: {known}")
-    if spec.body(head_body) is None:
-        known = ", ".join(b.name for b in spec.bodies if b.name)
-        raise ModelError(f"head body {head_body!r} not found in {path}; bodies: {known}")
+    base = _find_bodies(spec, path, head_body, base_body)
     if not base.mocap:
-        if base.parent is not None and base.parent.name != "world":
-            raise ModelError(f"base body {base_body!r} must be a child of the world body")
-        locked = {j.name for j in base.joints}
-        for eq in list(spec.equalities):
-            if eq.name1 in locked or eq.name2 in locked:
-                spec.delete(eq)
-        for joint in list(base.joints):
-            spec.delete(joint)
-        base.mocap = True
-        if locked:
-            fixes.append(f"base body {base_body!r}: joints {sorted(locked)} and their lock equalities removed, "
-                         "body made mocap (shoulders held, as the locks intended)")
+        fixes.extend(_hold_base(spec, base, base_body))
     for key in list(spec.keys):
         spec.delete(key)
         fixes.append(f"keyframe {key.name!r} dropped (qpos size changed)")
@@ -348,6 +320,50 @@ def load_mjcf(path: Path, head_body: str, base_body: str) -> NeckModel:
         raise ModelError(f"{path}: MuJoCo cannot compile it: {exc}") from exc
     xml = spec.to_xml()
     return _finish(mj, path.stem, xml, head_body, base_body, compat_fixes=tuple(fixes), source=str(path))
+
+
+def _parse_spec(path: Path) -> tuple[mujoco.MjSpec, list[str]]:
+    """The file's MjSpec, retried once with the MuJoCo-4 compatibility fixes (returned) when it does not parse."""
+    text = path.read_text()
+    try:
+        return mujoco.MjSpec.from_string(text), []
+    except ValueError as exc:
+        text, fixes = _compat_xml(text)
+        if not fixes:
+            raise ModelError(f"{path}: MuJoCo cannot parse it: {exc}") from exc
+        try:
+            return mujoco.MjSpec.from_string(text), fixes
+        except ValueError as exc2:
+            raise ModelError(f"{path}: MuJoCo cannot parse it even after {fixes}: {exc2}") from exc2
+
+
+def _find_bodies(spec: mujoco.MjSpec, path: Path, head_body: str, base_body: str) -> mujoco.MjsBody:
+    """The base body; both it and the head body must exist."""
+    base = spec.body(base_body)
+    if base is None:
+        known = ", ".join(b.name for b in spec.bodies if b.name)
+        raise ModelError(f"base body {base_body!r} not found in {path}; bodies: {known}")
+    if spec.body(head_body) is None:
+        known = ", ".join(b.name for b in spec.bodies if b.name)
+        raise ModelError(f"head body {head_body!r} not found in {path}; bodies: {known}")
+    return base
+
+
+def _hold_base(spec: mujoco.MjSpec, base: mujoco.MjsBody, base_body: str) -> list[str]:
+    """Make a non-mocap base a mocap body: its joints and the equalities that lock them removed (the fix listed)."""
+    if base.parent is not None and base.parent.name != "world":
+        raise ModelError(f"base body {base_body!r} must be a child of the world body")
+    locked = {j.name for j in base.joints}
+    for eq in list(spec.equalities):
+        if eq.name1 in locked or eq.name2 in locked:
+            spec.delete(eq)
+    for joint in list(base.joints):
+        spec.delete(joint)
+    base.mocap = True
+    if not locked:
+        return []
+    return [f"base body {base_body!r}: joints {sorted(locked)} and their lock equalities removed, "
+            "body made mocap (shoulders held, as the locks intended)"]
 
 
 def load_model(mjcf: Path | None = None, head_body: str | None = None, base_body: str | None = None) -> NeckModel:

@@ -260,7 +260,28 @@ def _tilt_sweep(opt: StaticOptimizer, yaw_rad: float, pitch_rad: float, tilts_ra
     level = opt.problem(qpos, 0.0, 0.0)
     fwd_level = d.xmat[model.head_body_id].reshape(3, 3) @ model.head_forward_local
     coupling = model.coupling_matrix(qpos)
-    # Gravity part of the generalized force for unit gravity along each world axis, base level (qvel = 0).
+    gravity = np.array(m.opt.gravity)
+    gravity_basis = coupling.T @ _unit_gravity_forces(m, d)[model.neck_dofs]  # (n_independent, 3)
+    rot = base_rotations(tilts_rad[:, 0], tilts_rad[:, 1])
+    gravity_in_base = np.einsum("kji,j->ki", rot, gravity)  # R^T g per tilt
+    rhs = (level.r - gravity_basis @ gravity)[None, :] + gravity_in_base @ gravity_basis.T  # (k, n_independent)
+    fwd = rot @ fwd_level
+    head_yaw_world, head_pitch_world = directions_angles(fwd)
+    E = np.ascontiguousarray(level.E)
+    n, k = E.shape[1], len(tilts_rad)
+    out = TiltSweep(qpos=qpos, muscle_lengths=level.muscle_lengths, activations=np.zeros((k, n)),
+                    residual_nm=np.zeros(k), feasible=np.zeros(k, dtype=bool),
+                    head_yaw_world_rad=head_yaw_world, head_pitch_world_rad=head_pitch_world)
+    _solve_tilts(opt, level, E, rhs, snake_order(tilts_rad), out)
+    out.feasible[:] = out.residual_nm <= opt.settings.feasibility_tol_nm
+    return out
+
+
+def _unit_gravity_forces(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """(nv, 3): the gravity part of the generalized force for unit gravity along each world axis (qvel = 0).
+
+    The model's own gravity is restored afterwards.
+    """
     basis = np.zeros((m.nv, 3))
     column = np.zeros(m.nv)
     gravity = np.array(m.opt.gravity)
@@ -271,23 +292,22 @@ def _tilt_sweep(opt: StaticOptimizer, yaw_rad: float, pitch_rad: float, tilts_ra
             basis[:, axis] = column
     finally:
         m.opt.gravity[:] = gravity
-    gravity_basis = coupling.T @ basis[model.neck_dofs]  # (n_independent, 3)
-    rot = base_rotations(tilts_rad[:, 0], tilts_rad[:, 1])
-    gravity_in_base = np.einsum("kji,j->ki", rot, gravity)  # R^T g per tilt
-    rhs = (level.r - gravity_basis @ gravity)[None, :] + gravity_in_base @ gravity_basis.T  # (k, n_independent)
-    fwd = rot @ fwd_level
-    head_yaw_world, head_pitch_world = directions_angles(fwd)
-    E = np.ascontiguousarray(level.E)
-    n, n_eq, k = E.shape[1], E.shape[0], len(tilts_rad)
-    out = TiltSweep(qpos=qpos, muscle_lengths=level.muscle_lengths, activations=np.zeros((k, n)),
-                    residual_nm=np.zeros(k), feasible=np.zeros(k, dtype=bool),
-                    head_yaw_world_rad=head_yaw_world, head_pitch_world_rad=head_pitch_world)
+    return basis
+
+
+def _solve_tilts(opt: StaticOptimizer, level: StaticProblem, E: np.ndarray, rhs: np.ndarray, order: np.ndarray,
+                 out: TiltSweep) -> None:
+    """Solve the QP of each tilt (row of `rhs`) in `order` into `out`, warm-starting each from the last.
+
+    An infeasible tilt gets the penalized answer and the next one starts from a fresh workspace.
+    """
+    n, n_eq = E.shape[1], E.shape[0]
     sense = np.concatenate([np.zeros(n, dtype=np.int32), np.full(n_eq, 5, dtype=np.int32)])
     upper = np.concatenate([opt._upper, np.zeros(n_eq)])
     lower = np.concatenate([opt._lower, np.zeros(n_eq)])
     tol = opt.settings.feasibility_tol_nm
     qp: daqp.Model | None = None
-    for i in snake_order(tilts_rad):
+    for i in order:
         r = rhs[i]
         upper[n:] = r
         lower[n:] = r
@@ -311,8 +331,6 @@ def _tilt_sweep(opt: StaticOptimizer, yaw_rad: float, pitch_rad: float, tilts_ra
             qp = None  # the next tilt starts from a fresh workspace
         out.activations[i] = act
         out.residual_nm[i] = residual
-    out.feasible[:] = out.residual_nm <= tol
-    return out
 
 
 def _solve_osqp(prob: StaticProblem) -> tuple[np.ndarray, int, bool]:
