@@ -6,6 +6,7 @@ Each is deterministic for its seed and always valid under the scenario rules of 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -49,14 +50,42 @@ def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float 
     steps (keys 1 ms apart) of 25–40° every 1.5–4 s. Amplitudes are shrunk until the path keeps
     LIBRARY_RANGE_DEG seen both from the neutral and from the carried eye midpoint.
     """
+    _check_arguments(seed, duration_s, max_tilt_deg)
+    rng = np.random.default_rng(seed)
+    mode = rng.choice(["level", "fixed_tilt", "varying_shoulders"], p=[0.2, 0.4, 0.4])
+    shoulder_keys = _shoulder_keys(rng, mode, duration_s, max_tilt_deg)
+    steps = _step_times(rng, duration_s)
+    path = _doll_path(rng, _doll_times(duration_s, steps), steps)
+    shoulders_at = np.radians(interp_columns(path.times, shoulder_keys))
+    eye_carried = base_to_world(np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(path.times), 3)), shoulders_at[:, 0],
+                                shoulders_at[:, 1])
+    for attempt in range(40):
+        target = eye_carried + base_to_world(path.relative_target(attempt), shoulders_at[:, 0], shoulders_at[:, 1])
+        keys = np.round(np.column_stack([path.times, target]), 5)
+        t = sample_times(float(duration_s), keys, shoulder_keys)
+        worst = max(float(np.max(np.abs(relative_angles(keys, shoulder_keys, t, eyes))))
+                    for eyes in ("neutral", "carried"))
+        if worst <= LIBRARY_RANGE_DEG:
+            found = find_gaze_steps(keys, EYE_MIDPOINT_NEUTRAL_M, 20.0)
+            description = (f"random training scenario, seed {seed}: {mode.replace('_', ' ')} shoulders, a smooth "
+                           "doll path" + (f", gaze steps at {', '.join(f'{v:g}' for v in found)} s" if found else ""))
+            return Scenario(name=f"random-{seed}", duration_s=float(duration_s), target_keys=keys,
+                            shoulder_keys=shoulder_keys, description=description,
+                            tags=(str(mode), "gaze_steps") if found else (str(mode),))
+    raise AssertionError(f"random_scenario({seed}) found no path within ±{LIBRARY_RANGE_DEG}°")  # pragma: no cover
+
+
+def _check_arguments(seed: int, duration_s: float, max_tilt_deg: float) -> None:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be an int >= 0, got {seed!r}")
     if not (math.isfinite(duration_s) and 1.0 <= duration_s <= MAX_DURATION_S):
         raise ValueError(f"duration_s must be in [1, {MAX_DURATION_S:g}] s, got {duration_s}")
     if not (math.isfinite(max_tilt_deg) and 0.0 <= max_tilt_deg <= MAX_SHOULDER_DEG):
         raise ValueError(f"max_tilt_deg must be in [0, {MAX_SHOULDER_DEG:g}], got {max_tilt_deg}")
-    rng = np.random.default_rng(seed)
-    mode = rng.choice(["level", "fixed_tilt", "varying_shoulders"], p=[0.2, 0.4, 0.4])
+
+
+def _shoulder_keys(rng: np.random.Generator, mode: str, duration_s: float, max_tilt_deg: float) -> np.ndarray:
+    """(t, pitch_deg, roll_deg) keys: level, one fixed random tilt, or both axes varying smoothly."""
     if mode == "level":
         shoulder_keys = np.array([[0.0, 0.0, 0.0]])
     elif mode == "fixed_tilt":
@@ -69,25 +98,66 @@ def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float 
             axes.append(tilt_center + _sinusoids(rng, ts, max_tilt_deg - abs(tilt_center), 2, 0.05, 0.25))
         shoulder_keys = np.column_stack([ts, *axes])
     shoulder_keys[:, 1:] = np.clip(np.round(shoulder_keys[:, 1:], 4), -max_tilt_deg, max_tilt_deg)
+    return shoulder_keys
 
+
+def _step_times(rng: np.random.Generator, duration_s: float) -> list[float]:
+    """In half of the scenarios, gaze-step times every 1.5–4 s (the first at 1–3 s, none in the last second)."""
     steps: list[float] = []
     if rng.uniform() < 0.5:
         t_next = rng.uniform(1.0, 3.0)
         while t_next < duration_s - 1.0:
             steps.append(round(float(t_next), 3))
             t_next += rng.uniform(1.5, 4.0)
+    return steps
+
+
+def _doll_times(duration_s: float, steps: list[float]) -> np.ndarray:
+    """Key times: a 50 ms grid cleared around each step, plus each step's two keys 1 ms apart."""
     grid = _key_grid(duration_s, 0.05)
     for ts_ in steps:
         grid = grid[np.abs(grid - ts_ - 0.0005) > 0.011]
-    times = np.unique(np.concatenate([grid, steps, np.array(steps) + 0.001])) if steps else grid
+    return np.unique(np.concatenate([grid, steps, np.array(steps) + 0.001])) if steps else grid
+
+
+@dataclass(frozen=True)
+class _DollPath:
+    """The doll's path relative to the base, in direction space: a centre, step offsets and a smooth part."""
+
+    times: np.ndarray
+    center: np.ndarray
+    budget: np.ndarray
+    smooth_share: float
+    offsets: np.ndarray
+    yaw_s: np.ndarray
+    pitch_s: np.ndarray
+    distance: np.ndarray
+
+    def relative_target(self, attempt: int) -> np.ndarray:
+        """(n, 3) doll positions from the carried eyes in the base frame, shrunk more at each attempt."""
+        smooth = self.smooth_share * 0.85**attempt  # shrink the smooth path first, the steps and the centre later
+        steps_scale = 0.9 ** max(0, attempt - 8)
+        yaw = steps_scale * (self.center[0] + self.offsets[:, 0]) + smooth * self.budget[0] * self.yaw_s
+        pitch = steps_scale * (self.center[1] + self.offsets[:, 1]) + smooth * self.budget[1] * self.pitch_s
+        rel: np.ndarray = directions(np.radians(yaw), np.radians(pitch)) * self.distance[:, None]
+        return rel
+
+
+def _doll_path(rng: np.random.Generator, times: np.ndarray, steps: list[float]) -> _DollPath:
     center = rng.uniform(-5.0, 5.0, 2) if steps else rng.uniform(-10.0, 10.0, 2)
     budget = LIBRARY_RANGE_DEG - 4.0 - np.abs(center)
     smooth_share = 0.35 if steps else 1.0
     yaw_s = _sinusoids(rng, times, 1.0, 3, 0.03, 0.3)
     pitch_s = _sinusoids(rng, times, 1.0, 3, 0.03, 0.3)
     distance = 0.95 + _sinusoids(rng, times, 0.25, 2, 0.02, 0.15)
+    offsets = _step_offsets(rng, times, steps, (1.0 - smooth_share) * budget)
+    return _DollPath(times=times, center=center, budget=budget, smooth_share=smooth_share, offsets=offsets,
+                     yaw_s=yaw_s, pitch_s=pitch_s, distance=distance)
+
+
+def _step_offsets(rng: np.random.Generator, times: np.ndarray, steps: list[float], box: np.ndarray) -> np.ndarray:
+    """(n, 2) yaw/pitch offsets (deg): each step jumps 25–40° in a random heading, staying within ±box."""
     offsets = np.zeros((len(times), 2))
-    box = (1.0 - smooth_share) * budget
     offset = np.zeros(2)
     for ts_ in steps:
         for _ in range(100):
@@ -99,25 +169,4 @@ def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float 
             new = -np.sign(offset + 1e-12) * box
         offset = new
         offsets[times > ts_ + 0.0005] = offset
-    shoulders_at = np.radians(interp_columns(times, shoulder_keys))
-    eye_carried = base_to_world(np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(times), 3)), shoulders_at[:, 0],
-                                 shoulders_at[:, 1])
-    for attempt in range(40):
-        smooth = smooth_share * 0.85**attempt  # shrink the smooth path first, the steps and the centre later
-        steps_scale = 0.9 ** max(0, attempt - 8)
-        yaw = steps_scale * (center[0] + offsets[:, 0]) + smooth * budget[0] * yaw_s
-        pitch = steps_scale * (center[1] + offsets[:, 1]) + smooth * budget[1] * pitch_s
-        rel = directions(np.radians(yaw), np.radians(pitch)) * distance[:, None]
-        target = eye_carried + base_to_world(rel, shoulders_at[:, 0], shoulders_at[:, 1])
-        keys = np.round(np.column_stack([times, target]), 5)
-        t = sample_times(float(duration_s), keys, shoulder_keys)
-        worst = max(float(np.max(np.abs(relative_angles(keys, shoulder_keys, t, eyes))))
-                    for eyes in ("neutral", "carried"))
-        if worst <= LIBRARY_RANGE_DEG:
-            found = find_gaze_steps(keys, EYE_MIDPOINT_NEUTRAL_M, 20.0)
-            description = (f"random training scenario, seed {seed}: {mode.replace('_', ' ')} shoulders, a smooth "
-                           "doll path" + (f", gaze steps at {', '.join(f'{v:g}' for v in found)} s" if found else ""))
-            return Scenario(name=f"random-{seed}", duration_s=float(duration_s), target_keys=keys,
-                            shoulder_keys=shoulder_keys, description=description,
-                            tags=(str(mode), "gaze_steps") if found else (str(mode),))
-    raise AssertionError(f"random_scenario({seed}) found no path within ±{LIBRARY_RANGE_DEG}°")  # pragma: no cover
+    return offsets
