@@ -179,16 +179,24 @@ def parse_grid(text: str) -> GridSpec:
     if text in GRIDS:
         return GRIDS[text]
     if text.endswith(".json"):
-        path = Path(text)
-        if not path.is_file():
-            raise GridError(f"grid file not found: {path}")
-        try:
-            return GridSpec.from_dict(json.loads(path.read_text()))
-        except json.JSONDecodeError as exc:
-            raise GridError(f"grid file {path} is not JSON: {exc}") from exc
+        return _grid_file(Path(text))
     if "=" not in text:
         raise GridError(f"unknown grid {text!r}; choose {', '.join(GRIDS)}, a .json grid file or an inline spec "
                         "like head=-30:30:5,shoulders=-20:20:10,shard=20")
+    return _inline_grid(text)
+
+
+def _grid_file(path: Path) -> GridSpec:
+    if not path.is_file():
+        raise GridError(f"grid file not found: {path}")
+    try:
+        return GridSpec.from_dict(json.loads(path.read_text()))
+    except json.JSONDecodeError as exc:
+        raise GridError(f"grid file {path} is not JSON: {exc}") from exc
+
+
+def _inline_grid(text: str) -> GridSpec:
+    """`key=value,...` over the `paper` grid's axes and shard size (see parse_grid)."""
     base = GRIDS["paper"]
     axes: dict[str, Axis] = {"yaw": base.yaw, "pitch": base.pitch, "shoulder_pitch": base.shoulder_pitch,
                              "shoulder_roll": base.shoulder_roll}
@@ -204,13 +212,17 @@ def parse_grid(text: str) -> GridSpec:
             except ValueError as exc:
                 raise GridError(f"shard must be an integer, got {value!r}") from exc
             continue
-        parts = value.split(":")
-        if len(parts) != 3:
-            raise GridError(f"{key} must be start:stop:step in degrees, got {value!r}")
-        try:
-            axis = Axis(*(float(p) for p in parts))
-        except ValueError as exc:
-            raise GridError(f"{key}: {exc}") from exc
+        axis = _inline_axis(key, value)
         for name in {"head": ("yaw", "pitch"), "shoulders": ("shoulder_pitch", "shoulder_roll")}.get(key, (key,)):
             axes[name] = axis
     return GridSpec(name="custom", shard_head_poses=shard, **axes)
+
+
+def _inline_axis(key: str, value: str) -> Axis:
+    parts = value.split(":")
+    if len(parts) != 3:
+        raise GridError(f"{key} must be start:stop:step in degrees, got {value!r}")
+    try:
+        return Axis(*(float(p) for p in parts))
+    except ValueError as exc:
+        raise GridError(f"{key}: {exc}") from exc
