@@ -11,6 +11,16 @@ export interface WebGLInfo {
   error?: string;
 }
 
+/** Whether WebGL2 here is rasterized in software (probed on a throwaway canvas). */
+export function isSoftwareRenderer(): boolean {
+  const gl = document.createElement("canvas").getContext("webgl2");
+  if (!gl) return false;
+  const dbg = gl.getExtension("WEBGL_debug_renderer_info");
+  const name = String(dbg ? gl.getParameter(dbg.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER));
+  gl.getExtension("WEBGL_lose_context")?.loseContext();
+  return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+}
+
 export class View {
   readonly renderer: THREE.WebGLRenderer;
   readonly scene = new THREE.Scene();
@@ -31,7 +41,10 @@ export class View {
   maxFps = 30;
 
   constructor(readonly canvas: HTMLCanvasElement) {
-    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: true, alpha: true, powerPreference: "high-performance" });
+    // a software rasterizer (SwiftShader, llvmpipe) shares the CPU with everything else: no MSAA, fewer draws
+    const software = isSoftwareRenderer();
+    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: !software, alpha: true, powerPreference: "high-performance" });
+    if (software) this.maxFps = 12;
     const gl = this.renderer.getContext();
     const dbg = gl.getExtension("WEBGL_debug_renderer_info");
     this.webgl = {
@@ -39,7 +52,7 @@ export class View {
       renderer: String(dbg ? gl.getParameter(dbg.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER)),
       vendor: String(dbg ? gl.getParameter(dbg.UNMASKED_VENDOR_WEBGL) : gl.getParameter(gl.VENDOR)),
     };
-    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    this.renderer.setPixelRatio(software ? 1 : Math.min(window.devicePixelRatio || 1, 2));
     this.renderer.outputColorSpace = THREE.SRGBColorSpace;
     this.renderer.toneMapping = THREE.ACESFilmicToneMapping;
     this.renderer.toneMappingExposure = 1.05;
@@ -120,9 +133,9 @@ export class View {
     const doll = this.character.doll.position.clone();
     // from the front-left and a little above: the face in three-quarter view, the neck's left side and the doll
     // all show, and dragging the doll to the left (towards the camera's side) stays on screen
-    const centre = head.clone().lerp(doll, 0.33);
+    const centre = head.clone().lerp(doll, 0.4);
     centre.z -= 0.03;
-    const dir = new THREE.Vector3(0.55, 0.72, 0.3).normalize();
+    const dir = new THREE.Vector3(0.92, 0.42, 0.16).normalize();
     // the nearest camera that keeps head and doll inside the middle of the view (clear of the side panels)
     for (let d = 0.45; d < 4; d += 0.05) {
       this.camera.position.copy(centre).addScaledVector(dir, d);
@@ -130,7 +143,7 @@ export class View {
       this.camera.updateMatrixWorld(true);
       const fits = [head, doll].every((p) => {
         const v = p.clone().project(this.camera);
-        return Math.abs(v.x) < 0.58 && Math.abs(v.y) < 0.5 && v.z < 1;
+        return Math.abs(v.x) < 0.58 && v.y > -0.3 && v.y < 0.5 && v.z < 1; // above the charts
       });
       if (fits) break;
     }
