@@ -130,9 +130,11 @@ def add_datagen_parser(sub: Sub) -> None:
 
 
 def add_worker_parser(sub: Sub) -> None:
-    p = sub.add_parser("worker", help="a data-farm worker: joins the broker's queue (run one per machine)")
+    p = sub.add_parser("worker", help="a farm worker: joins the broker's datagen or train queue (one per machine)")
+    p.add_argument("--queue", choices=["datagen", "train"], default="datagen",
+                   help="datagen: pose shards (MuJoCo, no torch); train: training runs (torch, one at a time)")
     p.add_argument("--broker", help="redis://host:port/db (default: $NECKHEAD_BROKER_URL, else 'embedded')")
-    p.add_argument("--concurrency", type=_count, help="pool processes (default: CPU count)")
+    p.add_argument("--concurrency", type=_count, help="pool processes (default: CPU count; train: 1)")
     p.add_argument("--loglevel", default="INFO")
     p.add_argument("--check", action="store_true", help="health check: exit 0 if this host's pool processes "
                    "heartbeat (for container healthchecks)")
@@ -150,9 +152,12 @@ def add_bench_datagen_parser(bench_sub: Sub) -> None:
 
 
 def add_train_parser(sub: Sub) -> None:
-    p = sub.add_parser("train", help="train a controller network on a dataset and export ONNX + model card")
-    p.add_argument("--data", type=Path, required=True, help="dataset directory written by `neckhead datagen`")
-    p.add_argument("--out", type=Path, required=True, help="run directory (checkpoint, progress, model)")
+    p = sub.add_parser("train", help="train a controller network on a dataset and export ONNX + model card "
+                       "(in process, or --submit to the train queue; see also: follow, cancel)",
+                       epilog=train.SUBMIT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", type=Path, help="dataset directory written by `neckhead datagen` (required)")
+    p.add_argument("--out", type=Path, help="run directory (checkpoint, progress, model; required); its name is the "
+                   "run id with --submit")
     p.add_argument("--arch", choices=["sda", "shallow", "mlp", "state"], default="sda")
     p.add_argument("--preset", choices=["paper", "fast"], default="fast")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
@@ -172,8 +177,24 @@ def add_train_parser(sub: Sub) -> None:
                    help="then N rounds of closed-loop aggregation (DAgger): roll out, label, fine-tune")
     p.add_argument("--aggregate-scenarios", type=_count, default=8, help="random scenarios per aggregation round")
     p.add_argument("--aggregate-duration-s", type=_positive, default=12.0, help="length of each of them")
+    p.add_argument("--submit", action="store_true", help="send the run to the train queue (`neckhead worker --queue "
+                   "train`) instead of training here, then follow its events; --out must be shared storage")
+    p.add_argument("--detach", action="store_true", help="with --submit: print the run id and return at once")
+    p.add_argument("--broker", help="with --submit: redis://host:port/db (default: $NECKHEAD_BROKER_URL, else "
+                   "'embedded')")
     _add_model_args(p)
     p.set_defaults(func=train.cmd_train)
+    train_sub = p.add_subparsers(dest="train_cmd", metavar="{follow,cancel}")
+    follow = train_sub.add_parser("follow", help="follow a submitted run's events until it ends (Ctrl-C detaches)")
+    follow.add_argument("run_id", metavar="RUN_ID")
+    follow.add_argument("--broker")
+    follow.add_argument("--quiet", action="store_true", help="no progress bar: print the final record only")
+    follow.set_defaults(func=train.cmd_train_follow)
+    cancel = train_sub.add_parser("cancel", help="stop a submitted run at its next checkpoint (resumable: "
+                                  "`neckhead train --submit --resume ...`)")
+    cancel.add_argument("run_id", metavar="RUN_ID")
+    cancel.add_argument("--broker")
+    cancel.set_defaults(func=train.cmd_train_cancel)
 
 
 def add_eval_parser(sub: Sub) -> None:
@@ -256,6 +277,18 @@ def add_bench_stream_parser(bench_sub: Sub) -> None:
     p.set_defaults(func=bench.cmd_bench_stream)
 
 
+def _json_object(text: str) -> dict[str, str]:
+    import json
+
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON: {exc.msg} at column {exc.colno}") from exc
+    if not isinstance(value, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in value.items()):
+        raise argparse.ArgumentTypeError('need a JSON object of names to controller specs, e.g. {"sda": "oracle"}')
+    return value
+
+
 def add_sim_parser(sub: Sub) -> None:
     p = sub.add_parser("sim", help="the simulation service: the closed loop live, streamed to the browser viewer")
     p.add_argument("--host", help="listen address (default: the service's)")
@@ -263,6 +296,9 @@ def add_sim_parser(sub: Sub) -> None:
     p.add_argument("--controller", help="oracle, reflex, a model directory or model.onnx, or "
                    "http://HOST:PORT/MODEL[@vN] (default: the service's)")
     p.add_argument("--model", metavar="NAME", help="registered neck-head model, e.g. neck72 (default: the service's)")
+    p.add_argument("--controllers", type=_json_object, metavar="JSON",
+                   help='named controllers for the viewer\'s switch, e.g. \'{"sda": "http://127.0.0.1:8000/sda-fast", '
+                   '"shallow": "http://127.0.0.1:8000/shallow-fast"}\' (default: $NECKHEAD_SIM_CONTROLLERS)')
     p.set_defaults(func=sim.cmd_sim)
 
 
@@ -271,4 +307,7 @@ def add_demo_parser(sub: Sub) -> None:
     p.add_argument("--quick", action="store_true", help="coarser sweep and the tiny grid")
     p.add_argument("--data", type=Path, default=Path("out") / "demo-data", help="where the farm writes the dataset")
     p.add_argument("--run", type=Path, default=Path("out") / "demo-run", help="where the demo model is trained")
+    p.add_argument("--viewer-shot", type=Path, default=Path("out") / "demo-viewer.png",
+                   help="the live viewer's screenshot")
+    p.add_argument("--no-viewer", action="store_true", help="stop after the closed-loop table")
     p.set_defaults(func=demo.cmd_demo)

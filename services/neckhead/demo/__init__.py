@@ -3,7 +3,8 @@
 The farm runs on its embedded default (no broker to install: kombu's filesystem transport, real Celery worker
 processes, one per core) unless `NECKHEAD_BROKER_URL` points at a Redis. Then a small SdA is trained on that
 dataset, given one round of closed-loop aggregation, and evaluated in the gaze-tracking loop on a scenario with
-moving shoulders next to the oracle and the reflex alone.
+moving shoulders next to the oracle and the reflex alone. Last, the model is served by the inference API and
+drives a live session of the simulation service, seen in the browser viewer (`neckhead.demo.viewer`).
 """
 
 from __future__ import annotations
@@ -23,7 +24,11 @@ DEMO_DATA = Path("out") / "demo-data"
 DEMO_RUN = Path("out") / "demo-run"
 
 
-def run_demo(quick: bool = False, data_dir: Path = DEMO_DATA, run_dir: Path = DEMO_RUN) -> int:
+DEMO_SHOT = Path("out") / "demo-viewer.png"
+
+
+def run_demo(quick: bool = False, data_dir: Path = DEMO_DATA, run_dir: Path = DEMO_RUN,
+             viewer_shot: Path | None = DEMO_SHOT) -> int:
     t0 = time.perf_counter()
     model = builtin_model()
     info = model.info()
@@ -59,10 +64,32 @@ def run_demo(quick: bool = False, data_dir: Path = DEMO_DATA, run_dir: Path = DE
     status = generate_dataset("tiny" if quick else "small", data_dir)
     if status != 0:
         return status
-    return train_small_model(data_dir, run_dir, quick)
+    model_dir = train_small_model(data_dir, run_dir, quick)
+    return 0 if viewer_shot is None else open_the_viewer(model_dir, viewer_shot)
 
 
-def train_small_model(data_dir: Path, run_dir: Path, quick: bool) -> int:
+def open_the_viewer(model_dir: Path, shot: Path) -> int:
+    """Serve the model, run a live session through the inference API, drag the doll in the viewer, save a picture."""
+    import tempfile
+
+    from neckhead.demo.viewer import DRAG_DEG, ViewerUnavailableError, show_in_viewer
+
+    print(f"\nlive: {model_dir} behind the inference API, driving a session of the simulation service, in the "
+          f"browser viewer (headless chromium); dragging the doll {DRAG_DEG:g}° to the left ...")
+    try:
+        with tempfile.TemporaryDirectory(prefix="neckhead-demo-") as work:
+            r = show_in_viewer(model_dir, shot, Path(work))
+    except ViewerUnavailableError as exc:
+        print(f"viewer step skipped: {exc}")
+        return 1
+    print(f"the head turned from {r['head_yaw_before_deg']:+.1f}° to {r['head_yaw_after_deg']:+.1f}° (head error now "
+          f"{r['head_error_deg']:.1f}°, {r['frames_received']:.0f} frames received); screenshot {shot}")
+    print(f"open it yourself: `neckhead serve --model {model_dir} --port 8000` and `neckhead sim --controller "
+          f"http://127.0.0.1:8000/{r['model']}`, then http://127.0.0.1:8100/")
+    return 0
+
+
+def train_small_model(data_dir: Path, run_dir: Path, quick: bool) -> Path:
     """A small SdA (2 x 400: layer-wise denoising pretraining, then fine-tuning) on a one-minute schedule, exported
     to ONNX; the paper's 5 x 400 needs the longer `fast` preset (Fig. 4: deep sigmoid nets start slowly)."""
     import shutil
@@ -85,8 +112,9 @@ def train_small_model(data_dir: Path, run_dir: Path, quick: bool) -> int:
     return evaluate_in_the_loop(data_dir, run_dir, quick)
 
 
-def evaluate_in_the_loop(data_dir: Path, run_dir: Path, quick: bool) -> int:
-    """One aggregation round (skipped with --quick), then the closed loop on a scenario: a metrics table."""
+def evaluate_in_the_loop(data_dir: Path, run_dir: Path, quick: bool) -> Path:
+    """One aggregation round (skipped with --quick), then the closed loop on a scenario: a metrics table. Returns
+    the best model's directory (the aggregated one when there is one)."""
     from neckhead.control.aggregate import AggregateSettings, aggregate
     from neckhead.control.controllers import onnx_controller
     from neckhead.control.evaluate import rollout_metrics
@@ -103,12 +131,14 @@ def evaluate_in_the_loop(data_dir: Path, run_dir: Path, quick: bool) -> int:
     controllers: list[tuple[str, VoluntaryController]] = [
         ("oracle", OracleController()), ("reflex alone", ReflexOnlyController(model.n_muscles)),
         ("SdA (static pairs)", onnx_controller(run_dir, model))]
+    best = run_dir
     if not quick:
         print("\nclosed-loop aggregation: 1 round on 4 random scenarios (roll out, label with the static optimum, "
               "fine-tune)")
         agg = aggregate(run_dir, str(data_dir), model, AggregateSettings(rounds=1, scenarios_per_round=4,
                                                                           scenario_duration_s=8.0))
         controllers.append(("SdA aggregated", onnx_controller(agg.final_dir, model)))
+        best = agg.final_dir
     scenario = load_scenario("varying_shoulders")
     until = 3.0 if quick else None
     print(f"\nclosed loop: scenario {scenario.name} (both shoulder axes within ±25°, the doll moving), "
@@ -124,7 +154,7 @@ def evaluate_in_the_loop(data_dir: Path, run_dir: Path, quick: bool) -> int:
               f"{collapsed:>10} {m['realtime_factor']:>12.1f}")
     print("next: `neckhead train --data out/paper --out RUN --aggregate 2` after `neckhead datagen --grid paper "
           "--out out/paper`, then `neckhead bench sim --sda RUN --out out/sim.json`")
-    return 0
+    return best
 
 
 def _fmt(x: float | None) -> str:
