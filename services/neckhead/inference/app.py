@@ -30,6 +30,7 @@ from neckhead.inference.metrics import Metrics
 from neckhead.inference.middleware import BodyLimitMiddleware, RequestContextMiddleware
 from neckhead.inference.models import ModelManager, OrtOptions
 from neckhead.inference.oip import HEADER_LENGTH
+from neckhead.inference.ratelimit import RateLimitMiddleware
 from neckhead.inference.service import InferenceService, freeze_heap, json_response
 from neckhead.inference.settings import InferenceSettings
 from neckhead.modelcard.registry import Registry
@@ -110,11 +111,21 @@ def create_app(settings: InferenceSettings, manager: ModelManager | None = None,
     app.state.metrics = metrics
     install_error_handlers(app)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(RateLimitMiddleware, rate=settings.rate_limit_per_s, burst=settings.rate_limit_burst)
     app.add_middleware(RequestContextMiddleware, metrics=metrics, access_log_enabled=settings.access_log)
     _hot_routes(app, service)
     _routes(app, service)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
+
+
+ADMIN_FIELDS_DOC = ("Where the model and its training data are stored (the dataset's URL, the model's reference "
+                    "when it is a path) is shown only with the admin key (`Authorization: Bearer KEY` or "
+                    "`X-API-Key: KEY`); a wrong key is 401.")
+
+
+def _admin(service: InferenceService, request: Request) -> bool:
+    return service.is_admin(request.headers.get("authorization"), request.headers.get("x-api-key"))
 
 
 _TRUE, _FALSE = frozenset({"1", "true", "yes", "on"}), frozenset({"0", "false", "no", "off", ""})
@@ -230,14 +241,15 @@ def _routes(app: FastAPI, service: InferenceService) -> None:
 
     # ---- v1: models and promotion --------------------------------------------------------------------------
     @app.get("/v1/models", tags=["v1"], summary="Served models: cards, columns (muscle order), versions",
-             responses=_doc(200, "ModelsResponse"), response_model=None)
-    async def list_models() -> Response:
-        return json_response(service.models_info())
+             description=ADMIN_FIELDS_DOC, responses={**_doc(200, "ModelsResponse"), **_problems(401)},
+             response_model=None)
+    async def list_models(request: Request) -> Response:
+        return json_response(service.models_info(admin=_admin(service, request)))
 
-    @app.get("/v1/models/{name}", tags=["v1"], summary="One served model",
-             responses={**_doc(200, "ModelInfo"), **_problems(404, 503)}, response_model=None)
-    async def get_model(name: str) -> Response:
-        return json_response(service.model_info(name))
+    @app.get("/v1/models/{name}", tags=["v1"], summary="One served model", description=ADMIN_FIELDS_DOC,
+             responses={**_doc(200, "ModelInfo"), **_problems(401, 404, 503)}, response_model=None)
+    async def get_model(name: str, request: Request) -> Response:
+        return json_response(service.model_info(name, admin=_admin(service, request)))
 
     @app.post("/v1/models/{name}/promote", tags=["admin"], summary="Serve another registry version (hot swap)",
               responses={**_doc(200, "PromoteResponse"), **_problems(400, 401, 403, 404, 409, 413, 422, 503)},

@@ -140,20 +140,29 @@ class InferenceService:
             out["muscles"] = model.output_columns
         return json_response(out)
 
-    def models_info(self) -> dict[str, Any]:
+    def models_info(self, admin: bool = False) -> dict[str, Any]:
         registry = self.manager.registry.list() if self.manager.registry.root.is_dir() else {}
         return {"default": self.manager.default_name, "ready": self.not_ready_reason() is None,
-                "models": [self._info(m, registry) for m in self.manager.serving()]}
+                "models": [self._info(m, registry, admin) for m in self.manager.serving()]}
 
-    def model_info(self, name: str) -> dict[str, Any]:
+    def model_info(self, name: str, admin: bool = False) -> dict[str, Any]:
         model = self.model(name)
         registry = self.manager.registry.list() if self.manager.registry.root.is_dir() else {}
-        return self._info(model, registry)
+        return self._info(model, registry, admin)
 
-    def _info(self, model: LoadedModel, registry: dict[str, list[int]]) -> dict[str, Any]:
+    def _info(self, model: LoadedModel, registry: dict[str, list[int]], admin: bool) -> dict[str, Any]:
         loaded = self.manager.loaded_versions(model.name)
-        return {**model.info(), "loaded_versions": [m.version for m in loaded],
+        info = {**model.info(), "loaded_versions": [m.version for m in loaded],
                 "registry_versions": registry.get(model.name, []) if model.version is not None else []}
+        return info if admin else public_info(info)
+
+    def is_admin(self, authorization: str | None, api_key: str | None) -> bool:
+        """True with the right admin key, False with none (or with admin routes disabled: nothing to check it
+        against); a wrong key is 401, as on the admin routes."""
+        if (authorization is None and api_key is None) or not self.settings.admin_enabled:
+            return False
+        self.check_admin(authorization, api_key)
+        return True
 
     def check_admin(self, authorization: str | None, api_key: str | None) -> None:
         """The admin key, as `Authorization: Bearer KEY` or `X-API-Key: KEY`; every credential sent must be right."""
@@ -222,6 +231,20 @@ class InferenceService:
         y = await self.run(model, request.x)
         content, headers = oip.encode_infer(model, request, y)
         return Response(content, headers=headers)
+
+
+ADMIN_ONLY_FIELDS = ("ref",)
+"""`GET /v1/models` fields that reveal storage, shown only with the admin key: the reference the model was loaded
+by (a registry path or a model directory) and, inside `dataset`, its URL (ADMIN_ONLY_DATASET_FIELDS)."""
+ADMIN_ONLY_DATASET_FIELDS = ("url",)
+
+
+def public_info(info: dict[str, Any]) -> dict[str, Any]:
+    """A model's info without what reveals where the model and its training data are stored."""
+    out = {k: v for k, v in info.items() if k not in ADMIN_ONLY_FIELDS}
+    if isinstance(out.get("dataset"), dict):
+        out["dataset"] = {k: v for k, v in out["dataset"].items() if k not in ADMIN_ONLY_DATASET_FIELDS}
+    return out
 
 
 def _nan_hint(body: bytes) -> str:

@@ -53,6 +53,11 @@ class InferenceSettings(BaseSettings):
     drain_timeout_s: float = Field(30.0, gt=0)
     """On SIGTERM, in-flight requests get this long to finish before they are cancelled."""
     keep_alive_s: float = Field(5.0, gt=0)
+    rate_limit_per_s: float = Field(20_000.0, ge=0)
+    """Requests a second per client address (a token bucket; 0 turns the limit off). Generous by default: one
+    worker serves fewer than this to one client, so the benches never reach it; lower it per deployment."""
+    rate_limit_burst: int = Field(20_000, ge=1)
+    """Requests a client address may send at once before the rate applies."""
     proxy_headers: bool = False
     """Behind a reverse proxy: take the client address from X-Forwarded-For (from `forwarded_allow_ips` only)."""
     forwarded_allow_ips: str = "127.0.0.1"
