@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Self
 from urllib.parse import urlsplit, urlunsplit
 
-from pydantic import Field, model_validator
+from pydantic import AliasChoices, Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -18,6 +18,10 @@ def redact(url: str) -> str:
     host = parts.hostname or ""
     netloc = f"{parts.username or ''}:***@{host}" + (f":{parts.port}" if parts.port else "")
     return urlunsplit(parts._replace(netloc=netloc))
+
+
+CHAOS_ENVS = frozenset({"dev", "test"})
+"""The only NECKHEAD_ENV values under which the fault-injection knob (NECKHEAD_CHAOS_CRASH_SHARDS) is honoured."""
 
 
 class DatagenSettings(BaseSettings):
@@ -45,7 +49,10 @@ class DatagenSettings(BaseSettings):
     heartbeat_s: float = Field(2.0, gt=0)
     storage_fsync: bool = True
     chaos_crash_shards: str = ""
-    """Testing only: comma-separated shard ids whose worker process dies (os._exit) on every attempt."""
+    """Testing only: comma-separated shard ids whose worker process dies (os._exit) on every attempt. Honoured only
+    when NECKHEAD_ENV is dev or test: set in any other environment, the worker and the coordinator refuse to start."""
+    deployment_env: str = Field("dev", min_length=1, validation_alias=AliasChoices("NECKHEAD_ENV", "deployment_env"))
+    """NECKHEAD_ENV (dev, test, prod, ...), as every service reads it; unset means dev, as everywhere."""
 
     @model_validator(mode="after")
     def _consistent_limits(self) -> Self:
@@ -54,6 +61,10 @@ class DatagenSettings(BaseSettings):
         if self.visibility_timeout_s < 2 * self.task_time_limit_s:
             raise ValueError("visibility_timeout_s must be at least twice task_time_limit_s, or Redis would "
                              "redeliver tasks that are still running")
+        if self.chaos_crash_shards.strip() and self.deployment_env not in CHAOS_ENVS:
+            raise ValueError(f"NECKHEAD_CHAOS_CRASH_SHARDS is a fault-injection knob, honoured only when "
+                             f"NECKHEAD_ENV is dev or test (got NECKHEAD_ENV={self.deployment_env}): unset it (it "
+                             "makes workers die on purpose)")
         if self.broker_url is not None and urlsplit(self.broker_url).scheme not in ("redis", "rediss"):
             raise ValueError(f"broker_url must be redis:// or rediss:// (got {redact(self.broker_url)}); unset it "
                              "for the embedded farm")
@@ -64,6 +75,8 @@ class DatagenSettings(BaseSettings):
         return self.broker_url is None
 
     def crash_shards(self) -> frozenset[int]:
+        if self.deployment_env not in CHAOS_ENVS:
+            return frozenset()  # never honoured outside dev/test (the validator refuses to build such settings)
         try:
             return frozenset(int(s) for s in self.chaos_crash_shards.split(",") if s.strip())
         except ValueError as exc:
@@ -75,5 +88,6 @@ class DatagenSettings(BaseSettings):
         for name, value in self.model_dump().items():
             if value is None:
                 continue
-            out[f"NECKHEAD_{name.upper()}"] = str(value).lower() if isinstance(value, bool) else str(value)
+            key = "NECKHEAD_ENV" if name == "deployment_env" else f"NECKHEAD_{name.upper()}"
+            out[key] = str(value).lower() if isinstance(value, bool) else str(value)
         return out
