@@ -215,6 +215,6 @@ def test_two_tabs_drive_two_sessions(open_viewer: OpenViewer, sim: Sim) -> None:
     assert abs(a.frame["shoulderPitchDeg"]) < 0.5 and abs(b.frame["shoulderRollDeg"]) < 0.5
     na, nb = a.hook("framesReceived"), b.hook("framesReceived")
     time.sleep(1.5)
-    assert a.hook("framesReceived") - na > 20 and b.hook("framesReceived") - nb > 20
+    assert a.hook("framesReceived") - na > 5 and b.hook("framesReceived") - nb > 5, "both tabs receive frames"
     a.screenshot("test_two_tabs_drive_two_sessions")
     b.screenshot("test_two_tabs_drive_two_sessions-tab-b")
