@@ -22,7 +22,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, Generic, TypeVar
+from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 
@@ -410,50 +410,71 @@ class Session:
         kind = msg.WhichOneof("command")
         if kind is None:
             raise CommandError("command", "the message carries no command")
-        if kind == "move_target":
-            self.world.command_target(self._check_target(list(msg.move_target.position_m)))
-        elif kind == "release_target":
-            self.world.command_target(None)
-        elif kind == "set_shoulders":
-            pitch, roll = (self._check_angle(f"set_shoulders.{f}", getattr(msg.set_shoulders, f))
-                           for f in ("pitch_deg", "roll_deg"))
-            self.world.command_shoulders(math.radians(pitch), math.radians(roll))
-        elif kind == "play_scenario":
-            self._start(self._check_scenario(msg.play_scenario))
-        elif kind == "pause":
-            self.paused, self.anchor_dirty = True, True
-        elif kind == "resume":
-            self.paused, self.anchor_dirty = False, True
-        elif kind == "reset":
-            self._start(self.scenario)
-        elif kind == "step":
-            if not self.paused:
-                raise CommandError("step", "step only while paused (send Pause first)")
-            n = int(msg.step.ticks) or 1
-            if n > MAX_STEP_TICKS:
-                raise CommandError("step.ticks", f"at most {MAX_STEP_TICKS} ticks per step, got {n}")
-            for _ in range(n):
-                if self.collapsed:
-                    break
-                self.tick()
-        elif kind == "set_time_scale":
-            scale = float(msg.set_time_scale.scale)
-            lo, hi = TIME_SCALE_RANGE
-            if not math.isfinite(scale) or not lo <= scale <= hi:
-                raise CommandError("set_time_scale.scale", f"must be from {lo:g} to {hi:g}, got {scale}")
-            self.time_scale, self.anchor_dirty = scale, True
-        elif kind == "switch_controller":
-            name = msg.switch_controller.controller
-            if name not in self.config.controller_names():
-                raise CommandError("switch_controller.controller",
-                                   f"unknown controller {name!r}; one of {', '.join(self.config.controller_names())}")
-            self.slot.close()
-            self.slot = self._make_slot(name)
-            self._keep_setpoint()
-        elif kind == "set_stream_rate":
-            check_stream_hz(float(msg.set_stream_rate.hz))  # the rate itself is the connection's (runner)
-        else:  # pragma: no cover - every oneof member is handled above
+        handler = self._COMMANDS.get(kind)
+        if handler is None:  # pragma: no cover - every oneof member has a handler
             raise CommandError(kind, "unsupported command")
+        handler(self, msg)
+
+    def _move_target(self, msg: pb.ClientMessage) -> None:
+        self.world.command_target(self._check_target(list(msg.move_target.position_m)))
+
+    def _release_target(self, msg: pb.ClientMessage) -> None:
+        self.world.command_target(None)
+
+    def _set_shoulders(self, msg: pb.ClientMessage) -> None:
+        pitch, roll = (self._check_angle(f"set_shoulders.{f}", getattr(msg.set_shoulders, f))
+                       for f in ("pitch_deg", "roll_deg"))
+        self.world.command_shoulders(math.radians(pitch), math.radians(roll))
+
+    def _play_scenario(self, msg: pb.ClientMessage) -> None:
+        self._start(self._check_scenario(msg.play_scenario))
+
+    def _pause(self, msg: pb.ClientMessage) -> None:
+        self.paused, self.anchor_dirty = True, True
+
+    def _resume(self, msg: pb.ClientMessage) -> None:
+        self.paused, self.anchor_dirty = False, True
+
+    def _reset(self, msg: pb.ClientMessage) -> None:
+        self._start(self.scenario)
+
+    def _step(self, msg: pb.ClientMessage) -> None:
+        if not self.paused:
+            raise CommandError("step", "step only while paused (send Pause first)")
+        n = int(msg.step.ticks) or 1
+        if n > MAX_STEP_TICKS:
+            raise CommandError("step.ticks", f"at most {MAX_STEP_TICKS} ticks per step, got {n}")
+        for _ in range(n):
+            if self.collapsed:
+                break
+            self.tick()
+
+    def _set_time_scale(self, msg: pb.ClientMessage) -> None:
+        scale = float(msg.set_time_scale.scale)
+        lo, hi = TIME_SCALE_RANGE
+        if not math.isfinite(scale) or not lo <= scale <= hi:
+            raise CommandError("set_time_scale.scale", f"must be from {lo:g} to {hi:g}, got {scale}")
+        self.time_scale, self.anchor_dirty = scale, True
+
+    def _switch_controller(self, msg: pb.ClientMessage) -> None:
+        name = msg.switch_controller.controller
+        if name not in self.config.controller_names():
+            raise CommandError("switch_controller.controller",
+                               f"unknown controller {name!r}; one of {', '.join(self.config.controller_names())}")
+        self.slot.close()
+        self.slot = self._make_slot(name)
+        self._keep_setpoint()
+
+    def _set_stream_rate(self, msg: pb.ClientMessage) -> None:
+        check_stream_hz(float(msg.set_stream_rate.hz))  # the rate itself is the connection's (runner)
+
+    _COMMANDS: ClassVar[dict[str, Callable[[Session, pb.ClientMessage], None]]] = {
+        "move_target": _move_target, "release_target": _release_target, "set_shoulders": _set_shoulders,
+        "play_scenario": _play_scenario, "pause": _pause, "resume": _resume, "reset": _reset, "step": _step,
+        "set_time_scale": _set_time_scale, "switch_controller": _switch_controller,
+        "set_stream_rate": _set_stream_rate,
+    }
+    """The ClientMessage `command` oneof member -> its handler."""
 
     def _check_target(self, pos: list[float]) -> np.ndarray:
         f = "move_target.position_m"
@@ -558,40 +579,58 @@ class Driver:
         s = self.session
         next_frame = self.clock()
         while not self.stopped:
-            item = inbox_get(0.0)
-            while item is not None and not self.stopped:
-                self.handle(item)
-                item = inbox_get(0.0) if not self.stopped else None
+            self._drain(inbox_get)
             if self.stopped:
                 break
-            now = self.clock()
-            if s.anchor_dirty or not s.running:
-                self._anchor, s.anchor_dirty = (now, s.t_s), False
-            if s.running:
-                if s.config.paced:
-                    due = self._anchor[1] + s.time_scale * (now - self._anchor[0])
-                    if due - s.t_s > MAX_CATCH_UP_S:  # too far behind: drop time rather than race
-                        self.dropped_s += due - s.t_s - MAX_CATCH_UP_S
-                        self._anchor = (now, s.t_s + MAX_CATCH_UP_S)
-                        due = s.t_s + MAX_CATCH_UP_S
-                    while s.running and s.t_s + 0.5 * s.tick_s <= due and self.clock() < now + 0.05:
-                        s.tick()
-                else:
-                    s.tick()
+            self._advance(self.clock())
             self._flush_notices()
-            now = self.clock()
-            if now >= next_frame:
-                self._rtf(now)
-                self.emit(("frame", s.frame_bytes()))
-                period = 1.0 / self.publish_hz
-                next_frame = next_frame + period if now - next_frame < period else now + period
+            next_frame = self._publish(self.clock(), next_frame)
             if s.running and not s.config.paced:
                 continue
-            wake = next_frame
-            if s.running:
-                wake = min(wake, self._anchor[0] + (s.t_s + s.tick_s - self._anchor[1]) / max(s.time_scale, 1e-6))
-            timeout = max(0.0, wake - self.clock())
-            item = inbox_get(timeout)
-            if item is not None:
-                self.handle(item)
+            self._wait(inbox_get, next_frame)
         s.close()
+
+    def _drain(self, inbox_get: InboxGet) -> None:
+        """Handle every item waiting in the inbox (none after a stop)."""
+        item = inbox_get(0.0)
+        while item is not None and not self.stopped:
+            self.handle(item)
+            item = inbox_get(0.0) if not self.stopped else None
+
+    def _advance(self, now: float) -> None:
+        """Re-anchor when due; tick up to the wall clock × time_scale (paced) or once (unpaced)."""
+        s = self.session
+        if s.anchor_dirty or not s.running:
+            self._anchor, s.anchor_dirty = (now, s.t_s), False
+        if not s.running:
+            return
+        if not s.config.paced:
+            s.tick()
+            return
+        due = self._anchor[1] + s.time_scale * (now - self._anchor[0])
+        if due - s.t_s > MAX_CATCH_UP_S:  # too far behind: drop time rather than race
+            self.dropped_s += due - s.t_s - MAX_CATCH_UP_S
+            self._anchor = (now, s.t_s + MAX_CATCH_UP_S)
+            due = s.t_s + MAX_CATCH_UP_S
+        while s.running and s.t_s + 0.5 * s.tick_s <= due and self.clock() < now + 0.05:
+            s.tick()
+
+    def _publish(self, now: float, next_frame: float) -> float:
+        """Emit a frame when one is due; the next frame's due time."""
+        if now < next_frame:
+            return next_frame
+        self._rtf(now)
+        self.emit(("frame", self.session.frame_bytes()))
+        period = 1.0 / self.publish_hz
+        return next_frame + period if now - next_frame < period else now + period
+
+    def _wait(self, inbox_get: InboxGet, next_frame: float) -> None:
+        """Sleep on the inbox until the next frame or tick is due, handling an item that arrives."""
+        s = self.session
+        wake = next_frame
+        if s.running:
+            wake = min(wake, self._anchor[0] + (s.t_s + s.tick_s - self._anchor[1]) / max(s.time_scale, 1e-6))
+        timeout = max(0.0, wake - self.clock())
+        item = inbox_get(timeout)
+        if item is not None:
+            self.handle(item)
