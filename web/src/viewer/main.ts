@@ -47,6 +47,7 @@ try {
   view = new View(canvas);
   const fps = Number(params.get("fps"));
   if (fps > 0) view.maxFps = fps;
+  view.focusHead = params.get("focus") === "head";
 } catch (err) {
   webglError = String(err);
 }

@@ -39,6 +39,8 @@ export class View {
   private framed = false;
   rendersDone = 0;
   maxFps = 30;
+  /** Frame the head and neck only (?focus=head), not the doll. */
+  focusHead = false;
 
   constructor(readonly canvas: HTMLCanvasElement) {
     // a software rasterizer (SwiftShader, llvmpipe) shares the CPU with everything else: no MSAA, fewer draws
@@ -130,9 +132,10 @@ export class View {
     if (this.framed || !this.character) return;
     this.framed = true;
     const head = this.character.headCentre();
-    const doll = this.character.doll.position.clone();
-    // from the front-left and a little above: the face in three-quarter view, the neck's left side and the doll
-    // all show, and dragging the doll to the left (towards the camera's side) stays on screen
+    // ?focus=head: the head and the neck below it instead of head and doll
+    const doll = this.focusHead ? head.clone().add(new THREE.Vector3(0.02, 0, -0.16)) : this.character.doll.position.clone();
+    // from the front, a little to the left and above: the face, the neck's left side and the doll all show, and
+    // dragging the doll to the left (the camera's side) stays on screen
     const centre = head.clone().lerp(doll, 0.4);
     centre.z -= 0.03;
     const dir = new THREE.Vector3(0.92, 0.42, 0.16).normalize();
