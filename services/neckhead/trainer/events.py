@@ -9,12 +9,15 @@ from __future__ import annotations
 import json
 import os
 import time
+import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 CHANNEL = "neckhead:train:events"
+RECONNECT_MIN_S = 2.0
+RECONNECT_MAX_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -33,30 +36,52 @@ class TrainerSettings:
 
 
 class ProgressLog:
+    """One writer's events. Each record carries `session` (this writer, a fresh id per process that opens the run)
+    and `seq` (0, 1, ... within the session), so a reader that gets the same event from the file and the channel
+    (or sees a run resumed by another process) keeps each event once."""
+
     def __init__(self, run_dir: Path, run_id: str, redis_url: str | None = None,
                  settings: TrainerSettings | None = None) -> None:
         self.path = run_dir / "progress.jsonl"
         self.run_id = run_id
+        self.session = uuid.uuid4().hex[:12]
+        self.seq = 0
         self._redis: Any = None
         url = redis_url if redis_url is not None else (settings or TrainerSettings.from_env()).broker_url
-        if url:
-            try:
-                import redis
+        self._url = url or None
+        self._retry_at = 0.0
+        self._backoff_s = RECONNECT_MIN_S
+        if self._url:
+            self._connect()
 
-                client = redis.Redis.from_url(url, socket_connect_timeout=1.0, socket_timeout=1.0)
-                client.ping()
-                self._redis = client
-            except Exception:
-                self._redis = None
+    def _connect(self) -> None:
+        """(Re)connect to the channel's Redis; on failure, try again after a growing pause (never blocks training
+        for more than a connect timeout per attempt)."""
+        try:
+            import redis
+
+            client = redis.Redis.from_url(self._url or "", socket_connect_timeout=1.0, socket_timeout=1.0)
+            client.ping()
+            self._redis = client
+            self._backoff_s = RECONNECT_MIN_S
+        except Exception:
+            self._redis = None
+            self._retry_at = time.monotonic() + self._backoff_s
+            self._backoff_s = min(RECONNECT_MAX_S, 2 * self._backoff_s)
 
     def emit(self, event: str, **fields: Any) -> dict[str, Any]:
-        record = {"time": round(time.time(), 3), "run": self.run_id, "event": event, **fields}
+        record = {"time": round(time.time(), 3), "run": self.run_id, "event": event, "session": self.session,
+                  "seq": self.seq, **fields}
+        self.seq += 1
         line = json.dumps(record)
         with open(self.path, "a") as fh:
             fh.write(line + "\n")
+        if self._redis is None and self._url and time.monotonic() >= self._retry_at:
+            self._connect()  # the broker came back (a restart): publish again; readers catch up from the file
         if self._redis is not None:
             try:
                 self._redis.publish(CHANNEL, line)
             except Exception:
                 self._redis = None
+                self._retry_at = time.monotonic() + self._backoff_s
         return record

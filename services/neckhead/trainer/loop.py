@@ -20,6 +20,7 @@ import math
 import os
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,6 +44,10 @@ CHUNK_PAIRS = 65_536
 
 class TrainingError(NeckheadError):
     """A user-facing training failure (bad dataset, incompatible checkpoint, NaN loss...)."""
+
+
+class RunCancelledError(TrainingError):
+    """The run was asked to stop (`should_stop`): it stopped right after a checkpoint; `--resume` continues it."""
 
 
 @dataclass
@@ -156,8 +161,11 @@ def mse(model: nn.Module, x: np.ndarray, y: np.ndarray, device: torch.device) ->
 class Trainer:
     """One run directory: phases, checkpoints, progress."""
 
-    def __init__(self, data: Data, cfg: TrainConfig, run_dir: Path, dataset_url: str, progress: bool = True) -> None:
+    def __init__(self, data: Data, cfg: TrainConfig, run_dir: Path, dataset_url: str, progress: bool = True,
+                 should_stop: Callable[[], bool] | None = None) -> None:
         self.data, self.cfg, self.run_dir, self.progress = data, cfg, run_dir, progress
+        self.should_stop = should_stop
+        """Asked after every checkpoint: True stops the run there (RunCancelledError), resumable."""
         self.dataset_url = dataset_url
         self.device = _device(cfg)
         torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
@@ -308,10 +316,29 @@ class Trainer:
         entry = {"phase": phase, "epoch": self.state.epoch + 1, "elapsed_s": round(elapsed, 2),
                  "samples_per_s": round(self.samples_per_s), **fields}
         self.state.history.append(entry)
-        self.log.emit("epoch", **entry)
+        self.log.emit("epoch", **entry, eta_s=self._eta_s(elapsed))
         if self.progress:
             shown = ", ".join(f"{k} {v:.6g}" if isinstance(v, float) else f"{k} {v}" for k, v in entry.items())
             tqdm.write(shown)
+
+    def _eta_s(self, elapsed: float) -> float | None:
+        """Seconds of training left at most: the epochs the schedule still allows (early stopping may end it sooner)
+        at the mean epoch time so far, capped by the time cap. None before any epoch."""
+        done = len(self.state.history)
+        if done == 0:
+            return None
+        cfg, st = self.cfg, self.state
+        left_finetune = cfg.finetune_max_epochs
+        left_pretrain = 0
+        if st.phase == "pretrain" or (st.history[-1]["phase"] == "pretrain"):
+            layers_left = len(cfg.hidden) - st.layer
+            left_pretrain = max(0, layers_left * cfg.pretrain_epochs_per_layer - st.epoch - 1)
+        else:
+            left_finetune = max(0, cfg.finetune_max_epochs - st.epoch - 1)
+        eta = (left_pretrain + left_finetune) * elapsed / done
+        if cfg.time_cap_s > 0:
+            eta = min(eta, max(0.0, cfg.time_cap_s - elapsed))
+        return round(eta, 1)
 
     def run(self) -> dict[str, Any]:
         """Phases 1-3; returns the evaluation metrics."""
@@ -327,6 +354,11 @@ class Trainer:
                 self.state.phase = "evaluate"
             self.state.elapsed_s = time.perf_counter() - self.t_start
             self.save()
+            if self.should_stop is not None and self.state.phase in ("pretrain", "finetune") and self.should_stop():
+                self.log.emit("cancelled", phase=self.state.phase, layer=self.state.layer, epoch=self.state.epoch,
+                              elapsed_s=round(self.state.elapsed_s, 2))
+                raise RunCancelledError(f"run {self.run_dir.name} cancelled at its checkpoint ({self.state.phase}, "
+                                   f"{len(self.state.history)} epoch(s) done); --resume continues it")
         if self.best_weights is not None:
             self.model.load_state_dict(self.best_weights)
         return self.evaluate()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -47,12 +48,14 @@ def prepare_run_dir(run_dir: Path, resume: bool) -> None:
 
 
 def train_run(data_url: str, run_dir: Path, cfg: TrainConfig, resume: bool = False, progress: bool = True,
-              verify_data: bool = True) -> RunResult:
-    """Train, evaluate and export; everything lands in `run_dir`."""
+              verify_data: bool = True, should_stop: Callable[[], bool] | None = None) -> RunResult:
+    """Train, evaluate and export; everything lands in `run_dir`.
+
+    `should_stop` is asked after every checkpoint; True stops the run there with RunCancelledError (resumable)."""
     t0 = time.perf_counter()
     prepare_run_dir(run_dir, resume)
     data = load_data(data_url, cfg, verify=verify_data)
-    trainer = Trainer(data, cfg, run_dir, data_url, progress=progress)
+    trainer = Trainer(data, cfg, run_dir, data_url, progress=progress, should_stop=should_stop)
     if resume:
         trainer.load()
     else:
