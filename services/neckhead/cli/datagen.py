@@ -140,6 +140,10 @@ def _print_status(status: dict[str, Any]) -> None:
 def cmd_worker(args: argparse.Namespace) -> int:
     if args.loglevel.upper() not in LOG_LEVELS:
         raise CliError(f"--loglevel: unknown level {args.loglevel!r}; choose {', '.join(LOG_LEVELS)}")
+    if getattr(args, "queue", "datagen") == "train":
+        from neckhead.cli.train import cmd_train_worker
+
+        return cmd_train_worker(args)
     settings = _datagen_settings(args)
     if args.check:
         return _worker_check(settings)

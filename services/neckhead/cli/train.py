@@ -1,16 +1,44 @@
-"""`neckhead train`: every flag checked (run dir, dataset, registry name and directory) before training starts."""
+"""`neckhead train`: every flag checked (run dir, dataset, registry name and directory) before training starts.
+
+In process by default; `--submit` sends the same checked config to the train queue and follows its events
+(`neckhead train follow RUN_ID`, `neckhead train cancel RUN_ID`); `neckhead worker --queue train` runs it.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
+import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from neckhead.cli.common import CliError, _check_model_args, _model, check_dataset, check_out_dir, is_nonempty_dir
+from neckhead.cli.common import (
+    CliError,
+    _check_model_args,
+    _model,
+    check_dataset,
+    check_out_dir,
+    is_nonempty_dir,
+    settings_checked,
+)
 
 if TYPE_CHECKING:
     from neckhead.trainer.config import TrainConfig
+    from neckhead.trainer_service.runs import Runs
+    from neckhead.trainer_service.settings import TrainServiceSettings
+
+SUBMIT_EPILOG = """\
+the train queue:
+  neckhead worker --queue train [--broker URL]          run submitted runs (torch; one at a time)
+  neckhead train --data D --out RUN ... --submit        send this run (RUN on shared storage; its name is the run id)
+                                                        and follow it; Ctrl-C detaches, the run goes on
+  neckhead train follow RUN_ID                          follow a submitted run again
+  neckhead train cancel RUN_ID                          stop it at its next checkpoint (status: cancelled)
+  neckhead train --data D --out RUN ... --submit --resume    continue a cancelled or failed run from its checkpoint
+"""
 
 
 def _config(args: argparse.Namespace) -> TrainConfig:
@@ -81,6 +109,12 @@ def _check(args: argparse.Namespace) -> TrainConfig:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    if args.data is None or args.out is None:
+        raise CliError("train needs --data and --out (or a subcommand: follow RUN_ID, cancel RUN_ID)")
+    if not args.submit and (args.detach or args.broker):
+        raise CliError("--detach and --broker go with --submit")
+    if args.submit:
+        return _submit(args)
     cfg = _check(args)
     model = _model(args) if args.aggregate else None  # loaded (and checked) before hours of training
     summary = _finished_summary(args) if _finished(args) else _train(args, cfg)
@@ -127,3 +161,191 @@ def _aggregate(args: argparse.Namespace, model: Any, summary: dict[str, Any]) ->
                              "rollout_head_error_rms_deg_by_round": [r["rollout_head_error_rms_deg_mean"]
                                                                      for r in agg.rounds]}
     return Path(agg.final_dir)
+
+
+# --- the train queue ------------------------------------------------------------------------------------------------
+
+
+def _service_settings(args: argparse.Namespace) -> TrainServiceSettings:
+    from neckhead.trainer_service.settings import TrainServiceSettings
+
+    overrides: dict[str, Any] = {}
+    if getattr(args, "broker", None):
+        overrides["broker_url"] = None if args.broker == "embedded" else args.broker
+    with settings_checked():
+        return TrainServiceSettings(**overrides)
+
+
+def _store(settings: TrainServiceSettings) -> Runs:
+    from neckhead.trainer_service.submit import SubmitError, check_broker
+
+    try:
+        return check_broker(settings)
+    except SubmitError as exc:
+        raise CliError(str(exc)) from exc
+
+
+def _submit(args: argparse.Namespace) -> int:
+    from neckhead.trainer_service.spec import RunRequest, check_run_id
+    from neckhead.trainer_service.submit import SubmitError, submit_run
+
+    if args.aggregate:
+        raise CliError("--aggregate with --submit: aggregation runs in process only for now (train with --submit, "
+                       "then `neckhead train --resume --aggregate N` on the finished run)")
+    cfg = _check(args)
+    check_run_id(args.out.name, "--out")
+    settings = _service_settings(args)
+    store = _store(settings)
+    data = str(args.data) if "://" in str(args.data) else str(args.data.resolve())
+    request = RunRequest(run_dir=str(args.out.resolve()), data=data, config=cfg.to_dict(),
+                         verify_data=not args.no_verify,
+                         register_dir=str(args.register.resolve()) if args.register is not None else None,
+                         register_name=(args.name or f"{cfg.arch}-{cfg.preset}") if args.register else None)
+    try:
+        record = submit_run(settings, request, store)
+    except SubmitError as exc:
+        raise CliError(str(exc)) from exc
+    run_id = record["id"]
+    print(f"submitted run {run_id} to the train queue ({settings.describe_broker()}): {request.run_dir}",
+          file=sys.stderr)
+    if args.detach:
+        print(json.dumps({"run": run_id, "status": record["status"], "run_dir": request.run_dir}))
+        return 0
+    return _follow(store, run_id, Path(request.run_dir), cfg.to_dict(), quiet=args.quiet)
+
+
+def _lookup(store: Runs, run_id: str) -> dict[str, Any]:
+    from neckhead.trainer_service.spec import RunSpecError, check_run_id
+
+    try:
+        check_run_id(run_id, "RUN_ID")
+    except RunSpecError as exc:
+        raise CliError(str(exc)) from exc
+    record = store.get(run_id)
+    if record is None:
+        raise CliError(f"RUN_ID: no run {run_id!r} is known to the broker at {store.describe()}")
+    return record
+
+
+def cmd_train_follow(args: argparse.Namespace) -> int:
+    store = _store(_service_settings(args))
+    record = _lookup(store, args.run_id)
+    return _follow(store, args.run_id, Path(record["run_dir"]), record.get("config") or {}, quiet=args.quiet)
+
+
+def cmd_train_cancel(args: argparse.Namespace) -> int:
+    from neckhead.trainer_service.submit import SubmitError, cancel_run
+
+    settings = _service_settings(args)
+    store = _store(settings)
+    _lookup(store, args.run_id)
+    try:
+        record = cancel_run(settings, args.run_id, store)
+    except SubmitError as exc:
+        raise CliError(str(exc)) from exc
+    print(f"run {args.run_id}: {record['status']}; it stops at its next checkpoint (status cancelled); continue it "
+          "with the same `neckhead train ... --submit --resume`", file=sys.stderr)
+    print(json.dumps({"run": args.run_id, "status": record["status"], "cancel_requested": True}))
+    return 0
+
+
+def _epochs_total(config: dict[str, Any]) -> int | None:
+    try:
+        pretrain = len(config["hidden"]) * int(config["pretrain_epochs_per_layer"]) if config.get("pretrain") else 0
+        return pretrain + int(config["finetune_max_epochs"])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def _follow(store: Runs, run_id: str, run_dir: Path, config: dict[str, Any], quiet: bool = False) -> int:
+    """The run's events as a progress bar (an epoch a step, at most: early stopping ends it sooner) until it ends;
+    then its final record. Ctrl-C detaches: the run goes on."""
+    from tqdm import tqdm
+
+    from neckhead.trainer_service.runs import FINAL
+    from neckhead.trainer_service.submit import follow_events
+
+    bar = tqdm(total=_epochs_total(config), unit="epoch", desc=f"run {run_id}", disable=quiet, mininterval=0.2,
+               dynamic_ncols=True)
+    record: dict[str, Any] | None = None
+    last_poll, broker_warned, ended_by_event = 0.0, False, None
+    try:
+        for event in follow_events(run_dir):
+            kind = event.get("event")
+            if kind == "epoch":
+                bar.update(1)
+                bar.set_description(f"run {run_id} ({event.get('phase')})", refresh=False)
+                val = event.get("val_mse")
+                eta = event.get("eta_s")
+                bar.set_postfix_str(f"{event.get('phase')} layer {event.get('layer', '-')} loss "
+                                    f"{float(event.get('loss', math.nan)):.5f}" +
+                                    (f" val {float(val):.5f}" if val is not None else "") +
+                                    f" {int(event.get('samples_per_s', 0)):,} samples/s" +
+                                    (f" eta<={float(eta):.0f}s" if eta is not None else ""))
+            elif kind in ("exported", "cancelled"):
+                ended_by_event = kind
+            now = time.monotonic()
+            if now - last_poll > 0.5 or (ended_by_event and not event):
+                last_poll = now
+                try:
+                    record = store.get(run_id)
+                    broker_warned = False
+                except Exception as exc:  # the broker went away: the events still come from shared storage
+                    if not broker_warned:
+                        bar.write(f"broker unreachable ({type(exc).__name__}); following {run_dir} meanwhile")
+                        broker_warned = True
+                    if ended_by_event:
+                        break
+                    continue
+                if record is not None and record.get("status") in FINAL and not event:
+                    break
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"detached: run {run_id} goes on in the train queue. Follow it: `neckhead train follow {run_id}`; "
+              f"cancel it: `neckhead train cancel {run_id}`", file=sys.stderr)
+        return 0
+    finally:
+        bar.close()
+    summary = _run_summary(run_id, run_dir, record)
+    print(json.dumps(summary, indent=2))
+    return 0 if summary["status"] in ("done", "cancelled") else 1
+
+
+def _run_summary(run_id: str, run_dir: Path, record: dict[str, Any] | None) -> dict[str, Any]:
+    status = (record or {}).get("status") or ("done" if (run_dir / "model.json").is_file() else "unknown")
+    out: dict[str, Any] = {"run": run_id, "run_dir": str(run_dir), "status": status}
+    metrics_file = run_dir / "metrics.json"
+    if status == "done" and metrics_file.is_file():
+        m = json.loads(metrics_file.read_text())
+        out.update({k: m.get(k) for k in ("test_rmse", "test_rmse_level_shoulders", "test_rmse_tilted_shoulders",
+                                           "time_capped", "epochs", "wall_s_total")})
+    for key in ("error", "registered", "attempts"):
+        if record and record.get(key) is not None:
+            out[key] = record[key]
+    return out
+
+
+def cmd_train_worker(args: argparse.Namespace) -> int:
+    """`neckhead worker --queue train`: a Celery worker of the train queue (one pool process by default)."""
+    settings = _service_settings(args)
+    if args.check:
+        import socket
+
+        host = socket.gethostname()
+        alive = [w for w in _store(settings).workers() if w.startswith(f"{host}:")]
+        print(f"{len(alive)} train pool process(es) of this host heartbeating: {', '.join(alive) or 'none'}")
+        return 0 if alive else 1
+    from neckhead.trainer_service.app import WORKER_ENV
+
+    os.environ.update({**settings.env(), **WORKER_ENV})
+    import uuid
+
+    from neckhead.trainer_service.tasks import app
+
+    argv = ["worker", "--pool", "prefork", "--concurrency", str(args.concurrency or 1), "--queues",
+            settings.train_queue, "--hostname", f"neckhead-train-{uuid.uuid4().hex[:6]}@%h", "--loglevel",
+            args.loglevel]
+    if settings.embedded:
+        argv += ["--without-mingle", "--without-gossip"]
+    app.worker_main(argv)
+    return 0

@@ -1,0 +1,102 @@
+"""Typed, validated settings of the trainer service (the `neckhead.train` queue), from `NECKHEAD_*` variables."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Self
+from urllib.parse import urlsplit, urlunsplit
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+TRAIN_QUEUE = "neckhead.train"
+RUN_TASK = "neckhead.train.run"
+
+
+def redact(url: str) -> str:
+    """The URL without its password, for messages and logs."""
+    parts = urlsplit(url)
+    if parts.password is None:
+        return url
+    host = parts.hostname or ""
+    netloc = f"{parts.username or ''}:***@{host}" + (f":{parts.port}" if parts.port else "")
+    return urlunsplit(parts._replace(netloc=netloc))
+
+
+class TrainServiceSettings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="NECKHEAD_", extra="ignore", frozen=True)
+
+    broker_url: str | None = None
+    """redis://host:port/db (the data farm's broker); unset = the embedded broker (kombu's filesystem transport +
+    SQLite bookkeeping in `embedded_dir`, shared with the data farm's queue)."""
+    embedded_dir: Path = Field(default_factory=lambda: Path.home() / ".cache" / "neckhead" / "embedded")
+    embedded_polling_interval_s: float = Field(0.1, gt=0, le=1.0)
+    train_queue: str = Field(TRAIN_QUEUE, min_length=1)
+    train_soft_time_limit_s: float = Field(25 * 60.0, gt=0)
+    """A run (the fast preset caps its training phases at 17 min; load, evaluate and export come on top) gets this
+    long per attempt; then it stops at once and is requeued, resuming from its last checkpoint."""
+    train_time_limit_s: float = Field(30 * 60.0, gt=0)
+    """The pool process is killed after this long (the soft limit did not stop it); the run is redelivered."""
+    train_visibility_timeout_s: float = Field(2 * 3600.0, gt=0)
+    """Redis redelivers a run unacknowledged this long (its worker vanished); must exceed the hard time limit, or a
+    run still training would be delivered twice."""
+    unacked_restore_interval_s: float = Field(10.0, gt=0)
+    train_max_attempts: int = Field(5, ge=1)
+    """A run whose worker dies this many times (killed, out of memory) is marked failed instead of retried."""
+    broker_connect_timeout_s: float = Field(3.0, gt=0)
+    heartbeat_s: float = Field(2.0, gt=0)
+    train_soft_shutdown_timeout_s: float = Field(5.0, ge=0)
+    """On SIGTERM a train worker waits this long (not a whole run): the run is requeued and resumes elsewhere."""
+
+    @model_validator(mode="after")
+    def _consistent_limits(self) -> Self:
+        if self.train_soft_time_limit_s >= self.train_time_limit_s:
+            raise ValueError("train_soft_time_limit_s must be below train_time_limit_s")
+        if self.train_visibility_timeout_s <= self.train_time_limit_s:
+            raise ValueError("train_visibility_timeout_s must exceed train_time_limit_s, or Redis would redeliver "
+                             "runs that are still training")
+        if self.broker_url is not None and urlsplit(self.broker_url).scheme not in ("redis", "rediss"):
+            raise ValueError(f"broker_url must be redis:// or rediss:// (got {redact(self.broker_url)}); unset it "
+                             "for the embedded broker")
+        return self
+
+    @property
+    def embedded(self) -> bool:
+        return self.broker_url is None
+
+    def describe_broker(self) -> str:
+        return "embedded" if self.broker_url is None else redact(self.broker_url)
+
+    def env(self) -> dict[str, str]:
+        """These settings as environment variables, for worker processes started locally."""
+        out: dict[str, str] = {}
+        for name, value in self.model_dump().items():
+            if value is None:
+                continue
+            out[f"NECKHEAD_{name.upper()}"] = str(value).lower() if isinstance(value, bool) else str(value)
+        return out
+
+    def broker_options(self) -> tuple[str, str, dict[str, Any]]:
+        """(broker URL, result backend URL, transport options)."""
+        if self.broker_url is None:
+            root = self.embedded_dir
+            for sub in ("queue", "control", "results"):
+                (root / sub).mkdir(parents=True, exist_ok=True)
+            options: dict[str, Any] = {
+                "data_folder_in": str(root / "queue"), "data_folder_out": str(root / "queue"),
+                "control_folder": str(root / "control"), "polling_interval": self.embedded_polling_interval_s,
+            }
+            return "filesystem://", f"file://{root / 'results'}", options
+        options = {
+            # Its own unacked bookkeeping: the data farm's workers restore their unacked shards after their (shorter)
+            # visibility timeout, and must never redeliver a run still training here (kombu shares these keys).
+            "unacked_key": "neckhead:train:unacked", "unacked_index_key": "neckhead:train:unacked_index",
+            "unacked_mutex_key": "neckhead:train:unacked_mutex",
+            "visibility_timeout": self.train_visibility_timeout_s,
+            "unacked_restore_interval": self.unacked_restore_interval_s,
+            "unacked_restore_throttle": 1,
+            "socket_connect_timeout": self.broker_connect_timeout_s,
+            "socket_timeout": 30.0,
+            "health_check_interval": 10,
+        }
+        return self.broker_url, self.broker_url, options

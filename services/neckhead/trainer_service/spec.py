@@ -1,0 +1,117 @@
+"""A run request: what a train worker needs to run one training run, checked before it is sent. Torch-free.
+
+The config is a TrainConfig's fields: a full config (as `neckhead train --submit` builds it) or an arch, a preset
+and any fields to override in it; the worker expands it with `preset_config(arch, preset, **fields)`, which gives
+the same config for a full one. `TrainConfigFields` mirrors TrainConfig's fields and checks (a unit test keeps
+them equal) so the console, which may not import the trainer, refuses a bad config before anything is sent.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Literal, Self
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from neckhead.errors import NeckheadError
+
+RUN_ID_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+
+
+class RunSpecError(NeckheadError, ValueError):
+    """A run request that cannot be sent: its message names the field."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+
+
+class TrainConfigFields(BaseModel):
+    """TrainConfig's fields, each optional (unset: the preset's value), with TrainConfig's own checks."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    arch: Literal["sda", "shallow", "mlp", "state"] = "sda"
+    preset: Literal["paper", "fast"] = "fast"
+    hidden: list[int] | None = Field(None, min_length=1)
+    activation: Literal["sigmoid", "silu"] | None = None
+    pretrain: bool | None = None
+    masking_noise: float | None = Field(None, ge=0.0, lt=1.0)
+    pretrain_epochs_per_layer: int | None = Field(None, ge=0)
+    pretrain_lr: float | None = Field(None, gt=0)
+    finetune_lr: float | None = Field(None, gt=0)
+    optimizer: Literal["sgd", "adam"] | None = None
+    batch_size: int | None = Field(None, gt=0)
+    pairs_per_epoch: int | None = Field(None, gt=0)
+    finetune_max_epochs: int | None = Field(None, ge=1)
+    early_stop_rel_improvement: float | None = Field(None, ge=0)
+    early_stop_patience: int | None = Field(None, ge=1)
+    lr_decay_on_plateau: float | None = Field(None, gt=0, le=1.0)
+    val_pairs: int | None = Field(None, gt=0)
+    test_pairs: int | None = Field(None, gt=0)
+    max_error_deg: float | None = Field(None, gt=0, le=180.0)
+    seed: int | None = Field(None, ge=0)
+    threads: int | None = Field(None, ge=0)
+    device: Literal["auto", "cpu", "cuda"] | None = None
+    time_cap_s: float | None = Field(None, ge=0)
+    extra: dict[str, Any] | None = None
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> Self:
+        if self.hidden is not None and any(h < 1 for h in self.hidden):
+            raise ValueError(f"hidden layer sizes must be positive, got {self.hidden}")
+        if self.pretrain and self.arch != "sda":
+            raise ValueError("only the sda arch is pretrained (pretrain: true needs arch sda)")
+        return self
+
+    def to_request(self) -> dict[str, Any]:
+        """The fields that were set (plus arch and preset): what the worker expands with the preset."""
+        return {"arch": self.arch, "preset": self.preset, **self.model_dump(exclude_unset=True, exclude_none=True)}
+
+
+def check_config(config: Any) -> dict[str, Any]:
+    """A config as a request carries it, or RunSpecError naming the first bad field (`config.<name>`)."""
+    if not isinstance(config, dict):
+        raise RunSpecError("config", "must be an object of TrainConfig fields")
+    try:
+        return TrainConfigFields.model_validate(config).to_request()
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        message = str(first.get("msg", "invalid")).removeprefix("Value error, ")
+        raise RunSpecError(f"config.{where}" if where else "config", message) from exc
+
+
+def check_run_id(run_id: str, field: str = "id") -> str:
+    if not isinstance(run_id, str) or RUN_ID_RE.fullmatch(run_id) is None:
+        raise RunSpecError(field, f"invalid run id {run_id!r}: 1 to 64 of A-Z a-z 0-9 . _ -, starting with a letter "
+                           "or digit")
+    return run_id
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """One run: the run directory (in shared storage; its name is the run id), the dataset, the config."""
+
+    run_dir: str
+    data: str
+    config: dict[str, Any]
+    verify_data: bool = True
+    register_dir: str | None = None
+    register_name: str | None = None
+
+    @property
+    def run_id(self) -> str:
+        return Path(self.run_dir).name
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunRequest:
+        try:
+            return cls(**d)
+        except TypeError as exc:
+            raise RunSpecError("request", f"not a run request: {exc}") from exc
