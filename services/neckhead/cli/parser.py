@@ -8,6 +8,7 @@ from typing import NoReturn, TypeAlias
 
 from neckhead import __version__
 from neckhead.cli import bench, datagen, demo, model, serve, sim, solve, train
+from neckhead.cli import console as console_cmd
 from neckhead.cli import eval as eval_cmd
 from neckhead.cli.common import _add_model_args, _count, _count0, _finite, _non_negative, _port, _positive
 from neckhead.errors import NeckheadError
@@ -50,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_bench_api_parser(bench_sub)
     add_sim_parser(sub)
     add_bench_stream_parser(bench_sub)
+    add_console_parser(sub)
     add_demo_parser(sub)
     return parser
 
@@ -300,6 +302,20 @@ def add_sim_parser(sub: Sub) -> None:
                    help='named controllers for the viewer\'s switch, e.g. \'{"sda": "http://127.0.0.1:8000/sda-fast", '
                    '"shallow": "http://127.0.0.1:8000/shallow-fast"}\' (default: $NECKHEAD_SIM_CONTROLLERS)')
     p.set_defaults(func=sim.cmd_sim)
+
+
+def add_console_parser(sub: Sub) -> None:
+    p = sub.add_parser("console", help="the dashboard backend: datagen jobs, training runs, models, workers, live "
+                       "events (SSE); the dashboard at /console once web/dist is built")
+    p.add_argument("--host", help="listen address (default: $NECKHEAD_HOST, else 127.0.0.1)")
+    p.add_argument("--port", type=_port, help="listen port (default: $NECKHEAD_CONSOLE_PORT, else 8090)")
+    p.add_argument("--broker", help="redis://host:port/db or 'embedded' (default: $NECKHEAD_BROKER_URL, else embedded)")
+    p.add_argument("--data-root", type=Path, help="datasets directory (default: $NECKHEAD_DATA_ROOT, else out/data)")
+    p.add_argument("--runs-root", type=Path, help="run directories (default: $NECKHEAD_RUNS_ROOT, else out/runs)")
+    p.add_argument("--registry", type=Path, help="model registry (default: $NECKHEAD_REGISTRY_DIR, else out/registry)")
+    p.add_argument("--inference-url", help="the inference API (default: $NECKHEAD_INFERENCE_URL, else "
+                   "http://127.0.0.1:8000)")
+    p.set_defaults(func=console_cmd.cmd_console)
 
 
 def add_demo_parser(sub: Sub) -> None:
