@@ -128,3 +128,23 @@ describe("session stream reconnect", () => {
     expect(decodeServerMessage(bytes).kind.case).toBe("notice");
   });
 });
+
+describe("final close codes", () => {
+  it("does not reconnect to a session the server says is gone (4404)", () => {
+    const sockets: SocketLike[] = [];
+    const timers: unknown[] = [];
+    const s = new SessionStream("ws://h/x", {
+      connect: () => {
+        const f = new FakeSocket("ws://h/x");
+        sockets.push(f);
+        return f;
+      },
+      setTimeout: (fn) => timers.push(fn),
+    });
+    s.start();
+    (sockets[0] as FakeSocket).open();
+    sockets[0]!.onclose?.({ code: 4404, reason: "no session x" });
+    expect(timers).toHaveLength(0);
+    expect(s.state).toEqual({ kind: "closed", reason: "no session x" });
+  });
+});
