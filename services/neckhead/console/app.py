@@ -18,7 +18,7 @@ import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 import httpx
 import redis
@@ -253,7 +253,7 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
     def admin(request: Request) -> None:
         _check_admin(console, request)
 
-    Admin = Annotated[None, Depends(admin)]
+    guard = [Depends(admin)]
 
     @app.get("/v1/health", tags=["ops"])
     def health() -> dict[str, Any]:
@@ -278,8 +278,8 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
             return {"id": job_id, "process": console.launcher.view(job_id), "manifest_status": None}
         return console.job(path)
 
-    @app.post("/v1/jobs", tags=["jobs"], status_code=202)
-    def start_job(body: JobIn, _: Admin) -> dict[str, Any]:
+    @app.post("/v1/jobs", tags=["jobs"], status_code=202, dependencies=guard)
+    def start_job(body: JobIn) -> dict[str, Any]:
         if body.grid not in GRIDS and "=" not in body.grid:
             raise ApiError(422, f"unknown grid {body.grid!r}: choose {', '.join(sorted(GRIDS))} or an inline "
                            "head=A:B:S,shoulders=A:B:S,shard=K", field="grid")
@@ -301,8 +301,8 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
         return {"id": body.name, "out": str(out), "grid": grid.name, "poses": grid.n_poses,
                 "shards": len(grid.shards()), "process": proc.view()}
 
-    @app.post("/v1/jobs/{job_id}/resume", tags=["jobs"], status_code=202)
-    def resume_job(job_id: str, _: Admin) -> dict[str, Any]:
+    @app.post("/v1/jobs/{job_id}/resume", tags=["jobs"], status_code=202, dependencies=guard)
+    def resume_job(job_id: str) -> dict[str, Any]:
         path = settings.data_root / job_id
         if not _NAME_RE.fullmatch(job_id) or dataset_summary(path) is None:
             raise ApiError(404, f"no dataset {job_id!r} under {settings.data_root}", field="id")
@@ -344,8 +344,8 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
                 "history": history, "events": events[-50:], "metrics": _read_json(run_dir / "metrics.json"),
                 "card": _read_json(run_dir / "model.json")}
 
-    @app.post("/v1/runs", tags=["runs"], status_code=202)
-    def submit(body: RunIn, _: Admin) -> dict[str, Any]:
+    @app.post("/v1/runs", tags=["runs"], status_code=202, dependencies=guard)
+    def submit(body: RunIn) -> dict[str, Any]:
         data = settings.data_root / body.data
         if dataset_summary(data) is None:
             raise ApiError(422, f"no dataset {body.data!r} under {settings.data_root}", field="data")
@@ -379,8 +379,8 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
             raise ApiError(503, str(exc)) from exc
         return record
 
-    @app.post("/v1/runs/{run_id}/cancel", tags=["runs"], status_code=202)
-    def cancel(run_id: str, _: Admin) -> dict[str, Any]:
+    @app.post("/v1/runs/{run_id}/cancel", tags=["runs"], status_code=202, dependencies=guard)
+    def cancel(run_id: str) -> dict[str, Any]:
         _require_broker(console)
         record = console.record(run_id) if _NAME_RE.fullmatch(run_id) else None
         if record is None:
@@ -412,8 +412,8 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
                                          "dataset": v.card.get("dataset", {}).get("id")} for v in versions]})
         return {"models": models, "registry": str(settings.registry_dir), "inference": inference}
 
-    @app.post("/v1/models/{name}/promote", tags=["models"])
-    async def promote(name: str, request: Request, _: Admin, body: PromoteIn | None = None) -> Response:
+    @app.post("/v1/models/{name}/promote", tags=["models"], dependencies=guard)
+    async def promote(name: str, request: Request, body: PromoteIn | None = None) -> Response:
         body = body or PromoteIn()
         registry = Registry(settings.registry_dir)
         try:
