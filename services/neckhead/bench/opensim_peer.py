@@ -279,23 +279,7 @@ def run_opensim_static_optimization(
         muscle_set = model.getMuscles()
         muscle_names = tuple(muscle_set.get(i).getName() for i in range(muscle_set.getSize()))
 
-        tool = osim.AnalyzeTool()
-        tool.setName(_RUN_NAME)
-        tool.setModel(model)
-        tool.setResultsDir(str(work_dir))
-        tool.setInitialTime(float(times[0]))
-        tool.setFinalTime(float(times[-1]))
-        so = osim.StaticOptimization()
-        so.setName(_SO_NAME)
-        so.setModel(model)
-        so.setStartTime(float(times[0]))
-        so.setEndTime(float(times[-1]))
-        tool.updAnalysisSet().cloneAndAppend(so)
-        tool.addAnalysisSetToModel()  # without it AnalyzeTool.run() runs no analysis at all
-        # Assembly warns about every coordinate absent from the motion and every locked one.
-        logger.setLevel(logger.Level_Error)
-        tool.setStatesFromMotion(state, osim.Storage(str(motion_path)), False)
-        _check_assembled_states(model, state, tool.getStatesStorage(), pose)
+        tool, _so = _analyze_tool(osim, model, state, work_dir, times, motion_path, pose)  # _so: kept alive, as before
         logger.setLevel(logger.Level_Warn)  # StaticOptimization reports failed frames as warnings
 
         start = time.perf_counter()
@@ -310,11 +294,7 @@ def run_opensim_static_optimization(
 
     if so_times.size != n_frames or not np.allclose(so_times, times):
         raise RuntimeError(f"OpenSim solved {so_times.size} frames, expected {n_frames}; see {log_path}")
-    column = {label: k for k, label in enumerate(so_labels)}
-    activations = np.full((n_frames, len(muscle_names)), np.nan)  # NaN: muscle disabled in the .osim
-    for j, name in enumerate(muscle_names):
-        if name in column:
-            activations[:, j] = so_activations[:, column[name]]
+    activations = _activations_by_muscle(so_activations, so_labels, muscle_names, n_frames)
     return OpenSimStaticsResult(
         n_frames=n_frames,
         wall_s=wall_s,
@@ -324,6 +304,42 @@ def run_opensim_static_optimization(
         opensim_version=version,
         unsolved_frames=_unsolved_frames(log_path.read_text(encoding="utf-8", errors="replace"), times),
     )
+
+
+def _analyze_tool(osim: Any, model: Any, state: Any, work_dir: Path, times: FloatArray, motion_path: Path,
+                  pose: Mapping[str, FloatArray]) -> tuple[Any, Any]:
+    """An AnalyzeTool running one StaticOptimization over `times`, its states assembled from the motion file (and
+    checked against `pose`), and the StaticOptimization it cloned; the logger is left at Error level."""
+    logger = osim.Logger
+    tool = osim.AnalyzeTool()
+    tool.setName(_RUN_NAME)
+    tool.setModel(model)
+    tool.setResultsDir(str(work_dir))
+    tool.setInitialTime(float(times[0]))
+    tool.setFinalTime(float(times[-1]))
+    so = osim.StaticOptimization()
+    so.setName(_SO_NAME)
+    so.setModel(model)
+    so.setStartTime(float(times[0]))
+    so.setEndTime(float(times[-1]))
+    tool.updAnalysisSet().cloneAndAppend(so)
+    tool.addAnalysisSetToModel()  # without it AnalyzeTool.run() runs no analysis at all
+    # Assembly warns about every coordinate absent from the motion and every locked one.
+    logger.setLevel(logger.Level_Error)
+    tool.setStatesFromMotion(state, osim.Storage(str(motion_path)), False)
+    _check_assembled_states(model, state, tool.getStatesStorage(), pose)
+    return tool, so
+
+
+def _activations_by_muscle(so_activations: FloatArray, so_labels: list[str], muscle_names: tuple[str, ...],
+                           n_frames: int) -> FloatArray:
+    """(n_frames, n_muscles) in the model's muscle order; NaN for a muscle the solver did not report (disabled)."""
+    column = {label: k for k, label in enumerate(so_labels)}
+    activations = np.full((n_frames, len(muscle_names)), np.nan)  # NaN: muscle disabled in the .osim
+    for j, name in enumerate(muscle_names):
+        if name in column:
+            activations[:, j] = so_activations[:, column[name]]
+    return activations
 
 
 def marginal_ms_per_frame(short: OpenSimStaticsResult, long: OpenSimStaticsResult) -> float:
