@@ -133,55 +133,83 @@ def run_datagen_bench(cfg: DatagenBenchConfig, log: Callable[[str], None] = prin
         result["raw"] = raw
         log(f"  {raw['serial_poses_per_s']:,.0f} poses/s in one process, {raw['parallel_poses_per_s']:,.0f} in "
             f"{cfg.workers}")
-
-        out = cfg.keep_dir or work / grid.name
-        if cfg.keep_dir is not None and cfg.keep_dir.exists():
-            shutil.rmtree(cfg.keep_dir)
-        log(f"{grid.name} grid ({grid.n_poses:,} poses) through Celery + {redis_settings.broker_url} ...")
-        report = _job(grid, out, redis_settings, cfg.workers, progress=True)
-        problems = Dataset(str(out)).verify()
-        ideal_parallel_s = grid.n_poses / raw["parallel_poses_per_s"]
-        ideal_serial_s = grid.n_poses / (cfg.workers * raw["serial_poses_per_s"])
-        result["farm"] = {
-            **_summary(report),
-            "overhead_ratio": report.wall_s / ideal_parallel_s,
-            "overhead_ratio_vs_serial_rate": report.wall_s / ideal_serial_s,
-            "ideal_s_at_parallel_raw_rate": ideal_parallel_s,
-            "verify_problems": problems,
-        }
-        timeline = report.timeline
-        log(f"  wall {report.wall_s:.1f} s, {report.poses_per_s:,.0f} poses/s, overhead x"
-            f"{result['farm']['overhead_ratio']:.3f} (x{result['farm']['overhead_ratio_vs_serial_rate']:.3f} vs "
-            f"{cfg.workers} x the one-process rate); verify: {problems or 'ok'}")
-        if cfg.keep_dir is None:
-            shutil.rmtree(out, ignore_errors=True)
-
-        scaling: dict[str, Any] = {"grid": small.name, "poses": small.n_poses}
-        for n in (1, 2):
-            log(f"{small.name} grid with {n} worker process(es) ...")
-            r = _job(small, work / f"{small.name}-{n}", redis_settings, n, progress=False)
-            scaling[f"workers_{n}"] = _summary(r)
-            log(f"  {r.wall_s:.2f} s, {r.poses_per_s:,.0f} poses/s")
-        scaling["speedup_2_vs_1"] = scaling["workers_1"]["wall_s"] / scaling["workers_2"]["wall_s"]
-        scaling["speedup_2_vs_1_end_to_end"] = (scaling["workers_1"]["end_to_end_s"]
-                                                / scaling["workers_2"]["end_to_end_s"])
-        result["scaling"] = scaling
-        log(f"  speed-up 2 vs 1: x{scaling['speedup_2_vs_1']:.2f}")
-
+        result["farm"], timeline = _farm_run(cfg, grid, raw, work, redis_settings, log)
+        result["scaling"] = _scaling_runs(small, work, redis_settings, log)
         if cfg.embedded_compare:
-            embedded = DatagenSettings(broker_url=None, embedded_dir=work / "embedded")
-            log(f"{small.name} grid on the embedded farm ...")
-            r = _job(small, work / f"{small.name}-embedded", embedded, 2, progress=False)
-            redis_shas = [s["sha256"] for s in Dataset(str(work / f"{small.name}-2")).shards]
-            embedded_shas = [s["sha256"] for s in Dataset(str(work / f"{small.name}-embedded")).shards]
-            result["embedded"] = {**_summary(r), "identical_to_redis_run": redis_shas == embedded_shas,
-                                  "wall_ratio_vs_redis": r.wall_s / scaling["workers_2"]["wall_s"]}
-            log(f"  {r.wall_s:.2f} s (x{result['embedded']['wall_ratio_vs_redis']:.2f} the Redis run), identical: "
-                f"{redis_shas == embedded_shas}")
+            result["embedded"] = _embedded_run(small, work, result["scaling"], log)
     finally:
         shutil.rmtree(work, ignore_errors=True)
+    result["summary"] = _bench_summary(result, grid)
+    result["acceptance"] = acceptance(result)
+    result["summary"]["verdict"] = result["acceptance"]["verdict"]
+    if cfg.plot is not None:
+        from neckhead.bench.plots import plot_datagen
+
+        plot_datagen(result, timeline, cfg.plot)
+        log(f"  plot: {cfg.plot}")
+    return result
+
+
+def _farm_run(cfg: DatagenBenchConfig, grid: GridSpec, raw: dict[str, Any], work: Path,
+              redis_settings: DatagenSettings,
+              log: Callable[[str], None]) -> tuple[dict[str, Any], list[tuple[float, int]]]:
+    """The whole grid through Celery on Redis, verified, against the raw rates; (its figures, its timeline)."""
+    out = cfg.keep_dir or work / grid.name
+    if cfg.keep_dir is not None and cfg.keep_dir.exists():
+        shutil.rmtree(cfg.keep_dir)
+    log(f"{grid.name} grid ({grid.n_poses:,} poses) through Celery + {redis_settings.broker_url} ...")
+    report = _job(grid, out, redis_settings, cfg.workers, progress=True)
+    problems = Dataset(str(out)).verify()
+    ideal_parallel_s = grid.n_poses / raw["parallel_poses_per_s"]
+    ideal_serial_s = grid.n_poses / (cfg.workers * raw["serial_poses_per_s"])
+    farm = {
+        **_summary(report),
+        "overhead_ratio": report.wall_s / ideal_parallel_s,
+        "overhead_ratio_vs_serial_rate": report.wall_s / ideal_serial_s,
+        "ideal_s_at_parallel_raw_rate": ideal_parallel_s,
+        "verify_problems": problems,
+    }
+    log(f"  wall {report.wall_s:.1f} s, {report.poses_per_s:,.0f} poses/s, overhead x"
+        f"{farm['overhead_ratio']:.3f} (x{farm['overhead_ratio_vs_serial_rate']:.3f} vs "
+        f"{cfg.workers} x the one-process rate); verify: {problems or 'ok'}")
+    if cfg.keep_dir is None:
+        shutil.rmtree(out, ignore_errors=True)
+    return farm, report.timeline
+
+
+def _scaling_runs(small: GridSpec, work: Path, redis_settings: DatagenSettings,
+                  log: Callable[[str], None]) -> dict[str, Any]:
+    """The small grid with 1 and 2 worker processes: the speed-up."""
+    scaling: dict[str, Any] = {"grid": small.name, "poses": small.n_poses}
+    for n in (1, 2):
+        log(f"{small.name} grid with {n} worker process(es) ...")
+        r = _job(small, work / f"{small.name}-{n}", redis_settings, n, progress=False)
+        scaling[f"workers_{n}"] = _summary(r)
+        log(f"  {r.wall_s:.2f} s, {r.poses_per_s:,.0f} poses/s")
+    scaling["speedup_2_vs_1"] = scaling["workers_1"]["wall_s"] / scaling["workers_2"]["wall_s"]
+    scaling["speedup_2_vs_1_end_to_end"] = (scaling["workers_1"]["end_to_end_s"]
+                                            / scaling["workers_2"]["end_to_end_s"])
+    log(f"  speed-up 2 vs 1: x{scaling['speedup_2_vs_1']:.2f}")
+    return scaling
+
+
+def _embedded_run(small: GridSpec, work: Path, scaling: dict[str, Any], log: Callable[[str], None]) -> dict[str, Any]:
+    """The small grid on the embedded farm (2 processes): its shards against the 2-worker Redis run's."""
+    embedded = DatagenSettings(broker_url=None, embedded_dir=work / "embedded")
+    log(f"{small.name} grid on the embedded farm ...")
+    r = _job(small, work / f"{small.name}-embedded", embedded, 2, progress=False)
+    redis_shas = [s["sha256"] for s in Dataset(str(work / f"{small.name}-2")).shards]
+    embedded_shas = [s["sha256"] for s in Dataset(str(work / f"{small.name}-embedded")).shards]
+    out = {**_summary(r), "identical_to_redis_run": redis_shas == embedded_shas,
+           "wall_ratio_vs_redis": r.wall_s / scaling["workers_2"]["wall_s"]}
+    log(f"  {r.wall_s:.2f} s (x{out['wall_ratio_vs_redis']:.2f} the Redis run), identical: "
+        f"{redis_shas == embedded_shas}")
+    return out
+
+
+def _bench_summary(result: dict[str, Any], grid: GridSpec) -> dict[str, Any]:
     farm = result["farm"]
-    result["summary"] = {
+    return {
         "grid": grid.name, "poses": grid.n_poses, "wall_s": round(farm["wall_s"], 2),
         "end_to_end_s": round(farm["end_to_end_s"], 2), "poses_per_s": round(farm["poses_per_s"]),
         "raw_poses_per_s_one_process": round(result["raw"]["serial_poses_per_s"]),
@@ -192,11 +220,3 @@ def run_datagen_bench(cfg: DatagenBenchConfig, log: Callable[[str], None] = prin
         "embedded_identical": result.get("embedded", {}).get("identical_to_redis_run"),
         "paper_days": 6.5, "speedup_vs_paper": round(6.5 * 86400 / farm["wall_s"]),
     }
-    result["acceptance"] = acceptance(result)
-    result["summary"]["verdict"] = result["acceptance"]["verdict"]
-    if cfg.plot is not None:
-        from neckhead.bench.plots import plot_datagen
-
-        plot_datagen(result, timeline, cfg.plot)
-        log(f"  plot: {cfg.plot}")
-    return result

@@ -20,7 +20,7 @@ from neckhead.bench.api.phases import PhaseSpec, server_phases, sleeping_generat
 from neckhead.bench.api.report import figures, judge, plot_api
 from neckhead.bench.api.verify import raw_ort, verify
 from neckhead.bench.server_process import ServerProcess, ServerStartError
-from neckhead.modelcard.registry import Registry
+from neckhead.modelcard.registry import ModelVersion, Registry
 
 Runs = dict[str, dict[str, Any]]
 
@@ -98,53 +98,13 @@ def run_api_bench(cfg: ApiBenchConfig) -> tuple[dict[str, Any], dict[str, np.nda
            **cfg.extra_env}
     timeout = 120.0 + 40 * cfg.duration_s
     big = cfg.big_batch
-    result: dict[str, Any] = {"model": {"ref": cfg.model, "name": mv.name, "version": mv.version,
-                                        "arch": mv.card["arch"], "sha256": mv.card["onnx"]["sha256"],
-                                        "n_in": mv.card["inputs"][0]["shape"][-1]},
-                              "machine": machine, "config": {**asdict(cfg), "registry": str(cfg.registry)},
-                              "targets": TARGETS,
-                              "phases": {"server": [asdict(s) for s in server_phases(cfg)],
-                                         "sleeping_generator": [asdict(s) for s in sleeping_generator_phases(cfg)],
-                                         "two_thread_server": [asdict(s) for s in two_thread_phases(cfg)]
-                                         if cfg.two_thread_server else []}}
-
+    result = _result_header(cfg, mv, machine)
     print(f"bench api: {mv.name}@v{mv.version} ({mv.card['arch']}), server on cpu {server_cpu}, load generator on "
           f"cpu {gen_cpu}, {cfg.repeat} run(s)", file=sys.stderr)
     busy0, own0, steal0 = _busy_jiffies()
     wall0 = time.monotonic()
-    runs: list[Runs] = [{} for _ in range(cfg.repeat)]
-    server = _start(cfg, env, server_cpu)
-    try:
-        info = _info(server, mv.name)
-        result["server_settings"] = {"ort_intra_op_threads": 1, "ort_allow_spinning": False, "inline_max_batch": 64,
-                                     "access_log": cfg.access_log, "workers": 1, "loop": "uvloop", "http": "httptools",
-                                     "cpu": server_cpu, "generator_cpu": gen_cpu,
-                                     "generator": "busy-polling" if cfg.busy_poll else "sleeping"}
-        result["verify"] = verify(server, mv, info)
-        reqs = build_requests(info, server.port, big, np.random.default_rng(0))
-        for k in range(cfg.repeat):
-            print(f"  run {k + 1}/{cfg.repeat}: {len(server_phases(cfg))} phases of ~{cfg.duration_s:g} s against "
-                  f"{server.url} ...", file=sys.stderr)
-            runs[k].update(_run(server, server_phases(cfg), reqs, cfg, gen_cpu, timeout * 2, cfg.busy_poll, k == 0))
-            runs[k].update(_run(server, sleeping_generator_phases(cfg), reqs, cfg, gen_cpu, timeout, False, k == 0))
-    finally:
-        result["server_exit_code"] = server.stop()
-
-    two: list[Runs] = [{} for _ in range(cfg.repeat)] if cfg.two_thread_server else []
-    if cfg.two_thread_server:
-        env2 = {**env, "NECKHEAD_ORT_INTRA_OP_THREADS": "2", "NECKHEAD_ORT_ALLOW_SPINNING": "true",
-                "NECKHEAD_INLINE_MAX_BATCH": str(big)}
-        result["server2_settings"] = {"ort_intra_op_threads": 2, "ort_allow_spinning": True,
-                                      "inline_max_batch": big, "cpu": None, "access_log": cfg.access_log,
-                                      "generator": "sleeping (its polling would take the core ONNX Runtime spins on)"}
-        print(f"  again with 2 spinning ONNX Runtime threads (both cores) for batch {big} ...", file=sys.stderr)
-        server2 = _start(cfg, env2, None)
-        try:
-            reqs2 = build_requests(_info(server2, mv.name), server2.port, big, np.random.default_rng(0))
-            for k in range(cfg.repeat):
-                two[k] = _run(server2, two_thread_phases(cfg), reqs2, cfg, None, timeout * 2, False, k == 0)
-        finally:
-            result["server2_exit_code"] = server2.stop()
+    runs = _one_thread_runs(cfg, mv, env, server_cpu, gen_cpu, timeout, result)
+    two = _two_thread_runs(cfg, mv, env, timeout, result) if cfg.two_thread_server else []
 
     print("  raw ONNX Runtime in process ...", file=sys.stderr)
     raw1 = raw_ort(mv, 1, False, big, cfg.duration_s, server_cpu)
@@ -155,14 +115,7 @@ def run_api_bench(cfg: ApiBenchConfig) -> tuple[dict[str, Any], dict[str, np.nda
     result.update(per_run[0]["detail"])  # every phase's figures, from the first run
     result["detail_from_run"] = 1
     result["machine"]["loadavg_after"] = list(os.getloadavg())
-    busy1, own1, steal1 = _busy_jiffies()
-    cpu_s = max(1e-9, (time.monotonic() - wall0) * (os.cpu_count() or 1))
-    foreign, steal = max(0.0, (busy1 - busy0) - (own1 - own0)) / cpu_s, (steal1 - steal0) / cpu_s
-    result["machine"].update({"foreign_cpu_share": round(foreign, 4), "steal_share": round(steal, 4),
-                              "quiet": foreign < 0.05 and steal < 0.02})
-    if not result["machine"]["quiet"]:
-        print(f"  warning: other processes used {100 * foreign:.0f} % and the hypervisor stole {100 * steal:.0f} % "
-              "of the CPUs during the run: these are not the figures of a quiet machine", file=sys.stderr)
+    _judge_quiet(result["machine"], (busy0, own0, steal0), wall0)
     judge(result, per_run, raw1, raw2, cfg)
     arrays = {"open_rate": runs[0][f"open_{cfg.rate:g}_v1_json"]["latencies_ms"],
               "sustained": runs[0][f"open_{cfg.sustained_rate:g}_v1_json"]["latencies_ms"]}
@@ -170,3 +123,74 @@ def run_api_bench(cfg: ApiBenchConfig) -> tuple[dict[str, Any], dict[str, np.nda
         plot_api(result, arrays, cfg.plot)
         result["plot"] = str(cfg.plot)
     return result, arrays
+
+
+def _result_header(cfg: ApiBenchConfig, mv: ModelVersion, machine: dict[str, Any]) -> dict[str, Any]:
+    """The result's model, machine, config, targets and phase plan (before anything runs)."""
+    return {"model": {"ref": cfg.model, "name": mv.name, "version": mv.version,
+                      "arch": mv.card["arch"], "sha256": mv.card["onnx"]["sha256"],
+                      "n_in": mv.card["inputs"][0]["shape"][-1]},
+            "machine": machine, "config": {**asdict(cfg), "registry": str(cfg.registry)},
+            "targets": TARGETS,
+            "phases": {"server": [asdict(s) for s in server_phases(cfg)],
+                       "sleeping_generator": [asdict(s) for s in sleeping_generator_phases(cfg)],
+                       "two_thread_server": [asdict(s) for s in two_thread_phases(cfg)]
+                       if cfg.two_thread_server else []}}
+
+
+def _one_thread_runs(cfg: ApiBenchConfig, mv: ModelVersion, env: dict[str, str], server_cpu: int | None,
+                     gen_cpu: int | None, timeout: float, result: dict[str, Any]) -> list[Runs]:
+    """The pinned one-thread server: its settings and checks into `result`, then `cfg.repeat` passes of the server
+    phases and the sleeping-generator phases."""
+    runs: list[Runs] = [{} for _ in range(cfg.repeat)]
+    server = _start(cfg, env, server_cpu)
+    try:
+        info = _info(server, mv.name)
+        result["server_settings"] = {"ort_intra_op_threads": 1, "ort_allow_spinning": False, "inline_max_batch": 64,
+                                     "access_log": cfg.access_log, "workers": 1, "loop": "uvloop", "http": "httptools",
+                                     "cpu": server_cpu, "generator_cpu": gen_cpu,
+                                     "generator": "busy-polling" if cfg.busy_poll else "sleeping"}
+        result["verify"] = verify(server, mv, info)
+        reqs = build_requests(info, server.port, cfg.big_batch, np.random.default_rng(0))
+        for k in range(cfg.repeat):
+            print(f"  run {k + 1}/{cfg.repeat}: {len(server_phases(cfg))} phases of ~{cfg.duration_s:g} s against "
+                  f"{server.url} ...", file=sys.stderr)
+            runs[k].update(_run(server, server_phases(cfg), reqs, cfg, gen_cpu, timeout * 2, cfg.busy_poll, k == 0))
+            runs[k].update(_run(server, sleeping_generator_phases(cfg), reqs, cfg, gen_cpu, timeout, False, k == 0))
+    finally:
+        result["server_exit_code"] = server.stop()
+    return runs
+
+
+def _two_thread_runs(cfg: ApiBenchConfig, mv: ModelVersion, env: dict[str, str], timeout: float,
+                     result: dict[str, Any]) -> list[Runs]:
+    """The unpinned server with 2 spinning ONNX Runtime threads: `cfg.repeat` passes of the big-batch phases."""
+    big = cfg.big_batch
+    two: list[Runs] = [{} for _ in range(cfg.repeat)]
+    env2 = {**env, "NECKHEAD_ORT_INTRA_OP_THREADS": "2", "NECKHEAD_ORT_ALLOW_SPINNING": "true",
+            "NECKHEAD_INLINE_MAX_BATCH": str(big)}
+    result["server2_settings"] = {"ort_intra_op_threads": 2, "ort_allow_spinning": True,
+                                  "inline_max_batch": big, "cpu": None, "access_log": cfg.access_log,
+                                  "generator": "sleeping (its polling would take the core ONNX Runtime spins on)"}
+    print(f"  again with 2 spinning ONNX Runtime threads (both cores) for batch {big} ...", file=sys.stderr)
+    server2 = _start(cfg, env2, None)
+    try:
+        reqs2 = build_requests(_info(server2, mv.name), server2.port, big, np.random.default_rng(0))
+        for k in range(cfg.repeat):
+            two[k] = _run(server2, two_thread_phases(cfg), reqs2, cfg, None, timeout * 2, False, k == 0)
+    finally:
+        result["server2_exit_code"] = server2.stop()
+    return two
+
+
+def _judge_quiet(machine: dict[str, Any], jiffies0: tuple[float, float, float], wall0: float) -> None:
+    """The CPU share other processes and the hypervisor took since `jiffies0`; `quiet` when both were small."""
+    busy0, own0, steal0 = jiffies0
+    busy1, own1, steal1 = _busy_jiffies()
+    cpu_s = max(1e-9, (time.monotonic() - wall0) * (os.cpu_count() or 1))
+    foreign, steal = max(0.0, (busy1 - busy0) - (own1 - own0)) / cpu_s, (steal1 - steal0) / cpu_s
+    machine.update({"foreign_cpu_share": round(foreign, 4), "steal_share": round(steal, 4),
+                    "quiet": foreign < 0.05 and steal < 0.02})
+    if not machine["quiet"]:
+        print(f"  warning: other processes used {100 * foreign:.0f} % and the hypervisor stole {100 * steal:.0f} % "
+              "of the CPUs during the run: these are not the figures of a quiet machine", file=sys.stderr)
