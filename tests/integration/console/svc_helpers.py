@@ -1,0 +1,172 @@
+"""Helpers of the trainer-service and console integration tests: a private redis-server (restartable), real
+worker / console / inference processes with clean NECKHEAD_* environments, a tiny dataset, an SSE reader."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+import redis
+
+from neckhead.bench.server_process import free_port
+
+TINY_TRAIN = {"hidden": (32, 32), "pairs_per_epoch": 16384, "batch_size": 256, "pretrain_epochs_per_layer": 1,
+              "finetune_max_epochs": 12, "early_stop_patience": 50, "finetune_lr": 1e-2, "val_pairs": 2000,
+              "test_pairs": 2000, "threads": 1, "time_cap_s": 0.0, "device": "cpu"}
+"""14 epochs of ~0.3 s: long enough to interrupt after a checkpoint, short enough for a test."""
+
+
+@dataclass
+class RedisServer:
+    port: int
+    workdir: Path
+    proc: subprocess.Popen[bytes] | None = None
+
+    @property
+    def url(self) -> str:
+        return f"redis://127.0.0.1:{self.port}/0"
+
+    def start(self) -> None:
+        exe = shutil.which("redis-server")
+        if exe is None:
+            pytest.fail("redis-server not found: install Debian's redis-server (the tests start a private one)",
+                        pytrace=False)
+        self.proc = subprocess.Popen([exe, "--port", str(self.port), "--bind", "127.0.0.1", "--save", "",
+                                      "--appendonly", "no", "--dir", str(self.workdir)],
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        client = redis.Redis(port=self.port, socket_connect_timeout=0.2)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                client.ping()
+                return
+            except redis.ConnectionError:
+                time.sleep(0.05)
+        raise RuntimeError(f"private redis-server on port {self.port} did not start")
+
+    def stop(self) -> None:
+        if self.proc is not None:
+            self.proc.kill()
+            self.proc.wait(10)
+            self.proc = None
+
+
+def tiny_dataset(root: Path) -> Path:
+    from neckhead.biomech.model import builtin_model
+    from neckhead.biomech.statics import StaticsSettings
+    from neckhead.data.grid import GRIDS
+    from neckhead.data.storage import Storage
+    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
+
+    model = builtin_model()
+    storage = Storage(str(root))
+    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
+                                                  StaticsSettings()), model)
+    serial_run(storage, manifest, model)
+    return root
+
+
+def clean_env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
+    env.update({"NECKHEAD_ENV": "dev", **extra})
+    return env
+
+
+class Proc:
+    """A `python -m neckhead.cli ...` process in its own session (killpg reaches its pool processes)."""
+
+    def __init__(self, args: list[str], env: dict[str, str], log: Path) -> None:
+        self.args, self.log = args, log
+        with open(log, "ab") as fh:
+            self.proc = subprocess.Popen([sys.executable, "-m", "neckhead.cli", *args], env=env, stdout=fh,
+                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def kill(self) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(10)
+
+    def stop(self, timeout_s: float = 15.0) -> None:
+        if self.proc.poll() is not None:
+            return
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, signal.SIGTERM)
+        try:
+            self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.kill()
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace") if self.log.is_file() else ""
+
+
+def wait_for(predicate: Callable[[], Any], timeout_s: float, what: str, poll_s: float = 0.1) -> Any:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        with contextlib.suppress(Exception):
+            value = predicate()
+            if value:
+                return value
+        time.sleep(poll_s)
+    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+
+def epochs_logged(run_dir: Path) -> int:
+    log = run_dir / "progress.jsonl"
+    return log.read_text().count('"event": "epoch"') if log.is_file() else 0
+
+
+@dataclass
+class SseReader:
+    """Reads `GET /v1/events` in a thread; keeps every (event, data) it gets."""
+
+    url: str
+    events: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+    _stop: threading.Event = field(default_factory=threading.Event)
+
+    def start(self) -> SseReader:
+        threading.Thread(target=self._run, daemon=True).start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                with httpx.stream("GET", self.url, timeout=httpx.Timeout(5.0, read=30.0)) as response:
+                    kind, data = "message", ""
+                    for line in response.iter_lines():
+                        if self._stop.is_set():
+                            return
+                        if line.startswith("event: "):
+                            kind = line[7:]
+                        elif line.startswith("data: "):
+                            data = line[6:]
+                        elif line == "" and data:
+                            self.events.append((kind, json.loads(data)))
+                            kind, data = "message", ""
+            except Exception as exc:
+                self.errors.append(repr(exc))
+                time.sleep(0.2)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def of(self, kind: str, **match: Any) -> list[dict[str, Any]]:
+        return [d for k, d in list(self.events) if k == kind and all(d.get(a) == b for a, b in match.items())]
+
+
+__all__ = ["TINY_TRAIN", "Proc", "RedisServer", "SseReader", "clean_env", "epochs_logged", "free_port",
+           "tiny_dataset", "wait_for"]
