@@ -166,7 +166,8 @@ services:
     stop_grace_period: 20s
     restart: unless-stopped
 
-  # The console: REST + SSE over both queues, the datasets, the runs and the registry.
+  # The console: REST + SSE over both queues, the datasets, the runs and the registry. Its one health route
+  # (/v1/health) serves as readiness until it has /v1/health/live and /v1/health/ready like the others.
   console:
     build:
       <<: *python-build
@@ -191,7 +192,7 @@ services:
       inference:
         condition: service_healthy
     healthcheck:
-      test: ["CMD", "python", "-c", "import sys, urllib.request; sys.exit(urllib.request.urlopen('http://127.0.0.1:8090/v1/health/ready', timeout=3).status != 200)"]
+      test: ["CMD", "python", "-c", "import sys, urllib.request; sys.exit(urllib.request.urlopen('http://127.0.0.1:8090/v1/health', timeout=3).status != 200)"]
       interval: 5s
       timeout: 5s
       retries: 6

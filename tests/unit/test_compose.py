@@ -289,7 +289,7 @@ def test_the_web_front_is_a_multi_stage_build_that_proxies_every_service() -> No
 def test_http_services_probe_readiness_and_drain_on_sigterm(compose: dict[str, Any], name: str, port: int) -> None:
     service = compose["services"][name]
     probe = " ".join(service["healthcheck"]["test"])
-    ready = "/v2/health/ready" if name == "inference" else "/v1/health/ready"
+    ready = {"inference": "/v2/health/ready", "simulation": "/v1/health/ready", "console": "/v1/health"}[name]
     assert f"http://127.0.0.1:{port}{ready}" in probe
     assert service["stop_signal"] == "SIGTERM"
 
