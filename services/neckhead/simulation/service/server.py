@@ -24,7 +24,7 @@ import secrets
 import time
 import uuid
 from collections import deque
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -235,6 +235,20 @@ def create_app(settings: SimSettings | None = None) -> FastAPI:
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # inherited by the session processes (spawned)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     hub = Hub(settings)
+    app = FastAPI(title="neckhead simulation", version="1", lifespan=_lifespan(hub))
+    app.state.hub = hub
+    app.state.settings = settings
+    _add_errors_and_auth(app, settings)
+    _add_health_routes(app, hub, settings)
+    _add_session_routes(app, hub)
+    _add_catalogue_routes(app, settings)
+    _add_stream_route(app, hub, settings)
+    _add_viewer(app, settings)
+    return app
+
+
+def _lifespan(hub: Hub) -> Callable[[FastAPI], contextlib.AbstractAsyncContextManager[None]]:
+    """The app's lifespan: the hub on the running loop with its idle reaper; every session closed at the end."""
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -246,9 +260,11 @@ def create_app(settings: SimSettings | None = None) -> FastAPI:
             reaper.cancel()
             await hub.close_all()
 
-    app = FastAPI(title="neckhead simulation", version="1", lifespan=lifespan)
-    app.state.hub = hub
-    app.state.settings = settings
+    return lifespan
+
+
+def _add_errors_and_auth(app: FastAPI, settings: SimSettings) -> None:
+    """ApiError as problem+json; the access token on /v1/ (health aside)."""
 
     @app.exception_handler(ApiError)
     async def _api_error(_: Request, exc: ApiError) -> JSONResponse:
@@ -263,6 +279,8 @@ def create_app(settings: SimSettings | None = None) -> FastAPI:
         response: Response = await call_next(request)
         return response
 
+
+def _add_health_routes(app: FastAPI, hub: Hub, settings: SimSettings) -> None:
     @app.get("/v1/health/live")
     async def live() -> dict[str, Any]:
         return {"status": "live"}
@@ -270,6 +288,10 @@ def create_app(settings: SimSettings | None = None) -> FastAPI:
     @app.get("/v1/health/ready")
     async def ready() -> dict[str, Any]:
         return {"status": "ready", "sessions": len(hub.sessions), "max_sessions": settings.max_sessions}
+
+
+def _add_session_routes(app: FastAPI, hub: Hub) -> None:
+    """/v1/sessions: create, list, describe, delete, and a session's recording."""
 
     @app.post("/v1/sessions", status_code=201)
     async def create(request: Request) -> JSONResponse:
@@ -308,6 +330,10 @@ def create_app(settings: SimSettings | None = None) -> FastAPI:
         return Response(data, media_type=media,
                         headers={"Content-Disposition": f'attachment; filename="session-{sid}.{format}"'})
 
+
+def _add_catalogue_routes(app: FastAPI, settings: SimSettings) -> None:
+    """What a client may pick from: scenarios, controllers, and a model's meshes (cached per model)."""
+
     @app.get("/v1/scenarios")
     async def scenarios() -> list[dict[str, Any]]:
         from neckhead.simulation.scenario import library_scenarios
@@ -339,18 +365,14 @@ def create_app(settings: SimSettings | None = None) -> FastAPI:
             mesh_cache[name] = stream.mesh_data(model)
         return {"model": name, "meshes": mesh_cache[name]}
 
+
+def _add_stream_route(app: FastAPI, hub: Hub, settings: SimSettings) -> None:
+    """WS /v1/sessions/{sid}/stream: a client of the session until either side closes."""
+
     @app.websocket("/v1/sessions/{sid}/stream")
     async def ws_stream(ws: WebSocket, sid: str) -> None:
-        origin = ws.headers.get("origin")
-        if settings.allowed_origins and origin is not None and origin not in settings.allowed_origins:
-            await ws.close(CLOSE_POLICY, "origin not allowed")
-            return
-        if not _authorized(settings, ws.headers, ws.query_params):
-            await ws.close(CLOSE_POLICY, "an access token is required (?token= or Authorization: Bearer)")
-            return
-        entry = hub.sessions.get(sid)
+        entry = await _admit(ws, hub, settings, sid)
         if entry is None:
-            await ws.close(4404, f"no session {sid}")
             return
         await ws.accept()
         client = Client(next(hub._client_ids), settings.stream_hz)
@@ -367,6 +389,24 @@ def create_app(settings: SimSettings | None = None) -> FastAPI:
             entry.last_client_s = time.monotonic()
             hub.publish_rate(entry)
 
+
+async def _admit(ws: WebSocket, hub: Hub, settings: SimSettings, sid: str) -> Entry | None:
+    """The session a stream socket may join; None once the socket is closed (origin, token, no such session)."""
+    origin = ws.headers.get("origin")
+    if settings.allowed_origins and origin is not None and origin not in settings.allowed_origins:
+        await ws.close(CLOSE_POLICY, "origin not allowed")
+        return None
+    if not _authorized(settings, ws.headers, ws.query_params):
+        await ws.close(CLOSE_POLICY, "an access token is required (?token= or Authorization: Bearer)")
+        return None
+    entry = hub.sessions.get(sid)
+    if entry is None:
+        await ws.close(4404, f"no session {sid}")
+    return entry
+
+
+def _add_viewer(app: FastAPI, settings: SimSettings) -> None:
+    """GET /: the browser viewer (web/dist) when built, else a line saying how to build it."""
     web = settings.web_dir
     if web.is_dir() and (web / "index.html").is_file():
         from fastapi.staticfiles import StaticFiles
@@ -377,8 +417,6 @@ def create_app(settings: SimSettings | None = None) -> FastAPI:
         async def index() -> str:
             return (f"neckhead simulation service. The browser viewer is not built ({web} is missing): run "
                     "`npm ci && npm run build` in web/, then restart. API: /v1/sessions, /docs.\n")
-
-    return app
 
 
 async def _send_loop(ws: WebSocket, entry: Entry, client: Client) -> None:
