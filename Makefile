@@ -33,7 +33,7 @@ demo: setup
 	$(BIN)/neckhead demo
 
 lint: setup
-	$(BIN)/ruff check services tests
+	$(BIN)/ruff check services tests scripts
 	$(BIN)/lint-imports
 
 typecheck: setup
