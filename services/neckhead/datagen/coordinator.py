@@ -32,7 +32,7 @@ from neckhead.data.grid import GridSpec, ShardPlan
 from neckhead.data.storage import Storage, StorageError
 from neckhead.datagen import core
 from neckhead.datagen.app import WORKER_ENV, create_app
-from neckhead.datagen.progress import Progress, progress_store
+from neckhead.datagen.progress import Progress, Snapshot, progress_store
 from neckhead.datagen.settings import DatagenSettings, redact
 
 FREE_SPACE_MARGIN = 1.05
@@ -204,6 +204,7 @@ def resume_job(out: str, settings: DatagenSettings, workers: int, show_progress:
 
 def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings, store: Progress, workers: int,
            show_progress: bool, on_started: Callable[[LocalWorkers | None], None] | None) -> JobReport:
+    """Start the run (record it, fan out what is missing), follow it to the end, finalize and record the report."""
     job_id = manifest["job_id"]
     grid = GridSpec.from_dict(manifest["grid"])
     plans = {p.shard_id: p for p in grid.shards()}
@@ -223,93 +224,41 @@ def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings
         return report
     app = create_app(settings)
     t_start = time.perf_counter()
-    local = LocalWorkers(settings, workers, settings.embedded_dir / "logs" / f"worker-{run_id}.log").start() \
-        if workers > 0 else None
-    if local is not None:
-        report.startup_s = local.wait_ready(store)
+    local = _start_local_workers(settings, workers, run_id, store, report)
     if on_started is not None:
         on_started(local)
-
-    def send(batch: list[ShardPlan]) -> None:
-        group(app.signature(SHARD_TASK, args=(storage.url, job_id, p.shard_id, p.head_start, p.head_stop),
-                            immutable=True) for p in batch).apply_async(queue=settings.queue)
-
     poses_before = sum(r["poses"] for r in committed.values())
     bar = tqdm(total=grid.n_poses, initial=poses_before, unit="pose", unit_scale=True, desc=f"datagen {grid.name}",
                disable=not show_progress, mininterval=0.5, smoothing=0.1)
-    t0 = time.perf_counter()
+    farm = _Follow(storage, job_id, grid.n_poses, plans, committed, settings, store, app, local, report, bar)
     try:
-        send(missing)
-        idle_since: float | None = None
-        broker_lost_since: float | None = None
-        last_storage_check = 0.0
-        done_storage = len(committed)
-        done_map = dict(committed)
-        snap_left = len(plans)
-        warned_no_workers = False
-        dead_storage = 0
-        with app.connection_for_read() as conn:
-            while True:
-                time.sleep(0.1 if snap_left <= 2 else 0.5)
-                now = time.perf_counter()
-                try:
-                    snap = store.snapshot(job_id)
-                    snap_left = len(plans) - snap.done - snap.dead
-                    queued = _queue_length(conn, settings.queue)
-                    broker_lost_since = None
-                except (redis.RedisError, OSError) as exc:
-                    broker_lost_since = broker_lost_since or now
-                    if now - broker_lost_since > 2 * settings.broker_connect_timeout_s:
-                        raise core.DatagenError(f"lost the broker at {broker} ({exc}); every committed shard is "
-                                                f"kept: run `neckhead datagen resume {storage.url}`") from exc
-                    continue
-                if not snap.workers and not warned_no_workers and now - t0 > 10.0:
-                    warned_no_workers = True
-                    bar.write(f"no worker process is alive: start one with `neckhead worker --broker {broker}` "
-                              "(same storage path), or rerun with --workers N")
-                if local is not None and local.supervise():
-                    bar.write(f"local worker exited; restarted it ({local.restarts} restart(s))")
-                if now - last_storage_check > 1.0 or snap.done + snap.dead >= len(plans):
-                    last_storage_check = now
-                    done_map = mf.committed_shards(storage, job_id, known=done_map)
-                    dead_map = {s: d for s, d in mf.dead_letters(storage, job_id).items() if s not in done_map}
-                    done_storage, dead_storage = len(done_map), len(dead_map)
-                    poses_now = sum(r["poses"] for r in done_map.values())
-                    bar.update(poses_now - bar.n)
-                    report.timeline.append((round(now - t0, 3), poses_now))
-                    bar.set_postfix_str(f"shards {done_storage}/{len(plans)}, dead {dead_storage}, "
-                                        f"running {snap.inflight}, queued {queued}, workers {len(snap.workers)}")
-                    elapsed = now - t0
-                    rate = (poses_now - poses_before) / elapsed if elapsed > 0 else 0.0
-                    with contextlib.suppress(redis.RedisError, OSError):
-                        store.publish(job_id, {
-                            "state": "running", "shards_done": done_storage, "shards_dead": dead_storage,
-                            "poses_done": poses_now, "poses_per_s": round(rate, 1),
-                            "eta_s": round((grid.n_poses - poses_now) / rate, 1) if rate > 0 else "",
-                            "workers_alive": len(snap.workers), "queued": queued, "running": snap.inflight})
-                    if done_storage + dead_storage >= len(plans):
-                        break
-                if snap.inflight == 0 and queued == 0:
-                    idle_since = idle_since or now
-                    if now - idle_since > settings.stall_timeout_s:
-                        done_map = mf.committed_shards(storage, job_id, known=done_map)
-                        dead_ids = set(mf.dead_letters(storage, job_id))
-                        lost = [p for s, p in plans.items() if s not in done_map and s not in dead_ids]
-                        if lost:
-                            bar.write(f"{len(lost)} shard(s) neither queued, running nor committed for "
-                                      f"{settings.stall_timeout_s:g} s: re-enqueued")
-                            report.reenqueued += len(lost)
-                            send(lost)
-                        idle_since = None
-                else:
-                    idle_since = None
+        farm.send(missing)
+        farm.follow()
     finally:
         bar.close()
-        report.wall_s = time.perf_counter() - t0
+        report.wall_s = time.perf_counter() - farm.t0
         if local is not None:
             # Our shards are all settled here, so a short grace is enough: a task of another job still running on
             # this worker is redelivered (acks_late) if the grace runs out.
             local.stop(timeout_s=3.0)
+    _finish_run(storage, manifest, store, report, poses_before, t_start)
+    return report
+
+
+def _start_local_workers(settings: DatagenSettings, workers: int, run_id: str, store: Progress,
+                         report: JobReport) -> LocalWorkers | None:
+    """The supervised local worker when `workers > 0`, once every pool process heartbeats (its startup_s)."""
+    if workers <= 0:
+        return None
+    local = LocalWorkers(settings, workers, settings.embedded_dir / "logs" / f"worker-{run_id}.log").start()
+    report.startup_s = local.wait_ready(store)
+    return local
+
+
+def _finish_run(storage: Storage, manifest: dict[str, Any], store: Progress, report: JobReport, poses_before: int,
+                t_start: float) -> None:
+    """Finalize the manifest, publish the final state, fill the report in and write it under runs/."""
+    job_id, run_id = report.job_id, report.run_id
     final = core.finalize(storage, manifest)
     with contextlib.suppress(redis.RedisError, OSError):
         store.publish(job_id, {"state": final["status"], "eta_s": 0})
@@ -320,7 +269,115 @@ def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings
     report.poses_computed = final["totals"]["poses_committed"] - poses_before
     with contextlib.suppress(StorageError):
         storage.write_atomic(f"{mf.RUNS}/{run_id}.json", (json.dumps(report.to_dict(), indent=2) + "\n").encode())
-    return report
+
+
+class _Follow:
+    """The farm's main loop for one run: poll the broker, supervise, count what storage holds, re-enqueue lost shards.
+
+    Storage is the truth (committed shards and dead letters); the broker's counters only pace the loop and feed
+    the live progress. The clock `t0` starts when the shards are first sent.
+    """
+
+    def __init__(self, storage: Storage, job_id: str, n_poses: int, plans: dict[int, ShardPlan],
+                 committed: dict[int, dict[str, Any]], settings: DatagenSettings, store: Progress, app: Any,
+                 local: LocalWorkers | None, report: JobReport, bar: Any) -> None:
+        self.storage, self.job_id, self.n_poses, self.plans = storage, job_id, n_poses, plans
+        self.settings, self.store, self.app = settings, store, app
+        self.local, self.report, self.bar = local, report, bar
+        self.poses_before = sum(r["poses"] for r in committed.values())
+        self.done_map = dict(committed)
+        self.snap_left = len(plans)
+        self.idle_since: float | None = None
+        self.broker_lost_since: float | None = None
+        self.last_storage_check = 0.0
+        self.warned_no_workers = False
+        self.t0 = time.perf_counter()
+
+    def send(self, batch: list[ShardPlan]) -> None:
+        group(self.app.signature(SHARD_TASK, args=(self.storage.url, self.job_id, p.shard_id, p.head_start,
+                                                   p.head_stop), immutable=True)
+              for p in batch).apply_async(queue=self.settings.queue)
+
+    def follow(self) -> None:
+        """Until every shard is committed or dead in storage."""
+        with self.app.connection_for_read() as conn:
+            while True:
+                time.sleep(0.1 if self.snap_left <= 2 else 0.5)
+                now = time.perf_counter()
+                polled = self._poll(conn, now)
+                if polled is None:
+                    continue
+                snap, queued = polled
+                self._watch_workers(snap, now)
+                if (now - self.last_storage_check > 1.0 or snap.done + snap.dead >= len(self.plans)) \
+                        and self._count_storage(snap, queued, now):
+                    return
+                self._watch_stall(snap, queued, now)
+
+    def _poll(self, conn: Any, now: float) -> tuple[Snapshot, int] | None:
+        """The broker's snapshot and queue length; None while the broker is briefly lost (DatagenError after
+        twice its connect timeout)."""
+        try:
+            snap = self.store.snapshot(self.job_id)
+            self.snap_left = len(self.plans) - snap.done - snap.dead
+            queued = _queue_length(conn, self.settings.queue)
+            self.broker_lost_since = None
+        except (redis.RedisError, OSError) as exc:
+            self.broker_lost_since = self.broker_lost_since or now
+            if now - self.broker_lost_since > 2 * self.settings.broker_connect_timeout_s:
+                raise core.DatagenError(f"lost the broker at {self.report.broker} ({exc}); every committed shard is "
+                                        f"kept: run `neckhead datagen resume {self.storage.url}`") from exc
+            return None
+        return snap, queued
+
+    def _watch_workers(self, snap: Snapshot, now: float) -> None:
+        """Warn once when no worker is alive after 10 s; restart the local worker if it exited."""
+        if not snap.workers and not self.warned_no_workers and now - self.t0 > 10.0:
+            self.warned_no_workers = True
+            self.bar.write(f"no worker process is alive: start one with `neckhead worker --broker "
+                           f"{self.report.broker}` (same storage path), or rerun with --workers N")
+        if self.local is not None and self.local.supervise():
+            self.bar.write(f"local worker exited; restarted it ({self.local.restarts} restart(s))")
+
+    def _count_storage(self, snap: Snapshot, queued: int, now: float) -> bool:
+        """Count committed shards and dead letters in storage, show and publish progress; True when all settled."""
+        self.last_storage_check = now
+        plans, job_id = self.plans, self.job_id
+        self.done_map = mf.committed_shards(self.storage, job_id, known=self.done_map)
+        dead_map = {s: d for s, d in mf.dead_letters(self.storage, job_id).items() if s not in self.done_map}
+        done_storage, dead_storage = len(self.done_map), len(dead_map)
+        poses_now = sum(r["poses"] for r in self.done_map.values())
+        self.bar.update(poses_now - self.bar.n)
+        self.report.timeline.append((round(now - self.t0, 3), poses_now))
+        self.bar.set_postfix_str(f"shards {done_storage}/{len(plans)}, dead {dead_storage}, "
+                                 f"running {snap.inflight}, queued {queued}, workers {len(snap.workers)}")
+        elapsed = now - self.t0
+        rate = (poses_now - self.poses_before) / elapsed if elapsed > 0 else 0.0
+        with contextlib.suppress(redis.RedisError, OSError):
+            self.store.publish(job_id, {
+                "state": "running", "shards_done": done_storage, "shards_dead": dead_storage,
+                "poses_done": poses_now, "poses_per_s": round(rate, 1),
+                "eta_s": round((self.n_poses - poses_now) / rate, 1) if rate > 0 else "",
+                "workers_alive": len(snap.workers), "queued": queued, "running": snap.inflight})
+        return done_storage + dead_storage >= len(plans)
+
+    def _watch_stall(self, snap: Snapshot, queued: int, now: float) -> None:
+        """Nothing queued or running for stall_timeout_s: re-enqueue the shards neither committed nor dead."""
+        if snap.inflight != 0 or queued != 0:
+            self.idle_since = None
+            return
+        self.idle_since = self.idle_since or now
+        if now - self.idle_since <= self.settings.stall_timeout_s:
+            return
+        self.done_map = mf.committed_shards(self.storage, self.job_id, known=self.done_map)
+        dead_ids = set(mf.dead_letters(self.storage, self.job_id))
+        lost = [p for s, p in self.plans.items() if s not in self.done_map and s not in dead_ids]
+        if lost:
+            self.bar.write(f"{len(lost)} shard(s) neither queued, running nor committed for "
+                           f"{self.settings.stall_timeout_s:g} s: re-enqueued")
+            self.report.reenqueued += len(lost)
+            self.send(lost)
+        self.idle_since = None
 
 
 def job_status(out: str, settings: DatagenSettings, verify: bool = False) -> dict[str, Any]:
