@@ -1,5 +1,5 @@
-// One Vite app, several pages: the viewer at / (index.html, src/viewer/); the console (/console) joins later as
-// console/index.html with its own src/console/, both on src/shared/ (the stream client and the generated proto).
+// One Vite app, several pages: the viewer at / (index.html, src/viewer/) and the console's dashboard at /console
+// (console/index.html, src/console/), both on src/shared/.
 import { resolve } from "node:path";
 import { defineConfig } from "vitest/config";
 
@@ -14,6 +14,7 @@ export default defineConfig({
     rollupOptions: {
       input: {
         viewer: resolve(here, "index.html"),
+        console: resolve(here, "console/index.html"),
       },
     },
   },
@@ -21,6 +22,9 @@ export default defineConfig({
     // `npm run dev`: the service (default port 8100; NECKHEAD_SIM_URL overrides) behind the dev server.
     proxy: {
       "/v1": { target: process.env.NECKHEAD_SIM_URL ?? "http://127.0.0.1:8100", ws: true },
+      // the console's page (/console/) in dev: `?api=/console-api` reaches `neckhead console` (NECKHEAD_CONSOLE_URL)
+      "/console-api": { target: process.env.NECKHEAD_CONSOLE_URL ?? "http://127.0.0.1:8090",
+        rewrite: (p) => p.replace(/^\/console-api/, "") },
     },
   },
   test: {
