@@ -51,8 +51,24 @@ class Storage:
         """The file's path on this machine (for memory-mapping), or None on a remote store."""
         return Path(self.path(rel)) if self.is_local else None
 
+    def _fresh(self, path: str) -> str:
+        """`path`, with what the store's client cached about it forgotten: s3fs caches listings, and other
+        processes (the workers) write here, so a cached listing would hide their shards from the coordinator."""
+        if not self.is_local:
+            self.fs.invalidate_cache(path)
+        return path
+
     def exists(self, rel: str = "") -> bool:
-        return bool(self.fs.exists(self.path(rel)))
+        try:
+            return bool(self.fs.exists(self._fresh(self.path(rel))))
+        except PermissionError as exc:
+            raise StorageError(self._denied(exc)) from exc
+
+    def _denied(self, exc: BaseException) -> str:
+        where = f"the S3 bucket {self.root.split('/', 1)[0]!r}" if self.is_s3 else self.url
+        hint = (": check the credentials in the environment (AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, AWS_PROFILE)"
+                if self.is_s3 else "")
+        return f"{self.url}: access to {where} is denied{hint}: {exc}"
 
     def read_bytes(self, rel: str) -> bytes:
         try:
@@ -65,7 +81,7 @@ class Storage:
 
     def list(self, prefix: str) -> list[str]:
         """File names directly under `prefix` (not temporaries), sorted."""
-        base = self.path(prefix)
+        base = self._fresh(self.path(prefix))
         if not self.fs.exists(base):
             return []
         names = [p.rstrip("/").rsplit("/", 1)[-1] for p in self.fs.ls(base, detail=False)]
@@ -73,7 +89,7 @@ class Storage:
 
     def remove_temporaries(self, prefix: str) -> int:
         """Delete what interrupted writes left under `prefix` (a writer killed mid-write); returns how many."""
-        base = self.path(prefix)
+        base = self._fresh(self.path(prefix))
         if not self.fs.exists(base):
             return 0
         stale = [p for p in self.fs.ls(base, detail=False) if TMP_MARK in p.rstrip("/").rsplit("/", 1)[-1]]
@@ -114,8 +130,32 @@ class Storage:
         except OSError as exc:
             raise StorageError(f"cannot delete {self.path(rel)}: {exc}") from exc
 
+    @property
+    def is_s3(self) -> bool:
+        protocol = self.fs.protocol
+        return bool({"s3", "s3a"} & set((protocol,) if isinstance(protocol, str) else protocol))
+
+    def check_reachable(self) -> None:
+        """On S3, the bucket exists and these credentials may use it (a HeadBucket), so a missing bucket or bad
+        credentials are one clear error before any work is queued, never a bucket created by `makedirs`.
+        Credentials come only from the environment (AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, AWS_PROFILE, ...;
+        AWS_ENDPOINT_URL_S3 for an S3-compatible server), as botocore reads them."""
+        if not self.is_s3:
+            return
+        bucket = self.root.split("/", 1)[0]
+        try:
+            self.fs.call_s3("head_bucket", Bucket=bucket)
+        except FileNotFoundError as exc:
+            raise StorageError(f"{self.url}: the S3 bucket {bucket!r} does not exist; create it first (neckhead "
+                               "never creates buckets)") from exc
+        except PermissionError as exc:
+            raise StorageError(self._denied(exc)) from exc
+        except Exception as exc:  # botocore's NoCredentialsError, EndpointConnectionError, ...: not OSErrors
+            raise StorageError(f"{self.url}: cannot reach the S3 bucket {bucket!r}: {exc}") from exc
+
     def check_writable(self) -> None:
         """Create and remove a probe file; raises StorageError with the reason."""
+        self.check_reachable()
         probe = f".neckhead-probe-{uuid.uuid4().hex}"
         self.makedirs("")
         self.write_atomic(probe, b"probe")

@@ -1,0 +1,202 @@
+"""The farm and the trainer against a real S3-compatible server: moto in server mode (`moto_server`, a process on
+a free loopback port), reached through s3fs with credentials only from the environment (AWS_*; the endpoint from
+AWS_ENDPOINT_URL_S3, as botocore reads it). A tiny dataset written to s3:// is byte-identical to the local one,
+training reads it from there, and a missing bucket or bad credentials are one `neckhead: error:` line before any
+work is queued."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+NECKHEAD = Path(sys.executable).with_name("neckhead")
+MOTO = Path(sys.executable).with_name("moto_server")
+BUCKET = "neckhead-test"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class MotoServer:
+    def __init__(self, workdir: Path, authenticate: bool = False) -> None:
+        self.port = _free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        env = {**os.environ}
+        if authenticate:
+            env["INITIAL_NO_AUTH_ACTION_COUNT"] = "0"  # every request checked against moto's IAM (no users: denied)
+        self.log = (workdir / f"moto-{self.port}.log").open("wb")
+        self.proc = subprocess.Popen([str(MOTO), "-H", "127.0.0.1", "-p", str(self.port)], env=env,
+                                     stdout=self.log, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", self.port)) == 0:
+                    return
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        self.stop()
+        raise RuntimeError(f"moto_server did not start on port {self.port}")
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(10)
+        self.log.close()
+
+
+def _aws_env(url: str, key: str = "testing") -> dict[str, str]:
+    return {"AWS_ACCESS_KEY_ID": key, "AWS_SECRET_ACCESS_KEY": key, "AWS_DEFAULT_REGION": "us-east-1",
+            "AWS_ENDPOINT_URL_S3": url, "AWS_EC2_METADATA_DISABLED": "true"}
+
+
+@pytest.fixture(scope="module")
+def s3(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, str]]:
+    if not MOTO.is_file():
+        pytest.fail(f"no moto_server at {MOTO}: install the dev extra (moto[server])", pytrace=False)
+    server = MotoServer(tmp_path_factory.mktemp("moto"))
+    env = _aws_env(server.url)
+    import boto3
+
+    boto3.client("s3", endpoint_url=server.url, region_name="us-east-1", aws_access_key_id="testing",
+                 aws_secret_access_key="testing").create_bucket(Bucket=BUCKET)
+    yield env
+    server.stop()
+
+
+@pytest.fixture
+def aws(s3: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[str, str]]:
+    """The credentials in this process's environment too (s3fs reads them), and a fresh s3fs instance cache."""
+    import s3fs
+
+    for key, value in s3.items():
+        monkeypatch.setenv(key, value)
+    s3fs.S3FileSystem.clear_instance_cache()
+    yield s3
+    s3fs.S3FileSystem.clear_instance_cache()
+
+
+def _neckhead(args: list[str], env: dict[str, str], cwd: Path,
+              timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    full = {**os.environ, "NECKHEAD_ENV": "test", "NECKHEAD_EMBEDDED_DIR": str(cwd / "embedded"), **env}
+    full.pop("NECKHEAD_BROKER_URL", None)
+    return subprocess.run([str(NECKHEAD), *args], capture_output=True, text=True, timeout=timeout, cwd=cwd,
+                          env=full, check=False)
+
+
+def _files(fs: object, root: str) -> dict[str, bytes]:
+    paths = fs.find(root)  # type: ignore[attr-defined]
+    return {p[len(root.rstrip("/")) + 1:]: fs.cat_file(p) for p in paths}  # type: ignore[attr-defined]
+
+
+@pytest.fixture(scope="module")
+def datasets(s3: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    """The tiny grid through the farm (embedded broker, one worker process) to a local directory and to S3."""
+    work = tmp_path_factory.mktemp("s3-datagen")
+    local = work / "tiny"
+    for out in (str(local), f"s3://{BUCKET}/datasets/tiny"):
+        proc = _neckhead(["datagen", "--grid", "tiny", "--out", out, "--broker", "embedded", "--workers", "1",
+                          "--quiet"], s3, work)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    return {"local": str(local), "s3": f"s3://{BUCKET}/datasets/tiny"}
+
+
+def test_a_tiny_dataset_on_s3_is_byte_identical_to_the_local_one(datasets: dict[str, str],
+                                                                  aws: dict[str, str]) -> None:
+    import fsspec
+
+    local_fs, local_root = fsspec.core.url_to_fs(datasets["local"])
+    s3_fs, s3_root = fsspec.core.url_to_fs(datasets["s3"])
+    local, remote = _files(local_fs, local_root), _files(s3_fs, s3_root)
+    # runs/<utc>-<id>.json: one record per coordinator run (when, where, how fast), different by nature
+    for files in (local, remote):
+        assert len([name for name in files if name.startswith("runs/")]) == 1
+    local = {k: v for k, v in local.items() if not k.startswith("runs/")}
+    remote = {k: v for k, v in remote.items() if not k.startswith("runs/")}
+    assert set(remote) == set(local) and "manifest.json" in remote
+    shards = [name for name in local if name != "manifest.json"]
+    assert len(shards) == 2 * 11 and all(name.startswith("shards/") for name in shards)  # .npy + commit .json
+    for name in shards:
+        assert remote[name] == local[name], name
+    assert json.loads(remote["manifest.json"]) == json.loads(local["manifest.json"])
+    assert remote["manifest.json"] == local["manifest.json"]
+
+
+def test_status_and_verify_read_the_dataset_on_s3(datasets: dict[str, str], s3: dict[str, str],
+                                                  tmp_path: Path) -> None:
+    proc = _neckhead(["datagen", "status", datasets["s3"], "--verify", "--json", "--broker", "embedded"], s3,
+                     tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    status = json.loads(proc.stdout)
+    assert status["shards_committed"] == status["shards"] == 11 and not status.get("verify_problems")
+
+
+def test_training_reads_its_dataset_from_s3(datasets: dict[str, str], aws: dict[str, str], tmp_path: Path) -> None:
+    from neckhead.modelcard.card import read_card
+    from neckhead.trainer.config import preset_config
+    from neckhead.trainer.run import train_run
+
+    cfg = preset_config("shallow", "fast", hidden=(16, 16), pairs_per_epoch=2048, batch_size=256,
+                        finetune_max_epochs=2)
+    run = tmp_path / "run"
+    train_run(datasets["s3"], run, cfg, progress=False)
+    card = read_card(run / "model.json")
+    assert card["dataset"]["url"] == datasets["s3"] and (run / "model.onnx").is_file()
+    local_run = tmp_path / "run-local"
+    train_run(datasets["local"], local_run, cfg, progress=False)
+    local_card = read_card(local_run / "model.json")
+    assert card["dataset"]["id"] == local_card["dataset"]["id"]  # the same data, wherever it is stored
+    assert (run / "model.onnx").read_bytes() == (local_run / "model.onnx").read_bytes()
+
+
+def test_a_missing_bucket_is_one_clear_error_before_any_work_is_queued(s3: dict[str, str], aws: dict[str, str],
+                                                                       tmp_path: Path) -> None:
+    import s3fs
+
+    proc = _neckhead(["datagen", "--grid", "tiny", "--out", "s3://no-such-bucket/tiny", "--broker", "embedded",
+                      "--workers", "0"], s3, tmp_path, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert lines[-1].startswith("neckhead: error: ") and "'no-such-bucket' does not exist" in lines[-1]
+    assert "Traceback" not in proc.stderr
+    assert not s3fs.S3FileSystem().exists("no-such-bucket")  # never created behind the user's back
+    queued = tmp_path / "embedded" / "queue"
+    assert not queued.is_dir() or not any(queued.iterdir())  # nothing was enqueued
+
+
+def test_bad_credentials_are_one_clear_error(tmp_path: Path) -> None:
+    server = MotoServer(tmp_path, authenticate=True)
+    try:
+        proc = _neckhead(["datagen", "--grid", "tiny", "--out", f"s3://{BUCKET}/tiny", "--broker", "embedded",
+                          "--workers", "0"], _aws_env(server.url, key="AKIAWRONGWRONGWRONG1"), tmp_path, timeout=60)
+    finally:
+        server.stop()
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("neckhead: error: ") and "denied" in last and "AWS_ACCESS_KEY_ID" in last, last
+    assert "Traceback" not in proc.stderr
+
+
+def test_the_storage_check_names_a_missing_bucket(aws: dict[str, str]) -> None:
+    from neckhead.data.storage import Storage, StorageError
+
+    Storage(f"s3://{BUCKET}/probe").check_writable()
+    with pytest.raises(StorageError, match="does not exist"):
+        Storage("s3://another-missing-bucket/x").check_writable()
+    Storage("/tmp").check_reachable()  # a local store needs no such check
