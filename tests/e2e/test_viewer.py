@@ -66,7 +66,9 @@ def test_viewer_gets_a_webgl_context_and_draws_the_character(open_viewer: OpenVi
 
 
 def test_frames_arrive_at_55_per_second(open_viewer: OpenViewer) -> None:
-    v = open_viewer()
+    # frames received, not drawn: software WebGL here says nothing of a user's frame rate, and drawing at full rate
+    # would take the CPU the session needs on this 2-core machine, so the page draws 4 times a second meanwhile
+    v = open_viewer(fps="4")
     n0, seq0, t0 = v.hook("framesReceived"), v.frame["seq"], time.monotonic()
     time.sleep(5.0)
     n1, seq1, t1 = v.hook("framesReceived"), v.frame["seq"], time.monotonic()

@@ -582,7 +582,7 @@ class Driver:
             self._drain(inbox_get)
             if self.stopped:
                 break
-            self._advance(self.clock())
+            self._advance(self.clock(), next_frame)
             self._flush_notices()
             next_frame = self._publish(self.clock(), next_frame)
             if s.running and not s.config.paced:
@@ -597,8 +597,9 @@ class Driver:
             self.handle(item)
             item = inbox_get(0.0) if not self.stopped else None
 
-    def _advance(self, now: float) -> None:
-        """Re-anchor when due; tick up to the wall clock × time_scale (paced) or once (unpaced)."""
+    def _advance(self, now: float, frame_due: float) -> None:
+        """Re-anchor when due; tick up to the wall clock × time_scale (paced) or once (unpaced). Catching up stops
+        when the next frame is due, so that a short CPU costs the stream no frames: the next pass goes on."""
         s = self.session
         if s.anchor_dirty or not s.running:
             self._anchor, s.anchor_dirty = (now, s.t_s), False
@@ -612,8 +613,11 @@ class Driver:
             self.dropped_s += due - s.t_s - MAX_CATCH_UP_S
             self._anchor = (now, s.t_s + MAX_CATCH_UP_S)
             due = s.t_s + MAX_CATCH_UP_S
-        while s.running and s.t_s + 0.5 * s.tick_s <= due and self.clock() < now + 0.05:
+        deadline = min(now + 0.05, frame_due)
+        ticked = False
+        while s.running and s.t_s + 0.5 * s.tick_s <= due and (not ticked or self.clock() < deadline):
             s.tick()
+            ticked = True
 
     def _publish(self, now: float, next_frame: float) -> float:
         """Emit a frame when one is due; the next frame's due time."""
