@@ -1,0 +1,331 @@
+"""Console benchmark: `python -m neckhead.bench.console --out FILE.json` (JSON + PNG beside it).
+
+Against a real `neckhead console` subprocess on a private redis-server (a free port; never the machine's 6379):
+
+1. event latency: a trainer's ProgressLog publishes (trainer/events.py) -> the console -> an SSE client, p50/p95;
+2. soak: an hour of 1 Hz training events simulated at 100x (36,000 events in 6 min by default; `--events` scales it
+   down, and the report says how far): the console's RSS and CPU before, during and after, every event delivered;
+3. training speed with and without the console attached (its SSE stream followed, the run's file tailed): samples/s
+   of the same tiny run (after a discarded warm-up run), in ABBA order `--train-repeats` times, medians compared.
+
+Every acceptance check is judged on measured figures only; with none it is "not measured" (never a pass).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+
+from neckhead.bench.report import check, verdict
+from neckhead.bench.server_process import free_port
+
+TRAIN = {"hidden": (48, 48), "pairs_per_epoch": 32768, "batch_size": 256, "pretrain_epochs_per_layer": 1,
+         "finetune_max_epochs": 6, "early_stop_patience": 50, "finetune_lr": 1e-2, "val_pairs": 2000,
+         "test_pairs": 2000, "threads": 1, "time_cap_s": 0.0, "device": "cpu"}
+
+
+class _Redis:
+    def __init__(self, workdir: Path) -> None:
+        exe = shutil.which("redis-server")
+        if exe is None:
+            raise RuntimeError("redis-server not found (the bench starts a private one)")
+        self.port = free_port()
+        self.proc = subprocess.Popen([exe, "--port", str(self.port), "--bind", "127.0.0.1", "--save", "",
+                                      "--appendonly", "no", "--dir", str(workdir)], stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.DEVNULL)
+        self.url = f"redis://127.0.0.1:{self.port}/0"
+
+    def stop(self) -> None:
+        self.proc.kill()
+        self.proc.wait(10)
+
+
+class _Console:
+    def __init__(self, env: dict[str, str], log: Path) -> None:
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        with open(log, "ab") as fh:
+            self.proc = subprocess.Popen([sys.executable, "-m", "neckhead.cli", "console", "--port", str(self.port)],
+                                         env=env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            with contextlib.suppress(httpx.HTTPError, ValueError):
+                if httpx.get(f"{self.url}/v1/health", timeout=1).json()["broker"] == "up":
+                    return
+            time.sleep(0.1)
+        raise RuntimeError(f"the console did not come up; see {log}")
+
+    def rss_mb(self) -> float:
+        for line in Path(f"/proc/{self.proc.pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+        return float("nan")
+
+    def cpu_s(self) -> float:
+        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+
+
+class _Sse:
+    """An SSE client in a thread: (receive time, event) of every `train` event."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self.got: list[tuple[float, dict[str, Any]]] = []
+        self.stopped = threading.Event()
+        self.ready = threading.Event()
+        threading.Thread(target=self._run, daemon=True).start()
+        self.ready.wait(10)
+
+    def _run(self) -> None:
+        with contextlib.suppress(httpx.HTTPError), httpx.stream(
+                "GET", f"{self.url}/v1/events", timeout=httpx.Timeout(5.0, read=60.0)) as response:
+            kind = ""
+            for line in response.iter_lines():
+                self.ready.set()
+                if self.stopped.is_set():
+                    return
+                if line.startswith("event: "):
+                    kind = line[7:]
+                elif line.startswith("data: ") and kind == "train":
+                    self.got.append((time.time(), json.loads(line[6:])))
+
+    def count(self, run: str) -> int:
+        return sum(1 for _, e in list(self.got) if e.get("run") == run)
+
+
+def _pct(values: list[float], q: float) -> float | None:
+    return round(float(np.percentile(values, q)), 3) if values else None
+
+
+def _latency(log_cls: Any, runs_root: Path, url: str, sse: _Sse, n: int) -> dict[str, Any]:
+    run_dir = runs_root / "latency"
+    run_dir.mkdir(parents=True)
+    time.sleep(2.5)  # the console lists run directories every 2 s: let it see this one
+    log = log_cls(run_dir, "latency", redis_url=url)
+    for i in range(n):
+        log.emit("bench", sent_at=time.time(), i=i)
+        time.sleep(0.02)
+    deadline = time.monotonic() + 10
+    while sse.count("latency") < n and time.monotonic() < deadline:
+        time.sleep(0.05)
+    ms = [1000.0 * (t - e["sent_at"]) for t, e in list(sse.got) if e.get("run") == "latency" and "sent_at" in e]
+    return {"events": n, "received": len(ms), "p50_ms": _pct(ms, 50), "p95_ms": _pct(ms, 95), "p99_ms": _pct(ms, 99),
+            "max_ms": round(max(ms), 3) if ms else None, "samples_ms": [round(x, 3) for x in ms]}
+
+
+def _soak(log_cls: Any, runs_root: Path, url: str, sse: _Sse, console: _Console, events: int,
+          rate_hz: float) -> dict[str, Any]:
+    run_dir = runs_root / "soak"
+    run_dir.mkdir(parents=True)
+    time.sleep(2.5)
+    log = log_cls(run_dir, "soak", redis_url=url)
+    rss0, cpu0, t0 = console.rss_mb(), console.cpu_s(), time.monotonic()
+    samples: list[tuple[float, float, float]] = [(0.0, rss0, 0.0)]
+    next_sample = 2.0
+    for i in range(events):
+        target = t0 + i / rate_hz
+        delay = target - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        log.emit("epoch", phase="finetune", epoch=i + 1, loss=1.0 / (i + 1), val_mse=1.0 / (i + 2),
+                 samples_per_s=10_000, eta_s=float(events - i))
+        now = time.monotonic() - t0
+        if now >= next_sample:
+            samples.append((round(now, 2), console.rss_mb(), console.cpu_s() - cpu0))
+            next_sample += 2.0
+    deadline = time.monotonic() + 15
+    while sse.count("soak") < events and time.monotonic() < deadline:
+        time.sleep(0.1)
+    wall = time.monotonic() - t0
+    rss1, cpu1 = console.rss_mb(), console.cpu_s()
+    samples.append((round(wall, 2), rss1, cpu1 - cpu0))
+    return {"events": events, "rate_hz": rate_hz, "hours_of_a_1_hz_stream": round(events / 3600.0, 3),
+            "scaled_down": events < 36_000, "received": sse.count("soak"), "wall_s": round(wall, 1),
+            "rss_start_mb": round(rss0, 1), "rss_end_mb": round(rss1, 1), "rss_growth_mb": round(rss1 - rss0, 1),
+            "cpu_s": round(cpu1 - cpu0, 2), "cpu_percent_of_a_core": round(100 * (cpu1 - cpu0) / wall, 2),
+            "timeline": [{"t_s": t, "rss_mb": round(r, 1), "cpu_s": round(c, 2)} for t, r, c in samples]}
+
+
+def _train_speed(data: Path, runs_root: Path, tag: str) -> float:
+    from neckhead.trainer.config import preset_config
+    from neckhead.trainer.run import train_run
+
+    cfg = preset_config("sda", "fast", **TRAIN)
+    result = train_run(str(data), runs_root / f"speed-{tag}", cfg, progress=False, verify_data=False)
+    rates = [h["samples_per_s"] for h in result.card["training"]["history"]]
+    return float(np.median(rates))
+
+
+def _tiny_dataset(root: Path) -> Path:
+    from neckhead.biomech.model import builtin_model
+    from neckhead.biomech.statics import StaticsSettings
+    from neckhead.data.grid import GRIDS
+    from neckhead.data.storage import Storage
+    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
+
+    model = builtin_model()
+    storage = Storage(str(root))
+    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
+                                                  StaticsSettings()), model)
+    serial_run(storage, manifest, model)
+    return root
+
+
+def run_console_bench(out: Path, events: int = 36_000, rate_hz: float = 100.0, latency_events: int = 300,
+                      train_repeats: int = 2, data: Path | None = None) -> dict[str, Any]:
+    from neckhead.trainer.events import ProgressLog
+
+    tmp = Path(tempfile.mkdtemp(prefix="neckhead-bench-console-"))
+    redis_server = _Redis(tmp)
+    runs_root = tmp / "runs"
+    runs_root.mkdir()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
+    env.update({"NECKHEAD_ENV": "dev", "NECKHEAD_BROKER_URL": redis_server.url, "NECKHEAD_RUNS_ROOT": str(runs_root),
+                "NECKHEAD_DATA_ROOT": str(tmp / "data"), "NECKHEAD_REGISTRY_DIR": str(tmp / "registry"),
+                "NECKHEAD_STATE_DIR": str(tmp / "state"), "NECKHEAD_EMBEDDED_DIR": str(tmp / "emb")})
+    report: dict[str, Any] = {"bench": "console", "host": platform.node(), "cpus": os.cpu_count(),
+                              "python": platform.python_version()}
+    console: _Console | None = None
+    old_broker = os.environ.get("NECKHEAD_BROKER_URL")
+    try:
+        time.sleep(0.3)
+        console = _Console(env, tmp / "console.log")
+        sse = _Sse(console.url)
+        report["latency"] = _latency(ProgressLog, runs_root, redis_server.url, sse, latency_events)
+        report["soak"] = _soak(ProgressLog, runs_root, redis_server.url, sse, console, events, rate_hz)
+        dataset = data or _tiny_dataset(tmp / "tiny")
+        os.environ["NECKHEAD_BROKER_URL"] = redis_server.url  # the trainer publishes its events, as on a farm
+        with_console: list[float] = []
+        without: list[float] = []
+        _train_speed(dataset, runs_root, "warm-up")  # torch's first run in a process is slower: not measured
+        order = [attached for k in range(train_repeats) for attached in ((True, False) if k % 2 == 0
+                                                                          else (False, True))]
+        for k, attached in enumerate(order):
+            if attached and console is None:
+                console = _Console(env, tmp / "console.log")
+                sse = _Sse(console.url)
+            elif not attached and console is not None:
+                sse.stopped.set()
+                console.stop()
+                console = None
+            rate = _train_speed(dataset, runs_root, f"{'with' if attached else 'without'}-{k}")
+            (with_console if attached else without).append(rate)
+        a, b = float(np.median(with_console)), float(np.median(without))
+        report["training"] = {"samples_per_s_with_console": [round(x) for x in with_console],
+                              "samples_per_s_without_console": [round(x) for x in without],
+                              "median_with": round(a), "median_without": round(b),
+                              "slowdown_percent": round(100.0 * (b - a) / b, 2) if b > 0 else None,
+                              "config": {k: list(v) if isinstance(v, tuple) else v for k, v in TRAIN.items()}}
+    finally:
+        if old_broker is None:
+            os.environ.pop("NECKHEAD_BROKER_URL", None)
+        else:
+            os.environ["NECKHEAD_BROKER_URL"] = old_broker
+        if console is not None:
+            console.stop()
+        redis_server.stop()
+    report["acceptance"] = acceptance(report)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=2))
+    plot(report, out.with_suffix(".png"))
+    report["plot"] = str(out.with_suffix(".png"))
+    out.write_text(json.dumps(report, indent=2))
+    shutil.rmtree(tmp, ignore_errors=True)
+    return report
+
+
+def acceptance(report: dict[str, Any]) -> dict[str, Any]:
+    lat = report.get("latency") or {}
+    soak = report.get("soak") or {}
+    train = report.get("training") or {}
+    p95 = lat.get("p95_ms")
+    growth, cpu = soak.get("rss_growth_mb"), soak.get("cpu_percent_of_a_core")
+    delivered = soak.get("received") == soak.get("events") if soak else None
+    slowdown = train.get("slowdown_percent")
+    checks = {
+        "event_latency_p95_le_100_ms": check(None if p95 is None else p95 <= 100.0, measured=p95, target="<= 100 ms"),
+        "soak_every_event_delivered": check(delivered, measured=soak.get("received"), target=soak.get("events")),
+        "soak_rss_growth_le_50_mb": check(None if growth is None else growth <= 50.0, measured=growth,
+                                          target="<= 50 MB", scaled_down=soak.get("scaled_down")),
+        "soak_cpu_le_25_percent_of_a_core": check(None if cpu is None else cpu <= 25.0, measured=cpu,
+                                                  target="<= 25 % at 100 events/s"),
+        "training_slowdown_le_2_percent": check(None if slowdown is None else slowdown <= 2.0, measured=slowdown,
+                                                target="<= 2 %"),
+    }
+    return {**checks, "verdict": verdict(checks.values())}
+
+
+def plot(report: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    samples = (report.get("latency") or {}).get("samples_ms") or []
+    if samples:
+        axes[0].hist(samples, bins=40)
+    axes[0].set_title("publish -> SSE client latency (ms)")
+    timeline = (report.get("soak") or {}).get("timeline") or []
+    if timeline:
+        axes[1].plot([p["t_s"] for p in timeline], [p["rss_mb"] for p in timeline], label="RSS (MB)")
+        twin = axes[1].twinx()
+        twin.plot([p["t_s"] for p in timeline], [p["cpu_s"] for p in timeline], color="tab:orange", label="CPU (s)")
+        twin.set_ylabel("console CPU seconds")
+    soak = report.get("soak") or {}
+    axes[1].set_title(f"console during {soak.get('events', 0):,} events at {soak.get('rate_hz', 0):g}/s")
+    axes[1].set_xlabel("s")
+    axes[1].set_ylabel("RSS (MB)")
+    train = report.get("training") or {}
+    if train:
+        axes[2].bar(["with console", "without"], [train["median_with"], train["median_without"]])
+    axes[2].set_title(f"training samples/s (slowdown {train.get('slowdown_percent')} %)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--events", type=int, default=36_000, help="soak events (36,000 = an hour at 1 Hz)")
+    parser.add_argument("--rate", type=float, default=100.0, help="soak events per second (100 = 100x)")
+    parser.add_argument("--latency-events", type=int, default=300)
+    parser.add_argument("--train-repeats", type=int, default=2)
+    parser.add_argument("--data", type=Path, help="a dataset for the training-speed phase (default: a tiny one)")
+    args = parser.parse_args(argv)
+    if args.events < 1 or args.rate <= 0 or args.latency_events < 1 or args.train_repeats < 1:
+        parser.error("--events, --latency-events and --train-repeats must be >= 1, --rate > 0")
+    report = run_console_bench(args.out, events=args.events, rate_hz=args.rate, latency_events=args.latency_events,
+                               train_repeats=args.train_repeats, data=args.data)
+    print(json.dumps(report["acceptance"], indent=2))
+    return 0 if report["acceptance"]["verdict"] == "pass" else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
