@@ -18,12 +18,12 @@ function baseOpts(el: HTMLElement, height: number, xLabel: string, yLabel: strin
   return {
     width: Math.max(320, el.clientWidth),
     height,
-    legend: { show: true, live: true },
+    legend: { show: true, live: false },
     cursor: { drag: { x: true, y: false }, focus: { prox: 24 } },
     focus: { alpha: 0.35 },
     scales: { x: { time: false }, y: { distr: 3, range: logRange } },
     axes: [
-      { ...axisStyle, label: xLabel, labelSize: 18, size: 30 },
+      { ...axisStyle, label: xLabel, labelSize: 18, size: 30, incrs: [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000] },
       { ...axisStyle, label: yLabel, labelSize: 18, size: 56, values: (_u, vals) => vals.map((v) => fmtNumber(v, 2)) },
     ],
     series: [{ label: xLabel }],
@@ -56,7 +56,7 @@ export class LossChart {
       value: (_u: uPlot, v: number | null) => (v == null ? "–" : fmtNumber(v, 4)) };
     if (info.kind === "pretrain") {
       const shade = PRETRAIN_SHADES[((info.layer ?? 1) - 1) % PRETRAIN_SHADES.length]!;
-      return { ...base, stroke: shade, width: 1.5, dash: [5, 4] };
+      return { ...base, stroke: shade, width: 1.5, dash: [5, 4], points: { show: true, size: 7, fill: shade } };
     }
     if (info.kind === "train") return { ...base, stroke: color, width: 1.25, dash: [2, 3] };
     return { ...base, stroke: color, width: 2.25 };

@@ -30,6 +30,7 @@ function num(v: unknown): number | null {
 export class JobsView {
   readonly jobs = new Map<string, Job>();
   private readonly cards = new Map<string, HTMLElement>();
+  private readonly samples = new Map<string, [number, number][]>(); // (s, poses done) of the last pushes
   private readonly form: FormView;
   onDatasets: (ids: string[]) => void = () => undefined;
 
@@ -114,7 +115,13 @@ export class JobsView {
     if (ev.shards_dead !== undefined) farm.shards_dead = ev.shards_dead;
     if (ev.running !== undefined) farm.running = ev.running;
     farm.queued = num(ev.queued) ?? farm.queued;
-    if (ev.poses_done !== undefined) farm.poses_done = ev.poses_done;
+    if (ev.poses_done !== undefined) {
+      farm.poses_done = ev.poses_done;
+      const s = this.samples.get(ev.id) ?? [];
+      s.push([performance.now() / 1000, ev.poses_done]);
+      if (s.length > 20) s.shift();
+      this.samples.set(ev.id, s);
+    }
     farm.poses_per_s = num(ev.poses_per_s);
     farm.eta_s = num(ev.eta_s);
     farm.workers_alive = num(ev.workers_alive) ?? farm.workers_alive;
@@ -146,10 +153,27 @@ export class JobsView {
 
   private stateOf(job: Job): string {
     if (job.manifest_status === "complete") return "complete";
-    const proc = job.process?.state;
-    if (proc === "starting" || (!job.manifest_status && proc === "running")) return "starting";
-    if (proc === "failed" || proc === "exited" && job.process?.returncode) return "failed";
-    return job.farm?.state ?? job.manifest_status ?? proc ?? "unknown";
+    const proc = job.process as { state?: string; exit_code?: number | null } | null | undefined;
+    if (proc?.state === "starting" || (!job.manifest_status && proc?.state === "running")) return "starting";
+    if (proc?.state === "running" || (job.farm?.running ?? 0) > 0) return "running";
+    if (proc?.state === "exited" && proc.exit_code) return "failed";
+    const farm = job.farm?.state;
+    return farm && farm !== "idle" ? farm : job.manifest_status ?? "idle";
+  }
+
+  /** poses/s and ETA: the coordinator's figures, else estimated here from the pushed poses_done over time. */
+  private rateOf(job: Job): { rate: number | null; eta: number | null; estimated: boolean } {
+    const farm = job.farm ?? {};
+    if (typeof farm.poses_per_s === "number" && farm.poses_per_s > 0) {
+      return { rate: farm.poses_per_s, eta: farm.eta_s ?? null, estimated: false };
+    }
+    const s = this.samples.get(job.id);
+    if (!s || s.length < 2) return { rate: null, eta: null, estimated: true };
+    const [t0, p0] = s[0]!;
+    const [t1, p1] = s[s.length - 1]!;
+    if (t1 - t0 < 1.5 || p1 <= p0) return { rate: null, eta: null, estimated: true };
+    const rate = (p1 - p0) / (t1 - t0);
+    return { rate, eta: Math.max(0, ((job.poses ?? 0) - p1) / rate), estimated: true };
   }
 
   private render(job: Job): HTMLElement {
@@ -167,6 +191,7 @@ export class JobsView {
     const map = h("div", { class: "shardmap", "aria-label": "shard map" },
       ...states.map((s, i) => h("span", { class: `shard ${s}`, title: `shard ${i}: ${s}`, "data-state": s })));
     const fig = (label: string, value: string, cls = "") => h("span", { class: cls }, `${label} `, h("b", { text: value }));
+    const { rate, eta, estimated } = this.rateOf(job);
     const resume = !complete && job.manifest_status && state !== "running" && state !== "starting"
       ? h("button", { class: "small", title: "start a coordinator that continues this job" }, "Resume") : null;
     resume?.addEventListener("click", () => {
@@ -183,8 +208,8 @@ export class JobsView {
       h("div", { class: "figures" },
         fig("poses", `${done.toLocaleString()} / ${(job.poses ?? 0).toLocaleString()}`, "poses"),
         fig("shards", `${counts.done} / ${states.length}`, "shards"),
-        fig("rate", complete ? "–" : fmtRate(farm.poses_per_s, "poses/s"), "rate"),
-        fig("ETA", complete ? "done" : fmtDuration(farm.eta_s), "eta"),
+        fig("rate", complete || rate === null ? "–" : `${estimated ? "≈ " : ""}${fmtRate(rate, "poses/s")}`, "rate"),
+        fig("ETA", complete ? "done" : eta === null ? "–" : `${estimated ? "≈ " : ""}${fmtDuration(eta)}`, "eta"),
         fig("workers alive", farm.workers_alive == null ? "–" : String(farm.workers_alive), "workers")),
       map,
       h("div", { class: "legend" },

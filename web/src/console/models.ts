@@ -7,7 +7,10 @@ interface Version { version: number; arch?: string; preset?: string; created_utc
 interface Model { name: string; promoted?: number | null; served?: number | null; versions?: Version[]; error?: string }
 interface Models { models: Model[]; registry: string; inference: { url: string; status: string; error?: string } }
 
-const FIRST = ["test_rmse", "test_rmse_level_shoulders", "test_rmse_tilted_shoulders"];
+const FIRST = ["test_rmse", "test_rmse_level_shoulders", "test_rmse_tilted_shoulders", "val_mse"];
+const SHORT: Record<string, string> = { test_rmse: "test RMSE", test_rmse_level_shoulders: "level sh.",
+  test_rmse_tilted_shoulders: "tilted sh.", val_mse: "val MSE", test_mse: "test MSE" };
+const COUNTS = /(_pairs|_n|count|epochs|_s)$/; // sizes and durations: not compared as metrics
 
 export class ModelsView {
   last: Models | null = null;
@@ -31,10 +34,10 @@ export class ModelsView {
   private metricKeys(models: Model[]): string[] {
     const keys = new Set<string>();
     for (const m of models) for (const v of m.versions ?? []) {
-      for (const [k, val] of Object.entries(v.metrics ?? {})) if (typeof val === "number") keys.add(k);
+      for (const [k, val] of Object.entries(v.metrics ?? {})) if (typeof val === "number" && !COUNTS.test(k)) keys.add(k);
     }
     const ordered = [...FIRST.filter((k) => keys.has(k)), ...[...keys].filter((k) => !FIRST.includes(k)).sort()];
-    return ordered.slice(0, 6);
+    return ordered.slice(0, 5);
   }
 
   private render(out: Models): void {
@@ -45,7 +48,7 @@ export class ModelsView {
     const keys = this.metricKeys(out.models);
     const thead = this.table.tHead!;
     thead.replaceChildren(h("tr", {}, ...["model", "version", "arch", "preset", "dataset", "created"].map(
-      (t) => h("th", { text: t })), ...keys.map((k) => h("th", { class: "num", text: k.replace(/_/g, " ") })),
+      (t) => h("th", { text: t })), ...keys.map((k) => h("th", { class: "num", title: k, text: SHORT[k] ?? k.replace(/_/g, " ") })),
     h("th", { text: "serving" }), h("th", {})));
     const body = this.table.tBodies[0]!;
     if (!out.models.length) {
@@ -77,8 +80,9 @@ export class ModelsView {
         rows.push(h("tr", { class: i === 0 ? "group" : "", "data-model": m.name, "data-version": String(v.version) },
           h("td", {}, i === 0 ? h("b", { text: m.name }) : null),
           h("td", { text: `v${v.version}` }),
-          h("td", { text: v.arch ?? "–" }), h("td", { text: v.preset ?? "–" }), h("td", { text: v.dataset ?? "–" }),
-          h("td", { class: "muted", text: (v.created_utc ?? "").replace("T", " ").replace(/\.\d+/, "").replace("+00:00", "Z") }),
+          h("td", { text: v.arch ?? "–" }), h("td", { text: v.preset ?? "–" }), h("td", { class: "muted", title: v.dataset ?? "", text: (v.dataset ?? "–").slice(0, 10) }),
+          h("td", { class: "muted nowrap", title: v.created_utc ?? "",
+            text: (v.created_utc ?? "").replace("T", " ").replace(/:\d\d(\.\d+)?(Z|[+-]\d\d:\d\d)?$/, "") }),
           ...keys.map((k) => {
             const val = v.metrics?.[k];
             return h("td", { class: `num${typeof val === "number" && best[k] === val ? " best" : ""}`, text: fmtNumber(val) });
