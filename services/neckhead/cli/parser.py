@@ -157,7 +157,7 @@ def add_train_parser(sub: Sub) -> None:
     p = sub.add_parser("train", help="train a controller network on a dataset and export ONNX + model card "
                        "(in process, or --submit to the train queue; see also: follow, cancel)",
                        epilog=train.SUBMIT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--data", type=Path, help="dataset directory written by `neckhead datagen` (required)")
+    p.add_argument("--data", type=str, help="dataset directory written by `neckhead datagen` (required)")
     p.add_argument("--out", type=Path, help="run directory (checkpoint, progress, model; required); its name is the "
                    "run id with --submit")
     p.add_argument("--arch", choices=["sda", "shallow", "mlp", "state"], default="sda")

@@ -196,7 +196,7 @@ def _submit(args: argparse.Namespace) -> int:
     check_run_id(args.out.name, "--out")
     settings = _service_settings(args)
     store = _store(settings)
-    data = str(args.data) if "://" in str(args.data) else str(args.data.resolve())
+    data = str(args.data) if "://" in str(args.data) else str(Path(args.data).resolve())
     request = RunRequest(run_dir=str(args.out.resolve()), data=data, config=cfg.to_dict(),
                          verify_data=not args.no_verify,
                          register_dir=str(args.register.resolve()) if args.register is not None else None,
