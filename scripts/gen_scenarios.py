@@ -28,13 +28,15 @@ def grid(duration_s: float, step_s: float) -> np.ndarray:
     return np.arange(n + 1) * step_s
 
 
-def from_eyes(t, yaw_deg, pitch_deg, dist_m):
+def from_eyes(t: np.ndarray, yaw_deg: np.ndarray, pitch_deg: np.ndarray, dist_m: np.ndarray) -> np.ndarray:
     p = EYE + directions(np.radians(yaw_deg), np.radians(pitch_deg)) * np.asarray(dist_m, dtype=float).reshape(-1, 1)
-    return np.round(np.column_stack([t, p]), 5)
+    keys: np.ndarray = np.round(np.column_stack([t, p]), 5)
+    return keys
 
 
-def lissajous(duration_s, yaw_amp, pitch_amp, yaw_c=0.0, pitch_c=0.0, f_yaw=0.1, f_pitch=0.15, step=0.05,
-              dist=(0.9, 0.1, 0.05)):
+def lissajous(duration_s: float, yaw_amp: float, pitch_amp: float, yaw_c: float = 0.0, pitch_c: float = 0.0,
+              f_yaw: float = 0.1, f_pitch: float = 0.15, step: float = 0.05,
+              dist: tuple[float, float, float] = (0.9, 0.1, 0.05)) -> np.ndarray:
     t = grid(duration_s, step)
     yaw = yaw_c + yaw_amp * np.sin(TAU * f_yaw * t)
     pitch = pitch_c + pitch_amp * np.sin(TAU * f_pitch * t)
@@ -42,7 +44,7 @@ def lissajous(duration_s, yaw_amp, pitch_amp, yaw_c=0.0, pitch_c=0.0, f_yaw=0.1,
     return from_eyes(t, yaw, pitch, r)
 
 
-def fixed(pitch, roll):
+def fixed(pitch: float, roll: float) -> np.ndarray:
     return np.array([[0.0, pitch, roll]])
 
 
@@ -103,10 +105,11 @@ def gaze_steps(pitch_c: float) -> np.ndarray:
     plan = [(0.0, -20, 0, "hold"), (1.5, 20, 0, "step"), (3.0, -20, 0, "step"), (4.0, -20, 0, "hold"),
             (4.5, 0, -20, "glide"), (5.5, 0, 20, "step"), (7.0, 0, -20, "step"), (7.5, 0, -20, "hold"),
             (8.0, -d, -d, "glide"), (9.0, d, d, "step"), (10.5, -d, -d, "step"), (12.0, -d, -d, "hold")]
-    rows = []
-    prev = None
+    rows: list[tuple[float, float, float]] = []
+    prev: tuple[float, float] | None = None
     for t, yaw, pitch, kind in plan:
         if kind == "step":
+            assert prev is not None, "a step follows a hold or a glide"
             rows.append((t, *prev))
             rows.append((t + 0.001, yaw, pitch))
         else:
@@ -116,9 +119,10 @@ def gaze_steps(pitch_c: float) -> np.ndarray:
     return from_eyes(a[:, 0], a[:, 1], a[:, 2] + pitch_c, np.ones(len(a)))
 
 
-def smoothstep(x):
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3 - 2 * x)
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    c: np.ndarray = np.clip(x, 0.0, 1.0)
+    out: np.ndarray = c * c * (3 - 2 * c)
+    return out
 
 
 def doll_face() -> Scenario:
@@ -160,7 +164,7 @@ def main() -> None:
             OUT.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
         rel = {e: s.relative_angles_deg(s.sample_times_s(), e) for e in ("neutral", "carried")}
-        def ext(a):
+        def ext(a: np.ndarray) -> str:
             return f"yaw [{a[:,0].min():6.1f},{a[:,0].max():5.1f}] pitch [{a[:,1].min():6.1f},{a[:,1].max():5.1f}]"
         print(f"{s.name:22s} {s.duration_s:4.0f}s keys {len(s.target_keys):4d} {len(text)/1024:5.1f} kB  "
               f"neutral {ext(rel['neutral'])}  carried {ext(rel['carried'])}")

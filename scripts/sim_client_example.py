@@ -25,18 +25,19 @@ def main() -> int:
                          timeout=60).raise_for_status().json()
     ws_url = args.url.replace("http", "ws", 1) + session["stream"]
     with connect(ws_url, additional_headers=headers, max_size=None) as ws:
-        scene = pb.ServerMessage.FromString(ws.recv()).scene  # the first message is always the Scene
+        # The stream is binary protobuf; decode=False makes recv() return bytes (never str) for FromString.
+        scene = pb.ServerMessage.FromString(ws.recv(decode=False)).scene  # the first message is always the Scene
         print(f"scene: {scene.model_name}, {len(scene.bodies)} bodies, {len(scene.muscles)} muscles")
-        frames = []
+        frames: list[pb.Frame] = []
         while len(frames) < 10:
-            msg = pb.ServerMessage.FromString(ws.recv())
+            msg = pb.ServerMessage.FromString(ws.recv(decode=False))
             if msg.WhichOneof("kind") == "frame":
                 frames.append(msg.frame)
         print(f"10 frames, t = {frames[0].sim_time_s:.2f} .. {frames[-1].sim_time_s:.2f} s, head error "
               f"{frames[-1].head_error_deg:.2f} deg, controller {frames[-1].controller.active}")
         ws.send(pb.ClientMessage(seq=1, move_target=pb.MoveTarget(position_m=[1.0, 0.4, 0.3])).SerializeToString())
         while True:
-            msg = pb.ServerMessage.FromString(ws.recv())
+            msg = pb.ServerMessage.FromString(ws.recv(decode=False))
             if msg.WhichOneof("kind") == "error":
                 print(f"refused: {msg.error.field}: {msg.error.message}")
                 return 1
