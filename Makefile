@@ -7,7 +7,8 @@ STAMP := $(VENV)/.setup-stamp
 WEB_STAMP := web/node_modules/.setup-stamp
 WEB_SOURCES := $(shell find web/src web/index.html web/vite.config.ts web/tsconfig.json -type f 2>/dev/null)
 
-.PHONY: setup demo test lint typecheck unit web-test chromium bench-statics bench-datagen proto clean
+.PHONY: setup demo test lint typecheck unit integration generated web-test chromium proto clean \
+	bench bench-statics bench-datagen bench-train bench-sim bench-api bench-stream bench-console
 
 setup: $(STAMP) web/dist/index.html chromium
 
@@ -15,7 +16,7 @@ $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[bench,peer,datagen,trainer,inference,sim,dev]"
+	$(BIN)/python -m pip install --quiet -e ".[bench,peer,datagen,trainer,inference,sim,console,s3,dev]"
 	touch $(STAMP)
 
 $(WEB_STAMP): web/package-lock.json
@@ -39,8 +40,17 @@ lint: setup
 typecheck: setup
 	$(BIN)/mypy
 
+# `make unit`: the unit tests only (fast); `make test`: everything, integration and the browser included.
 unit: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q tests/unit tests/bench
+
+integration: setup
+	$(BIN)/python -m pytest -q tests/integration tests/e2e
+
+# Committed generated files match their generators: the scenario library and the Python protobuf code.
+generated: setup
+	$(BIN)/python scripts/gen_scenarios.py --check > /dev/null
+	$(BIN)/python scripts/gen_proto.py --check
 
 # The viewer's unit tests (vitest), the generated TypeScript current with proto/, and `buf lint` of proto/.
 web-test: $(WEB_STAMP)
@@ -48,7 +58,11 @@ web-test: $(WEB_STAMP)
 	npm run --prefix web proto:check
 	npm run --prefix web lint:proto
 
-test: lint typecheck web-test unit
+test: lint typecheck generated web-test
+	$(BIN)/python -m pytest -q
+
+# Benchmarks (JSON + PNG in out/). Each needs what its line names; `make bench` runs those that need nothing trained.
+bench: bench-statics bench-datagen bench-stream bench-console
 
 bench-statics: setup
 	mkdir -p out
@@ -59,6 +73,34 @@ bench-statics: setup
 bench-datagen: setup
 	mkdir -p out
 	$(BIN)/neckhead bench datagen --out out/datagen.json
+
+# The paper's Fig. 4 and a trained model's static accuracy (DATA: a dataset, MODEL: a run directory).
+DATA ?= out/demo-data
+MODEL ?= out/demo-run
+bench-train: setup
+	mkdir -p out
+	$(BIN)/neckhead bench train --data $(DATA) --model $(MODEL) --out out/train.json
+
+# Every scenario x every controller (SDA: an SdA run, aggregated or not; STATE and SHALLOW optional runs).
+SDA ?= out/demo-run
+bench-sim: setup
+	mkdir -p out
+	$(BIN)/neckhead bench sim --sda $(SDA) $(if $(STATE),--state $(STATE)) $(if $(SHALLOW),--shallow $(SHALLOW)) \
+		--out out/sim.json
+
+# The inference API under load (API_MODEL: a registry name in out/registry), median of 5 runs.
+API_MODEL ?= sda-tiny
+bench-api: setup
+	mkdir -p out
+	$(BIN)/neckhead bench api --model $(API_MODEL) --repeat 5 --out out/bench-api.json
+
+bench-stream: setup
+	mkdir -p out
+	$(BIN)/neckhead bench stream --out out/stream.json
+
+bench-console: setup
+	mkdir -p out
+	$(BIN)/neckhead bench console --out out/console.json
 
 # Regenerate the Python protobuf code of proto/neckhead/v1/sim.proto (committed; a unit test checks it is current).
 proto: setup

@@ -214,3 +214,16 @@ def cmd_bench_stream(args: argparse.Namespace) -> int:
     _print_checks(report["acceptance"])
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
     return 0
+
+
+def cmd_bench_console(args: argparse.Namespace) -> int:
+    from neckhead.bench.console import run_console_bench
+
+    check_out_file(args.out, "--out")
+    if args.data is not None:
+        check_dataset(args.data, "--data")
+    report = run_console_bench(args.out, events=args.events, rate_hz=args.rate, latency_events=args.latency_events,
+                               train_repeats=args.train_repeats, data=args.data)
+    _print_checks(report["acceptance"])
+    print(f"wrote {args.out}")
+    return 0

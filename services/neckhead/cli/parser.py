@@ -51,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_bench_api_parser(bench_sub)
     add_sim_parser(sub)
     add_bench_stream_parser(bench_sub)
+    add_bench_console_parser(bench_sub)
     add_console_parser(sub)
     add_demo_parser(sub)
     return parser
@@ -268,6 +269,18 @@ def add_bench_api_parser(bench_sub: Sub) -> None:
     p.add_argument("--repeat", type=_count, default=1,
                    help="run the measured phases N times: each target is judged on the median, the spread beside it")
     p.set_defaults(func=bench.cmd_bench_api)
+
+
+def add_bench_console_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser("console", help="the console: event latency to a browser's SSE, an hour of events, the "
+                             "cost of progress events on training")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--events", type=_count, default=36_000, help="soak events (36,000: ten hours of 1 Hz events)")
+    p.add_argument("--rate", type=_positive, default=100.0, help="soak events per second")
+    p.add_argument("--latency-events", type=_count, default=300)
+    p.add_argument("--train-repeats", type=_count, default=2)
+    p.add_argument("--data", type=Path, help="a dataset for the training-speed phase (default: a tiny one)")
+    p.set_defaults(func=bench.cmd_bench_console)
 
 
 def add_bench_stream_parser(bench_sub: Sub) -> None:
