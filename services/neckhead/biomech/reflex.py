@@ -26,7 +26,8 @@ from neckhead.biomech.model import NeckModel
 
 @dataclass(frozen=True)
 class ReflexGains:
-    """Gains in activation per normalized length and per normalized length/s (DESIGN §5: kp 20–50, kd 1–2).
+    """Gains in activation per normalized length and per normalized length/s (docs/architecture.md §5: kp 20–50, kd
+    1–2).
 
     Defaults measured in `bench statics` (hold section) on neck72 and neck6d at 1 ms steps.
     """

@@ -1,7 +1,8 @@
 """Closing the distribution gap: DAgger-style aggregation of closed-loop states (beyond the paper).
 
 A network trained only on static pairs sees, in the loop, activations that carry the reflex correction and the
-activation lag, which static data never shows (DESIGN §5). Each round rolls the current model out on randomized
+activation lag, which static data never shows (docs/architecture.md §5). Each round rolls the current model out on
+randomized
 scenarios (`random_scenario`, never the evaluation library), labels every visited state with the static optimum
 of the desired pose (what the oracle would command), adds these rows to everything collected so far, and fine-tunes
 the model on them mixed with static pairs (`neckhead.trainer.finetune.fine_tune_on_states`). The rounds, with their

@@ -1,4 +1,4 @@
-"""Evaluate a controller on a scenario: the metrics file of DESIGN §4 and a plot of the run.
+"""Evaluate a controller on a scenario: the metrics file of docs/architecture.md §4 and a plot of the run.
 
 Metrics (`head_error_deg`, `gaze_error_deg`: rms/p95/max; `collapsed`; `realtime_factor`; `controller`) plus what
 a reader needs to judge step and face scenarios: the settle time of each gaze step (the head error falls under

@@ -1,4 +1,4 @@
-"""Pose grids (DESIGN §3) and their deterministic split into shards.
+"""Pose grids (docs/architecture.md §3) and their deterministic split into shards.
 
 A grid is four axes in degrees: head yaw and pitch relative to the shoulder base, shoulder pitch and roll. A
 *head pose* is one (pitch, yaw) pair, numbered pitch-major; a *tilt* is one (shoulder pitch, roll) pair, numbered
@@ -159,7 +159,8 @@ def _grid(name: str, head: tuple[float, float, float], shoulders: tuple[float, f
 
 
 GRIDS: dict[str, GridSpec] = {
-    # DESIGN §3: θ, φ ∈ [-50°, 50°] step 1°, shoulders ±25° step 5°: 101²·11² = 1,234,321 poses, 301 shards.
+    # docs/architecture.md §3: θ, φ ∈ [-50°, 50°] step 1°, shoulders ±25° step 5°: 101²·11² = 1,234,321 poses, 301
+    # shards.
     "paper": _grid("paper", (-50.0, 50.0, 1.0), (-25.0, 25.0, 5.0), 34),
     # 41²·11² = 203,401 poses in 50 shards: the paper's shoulder grid at 2.5° head steps (the demo's dataset).
     "small": _grid("small", (-50.0, 50.0, 2.5), (-25.0, 25.0, 5.0), 34),

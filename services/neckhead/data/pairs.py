@@ -1,4 +1,5 @@
-"""Training pairs (Nakada & Terzopoulos 2015, DESIGN §3): (current pose i, target pose j) at one shoulder tilt.
+"""Training pairs (Nakada & Terzopoulos 2015, docs/architecture.md §3): (current pose i, target pose j) at one
+shoulder tilt.
 
 A pair joins two feasible poses with the same tilt (same `tilt_index`, so the same shoulder base). The network's
 output is the 72 activations that hold pose j; its input is one of three variants (`PairInputs`):

@@ -1,4 +1,5 @@
-"""The Celery app of the data farm, configured from `DatagenSettings` (see DESIGN §6 for the reliability rules).
+"""The Celery app of the data farm, configured from `DatagenSettings` (see docs/architecture.md §6 for the reliability
+rules).
 
 Workers: `celery -A neckhead.datagen.app worker` (or `neckhead worker`). With `NECKHEAD_BROKER_URL` unset the app
 uses the embedded farm: kombu's filesystem transport in `NECKHEAD_EMBEDDED_DIR`, polled every 20 ms.

@@ -1,5 +1,5 @@
 """Facial expression from the doll's motion: awe when it rises above the head, anger when it is shaken, pleasure
-when it is held calmly at eye level (DESIGN §3), as blend weights that sum to 1.
+when it is held calmly at eye level (docs/architecture.md §3), as blend weights that sum to 1.
 
 Each control tick the estimator sees only the doll's position and the eyes' midpoint (world frame, metres) and
 keeps its own short history of the doll. That history is resampled on a fixed 20 ms grid before it is

@@ -10,7 +10,7 @@ MuJoCo steps with activation dynamics on, and the kinematic eyes follow the targ
 
 A run stops early, reported as collapsed with its time and reason, when the state turns non-finite, a neck joint
 sits at its limit for over `collapse_joint_limit_s`, or the head error exceeds `collapse_head_error_deg` for over
-`collapse_head_error_s` (DESIGN §4). Nothing here knows about networks: controllers implement
+`collapse_head_error_s` (docs/architecture.md §4). Nothing here knows about networks: controllers implement
 `VoluntaryController` (the ONNX and inference-API ones live in `neckhead.control`).
 """
 
@@ -43,7 +43,8 @@ Setpoint = Literal["sensed", "level"]
 
 @dataclass(frozen=True)
 class LoopSettings:
-    """Loop timing, reflex gains, look-ahead bound and collapse rules (DESIGN §5: kp 50, kd 2, 10°, 100 Hz)."""
+    """Loop timing, reflex gains, look-ahead bound and collapse rules (docs/architecture.md §5: kp 50, kd 2, 10°, 100
+    Hz)."""
 
     physics_dt_s: float = 0.001
     control_hz: float = 100.0

@@ -1,6 +1,6 @@
 """Scenarios: a scripted doll (the gaze target) and shoulder-base path, the input of every closed-loop run.
 
-A scenario file (DESIGN §4) is JSON::
+A scenario file (docs/architecture.md §4) is JSON::
 
     {"name": "level_doll_orbit", "duration_s": 20, "dt_s": 0.001,            # dt_s optional (physics step)
      "description": "...", "tags": ["level"],                               # optional
@@ -146,7 +146,7 @@ class Scenario:
     shoulder_keys: np.ndarray
     """(m, 3) float64: t_s, pitch_deg, roll_deg, m >= 1; read-only."""
     dt_s: float | None = None
-    """Physics step override (DESIGN: optional "dt_s")."""
+    """Physics step override (the scenario format of docs/architecture.md §4: optional "dt_s")."""
     description: str = ""
     tags: tuple[str, ...] = ()
     expect_expressions: tuple[tuple[float, float, str], ...] = ()

@@ -2,7 +2,7 @@
 
 The loop reads top to bottom in named phases:
 
-    0. load      open and verify the dataset, split it by head pose, build the pair samplers (DESIGN §3)
+    0. load      open and verify the dataset, split it by head pose, build the pair samplers (docs/architecture.md §3)
     1. pretrain  (sda only) greedy layer-wise: train layer k as a tied-weight denoising autoencoder on the codes of
                  layers < k, masking noise 0.1 (paper §3)
     2. finetune  the whole network, MSE on the 72 activations, early stopping on the validation loss

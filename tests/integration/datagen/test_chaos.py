@@ -1,6 +1,7 @@
 """Chaos: kill a worker mid-job, restart Redis mid-job, a shard that crashes its worker every time.
 
-Each test checks the promise of DESIGN §6: at-least-once delivery with exactly-once effects, so the dataset is
+Each test checks the promise of docs/architecture.md §6: at-least-once delivery with exactly-once effects, so the
+dataset is
 byte-identical to a serial run, or the manifest says exactly which shards were given up.
 """
 

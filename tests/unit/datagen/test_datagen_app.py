@@ -1,4 +1,4 @@
-"""The Celery app carries DESIGN §6's reliability settings, consistently derived from DatagenSettings."""
+"""The Celery app carries docs/architecture.md §6's reliability settings, consistently derived from DatagenSettings."""
 
 from __future__ import annotations
 
