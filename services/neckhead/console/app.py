@@ -15,7 +15,7 @@ import hmac
 import json
 import re
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
@@ -30,10 +30,10 @@ from pydantic import BaseModel, ConfigDict, Field
 from neckhead import __version__
 from neckhead.console.errors import ApiError, install_error_handlers
 from neckhead.console.farm import FarmReader, dataset_summary, job_view
-from neckhead.console.hub import Hub
+from neckhead.console.hub import Hub, Subscriber
 from neckhead.console.jobs import JobLauncher
 from neckhead.console.settings import ConsoleSettings
-from neckhead.data.grid import GRIDS, GridError, parse_grid
+from neckhead.data.grid import GRIDS, GridError, GridSpec, parse_grid
 from neckhead.errors import NeckheadError
 from neckhead.modelcard.registry import Registry, RegistryError, check_name
 from neckhead.trainer_service.runs import FINAL, Runs, runs_store
@@ -235,6 +235,27 @@ PLACEHOLDER = """<!doctype html><html><head><meta charset="utf-8"><title>neckhea
 
 def create_app(settings: ConsoleSettings) -> FastAPI:
     console = Console(settings)
+    app = FastAPI(title="neckhead console", version=__version__, lifespan=_lifespan(console),
+                  description="The data farm's and the trainer's dashboard backend.")
+    app.state.console = console
+    install_error_handlers(app)
+
+    def admin(request: Request) -> None:
+        _check_admin(console, request)
+
+    guard = [Depends(admin)]
+    _add_health_route(app, console)
+    _add_job_routes(app, console, guard)
+    _add_run_routes(app, console, guard)
+    _add_model_routes(app, console, guard)
+    _add_worker_route(app, console)
+    _add_events_route(app, console)
+    _mount_web(app, settings.web_dir)
+    return app
+
+
+def _lifespan(console: Console) -> Callable[[FastAPI], contextlib.AbstractAsyncContextManager[None]]:
+    """The hub runs while the app does; the HTTP client to the inference API closes with it."""
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -245,22 +266,21 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
             await console.hub.stop()
             await console.http.aclose()
 
-    app = FastAPI(title="neckhead console", version=__version__, lifespan=lifespan,
-                  description="The data farm's and the trainer's dashboard backend.")
-    app.state.console = console
-    install_error_handlers(app)
+    return lifespan
 
-    def admin(request: Request) -> None:
-        _check_admin(console, request)
 
-    guard = [Depends(admin)]
-
+def _add_health_route(app: FastAPI, console: Console) -> None:
     @app.get("/v1/health", tags=["ops"])
     def health() -> dict[str, Any]:
-        return {"status": "ok", "version": __version__, "env": settings.env,
+        return {"status": "ok", "version": __version__, "env": console.settings.env,
                 "broker_url": console.train_settings.describe_broker(), **console.hub.health()}
 
-    # --- datagen jobs ---
+
+# --- datagen jobs ---
+def _add_job_routes(app: FastAPI, console: Console, guard: list[Any]) -> None:
+    """/v1/jobs: the datasets under data_root (and jobs still starting), start one, resume one."""
+    settings = console.settings
+
     @app.get("/v1/jobs", tags=["jobs"])
     def list_jobs() -> dict[str, Any]:
         jobs = [console.job(p) for p in console.dataset_dirs()]
@@ -280,21 +300,7 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
 
     @app.post("/v1/jobs", tags=["jobs"], status_code=202, dependencies=guard)
     def start_job(body: JobIn) -> dict[str, Any]:
-        if body.grid not in GRIDS and "=" not in body.grid:
-            raise ApiError(422, f"unknown grid {body.grid!r}: choose {', '.join(sorted(GRIDS))} or an inline "
-                           "head=A:B:S,shoulders=A:B:S,shard=K", field="grid")
-        try:
-            grid = parse_grid(body.grid)
-        except (GridError, NeckheadError, ValueError) as exc:
-            raise ApiError(422, str(exc), field="grid") from exc
-        if body.model is not None and not Path(body.model.mjcf).is_file():
-            raise ApiError(422, f"MJCF file not found: {body.model.mjcf}", field="model.mjcf")
-        out = settings.data_root / body.name
-        if out.exists() and any(out.iterdir()):
-            raise ApiError(409, f"{out} already holds data: resume it (POST /v1/jobs/{body.name}/resume) or choose "
-                           "another name", field="name")
-        if console.launcher.running(body.name):
-            raise ApiError(409, f"job {body.name} is already starting", field="name")
+        grid, out = _check_job(console, body)
         _require_broker(console)
         settings.data_root.mkdir(parents=True, exist_ok=True)
         proc = console.launcher.start(body.name, out, body.grid, body.model.model_dump() if body.model else None)
@@ -312,18 +318,34 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
         proc = console.launcher.resume(job_id, path)
         return {"id": job_id, "out": str(path), "process": proc.view()}
 
-    # --- training runs ---
+
+def _check_job(console: Console, body: JobIn) -> tuple[GridSpec, Path]:
+    """A new job's grid and output directory, or the ApiError that refuses it (nothing changed)."""
+    if body.grid not in GRIDS and "=" not in body.grid:
+        raise ApiError(422, f"unknown grid {body.grid!r}: choose {', '.join(sorted(GRIDS))} or an inline "
+                       "head=A:B:S,shoulders=A:B:S,shard=K", field="grid")
+    try:
+        grid = parse_grid(body.grid)
+    except (GridError, NeckheadError, ValueError) as exc:
+        raise ApiError(422, str(exc), field="grid") from exc
+    if body.model is not None and not Path(body.model.mjcf).is_file():
+        raise ApiError(422, f"MJCF file not found: {body.model.mjcf}", field="model.mjcf")
+    out = console.settings.data_root / body.name
+    if out.exists() and any(out.iterdir()):
+        raise ApiError(409, f"{out} already holds data: resume it (POST /v1/jobs/{body.name}/resume) or choose "
+                       "another name", field="name")
+    if console.launcher.running(body.name):
+        raise ApiError(409, f"job {body.name} is already starting", field="name")
+    return grid, out
+
+
+# --- training runs ---
+def _add_run_routes(app: FastAPI, console: Console, guard: list[Any]) -> None:
+    """/v1/runs: the runs (queue records and run directories), one run's detail, submit, cancel."""
+
     @app.get("/v1/runs", tags=["runs"])
     def list_runs() -> dict[str, Any]:
-        records: dict[str, dict[str, Any]] = {}
-        if console.broker_up():
-            with contextlib.suppress(redis.RedisError, OSError):
-                records = {r["id"]: r for r in console.runs.records() if isinstance(r.get("id"), str)}
-        dirs = {p.name: p for p in (settings.runs_root.iterdir() if settings.runs_root.is_dir() else [])
-                if p.is_dir()}
-        ids = sorted(set(records) | set(dirs))
-        runs = [console.run_summary(i, console.run_dir_of(i, records.get(i)), records.get(i)) for i in ids]
-        return {"runs": runs, "broker": console.hub.broker}
+        return _list_runs(console)
 
     @app.get("/v1/runs/{run_id}", tags=["runs"])
     def get_run(run_id: str) -> dict[str, Any]:
@@ -332,46 +354,15 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
         record = console.record(run_id)
         run_dir = console.run_dir_of(run_id, record)
         if record is None and not run_dir.is_dir():
-            raise ApiError(404, f"no run {run_id!r} (not in the queue's records, not under {settings.runs_root})",
-                           field="id")
-        events = _read_events(run_dir / "progress.jsonl")
-        history = [e for e in events if e.get("event") == "epoch"]
-        phase = next((e.get("phase") for e in reversed(events) if e.get("phase")), None)
-        config = _read_json(run_dir / "config.json")
-        return {**console.run_summary(run_id, run_dir, record), "record": record, "phase": phase,
-                "config": (config or {}).get("config") if isinstance(config, dict) else (record or {}).get("config"),
-                "dataset": (config or {}).get("dataset") if isinstance(config, dict) else (record or {}).get("data"),
-                "history": history, "events": events[-50:], "metrics": _read_json(run_dir / "metrics.json"),
-                "card": _read_json(run_dir / "model.json")}
+            raise ApiError(404, f"no run {run_id!r} (not in the queue's records, not under "
+                           f"{console.settings.runs_root})", field="id")
+        return _run_detail(console, run_id, run_dir, record)
 
     @app.post("/v1/runs", tags=["runs"], status_code=202, dependencies=guard)
     def submit(body: RunIn) -> dict[str, Any]:
-        data = settings.data_root / body.data
-        if dataset_summary(data) is None:
-            raise ApiError(422, f"no dataset {body.data!r} under {settings.data_root}", field="data")
+        request = _run_request(console, body)
         try:
-            config = check_config(body.config)
-        except RunSpecError as exc:
-            raise ApiError(422, str(exc), field=exc.field) from exc
-        if body.register_as is not None:
-            try:
-                check_name(body.register_as.name)
-            except RegistryError as exc:
-                raise ApiError(422, str(exc), field="register.name") from exc
-        run_dir = settings.runs_root / body.id
-        holds = run_dir.is_dir() and any(run_dir.iterdir())
-        if holds and not body.resume:
-            raise ApiError(409, f"run {body.id} exists: pass resume: true to continue it, or choose another id",
-                           field="id")
-        if body.resume and not (run_dir / "checkpoint.pt").is_file():
-            raise ApiError(409, f"resume: run {body.id} has no checkpoint to continue from", field="resume")
-        _require_broker(console)
-        request = RunRequest(run_dir=str(run_dir.resolve()), data=str(data.resolve()), config=config,
-                             verify_data=body.verify_data,
-                             register_dir=str(settings.registry_dir.resolve()) if body.register_as else None,
-                             register_name=body.register_as.name if body.register_as else None)
-        try:
-            settings.runs_root.mkdir(parents=True, exist_ok=True)
+            console.settings.runs_root.mkdir(parents=True, exist_ok=True)
             record = submit_run(console.train_settings, request, console.runs)
         except RunConflictError as exc:
             raise ApiError(409, str(exc), field="id") from exc
@@ -392,62 +383,135 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
         except SubmitError as exc:
             raise ApiError(409, str(exc), field="id") from exc
 
-    # --- models ---
+
+def _list_runs(console: Console) -> dict[str, Any]:
+    runs_root = console.settings.runs_root
+    records: dict[str, dict[str, Any]] = {}
+    if console.broker_up():
+        with contextlib.suppress(redis.RedisError, OSError):
+            records = {r["id"]: r for r in console.runs.records() if isinstance(r.get("id"), str)}
+    dirs = {p.name: p for p in (runs_root.iterdir() if runs_root.is_dir() else []) if p.is_dir()}
+    ids = sorted(set(records) | set(dirs))
+    runs = [console.run_summary(i, console.run_dir_of(i, records.get(i)), records.get(i)) for i in ids]
+    return {"runs": runs, "broker": console.hub.broker}
+
+
+def _run_detail(console: Console, run_id: str, run_dir: Path, record: dict[str, Any] | None) -> dict[str, Any]:
+    events = _read_events(run_dir / "progress.jsonl")
+    history = [e for e in events if e.get("event") == "epoch"]
+    phase = next((e.get("phase") for e in reversed(events) if e.get("phase")), None)
+    config = _read_json(run_dir / "config.json")
+    return {**console.run_summary(run_id, run_dir, record), "record": record, "phase": phase,
+            "config": (config or {}).get("config") if isinstance(config, dict) else (record or {}).get("config"),
+            "dataset": (config or {}).get("dataset") if isinstance(config, dict) else (record or {}).get("data"),
+            "history": history, "events": events[-50:], "metrics": _read_json(run_dir / "metrics.json"),
+            "card": _read_json(run_dir / "model.json")}
+
+
+def _run_request(console: Console, body: RunIn) -> RunRequest:
+    """What a submitted run asks the train queue for, or the ApiError that refuses it (nothing changed)."""
+    settings = console.settings
+    data = settings.data_root / body.data
+    if dataset_summary(data) is None:
+        raise ApiError(422, f"no dataset {body.data!r} under {settings.data_root}", field="data")
+    try:
+        config = check_config(body.config)
+    except RunSpecError as exc:
+        raise ApiError(422, str(exc), field=exc.field) from exc
+    if body.register_as is not None:
+        try:
+            check_name(body.register_as.name)
+        except RegistryError as exc:
+            raise ApiError(422, str(exc), field="register.name") from exc
+    run_dir = settings.runs_root / body.id
+    holds = run_dir.is_dir() and any(run_dir.iterdir())
+    if holds and not body.resume:
+        raise ApiError(409, f"run {body.id} exists: pass resume: true to continue it, or choose another id",
+                       field="id")
+    if body.resume and not (run_dir / "checkpoint.pt").is_file():
+        raise ApiError(409, f"resume: run {body.id} has no checkpoint to continue from", field="resume")
+    _require_broker(console)
+    return RunRequest(run_dir=str(run_dir.resolve()), data=str(data.resolve()), config=config,
+                      verify_data=body.verify_data,
+                      register_dir=str(settings.registry_dir.resolve()) if body.register_as else None,
+                      register_name=body.register_as.name if body.register_as else None)
+
+
+# --- models ---
+def _add_model_routes(app: FastAPI, console: Console, guard: list[Any]) -> None:
+    """/v1/models: the registry with what the inference API serves; promote through the inference API."""
+
     @app.get("/v1/models", tags=["models"])
     async def list_models() -> dict[str, Any]:
+        settings = console.settings
         registry = Registry(settings.registry_dir)
         served, inference = await _served(console)
-        models: list[dict[str, Any]] = []
-        for name, _numbers in registry.list().items():
-            try:
-                versions = registry.versions(name)
-                promoted = registry.promoted(name)
-            except RegistryError as exc:
-                models.append({"name": name, "error": str(exc)})
-                continue
-            models.append({"name": name, "promoted": promoted, "served": served.get(name),
-                           "versions": [{"version": v.version, "arch": v.card.get("arch"),
-                                         "preset": v.card.get("preset"), "created_utc": v.card.get("created_utc"),
-                                         "metrics": v.card.get("metrics", {}),
-                                         "dataset": v.card.get("dataset", {}).get("id")} for v in versions]})
+        models = [_model_entry(registry, name, served) for name in registry.list()]
         return {"models": models, "registry": str(settings.registry_dir), "inference": inference}
 
     @app.post("/v1/models/{name}/promote", tags=["models"], dependencies=guard)
     async def promote(name: str, request: Request, body: PromoteIn | None = None) -> Response:
         body = body or PromoteIn()
-        registry = Registry(settings.registry_dir)
-        try:
-            numbers = registry.list().get(check_name(name))
-        except RegistryError as exc:
-            raise ApiError(404, str(exc), field="name") from exc
-        if not numbers:
-            raise ApiError(404, f"no model {name!r} in the registry at {settings.registry_dir}", field="name")
-        if body.version is not None and body.version not in numbers:
-            raise ApiError(404, f"model {name!r} has no v{body.version} (versions: "
-                           f"{', '.join(f'v{n}' for n in numbers)})", field="version")
-        headers = {"Content-Type": "application/json"}
-        key = settings.api_key.get_secret_value() if settings.api_key is not None else None
-        forwarded = request.headers.get("authorization")
-        if key:
-            headers["Authorization"] = f"Bearer {key}"
-        elif forwarded:
-            headers["Authorization"] = forwarded
-        url = f"{settings.inference_url.rstrip('/')}/v1/models/{name}/promote"
-        try:
-            upstream = await console.http.post(url, content=json.dumps({"version": body.version}), headers=headers)
-        except httpx.HTTPError as exc:
-            raise ApiError(502, f"the inference API at {settings.inference_url} did not answer: {exc}") from exc
-        try:
-            payload = upstream.json()
-        except ValueError:
-            payload = {"detail": upstream.text[:500]}
-        if upstream.status_code >= 400:
-            status = upstream.status_code if upstream.status_code < 500 else 502
-            raise ApiError(status, f"the inference API refused the promotion: {payload.get('detail', payload)}",
-                           field="version" if upstream.status_code in (404, 409) else None)
+        _check_promotion(console, name, body.version)
+        payload = await _forward_promotion(console, name, body.version, request.headers.get("authorization"))
         return JSONResponse(payload)
 
-    # --- workers ---
+
+def _model_entry(registry: Registry, name: str, served: dict[str, int | None]) -> dict[str, Any]:
+    try:
+        versions = registry.versions(name)
+        promoted = registry.promoted(name)
+    except RegistryError as exc:
+        return {"name": name, "error": str(exc)}
+    return {"name": name, "promoted": promoted, "served": served.get(name),
+            "versions": [{"version": v.version, "arch": v.card.get("arch"),
+                          "preset": v.card.get("preset"), "created_utc": v.card.get("created_utc"),
+                          "metrics": v.card.get("metrics", {}),
+                          "dataset": v.card.get("dataset", {}).get("id")} for v in versions]}
+
+
+def _check_promotion(console: Console, name: str, version: int | None) -> None:
+    """A 404 naming the field unless the registry holds the model (and the version asked for)."""
+    registry_dir = console.settings.registry_dir
+    try:
+        numbers = Registry(registry_dir).list().get(check_name(name))
+    except RegistryError as exc:
+        raise ApiError(404, str(exc), field="name") from exc
+    if not numbers:
+        raise ApiError(404, f"no model {name!r} in the registry at {registry_dir}", field="name")
+    if version is not None and version not in numbers:
+        raise ApiError(404, f"model {name!r} has no v{version} (versions: "
+                       f"{', '.join(f'v{n}' for n in numbers)})", field="version")
+
+
+async def _forward_promotion(console: Console, name: str, version: int | None, forwarded: str | None) -> Any:
+    """POST the promotion to the inference API (with the console's admin key, else the caller's); its JSON body,
+    or the ApiError that says why it did not happen (its 5xx and no answer are a 502)."""
+    settings = console.settings
+    headers = {"Content-Type": "application/json"}
+    key = settings.api_key.get_secret_value() if settings.api_key is not None else None
+    if key:
+        headers["Authorization"] = f"Bearer {key}"
+    elif forwarded:
+        headers["Authorization"] = forwarded
+    url = f"{settings.inference_url.rstrip('/')}/v1/models/{name}/promote"
+    try:
+        upstream = await console.http.post(url, content=json.dumps({"version": version}), headers=headers)
+    except httpx.HTTPError as exc:
+        raise ApiError(502, f"the inference API at {settings.inference_url} did not answer: {exc}") from exc
+    try:
+        payload = upstream.json()
+    except ValueError:
+        payload = {"detail": upstream.text[:500]}
+    if upstream.status_code >= 400:
+        status = upstream.status_code if upstream.status_code < 500 else 502
+        raise ApiError(status, f"the inference API refused the promotion: {payload.get('detail', payload)}",
+                       field="version" if upstream.status_code in (404, 409) else None)
+    return payload
+
+
+# --- workers ---
+def _add_worker_route(app: FastAPI, console: Console) -> None:
     @app.get("/v1/workers", tags=["ops"])
     def workers() -> dict[str, Any]:
         out: dict[str, Any] = {"broker": console.hub.broker, "queues": {}}
@@ -462,37 +526,38 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
                          "train": {"alive": len(train), "workers": train}}
         return out
 
-    # --- server push ---
+
+# --- server push ---
+def _add_events_route(app: FastAPI, console: Console) -> None:
     @app.get("/v1/events", tags=["events"], response_class=StreamingResponse)
     async def events(request: Request) -> StreamingResponse:
         hub = console.hub
         sub = hub.subscribe()
-
-        async def stream() -> AsyncIterator[str]:
-            try:
-                yield "retry: 1000\n\n"
-                yield hub.frame("health", hub.health())
-                while True:
-                    try:
-                        item = await asyncio.wait_for(sub.queue.get(), 15.0)
-                    except TimeoutError:
-                        if await request.is_disconnected():
-                            return
-                        yield f": ping {time.time():.0f}\n\n"
-                        continue
-                    if item is None:
-                        return
-                    yield item
-                    if sub.overflowed and sub.queue.empty():
-                        return
-            finally:
-                hub.unsubscribe(sub)
-
-        return StreamingResponse(stream(), media_type="text/event-stream",
+        return StreamingResponse(_event_stream(hub, sub, request), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
 
-    _mount_web(app, settings.web_dir)
-    return app
+
+async def _event_stream(hub: Hub, sub: Subscriber, request: Request) -> AsyncIterator[str]:
+    """One SSE client's frames: the retry hint, the health now, then the hub's events (a ping every 15 s of
+    quiet); ends when the client goes, the hub stops, or the client fell behind its queue."""
+    try:
+        yield "retry: 1000\n\n"
+        yield hub.frame("health", hub.health())
+        while True:
+            try:
+                item = await asyncio.wait_for(sub.queue.get(), 15.0)
+            except TimeoutError:
+                if await request.is_disconnected():
+                    return
+                yield f": ping {time.time():.0f}\n\n"
+                continue
+            if item is None:
+                return
+            yield item
+            if sub.overflowed and sub.queue.empty():
+                return
+    finally:
+        hub.unsubscribe(sub)
 
 
 def _require_broker(console: Console) -> None:
