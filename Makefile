@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.setup-stamp
 # The browser viewer (web/): node_modules from the lock file, then web/dist (rebuilt when a source changes).
 WEB_STAMP := web/node_modules/.setup-stamp
-WEB_SOURCES := $(shell find web/src web/index.html web/vite.config.ts web/tsconfig.json -type f 2>/dev/null)
+WEB_SOURCES := $(shell find web/src web/console web/index.html web/vite.config.ts web/tsconfig.json -type f 2>/dev/null)
 
 .PHONY: setup demo test lint typecheck unit integration generated web-test chromium proto clean \
 	bench bench-statics bench-datagen bench-train bench-sim bench-api bench-stream bench-console

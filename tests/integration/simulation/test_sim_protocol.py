@@ -12,8 +12,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from conftest import Proc, start_inference, start_sim
-from helpers import create, next_of, open_stream, recv, send
+from helpers import Proc, create, next_of, open_stream, recv, send, start_inference, start_sim
 from inference_fixtures import ModelSet
 from websockets.exceptions import ConnectionClosed
 
@@ -126,6 +125,8 @@ def test_rest_validates_before_starting(sim: Proc) -> None:
     assert httpx.get(f"{sim.url}/v1/models/neck72/meshes").json()["meshes"] == []
     assert {c["name"] for c in httpx.get(f"{sim.url}/v1/controllers").json()} >= {"oracle", "reflex", "sda"}
     assert any(sc["default"] for sc in httpx.get(f"{sim.url}/v1/scenarios").json())
+    foreign = httpx.post(f"{sim.url}/v1/sessions", json={"controller": "http://127.0.0.2:1/other"})
+    assert foreign.status_code == 422 and foreign.json()["field"] == "controller"
 
 
 def test_beyond_max_sessions_is_429(sim: Proc) -> None:

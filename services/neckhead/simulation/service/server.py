@@ -58,6 +58,22 @@ def problem(status: int, title: str, detail: str, field: str | None = None) -> J
     return JSONResponse(body, status_code=status, media_type=PROBLEM)
 
 
+def same_api_controller(spec: str, named: dict[str, str]) -> str | None:
+    """A name for `spec` when it is another model on an inference API that a named controller already uses (the
+    dashboard's "open in viewer" on a registry version), else None: a session never calls an arbitrary URL."""
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(spec)
+    model = parts.path.strip("/")
+    if parts.scheme not in ("http", "https") or not model or "/" in model:
+        return None
+    bases = {urlsplit(v)._replace(path="", query="", fragment="").geturl() for v in named.values()
+             if v.startswith(("http://", "https://"))}
+    if parts._replace(path="", query="", fragment="").geturl() not in bases:
+        return None
+    return model if model not in named else spec
+
+
 class CreateSession(BaseModel):
     model_config = ConfigDict(extra="forbid")
     model: str | None = None
@@ -136,8 +152,13 @@ class Hub:
         if model not in REGISTRY:
             raise ApiError(404, "unknown model", f"unknown model {model!r}; one of {', '.join(REGISTRY)}", "model")
         if controller not in named:
-            raise ApiError(422, "unknown controller", f"unknown controller {controller!r}; one of "
-                           f"{', '.join(named)}", "controller")
+            extra = same_api_controller(controller, named)
+            if extra is None:
+                raise ApiError(422, "unknown controller", f"unknown controller {controller!r}; one of "
+                               f"{', '.join(named)}, or http://HOST:PORT/MODEL[@vN] on an inference API of theirs",
+                               "controller")
+            named = {**named, extra: controller}
+            controller = extra
         if scenario not in scenario_names():
             raise ApiError(404, "unknown scenario", f"unknown scenario {scenario!r}; one of "
                            f"{', '.join(scenario_names())}", "scenario")
