@@ -16,38 +16,11 @@ from collections.abc import Callable
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from neckhead.inference.errors import error_response
+from neckhead.ratelimit import TokenBuckets
+
+__all__ = ["RateLimitMiddleware", "TokenBuckets"]
 
 EXEMPT_PREFIXES = ("/v2/health/", "/metrics")
-MAX_CLIENTS = 65_536
-"""Buckets kept; past this, the full (idle) ones are dropped, a full bucket being the same as a new one."""
-
-
-class TokenBuckets:
-    """One bucket per key: `rate` tokens a second up to `burst`; `take` answers 0 (allowed) or the seconds to wait."""
-
-    def __init__(self, rate: float, burst: int, clock: Callable[[], float] = time.monotonic,
-                 max_clients: int = MAX_CLIENTS) -> None:
-        self.rate, self.burst, self.clock, self.max_clients = rate, float(burst), clock, max_clients
-        self._buckets: dict[str, tuple[float, float]] = {}  # key -> (tokens, time of that count)
-
-    def take(self, key: str) -> float:
-        now = self.clock()
-        tokens, then = self._buckets.get(key, (self.burst, now))
-        tokens = min(self.burst, tokens + (now - then) * self.rate)
-        if tokens >= 1.0:
-            if key not in self._buckets and len(self._buckets) >= self.max_clients:
-                self._prune(now)
-            self._buckets[key] = (tokens - 1.0, now)
-            return 0.0
-        self._buckets[key] = (tokens, now)
-        return (1.0 - tokens) / self.rate
-
-    def _prune(self, now: float) -> None:
-        full_after = self.burst / self.rate
-        self._buckets = {k: v for k, v in self._buckets.items() if now - v[1] < full_after}
-        if len(self._buckets) >= self.max_clients:  # all busy: forget the oldest half rather than grow
-            keep = sorted(self._buckets.items(), key=lambda kv: kv[1][1])[len(self._buckets) // 2:]
-            self._buckets = dict(keep)
 
 
 class RateLimitMiddleware:

@@ -19,6 +19,7 @@ import asyncio
 import contextlib
 import itertools
 import logging
+import math
 import os
 import secrets
 import time
@@ -33,6 +34,7 @@ from fastapi.responses import JSONResponse, PlainTextResponse, Response
 from pydantic import BaseModel, ConfigDict, ValidationError
 from starlette.websockets import WebSocketDisconnect
 
+from neckhead.ratelimit import TokenBuckets
 from neckhead.simulation.scenario import scenario_names
 from neckhead.simulation.service import stream
 from neckhead.simulation.service.runner import SessionHandle, SessionStartError, start_session
@@ -312,10 +314,20 @@ def _add_health_routes(app: FastAPI, hub: Hub, settings: SimSettings) -> None:
 
 
 def _add_session_routes(app: FastAPI, hub: Hub) -> None:
-    """/v1/sessions: create, list, describe, delete, and a session's recording."""
+    """/v1/sessions: create (rate-limited per client address), list, describe, delete, and a session's recording."""
+    rate = hub.settings.session_rate_per_s
+    buckets = TokenBuckets(rate, hub.settings.session_burst) if rate > 0 else None
 
     @app.post("/v1/sessions", status_code=201)
     async def create(request: Request) -> JSONResponse:
+        if buckets is not None:
+            wait = buckets.take(request.client.host if request.client else "-")
+            if wait > 0:
+                retry = max(1, math.ceil(wait))
+                response = problem(429, "too many new sessions", f"at most {rate:g} new sessions a second from one "
+                                   f"address (bursts of {hub.settings.session_burst}); retry in {retry} s")
+                response.headers["Retry-After"] = str(retry)
+                return response
         raw = await request.body()
         try:
             body = CreateSession.model_validate_json(raw or b"{}")

@@ -57,6 +57,9 @@ class SimSettings(BaseSettings):
     recording_s: float = Field(600.0, gt=0, le=3600.0)
     start_timeout_s: float = Field(60.0, gt=0)
     log_level: Literal["debug", "info", "warning", "error"] = "info"
+    session_rate_per_s: float = Field(2.0, ge=0)
+    """New sessions a second one client address may create on average (0: no limit); 429 with Retry-After beyond."""
+    session_burst: int = Field(20, ge=1)
 
     @field_validator("controllers", mode="before")
     @classmethod

@@ -28,3 +28,20 @@ def test_anything_else_is_refused(spec: str) -> None:
 
 def test_without_an_api_controller_nothing_is_accepted() -> None:
     assert same_api_controller("http://127.0.0.1:8000/sda-fast", {"oracle": "oracle"}) is None
+
+
+def test_session_creation_is_rate_limited_per_address_with_retry_after() -> None:
+    from fastapi.testclient import TestClient
+
+    from neckhead.simulation.service.server import create_app
+    from neckhead.simulation.service.settings import SimSettings
+
+    app = create_app(SimSettings(session_rate_per_s=0.01, session_burst=2, max_sessions=1))
+    with TestClient(app) as client:
+        # refused for another reason (an unknown scenario) still spends a token: the limit is on attempts
+        answers = [client.post("/v1/sessions", json={"scenario": "no-such-scenario"}) for _ in range(3)]
+        assert [a.status_code for a in answers] == [404, 404, 429]
+        limited = answers[-1]
+        assert limited.headers["content-type"].startswith("application/problem+json")
+        assert int(limited.headers["Retry-After"]) >= 1
+        assert client.get("/v1/sessions").status_code == 200  # reads are not limited
