@@ -228,6 +228,7 @@ def test_workers_scale_and_stop_within_their_grace_period(compose: dict[str, Any
 def test_service_commands_are_real_neckhead_commands(compose: dict[str, Any]) -> None:
     parser = build_parser()
     commands = parser._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    assert commands is not None
     for service in compose["services"].values():
         if "build" not in service:
             continue

@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 
 from neckhead.biomech import names
-from neckhead.biomech.anatomy import Anatomy, AnatomyError, load_anatomy, parse_anatomy
+from neckhead.biomech.anatomy import Anatomy, AnatomyError, Body, Eye, Joint, Muscle, load_anatomy, parse_anatomy
 
 IK_FRACTION_ROUNDING = 8 * 0.0005
 """The published per-level fractions are rounded to 3 decimals: 8 levels can sum off 1 by at most this."""
@@ -55,7 +55,7 @@ def test_right_muscles_lie_on_the_right_side(anatomy: Anatomy) -> None:
 
 
 def test_every_row_has_a_source(anatomy: Anatomy) -> None:
-    rows = [*anatomy.bodies, *anatomy.joints, *anatomy.eyes, *anatomy.muscles]
+    rows: list[Body | Joint | Eye | Muscle] = [*anatomy.bodies, *anatomy.joints, *anatomy.eyes, *anatomy.muscles]
     empty = [row.name for row in rows if not row.source.strip()]
     assert empty == []
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -12,7 +13,7 @@ from scipy.optimize import linprog
 from neckhead.biomech import names
 from neckhead.biomech.ik import PoseRangeError
 from neckhead.biomech.model import NeckModel
-from neckhead.biomech.statics import StaticOptimizer, StaticProblem, StaticsResult, StaticsSettings
+from neckhead.biomech.statics import Solver, StaticOptimizer, StaticProblem, StaticsResult, StaticsSettings
 
 TOL_NM = 1e-6
 ANTAGONIST_POSES_DEG = ((0.0, 0.0), (40.0, 0.0), (0.0, 40.0), (-50.0, -50.0))
@@ -60,13 +61,14 @@ def optimizer(neck72: NeckModel) -> StaticOptimizer:
 
 def test_settings_reject_unknown_solver() -> None:
     with pytest.raises(ValueError, match="unknown solver"):
-        StaticsSettings(solver="cvxpy")
+        StaticsSettings(solver="cvxpy")  # type: ignore[arg-type]  # the wrong value on purpose
 
 
 @pytest.mark.parametrize("field", ["feasibility_tol_nm", "infeasible_penalty"])
 def test_settings_reject_non_positive_tolerances(field: str) -> None:
+    bad: dict[str, Any] = {field: 0.0}
     with pytest.raises(ValueError, match="positive"):
-        StaticsSettings(**{field: 0.0})
+        StaticsSettings(**bad)
 
 
 def test_problem_has_one_row_per_neck_dof_and_one_column_per_muscle(optimizer: StaticOptimizer,
@@ -125,7 +127,7 @@ def test_fresh_optimizers_give_bitwise_identical_activations(neck72: NeckModel,
 
 
 @pytest.mark.parametrize("solver", ["osqp", "quadprog"])
-def test_solvers_agree_with_daqp(neck72: NeckModel, solver: str) -> None:
+def test_solvers_agree_with_daqp(neck72: NeckModel, solver: Solver) -> None:
     poses = [tuple(math.radians(v) for v in p) for p in SOLVER_POSES_DEG]
     reference = _solve_all(neck72, poses)
     other = _solve_all(neck72, poses, StaticsSettings(solver=solver))

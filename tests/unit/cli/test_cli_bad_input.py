@@ -294,7 +294,12 @@ def test_sim_starts_the_service_with_the_given_flags_only(monkeypatch: pytest.Mo
 
     calls: list[dict[str, Any]] = []
     fake = types.ModuleType("neckhead.simulation.service.server")
-    fake.run = lambda **kw: calls.append(kw) or 0  # type: ignore[attr-defined]
+
+    def run(**kw: Any) -> int:
+        calls.append(kw)
+        return 0
+
+    fake.run = run  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, "neckhead.simulation.service.server", fake)
     assert main(["sim", "--host", "0.0.0.0", "--port", "8765", "--controller", "oracle", "--model", "neck72"]) == 0
     assert main(["sim"]) == 0

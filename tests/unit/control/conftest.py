@@ -24,6 +24,6 @@ def tiny_runs(tiny_data: Path, tmp_path_factory: pytest.TempPathFactory) -> dict
     root = tmp_path_factory.mktemp("control-runs")
     runs = {}
     for arch in ("sda", "state", "shallow"):
-        cfg = preset_config(arch, "fast", **SMALL)  # type: ignore[arg-type]
+        cfg = preset_config(arch, "fast", **SMALL)
         runs[arch] = train_run(str(tiny_data), root / arch, cfg, progress=False, verify_data=False).run_dir
     return runs

@@ -30,7 +30,7 @@ def test_onnx_controller_answers_what_onnx_runtime_answers(model72: NeckModel, t
     np.testing.assert_array_equal(controller.activations(obs), want.astype(np.float64))
 
 
-def _world():  # type: ignore[no-untyped-def]
+def _world():
     from neckhead.simulation.loop import World
 
     return World(load_scenario("tilt_left_25"))

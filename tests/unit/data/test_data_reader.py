@@ -50,7 +50,7 @@ def test_local_shards_are_memory_mapped(tiny_dataset: Path) -> None:
     ds = Dataset(str(tiny_dataset))
     records = ds.read_shard(ds.shards[0])
     assert isinstance(records, np.memmap)
-    assert Path(records.filename) == tiny_dataset / SHARD0
+    assert records.filename is not None and Path(records.filename) == tiny_dataset / SHARD0
     assert len(records) == 99
 
 

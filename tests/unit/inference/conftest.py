@@ -6,6 +6,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from inference_fixtures import ModelSet, build_models, make_settings
 
@@ -24,7 +25,7 @@ def settings(models: ModelSet) -> InferenceSettings:
 
 
 @pytest.fixture(scope="session")
-def loaded_app(settings: InferenceSettings) -> object:
+def loaded_app(settings: InferenceSettings) -> FastAPI:
     """The app with every model loaded and warm before it starts (no lifespan needed)."""
     manager = build_manager(settings)
     manager.load_all(settings.models)
@@ -32,6 +33,6 @@ def loaded_app(settings: InferenceSettings) -> object:
 
 
 @pytest.fixture
-def client(loaded_app: object) -> Iterator[TestClient]:
-    with TestClient(loaded_app, raise_server_exceptions=False) as c:  # type: ignore[arg-type]
+def client(loaded_app: FastAPI) -> Iterator[TestClient]:
+    with TestClient(loaded_app, raise_server_exceptions=False) as c:
         yield c

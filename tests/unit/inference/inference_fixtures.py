@@ -93,6 +93,7 @@ def make_slow_model(directory: Path, like: Path, hidden: int = 2048, layers: int
 
     card = read_card(like / "model.json")
     n_in, n_out = card["inputs"][0]["shape"][-1], card["outputs"][0]["shape"][-1]
+    assert n_in is not None and n_out is not None  # only the batch dimension is None
     rng = np.random.default_rng(0)
     sizes = [n_in] + [hidden] * layers + [n_out]
     nodes, inits, prev = [], [], "input"

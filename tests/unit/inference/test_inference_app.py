@@ -110,7 +110,7 @@ def test_v1_activations_for_the_state_model_take_head_direction_and_gravity(clie
             "gravity_base": [0.1, 0.0, -math.sqrt(0.99)]}
     r = client.post("/v1/activations", content=orjson.dumps(body))
     assert r.status_code == 200, r.text
-    x = np.concatenate([np.asarray([5.0, 2.0, -10.0, 20.0]) * (math.pi / 180.0), body["gravity_base"]])  # type: ignore[list-item]
+    x = np.concatenate([np.asarray([5.0, 2.0, -10.0, 20.0]) * (math.pi / 180.0), body["gravity_base"]])
     expected = ort_run(onnx_of(models, STATE), x.astype(np.float32)[None, :])[0]
     assert np.array_equal(np.asarray(r.json()["activations"], dtype=np.float32), expected)
 

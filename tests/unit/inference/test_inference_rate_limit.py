@@ -3,6 +3,7 @@ separate buckets per client address, never on the probes or /metrics, and off wi
 
 from __future__ import annotations
 
+from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from inference_fixtures import DEEP, ModelSet, make_settings
 
@@ -40,13 +41,13 @@ def test_idle_buckets_are_dropped_so_many_addresses_cannot_grow_memory() -> None
     assert len(buckets._buckets) <= 100
 
 
-def _limited_app(client: TestClient, models: ModelSet, rate: float, burst: int) -> object:
+def _limited_app(client: TestClient, models: ModelSet, rate: float, burst: int) -> FastAPI:
     manager = client.app.state.service.manager  # type: ignore[attr-defined]
     return create_app(make_settings(models.registry, rate_limit_per_s=rate, rate_limit_burst=burst), manager)
 
 
 def _limited_client(client: TestClient, models: ModelSet, rate: float, burst: int, address: str) -> TestClient:
-    return TestClient(_limited_app(client, models, rate, burst), client=(address, 50000))  # type: ignore[arg-type]
+    return TestClient(_limited_app(client, models, rate, burst), client=(address, 50000))
 
 
 def test_over_the_limit_is_429_problem_json_with_retry_after(client: TestClient, models: ModelSet) -> None:
@@ -67,7 +68,7 @@ def test_over_the_limit_is_429_problem_json_with_retry_after(client: TestClient,
 def test_each_client_address_has_its_own_bucket(client: TestClient, models: ModelSet) -> None:
     app = _limited_app(client, models, 0.01, 1)
     with TestClient(app, client=("192.0.2.2", 50000)) as a, \
-            TestClient(app, client=("192.0.2.3", 50000)) as b:  # type: ignore[arg-type]
+            TestClient(app, client=("192.0.2.3", 50000)) as b:
         assert a.get("/v1/models").status_code == 200 and a.get("/v1/models").status_code == 429
         assert b.get("/v1/models").status_code == 200 and b.get("/v1/models").status_code == 429
 

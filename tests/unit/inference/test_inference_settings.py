@@ -86,4 +86,4 @@ def test_inline_batch_above_the_batch_limit_is_refused() -> None:
 
 def test_unknown_env_is_refused() -> None:
     with pytest.raises(ValidationError, match="env"):
-        InferenceSettings(models=["sda"], env="staging")  # type: ignore[arg-type]
+        InferenceSettings(models=["sda"], env="staging")

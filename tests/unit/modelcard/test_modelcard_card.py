@@ -8,7 +8,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import onnx
@@ -20,6 +20,7 @@ from neckhead import __version__
 from neckhead.modelcard import (
     FORMAT,
     MODEL_CARD_SCHEMA,
+    ModelCard,
     ModelCardError,
     build_card,
     read_card,
@@ -83,7 +84,13 @@ def onnx_file(tmp_path: Path) -> tuple[Path, bytes]:
 
 @pytest.fixture
 def card(onnx_file: tuple[Path, bytes]) -> dict[str, Any]:
-    return build_card(**card_kwargs(onnx_file[1]))
+    """A valid card as the plain dict it is in JSON, for a test to damage."""
+    return dict(build_card(**card_kwargs(onnx_file[1])))
+
+
+def as_card(data: dict[str, Any]) -> ModelCard:
+    """The test's card as write_card's type: valid, or damaged on purpose (write_card validates it at run time)."""
+    return cast(ModelCard, data)
 
 
 def test_modelcard_imports_neither_torch_nor_mujoco_nor_onnxruntime() -> None:
@@ -130,16 +137,16 @@ def test_build_card_converts_numpy_values_and_tuples_to_plain_json(onnx_file: tu
 
 def test_card_round_trips_through_write_and_read(card: dict[str, Any], tmp_path: Path) -> None:
     path = tmp_path / "run" / "model.json"
-    write_card(card, path)
+    write_card(as_card(card), path)
     assert read_card(path) == card
 
 
 def test_written_card_is_sorted_indented_json_with_stable_bytes(card: dict[str, Any], tmp_path: Path) -> None:
     out = tmp_path / "cards"
     first, second = out / "a.json", out / "b.json"
-    write_card(card, first)
+    write_card(as_card(card), first)
     shuffled = dict(reversed(list(card.items())))
-    write_card(shuffled, second)
+    write_card(as_card(shuffled), second)
     text = first.read_text()
     assert first.read_bytes() == second.read_bytes()
     assert text.endswith("}\n") and '\n  "anatomy_hash": ' in text
@@ -263,7 +270,7 @@ def test_write_card_refuses_an_invalid_card_and_writes_nothing(card: dict[str, A
     out = tmp_path / "run"
     out.mkdir()
     with pytest.raises(ModelCardError):
-        write_card(card, out / "model.json")
+        write_card(as_card(card), out / "model.json")
     assert list(out.iterdir()) == []
 
 

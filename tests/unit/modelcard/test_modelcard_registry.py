@@ -129,7 +129,7 @@ def test_two_registrations_at_once_get_v1_and_v2(registry: Registry, model_a: Pa
     for t in threads:
         t.join(timeout=30)
     assert errors == []
-    assert sorted(v.version for v in results.values()) == [1, 2]
+    assert {v.version for v in results.values()} == {1, 2}
     for key, expected_scale in (("a", 1.0), ("b", 2.0)):
         assert scale_of(registry.resolve(results[key].ref)) == pytest.approx(expected_scale, abs=1e-5)
     assert sorted(p.name for p in (registry.root / "sda").iterdir()) == ["v1", "v2"]  # no temporary dirs left

@@ -31,7 +31,7 @@ def test_dae_stage_decodes_with_the_transposed_encoder_weights() -> None:
     assert stage.encoder is model.layers[1]
     h = torch.rand(8, 400)
     loss = ((stage(h) - h) ** 2).mean()
-    loss.backward()  # type: ignore[no-untyped-call]
+    loss.backward()
     assert model.layers[1].weight.grad is not None  # the decoder's gradient lands on the shared encoder weight
     params = {id(p) for p in stage.parameters()}
     assert id(model.layers[1].weight) in params and len(params) == 3  # W, encoder bias, decoder bias
