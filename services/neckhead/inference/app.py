@@ -198,7 +198,13 @@ def _hot_docs() -> dict[str, dict[str, Any]]:
 
 
 def _routes(app: FastAPI, service: InferenceService) -> None:
-    # ---- OIP v2: server and model metadata, health -------------------------------------------------------------
+    _oip_routes(app, service)
+    _v1_routes(app, service)
+    _metrics_route(app, service)
+
+
+def _oip_routes(app: FastAPI, service: InferenceService) -> None:
+    """OIP v2: server and model metadata, health (inference itself is a hot route)."""
     @app.get("/v2", tags=["oip"], summary="Server metadata", responses=_doc(200, "ServerMetadata"),
              response_model=None)
     async def server_metadata() -> Response:
@@ -239,7 +245,9 @@ def _routes(app: FastAPI, service: InferenceService) -> None:
         model = service.model(name, version)
         return json_response({"name": model.name, "version": model.oip_version, "ready": True})
 
-    # ---- v1: models and promotion --------------------------------------------------------------------------
+
+def _v1_routes(app: FastAPI, service: InferenceService) -> None:
+    """v1: the served models and promotion (admin)."""
     @app.get("/v1/models", tags=["v1"], summary="Served models: cards, columns (muscle order), versions",
              description=ADMIN_FIELDS_DOC, responses={**_doc(200, "ModelsResponse"), **_problems(401)},
              response_model=None)
@@ -261,6 +269,8 @@ def _routes(app: FastAPI, service: InferenceService) -> None:
         version = service.promote_version(await request.body())
         return json_response(await service.promote(name, version))
 
+
+def _metrics_route(app: FastAPI, service: InferenceService) -> None:
     @app.get("/metrics", tags=["ops"], summary="Prometheus metrics", response_model=None, responses={
         200: {"description": "OK", "content": {"text/plain": {"schema": {"type": "string"}}}}})
     async def prometheus() -> Response:
