@@ -154,11 +154,25 @@ def parse_infer(body: bytes, header_length: str | None, model: LoadedModel, max_
 
 def _parse_input(tensor: dict[str, Any], body: bytes, offset: int, model: LoadedModel,
                  max_batch: int) -> tuple[np.ndarray, int]:
+    """The one input tensor -> its (rows, n_in) float32 array and how many binary bytes after the header it took."""
     where = f"input {model.input_name!r}"
+    shape = _input_shape(tensor, where, model, max_batch)
+    params = _expect(tensor, "parameters", dict, where, required=False) or {}
+    size = params.get("binary_data_size")
+    if size is not None:
+        x, used = _binary_input(tensor, size, shape, body, offset, where), size
+    else:
+        x, used = _json_input(tensor, shape, where), 0
+    _check_finite(x, where, model)
+    return x, used
+
+
+def _input_shape(tensor: dict[str, Any], where: str, model: LoadedModel, max_batch: int) -> list[int]:
+    """The input's datatype (FP32) and shape ([rows, n_in], 1 <= rows <= max_batch) checked; the shape."""
     datatype = _expect(tensor, "datatype", str, where)
     if datatype != FP32:
         raise OipError(f"{where} has datatype {datatype!r}; model {model.label} takes {FP32}")
-    shape = _expect(tensor, "shape", list, where)
+    shape: list[int] = _expect(tensor, "shape", list, where)
     if len(shape) != 2 or not all(isinstance(d, int) and not isinstance(d, bool) for d in shape):
         raise OipError(f"{where}.shape must be [batch, {model.n_in}] (two integers), not {shape}")
     rows, cols = shape
@@ -168,43 +182,53 @@ def _parse_input(tensor: dict[str, Any], body: bytes, offset: int, model: Loaded
         raise OipError(f"{where}.shape {shape} is an empty batch: send at least one row")
     if rows > max_batch:
         raise OipError(f"{where}: a batch of {rows} exceeds the limit of {max_batch} rows per request", 413)
+    return shape
+
+
+def _binary_input(tensor: dict[str, Any], size: Any, shape: list[int], body: bytes, offset: int,
+                  where: str) -> np.ndarray:
+    """A binary input: `size` little-endian FP32 bytes of `body` from `offset` (aligned, native)."""
+    rows, cols = shape
     count = rows * cols
-    params = _expect(tensor, "parameters", dict, where, required=False) or {}
-    size = params.get("binary_data_size")
-    if size is not None:
-        if not isinstance(size, int) or isinstance(size, bool) or size < 0:
-            raise OipError(f"{where}.parameters.binary_data_size must be a non-negative integer, not {size!r}")
-        if "data" in tensor:
-            raise OipError(f"{where} has both binary_data_size and data: send one")
-        if size != 4 * count:
-            raise OipError(f"{where}: binary_data_size is {size} bytes but shape {shape} of {FP32} needs {4 * count}")
-        if offset + size > len(body):
-            raise OipError(f"{where}: binary_data_size is {size} bytes but only {len(body) - offset} follow the JSON "
-                           "header")
-        x = np.frombuffer(body, dtype="<f4", count=count, offset=offset).reshape(rows, cols)
-        if not (_LITTLE and x.flags.aligned):
-            x = x.astype(np.float32)  # an aligned, native copy
-        used = size
-    else:
-        data = _expect(tensor, "data", list, where)
-        flat = _flatten(data, where)
-        if len(flat) != count:
-            raise OipError(f"{where}: shape {shape} needs {count} values, data has {len(flat)}")
-        if not set(map(type, flat)) <= _NUMBER_TYPES:
-            bad = next(v for v in flat if type(v) not in _NUMBER_TYPES)
-            raise OipError(f"{where}.data must hold numbers for {FP32}, found {_json_type(bad)}")
-        try:
-            x = np.asarray(flat, dtype=np.float32).reshape(rows, cols)
-        except (OverflowError, ValueError) as exc:
-            raise OipError(f"{where}.data: {exc}") from exc
-        used = 0
+    if not isinstance(size, int) or isinstance(size, bool) or size < 0:
+        raise OipError(f"{where}.parameters.binary_data_size must be a non-negative integer, not {size!r}")
+    if "data" in tensor:
+        raise OipError(f"{where} has both binary_data_size and data: send one")
+    if size != 4 * count:
+        raise OipError(f"{where}: binary_data_size is {size} bytes but shape {shape} of {FP32} needs {4 * count}")
+    if offset + size > len(body):
+        raise OipError(f"{where}: binary_data_size is {size} bytes but only {len(body) - offset} follow the JSON "
+                       "header")
+    x = np.frombuffer(body, dtype="<f4", count=count, offset=offset).reshape(rows, cols)
+    if not (_LITTLE and x.flags.aligned):
+        x = x.astype(np.float32)  # an aligned, native copy
+    return x
+
+
+def _json_input(tensor: dict[str, Any], shape: list[int], where: str) -> np.ndarray:
+    """A JSON input: `data`, flat or rows, of exactly rows * cols numbers."""
+    rows, cols = shape
+    count = rows * cols
+    data = _expect(tensor, "data", list, where)
+    flat = _flatten(data, where)
+    if len(flat) != count:
+        raise OipError(f"{where}: shape {shape} needs {count} values, data has {len(flat)}")
+    if not set(map(type, flat)) <= _NUMBER_TYPES:
+        bad = next(v for v in flat if type(v) not in _NUMBER_TYPES)
+        raise OipError(f"{where}.data must hold numbers for {FP32}, found {_json_type(bad)}")
+    try:
+        return np.asarray(flat, dtype=np.float32).reshape(rows, cols)
+    except (OverflowError, ValueError) as exc:
+        raise OipError(f"{where}.data: {exc}") from exc
+
+
+def _check_finite(x: np.ndarray, where: str, model: LoadedModel) -> None:
     if not np.isfinite(x).all():
         r, c = (int(k) for k in np.argwhere(~np.isfinite(x))[0])
         column = model.input_columns[c] if c < len(model.input_columns) else str(c)
         value = float(x[r, c])
         kind = "NaN" if math.isnan(value) else "infinite (or beyond float32)"
         raise OipError(f"{where} holds a non-finite value: row {r}, column {c} ({column}) is {kind}")
-    return x, used
 
 
 def _parse_outputs(request: dict[str, Any], model: LoadedModel, binary_default: bool) -> bool:
