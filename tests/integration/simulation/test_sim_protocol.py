@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
@@ -53,7 +54,7 @@ def test_scene_first_then_frames(sim: Proc) -> None:
     httpx.delete(f"{sim.url}/v1/sessions/{s['id']}")
 
 
-BAD = [
+BAD: list[tuple[dict[str, Any], str]] = [
     ({"move_target": pb.MoveTarget(position_m=[1.0, math.nan, 0.3])}, "move_target.position_m"),
     ({"move_target": pb.MoveTarget(position_m=[1.0])}, "move_target.position_m"),
     ({"set_shoulders": pb.SetShoulders(pitch_deg=75.0)}, "set_shoulders.pitch_deg"),
@@ -73,7 +74,7 @@ def test_every_bad_command_gets_an_error_and_the_session_goes_on(sim: Proc) -> N
         next_of(ws, "scene")
         for seq, (command, _) in enumerate(BAD, start=1):
             send(ws, seq, **command)
-        errors = {}
+        errors: dict[int, pb.Error] = {}
         deadline = time.monotonic() + 5
         while len(errors) < len(BAD) and time.monotonic() < deadline:
             msg = recv(ws)
@@ -169,7 +170,7 @@ def test_the_recording_round_trips_as_parquet_and_csv(sim: Proc) -> None:
     for fmt in ("parquet", "csv"):
         r = httpx.get(f"{sim.url}/v1/sessions/{s['id']}/recording", params={"format": fmt}, timeout=30)
         assert r.status_code == 200
-        tables[fmt] = read_recording(r.content, fmt)  # type: ignore[arg-type]
+        tables[fmt] = read_recording(r.content, fmt)
     for table in tables.values():
         assert table.columns == recording_columns(MUSCLES)
         assert table.rows >= round(status["sim_time_s"] * 100)
