@@ -23,7 +23,7 @@ LIMITS = {"NECKHEAD_TRAIN_SOFT_TIME_LIMIT_S": "30", "NECKHEAD_TRAIN_TIME_LIMIT_S
 
 def test_sigkill_of_the_train_worker_mid_run_resumes_to_the_weights_of_an_unbroken_run(
         tmp_path: Path, tiny: Path, private_redis: RedisServer) -> None:
-    cfg = preset_config("sda", "fast", **TINY_TRAIN)  # type: ignore[arg-type]
+    cfg = preset_config("sda", "fast", **TINY_TRAIN)
     reference = train_run(str(tiny), tmp_path / "reference", cfg, progress=False, verify_data=False)
     settings = TrainServiceSettings(broker_url=private_redis.url, train_soft_time_limit_s=30, train_time_limit_s=33,
                                     train_visibility_timeout_s=36, unacked_restore_interval_s=1)

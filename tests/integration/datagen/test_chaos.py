@@ -11,6 +11,7 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -30,7 +31,7 @@ def _committed(out: Path) -> int:
     return len(list(shards.glob("shard-*.json"))) if shards.is_dir() else 0
 
 
-def _when_committed(out: Path, n: int, action: callable, timeout_s: float = 60) -> threading.Thread:  # type: ignore[valid-type]
+def _when_committed(out: Path, n: int, action: Callable[[], object], timeout_s: float = 60) -> threading.Thread:
     def run() -> None:
         deadline = time.monotonic() + timeout_s
         while _committed(out) < n and time.monotonic() < deadline:
