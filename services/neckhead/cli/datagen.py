@@ -18,7 +18,6 @@ from neckhead.cli.common import (
     check_out_dir,
     settings_checked,
 )
-from neckhead.datagen.settings import redact
 
 if TYPE_CHECKING:
     from neckhead.datagen.settings import DatagenSettings
@@ -92,6 +91,8 @@ def cmd_datagen(args: argparse.Namespace) -> int:
     spec = JobSpec(grid, ModelRef.of(model, args.mjcf, args.head_body, args.base_body), StaticsSettings())
     _check_new_out(args.out, spec.job_id)
     workers = _workers(args)
+    from neckhead.datagen.settings import redact
+
     broker = "embedded" if settings.embedded else redact(settings.broker_url or "")
     print(f"datagen: grid {grid.name} ({grid.n_poses:,} poses, {len(grid.shards())} shards), model {model.name}, "
           f"job {spec.job_id}, broker {broker}, {workers} local worker process(es)", file=sys.stderr)
@@ -132,6 +133,8 @@ def _print_status(status: dict[str, Any]) -> None:
         live = farm.get("live", {})
         rate = f", last run {live['state']} at {float(live['poses_per_s']):,.0f} poses/s" \
             if live.get("poses_per_s") else ""
+        from neckhead.datagen.settings import redact
+
         print(f"farm ({redact(farm['broker'])}): {farm['running']} running, {len(farm['workers_alive'])} worker "
               f"process(es) alive{rate}")
     for problem in status.get("verify_problems", []):

@@ -503,6 +503,8 @@ async def _forward_promotion(console: Console, name: str, version: int | None, f
         payload = upstream.json()
     except ValueError:
         payload = {"detail": upstream.text[:500]}
+    if not isinstance(payload, dict):  # an answer that is not a JSON object must not become a 500 here
+        payload = {"detail": upstream.text[:500]}
     if upstream.status_code >= 400:
         status = upstream.status_code if upstream.status_code < 500 else 502
         raise ApiError(status, f"the inference API refused the promotion: {payload.get('detail', payload)}",
