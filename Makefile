@@ -37,8 +37,11 @@ lint: setup
 	$(BIN)/ruff check services tests scripts
 	$(BIN)/lint-imports
 
+# mypy: the package and scripts/ strict (pyproject.toml), the tests non-strict (tests/mypy.ini).
 typecheck: setup
 	$(BIN)/mypy
+	$(BIN)/mypy scripts
+	$(BIN)/mypy --config-file tests/mypy.ini
 
 # `make unit`: the unit tests only (fast); `make test`: everything, integration and the browser included.
 unit: setup
