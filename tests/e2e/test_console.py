@@ -72,7 +72,7 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
         # v1 of the model the inference API serves, trained here (on a dataset of its own) while the workers start
         fields = {k: v for k, v in TINY_TRAIN.items() if k != "finetune_max_epochs"}
         v1 = train_run(str(tiny_dataset(tmp / "v1-data")), tmp / "v1", preset_config(
-            "sda", "fast", **fields, finetune_max_epochs=2), progress=False, verify_data=False)  # type: ignore[arg-type]
+            "sda", "fast", **fields, finetune_max_epochs=2), progress=False, verify_data=False)
         Registry(roots["registry"]).register(v1.run_dir, MODEL)
         serve = ServerProcess(MODEL, roots["registry"], env={"NECKHEAD_API_KEY": KEY}, log_path=tmp / "serve.log")
         serve.wait_ready()
