@@ -9,26 +9,19 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from neckhead.ports import free_port
+
 __all__ = ["ServerProcess", "ServerStartError", "free_port"]
 
 
 class ServerStartError(RuntimeError):
     """The server exited before it was ready, or was not ready in time (the message quotes its log's tail)."""
-
-
-def free_port() -> int:
-    """A loopback TCP port nothing listens on right now (the OS picks it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 def _die_with_parent() -> None:

@@ -27,17 +27,10 @@ from typing import Any
 import numpy as np
 
 from neckhead.bench.report import check, verdict
+from neckhead.ports import free_port
 
 TARGETS = {"headroom_1_session_api": 2.0, "rtf_4_sessions": 0.98, "fps_4_sessions": 55.0, "bytes_per_frame": 4096,
            "command_p95_ms": 50.0}
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _wait(url: str, proc: subprocess.Popen[bytes], timeout_s: float = 90.0) -> None:
@@ -202,7 +195,7 @@ def _headroom(sim_url: str, controller: str, seconds: float = 4.0) -> float | No
 
 
 def _start_sim(controllers: dict[str, str], *extra: str, log: Path) -> tuple[subprocess.Popen[bytes], str]:
-    port = _free_port()
+    port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
     cmd = [sys.executable, "-m", "neckhead.simulation.service", "--host", "127.0.0.1", "--port", str(port),
            "--controllers", json.dumps(controllers), "--max-sessions", "4", *extra]
@@ -224,7 +217,7 @@ def run_stream_bench(out: Path, *, sessions: tuple[int, ...] = (1, 2, 4), durati
     model_dir = model_dir or train_tiny_sda(root)
     reg_dir = root / "registry"
     Registry(reg_dir).register(model_dir, "sda-bench")
-    port = _free_port()
+    port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
     env.update({"NECKHEAD_ENV": "dev", "NECKHEAD_ACCESS_LOG": "false"})
     with (root / "serve.log").open("ab") as fh:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -16,15 +15,11 @@ from pathlib import Path
 import pytest
 import redis
 
+from neckhead.ports import free_port
+
 ROOT = Path(__file__).resolve().parents[3]
 NECKHEAD = Path(sys.executable).with_name("neckhead")
 PASSWORD = "0123456789abcdef0123456789abcdef"
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _start(tmp: Path, password: str) -> tuple[subprocess.Popen[bytes], int]:
@@ -32,7 +27,7 @@ def _start(tmp: Path, password: str) -> tuple[subprocess.Popen[bytes], int]:
         pytest.fail("redis-server not found: install Debian's redis-server", pytrace=False)
     conf = tmp / "redis.conf"
     conf.write_text((ROOT / "infra/redis.conf").read_text().replace("dir /data", f"dir {tmp}"))
-    port = _free_port()
+    port = free_port()
     env = {**os.environ, "NECKHEAD_REDIS_PASSWORD": password, "NECKHEAD_REDIS_ACL_DIR": str(tmp / "acl"),
            "NECKHEAD_REDIS_CONF": str(conf)}
     proc = subprocess.Popen(["sh", str(ROOT / "infra/redis-entrypoint.sh"), "--port", str(port), "--bind",

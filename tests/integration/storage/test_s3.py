@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from neckhead.ports import free_port
+
 pytestmark = pytest.mark.slow
 
 NECKHEAD = Path(sys.executable).with_name("neckhead")
@@ -24,15 +26,9 @@ MOTO = Path(sys.executable).with_name("moto_server")
 BUCKET = "neckhead-test"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 class MotoServer:
     def __init__(self, workdir: Path, authenticate: bool = False) -> None:
-        self.port = _free_port()
+        self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         env = {**os.environ}
         if authenticate:
