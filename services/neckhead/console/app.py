@@ -13,6 +13,7 @@ import asyncio
 import contextlib
 import hmac
 import json
+import math
 import re
 import time
 from collections.abc import AsyncIterator, Callable
@@ -36,6 +37,7 @@ from neckhead.console.settings import ConsoleSettings
 from neckhead.data.grid import GRIDS, GridError, GridSpec, parse_grid
 from neckhead.errors import NeckheadError
 from neckhead.modelcard.registry import Registry, RegistryError, check_name
+from neckhead.ratelimit import TokenBuckets
 from neckhead.trainer_service.runs import FINAL, Runs, runs_store
 from neckhead.trainer_service.settings import TrainServiceSettings
 from neckhead.trainer_service.spec import RunRequest, RunSpecError, check_config
@@ -240,7 +242,17 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
     app.state.console = console
     install_error_handlers(app)
 
+    rate = settings.action_rate_per_s
+    buckets = TokenBuckets(rate, settings.action_burst) if rate > 0 else None
+
     def admin(request: Request) -> None:
+        """Every action: the rate limit per client address first (it counts refused attempts too), then the key."""
+        if buckets is not None:
+            wait = buckets.take(request.client.host if request.client else "-")
+            if wait > 0:
+                retry = max(1, math.ceil(wait))
+                raise ApiError(429, f"too many actions from this address: at most {rate:g} a second (bursts of "
+                               f"{settings.action_burst}); retry in {retry} s", headers={"Retry-After": str(retry)})
         _check_admin(console, request)
 
     guard = [Depends(admin)]

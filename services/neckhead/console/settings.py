@@ -39,6 +39,9 @@ class ConsoleSettings(BaseSettings):
     """Reconnect attempts to a lost broker back off up to this long."""
     poll_s: float = Field(0.5, gt=0, le=10)
     """How often run files (progress.jsonl) and job figures are looked at for the event stream."""
+    action_rate_per_s: float = Field(2.0, ge=0)
+    """Actions (POST) a second one client address may take on average (0: no limit); 429 with Retry-After beyond."""
+    action_burst: int = Field(20, ge=1)
     sse_queue: int = Field(10_000, ge=10)
     """Events buffered per SSE client; a client that falls further behind is disconnected (it reconnects)."""
 

@@ -199,3 +199,12 @@ def test_importing_the_console_loads_no_torch_and_no_mujoco() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def test_actions_are_rate_limited_per_address_with_retry_after(roots: Path) -> None:
+    with TestClient(create_app(_settings(roots, action_rate_per_s=0.01, action_burst=2))) as c:
+        answers = [c.post("/v1/models/nope/promote", json={"version": 1}) for _ in range(3)]
+        assert [a.status_code for a in answers] == [404, 404, 429]  # refused attempts count too
+        body = _problem(answers[-1], 429, None)
+        assert "retry in" in body["detail"] and int(answers[-1].headers["Retry-After"]) >= 1
+        assert c.get("/v1/models").status_code == 200  # reads are never limited
