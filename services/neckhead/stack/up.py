@@ -1,0 +1,320 @@
+"""`neckhead up`: the whole stack as local processes, specs for the supervisor (`neckhead.stack.supervisor`).
+
+In dependency order: the broker (a reachable Redis, or the embedded farm: nothing to start), the datagen and the
+train workers, the inference API over the registry's newest models, the simulation service with named controllers
+pointing at it, the console, and nginx as the one origin. Everything is checked before anything starts (`plan`):
+a port in use, an explicit broker that does not answer, no nginx, no built web app are one `neckhead: error:` line.
+
+An empty registry gets a small model first (`bootstrap_steps`): a tiny dataset on the farm (or out/demo-data when
+`make demo` left one) and a short SdA run, registered; both are one-shot commands with their progress in the log.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import signal
+import sys
+import time
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from neckhead.errors import NeckheadError
+from neckhead.stack.nginx import INSTALL_HINT, Upstreams, find_nginx, nginx_argv, render_config, write_prefix
+from neckhead.stack.supervisor import ServiceSpec, free_port, http_probe, port_free
+
+REPO_ROOT = Path(__file__).resolve().parents[3]
+WEB_DIST = REPO_ROOT / "web" / "dist"
+CELERY_READY = r"\S+@\S+ ready\.$"
+ARCH_CONTROLLERS = ("sda", "shallow", "state")
+"""Named controllers of the viewer's switch, each the newest registered model of that architecture."""
+BOOTSTRAP_TRAIN_FLAGS = ("--arch", "sda", "--preset", "fast", "--pairs-per-epoch", "8192", "--batch-size", "256",
+                         "--pretrain-epochs-per-layer", "1", "--finetune-max-epochs", "4", "--time-cap-min", "3")
+"""The bootstrap model: the fast preset's SdA on a one-minute schedule (a demo model, not an accurate one)."""
+
+
+class StackError(NeckheadError):
+    """`neckhead up` cannot start: a port in use, an unreachable broker, no nginx, no web build, a bad registry."""
+
+
+@dataclass(frozen=True)
+class UpConfig:
+    port: int = 8080
+    host: str = "127.0.0.1"
+    broker: str | None = None
+    """--broker: a redis:// URL or 'embedded'; None: $NECKHEAD_BROKER_URL if set, else embedded."""
+    registry: Path = Path("out/registry")
+    data_root: Path = Path("out/data")
+    runs_root: Path = Path("out/runs")
+    state_dir: Path = Path("out/stack")
+    web_dir: Path = WEB_DIST
+    demo_data: Path = Path("out/demo-data")
+    datagen_concurrency: int = 1
+    restart: bool = True
+    env: Mapping[str, str] = field(default_factory=lambda: dict(os.environ))
+
+
+@dataclass(frozen=True)
+class Broker:
+    url: str | None
+    """None: the embedded farm."""
+    explicit: bool
+
+    def describe(self) -> str:
+        from neckhead.datagen.settings import redact
+
+        return "embedded" if self.url is None else redact(self.url)
+
+
+@dataclass(frozen=True)
+class Models:
+    serve: list[str]
+    """Registry names the inference API serves (each its promoted version, else its newest)."""
+    controllers: dict[str, str]
+    """Controller name (sda, shallow, state) -> registry name."""
+    newest: str
+
+
+@dataclass
+class Plan:
+    cfg: UpConfig
+    broker: Broker
+    nginx: str
+    ports: dict[str, int]
+    env: dict[str, str]
+    bootstrap: list[ServiceSpec]
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.cfg.host}:{self.cfg.port}"
+
+
+# --- checks ------------------------------------------------------------------------------------------------------
+
+
+def resolve_broker(cfg: UpConfig) -> Broker:
+    """--broker, else $NECKHEAD_BROKER_URL, else embedded; a Redis URL given either way must answer a PING now."""
+    given = cfg.broker if cfg.broker is not None else cfg.env.get("NECKHEAD_BROKER_URL") or None
+    flag = "--broker" if cfg.broker is not None else "NECKHEAD_BROKER_URL"
+    if given is None or given == "embedded":
+        return Broker(None, explicit=given is not None)
+    from urllib.parse import urlsplit
+
+    from neckhead.datagen.settings import redact
+
+    if urlsplit(given).scheme not in ("redis", "rediss"):
+        raise StackError(f"{flag}: need redis://HOST:PORT/DB or 'embedded', got {redact(given)!r}")
+    import redis
+
+    try:
+        redis.Redis.from_url(given, socket_connect_timeout=2.0, socket_timeout=2.0).ping()
+    except (redis.RedisError, OSError, ValueError) as exc:
+        raise StackError(f"{flag}: no Redis answers at {redact(given)} ({exc}); start it, or use --broker embedded"
+                         ) from exc
+    return Broker(given, explicit=True)
+
+
+def dataset_complete(path: Path) -> bool:
+    try:
+        manifest = json.loads((path / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(manifest, dict) and manifest.get("status") == "complete"
+
+
+def choose_models(registry: Path) -> Models | None:
+    """The newest model of the registry (by its card's created_utc), and per architecture the newest of that arch;
+    None for an empty registry."""
+    from neckhead.modelcard.registry import Registry, RegistryError
+
+    reg = Registry(registry)
+    cards: list[tuple[str, str, str]] = []  # (created_utc, arch, name)
+    try:
+        for name in reg.list():
+            latest = reg.versions(name)[-1]
+            cards.append((str(latest.card["created_utc"]), str(latest.card["arch"]), name))
+    except RegistryError as exc:
+        raise StackError(f"--registry: {exc}") from exc
+    if not cards:
+        return None
+    cards.sort()
+    newest = cards[-1][2]
+    controllers = {}
+    for arch in ARCH_CONTROLLERS:
+        of_arch = [c for c in cards if c[1] == arch]
+        if of_arch:
+            controllers[arch] = of_arch[-1][2]
+    serve = sorted({newest, *controllers.values()}, key=lambda n: (n != newest, n))
+    return Models(serve, controllers, newest)
+
+
+def child_env(cfg: UpConfig, broker: Broker) -> dict[str, str]:
+    env = dict(cfg.env)
+    for key in ("NECKHEAD_BROKER_URL", "NECKHEAD_RESULT_BACKEND_URL", "NECKHEAD_PORT", "NECKHEAD_HOST",
+                "NECKHEAD_MODELS", "NECKHEAD_SIM_PORT", "NECKHEAD_SIM_HOST", "NECKHEAD_CONSOLE_PORT"):
+        env.pop(key, None)
+    if broker.url is not None:
+        env["NECKHEAD_BROKER_URL"] = broker.url
+    env.update({"NECKHEAD_REGISTRY_DIR": str(cfg.registry.resolve()),
+                "NECKHEAD_DATA_ROOT": str(cfg.data_root.resolve()),
+                "NECKHEAD_RUNS_ROOT": str(cfg.runs_root.resolve()), "PYTHONUNBUFFERED": "1"})
+    return env
+
+
+def plan(cfg: UpConfig) -> Plan:
+    """Every check of `neckhead up`, before anything starts; the ports and the bootstrap steps."""
+    if not port_free(cfg.host, cfg.port):
+        raise StackError(f"--port: {cfg.host}:{cfg.port} is in use; choose another port (--port P)")
+    nginx = find_nginx(cfg.env)
+    if nginx is None:
+        where = f"NECKHEAD_NGINX={cfg.env['NECKHEAD_NGINX']} is not an executable" if cfg.env.get("NECKHEAD_NGINX") \
+            else "no nginx found"
+        raise StackError(f"{where} (the stack's one origin is a real reverse proxy): {INSTALL_HINT}")
+    if not (cfg.web_dir / "index.html").is_file() or not (cfg.web_dir / "console" / "index.html").is_file():
+        raise StackError(f"the web app is not built ({cfg.web_dir} lacks index.html or console/index.html): "
+                         "npm ci --prefix web && npm run --prefix web build (`make setup`)")
+    if cfg.registry.exists() and not cfg.registry.is_dir():
+        raise StackError(f"--registry: {cfg.registry} is not a directory")
+    broker = resolve_broker(cfg)
+    with _settings_checked():
+        _check_settings(cfg, broker)
+    env = child_env(cfg, broker)
+    ports = {"inference": free_port(), "sim": free_port(), "console": free_port()}
+    models = choose_models(cfg.registry)
+    bootstrap = [] if models is not None else bootstrap_steps(cfg, env)
+    return Plan(cfg, broker, nginx, ports, env, bootstrap)
+
+
+@contextmanager
+def _settings_checked() -> Iterator[None]:
+    """pydantic's report of invalid NECKHEAD_* settings as one StackError line (its first problem)."""
+    from pydantic import ValidationError
+
+    try:
+        yield
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        raise StackError(f"settings: {where + ': ' if where else ''}"
+                         f"{str(first['msg']).removeprefix('Value error, ')}") from exc
+
+
+def _check_settings(cfg: UpConfig, broker: Broker) -> None:
+    """The services' own settings from the same environment, so a bad NECKHEAD_* value fails here, not mid-start."""
+    from neckhead.datagen.settings import DatagenSettings
+    from neckhead.trainer_service.settings import TrainServiceSettings
+
+    env = child_env(cfg, broker)
+    saved = dict(os.environ)
+    try:
+        os.environ.clear()
+        os.environ.update(env)
+        DatagenSettings()
+        TrainServiceSettings()
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
+# --- the specs ---------------------------------------------------------------------------------------------------
+
+
+def _neckhead(*args: str) -> list[str]:
+    return [sys.executable, "-m", "neckhead.cli", *args]
+
+
+def bootstrap_steps(cfg: UpConfig, env: dict[str, str]) -> list[ServiceSpec]:
+    """A small model for an empty registry: a dataset (out/demo-data if complete, else the tiny grid on the farm)
+    and a short SdA run registered as sda-fast."""
+    steps = []
+    if dataset_complete(cfg.demo_data):
+        data = cfg.demo_data
+    else:
+        data = cfg.data_root / "stack-tiny"
+        steps.append(ServiceSpec("datagen", _neckhead("datagen", "--grid", "tiny", "--out", str(data), "--workers",
+                                                      str(max(1, os.cpu_count() or 1))), env=env,
+                                 stop_timeout_s=30.0))
+    run = cfg.runs_root / time.strftime("stack-sda-%Y%m%d-%H%M%S")
+    steps.append(ServiceSpec("train", _neckhead("train", "--data", str(data), "--out", str(run),
+                                                *BOOTSTRAP_TRAIN_FLAGS, "--register", str(cfg.registry), "--name",
+                                                "sda-fast"), env=env, stop_timeout_s=15.0))
+    return steps
+
+
+def service_specs(p: Plan, work: Path) -> tuple[list[ServiceSpec], Models]:
+    """The services in dependency order (the registry is read now: after the bootstrap)."""
+    from neckhead.datagen.settings import DatagenSettings
+    from neckhead.trainer_service.settings import TrainServiceSettings
+
+    cfg, env, ports = p.cfg, p.env, p.ports
+    models = choose_models(cfg.registry)
+    if models is None:
+        raise StackError(f"--registry: {cfg.registry} holds no model")
+    saved = dict(os.environ)
+    try:
+        os.environ.clear()
+        os.environ.update(env)
+        datagen, train = DatagenSettings(), TrainServiceSettings()
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    loop = "127.0.0.1"
+    inference_url = f"http://{loop}:{ports['inference']}"
+    broker_flag = p.broker.url if p.broker.url is not None else "embedded"
+    serve_args: list[str] = []
+    for name in models.serve:
+        serve_args += ["--model", name]
+    controllers = {arch: f"{inference_url}/{name}" for arch, name in models.controllers.items()}
+    default_controller = "sda" if "sda" in controllers else next(iter(controllers), "reflex")
+    if not controllers:  # only mlp models: the newest as a named controller
+        controllers = {models.newest: f"{inference_url}/{models.newest}"}
+        default_controller = models.newest
+    prefix = work / "nginx"
+    conf = write_prefix(prefix, render_config(
+        listen_host=cfg.host, port=cfg.port, web_dir=cfg.web_dir.resolve(), prefix=prefix,
+        up=Upstreams(sim=ports["sim"], console=ports["console"], inference=ports["inference"]),
+        user="root" if os.geteuid() == 0 else None))
+    specs = [
+        ServiceSpec("datagen", _neckhead("worker", "--queue", "datagen", "--concurrency", str(cfg.datagen_concurrency),
+                                         "--broker", broker_flag, "--loglevel", "INFO"), env=env,
+                    ready_line=CELERY_READY, ready_timeout_s=90.0, stop_timeout_s=datagen.soft_shutdown_timeout_s + 15,
+                    restart=cfg.restart, detail=f"queue {datagen.queue}, {cfg.datagen_concurrency} pool process(es)"),
+        ServiceSpec("train", _neckhead("worker", "--queue", "train", "--broker", broker_flag, "--loglevel", "INFO"),
+                    env=env, ready_line=CELERY_READY, ready_timeout_s=120.0,
+                    stop_timeout_s=train.train_soft_shutdown_timeout_s + 15, restart=cfg.restart,
+                    detail=f"queue {train.train_queue}, one run at a time"),
+        ServiceSpec("inference", _neckhead("serve", "--host", loop, "--port", str(ports["inference"]), "--registry",
+                                           str(cfg.registry.resolve()), *serve_args), env=env,
+                    probe=http_probe(f"{inference_url}/v2/health/ready"), ready_timeout_s=90.0, stop_timeout_s=40.0,
+                    restart=cfg.restart, url=inference_url, detail="models " + ", ".join(models.serve)),
+        ServiceSpec("sim", _neckhead("sim", "--host", loop, "--port", str(ports["sim"]), "--controllers",
+                                     json.dumps(controllers), "--controller", default_controller),
+                    env={**env, "NECKHEAD_SIM_WEB_DIR": str(cfg.web_dir.resolve())},
+                    probe=http_probe(f"http://{loop}:{ports['sim']}/v1/health/ready"), ready_timeout_s=90.0,
+                    stop_timeout_s=20.0, restart=cfg.restart, url=f"http://{loop}:{ports['sim']}",
+                    detail="controllers " + ", ".join(f"{k}={v.rsplit('/', 1)[-1]}" for k, v in controllers.items())),
+        ServiceSpec("console", _neckhead("console", "--host", loop, "--port", str(ports["console"]), "--broker",
+                                         broker_flag, "--data-root", str(cfg.data_root.resolve()), "--runs-root",
+                                         str(cfg.runs_root.resolve()), "--registry", str(cfg.registry.resolve()),
+                                         "--inference-url", inference_url),
+                    env={**env, "NECKHEAD_WEB_DIR": str(cfg.web_dir.resolve()),
+                         "NECKHEAD_STATE_DIR": str((cfg.state_dir / "console").resolve())},
+                    probe=http_probe(f"http://{loop}:{ports['console']}/v1/health"), ready_timeout_s=60.0,
+                    stop_timeout_s=20.0, restart=cfg.restart, url=f"http://{loop}:{ports['console']}"),
+        ServiceSpec("web", nginx_argv(p.nginx, prefix, conf), env=env,
+                    probe=http_probe(f"http://{_connect_host(cfg.host)}:{cfg.port}/healthz"), ready_timeout_s=20.0,
+                    stop_signal=signal.SIGQUIT, stop_timeout_s=10.0, restart=cfg.restart, url=p.url + "/",
+                    detail=f"nginx: / viewer, /console, /api/sim/, /api/console/, /api/inference/ ({conf})"),
+    ]
+    return specs, models
+
+
+def _connect_host(host: str) -> str:
+    return "127.0.0.1" if host in ("0.0.0.0", "") else ("::1" if host == "::" else host)
+
+
+def describe_command(spec: ServiceSpec) -> str:
+    return shlex.join(str(a) for a in spec.argv)

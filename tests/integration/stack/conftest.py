@@ -1,0 +1,29 @@
+"""Fixtures of the stack tests (helpers in stack_helpers.py; the private redis-server of the farm tests)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "datagen"))
+
+from farm_helpers import RedisServer
+from stack_helpers import tiny_registry
+
+from neckhead.stack.supervisor import free_port
+
+
+@pytest.fixture(scope="module")
+def registry(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tiny_registry(tmp_path_factory.mktemp("stack-models"))
+
+
+@pytest.fixture
+def private_redis(tmp_path: Path) -> Iterator[RedisServer]:
+    server = RedisServer(free_port(), tmp_path)
+    server.start()
+    yield server
+    server.stop()
