@@ -7,10 +7,10 @@ STAMP := $(VENV)/.setup-stamp
 WEB_STAMP := web/node_modules/.setup-stamp
 WEB_SOURCES := $(shell find web/src web/console web/index.html web/vite.config.ts web/tsconfig.json -type f 2>/dev/null)
 
-.PHONY: setup demo test lint typecheck unit integration generated web-test chromium proto clean \
+.PHONY: setup demo test lint typecheck unit integration generated web-test chromium nginx proto clean \
 	bench bench-statics bench-datagen bench-train bench-sim bench-api bench-stream bench-console
 
-setup: $(STAMP) web/dist/index.html chromium
+setup: $(STAMP) web/dist/index.html chromium nginx
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
@@ -29,6 +29,10 @@ web/dist/index.html: $(WEB_STAMP) $(WEB_SOURCES)
 # The e2e tests drive Debian's chromium (no browser downloads); CI runs as root.
 chromium:
 	@command -v chromium >/dev/null || (apt-get update && apt-get install -y chromium)
+
+# `neckhead up` puts the stack behind Debian's nginx (run unprivileged with a generated config; sbin may be off PATH).
+nginx:
+	@command -v nginx >/dev/null || test -x /usr/sbin/nginx || (apt-get update && apt-get install -y nginx-light)
 
 demo: setup
 	$(BIN)/neckhead demo

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import NoReturn, TypeAlias
 
 from neckhead import __version__
-from neckhead.cli import bench, datagen, demo, model, serve, sim, solve, train
+from neckhead.cli import bench, datagen, demo, model, serve, sim, solve, train, up
 from neckhead.cli import console as console_cmd
 from neckhead.cli import eval as eval_cmd
 from neckhead.cli.common import _add_model_args, _count, _count0, _finite, _non_negative, _port, _positive
@@ -53,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_bench_stream_parser(bench_sub)
     add_bench_console_parser(bench_sub)
     add_console_parser(sub)
+    add_up_parser(sub)
+    add_bench_stack_parser(bench_sub)
     add_demo_parser(sub)
     return parser
 
@@ -329,6 +331,38 @@ def add_console_parser(sub: Sub) -> None:
     p.add_argument("--inference-url", help="the inference API (default: $NECKHEAD_INFERENCE_URL, else "
                    "http://127.0.0.1:8000)")
     p.set_defaults(func=console_cmd.cmd_console)
+
+
+def add_up_parser(sub: Sub) -> None:
+    p = sub.add_parser("up", help="the whole stack as local processes behind one origin (nginx): workers, inference "
+                       "API, simulation service, console; Ctrl-C stops it all")
+    p.add_argument("--port", type=_port, default=8080, help="the one origin's port (default 8080)")
+    p.add_argument("--host", default="127.0.0.1", help="the one origin's listen address (the services stay on "
+                   "loopback)")
+    p.add_argument("--broker", help="redis://host:port/db or 'embedded' (default: $NECKHEAD_BROKER_URL, else "
+                   "embedded); a Redis given must answer now")
+    p.add_argument("--registry", type=Path, help="model registry (default: $NECKHEAD_REGISTRY_DIR, else out/registry);"
+                   " an empty one gets a small trained model first")
+    p.add_argument("--data-root", type=Path, help="datasets (default: $NECKHEAD_DATA_ROOT, else out/data)")
+    p.add_argument("--runs-root", type=Path, help="training runs (default: $NECKHEAD_RUNS_ROOT, else out/runs)")
+    p.add_argument("--state-dir", type=Path, default=Path("out") / "stack",
+                   help="where state.json (pids, URLs, restarts) is kept (default out/stack)")
+    p.add_argument("--datagen-concurrency", type=_count, default=1, help="pool processes of the datagen worker")
+    p.add_argument("--restart", action=argparse.BooleanOptionalAction, default=True,
+                   help="restart a service that crashes, with backoff (default on)")
+    p.set_defaults(func=up.cmd_up)
+
+
+def add_bench_stack_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser("stack", help="the whole stack under load and faults: farm job, training run, 4 live "
+                             "sessions, 500 req/s; a worker SIGKILLed, Redis restarted, the inference API killed")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--rate", type=_positive, default=500.0, help="open-loop /v1/activations rate (req/s)")
+    p.add_argument("--sessions", type=_count, default=4, help="live simulation sessions")
+    p.add_argument("--phase-s", type=_positive, default=10.0, help="steady load before the faults, and after them")
+    p.add_argument("--grid", default="head=-50:50:5,shoulders=-25:25:5,shard=9",
+                   help="the farm job's grid (default: 53,361 poses in 49 shards; see `datagen --grid`)")
+    p.set_defaults(func=up.cmd_bench_stack)
 
 
 def add_demo_parser(sub: Sub) -> None:

@@ -287,7 +287,8 @@ def service_specs(p: Plan, work: Path) -> tuple[list[ServiceSpec], Models]:
                     stop_timeout_s=train.train_soft_shutdown_timeout_s + 15, restart=cfg.restart,
                     detail=f"queue {train.train_queue}, one run at a time"),
         ServiceSpec("inference", _neckhead("serve", "--host", loop, "--port", str(ports["inference"]), "--registry",
-                                           str(cfg.registry.resolve()), *serve_args), env=env,
+                                           str(cfg.registry.resolve()), *serve_args),
+                    env={"NECKHEAD_ACCESS_LOG": "false", **env},  # one line per request floods the log: opt in
                     probe=http_probe(f"{inference_url}/v2/health/ready"), ready_timeout_s=90.0, stop_timeout_s=40.0,
                     restart=cfg.restart, url=inference_url, detail="models " + ", ".join(models.serve)),
         ServiceSpec("sim", _neckhead("sim", "--host", loop, "--port", str(ports["sim"]), "--controllers",
