@@ -87,10 +87,12 @@ http {{
     upstream neckhead_console {{
         server {up.host}:{up.console};
         keepalive 8;
+        keepalive_timeout 4s;  # under uvicorn's 5 s: nginx never reuses a connection the service is closing
     }}
     upstream neckhead_inference {{
         server {up.host}:{up.inference};
         keepalive 32;
+        keepalive_timeout 4s;  # under uvicorn's 5 s (a reused, half-closed connection failed a POST every 16 s)
     }}
 
     server {{
