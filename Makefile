@@ -39,6 +39,7 @@ demo: setup
 
 lint: setup
 	$(BIN)/ruff check services tests scripts
+	$(BIN)/ruff format --check services tests scripts
 	$(BIN)/lint-imports
 
 # mypy: the package and scripts/ strict (pyproject.toml), the tests non-strict (tests/mypy.ini).

@@ -24,8 +24,15 @@ OUTPUTS = ("sim_pb2.py", "sim_pb2.pyi")
 
 def generate(out_dir: Path) -> dict[str, str]:
     """Run protoc into `out_dir`; the generated files' text by name."""
-    cmd = [sys.executable, "-m", "grpc_tools.protoc", f"-I{PROTO_ROOT}", f"--python_out={out_dir}",
-           f"--pyi_out={out_dir}", str(PROTO_ROOT / PROTO)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "grpc_tools.protoc",
+        f"-I{PROTO_ROOT}",
+        f"--python_out={out_dir}",
+        f"--pyi_out={out_dir}",
+        str(PROTO_ROOT / PROTO),
+    ]
     result = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if result.returncode != 0:
         raise SystemExit(f"protoc failed ({result.returncode}):\n{result.stderr}")
@@ -40,8 +47,13 @@ def stale(generated: dict[str, str], dest: Path = DEST) -> list[str]:
         path = dest / name
         current = path.read_text() if path.is_file() else ""
         if current != text:
-            diffs.append("".join(difflib.unified_diff(current.splitlines(True), text.splitlines(True),
-                                                      f"committed/{name}", f"generated/{name}", n=1)))
+            diffs.append(
+                "".join(
+                    difflib.unified_diff(
+                        current.splitlines(True), text.splitlines(True), f"committed/{name}", f"generated/{name}", n=1
+                    )
+                )
+            )
     return diffs
 
 

@@ -2,6 +2,7 @@
 
 Run from the repo root: .venv/bin/python scripts/gen_scenarios.py [--check] (--check: the shipped JSON matches)
 """
+
 from __future__ import annotations
 
 import math
@@ -34,9 +35,17 @@ def from_eyes(t: np.ndarray, yaw_deg: np.ndarray, pitch_deg: np.ndarray, dist_m:
     return keys
 
 
-def lissajous(duration_s: float, yaw_amp: float, pitch_amp: float, yaw_c: float = 0.0, pitch_c: float = 0.0,
-              f_yaw: float = 0.1, f_pitch: float = 0.15, step: float = 0.05,
-              dist: tuple[float, float, float] = (0.9, 0.1, 0.05)) -> np.ndarray:
+def lissajous(
+    duration_s: float,
+    yaw_amp: float,
+    pitch_amp: float,
+    yaw_c: float = 0.0,
+    pitch_c: float = 0.0,
+    f_yaw: float = 0.1,
+    f_pitch: float = 0.15,
+    step: float = 0.05,
+    dist: tuple[float, float, float] = (0.9, 0.1, 0.05),
+) -> np.ndarray:
     t = grid(duration_s, step)
     yaw = yaw_c + yaw_amp * np.sin(TAU * f_yaw * t)
     pitch = pitch_c + pitch_amp * np.sin(TAU * f_pitch * t)
@@ -50,41 +59,75 @@ def fixed(pitch: float, roll: float) -> np.ndarray:
 
 def make() -> list[Scenario]:
     out = []
-    out.append(Scenario(
-        name="level_doll_orbit", duration_s=20.0, target_keys=lissajous(20.0, 35.0, 20.0), shoulder_keys=fixed(0, 0),
-        description="Level shoulders; the doll circles in front of the head 0.8-1.0 m from the eyes (Lissajous "
-                    "±35° yaw at 0.1 Hz, ±20° pitch at 0.15 Hz), as in the gaze demonstration of Lee & "
-                    "Terzopoulos 2006, Fig. 10.", tags=("level",)))
-    tilts = {"tilt_forward_25": (25.0, 0.0, "forward (pitch +25°)"), "tilt_back_25": (-25.0, 0.0, "back (pitch -25°)"),
-             "tilt_left_25": (0.0, 25.0, "left shoulder up (roll +25°)"),
-             "tilt_right_25": (0.0, -25.0, "right shoulder up (roll -25°)")}
-    amps = {"tilt_forward_25": (30.0, 10.0), "tilt_back_25": (30.0, 10.0), "tilt_left_25": (32.0, 14.0),
-            "tilt_right_25": (32.0, 14.0)}
+    out.append(
+        Scenario(
+            name="level_doll_orbit",
+            duration_s=20.0,
+            target_keys=lissajous(20.0, 35.0, 20.0),
+            shoulder_keys=fixed(0, 0),
+            description="Level shoulders; the doll circles in front of the head 0.8-1.0 m from the eyes (Lissajous "
+            "±35° yaw at 0.1 Hz, ±20° pitch at 0.15 Hz), as in the gaze demonstration of Lee & "
+            "Terzopoulos 2006, Fig. 10.",
+            tags=("level",),
+        )
+    )
+    tilts = {
+        "tilt_forward_25": (25.0, 0.0, "forward (pitch +25°)"),
+        "tilt_back_25": (-25.0, 0.0, "back (pitch -25°)"),
+        "tilt_left_25": (0.0, 25.0, "left shoulder up (roll +25°)"),
+        "tilt_right_25": (0.0, -25.0, "right shoulder up (roll -25°)"),
+    }
+    amps = {
+        "tilt_forward_25": (30.0, 10.0),
+        "tilt_back_25": (30.0, 10.0),
+        "tilt_left_25": (32.0, 14.0),
+        "tilt_right_25": (32.0, 14.0),
+    }
     for name, (pitch, roll, what) in tilts.items():
         ya, pa = amps[name]
-        out.append(Scenario(
-            name=name, duration_s=20.0, target_keys=lissajous(20.0, ya, pa), shoulder_keys=fixed(pitch, roll),
-            description=f"Shoulders fixed {what}; the doll circles in front of the eyes at eye level "
-                        f"(Lissajous ±{ya:g}° yaw, ±{pa:g}° pitch in the world, 0.8-1.0 m), so the neck must hold "
-                        "the tilt's offset.",
-            tags=("fixed_tilt",)))
+        out.append(
+            Scenario(
+                name=name,
+                duration_s=20.0,
+                target_keys=lissajous(20.0, ya, pa),
+                shoulder_keys=fixed(pitch, roll),
+                description=f"Shoulders fixed {what}; the doll circles in front of the eyes at eye level "
+                f"(Lissajous ±{ya:g}° yaw, ±{pa:g}° pitch in the world, 0.8-1.0 m), so the neck must hold "
+                "the tilt's offset.",
+                tags=("fixed_tilt",),
+            )
+        )
     ts = grid(30.0, 0.1)
     sh = np.round(np.column_stack([ts, 25.0 * np.sin(TAU * 0.13 * ts), 25.0 * np.sin(TAU * 0.21 * ts + 1.0)]), 4)
-    out.append(Scenario(
-        name="varying_shoulders", duration_s=30.0,
-        target_keys=lissajous(30.0, 25.0, 8.0, f_yaw=0.1, f_pitch=0.17, dist=(0.95, 0.1, 0.04)), shoulder_keys=sh,
-        description="Both shoulder axes sway continuously within ±25° (pitch at 0.13 Hz, roll at 0.21 Hz: "
-                    "incommensurate, the wagon) while the doll moves in front of the eyes (±25° yaw at 0.1 Hz, ±8° "
-                    "pitch at 0.17 Hz, 0.85-1.05 m).",
-        tags=("varying_shoulders",)))
-    for name, sh_keys, pitch_c, what in (("gaze_steps_40", fixed(0, 0), 0.0, "Level shoulders"),
-                                         ("gaze_steps_40_tilted", fixed(15.0, -10.0), 0.0,
-                                          "Shoulders fixed at pitch 15°, roll -10°")):
-        out.append(Scenario(name=name, duration_s=12.0, target_keys=gaze_steps(pitch_c), shoulder_keys=sh_keys,
-                            description=f"{what}; the doll jumps by 40° (keys 1 ms apart) at 1.5, 3, 5.5, 7, 9 and "
-                                        "10.5 s: yaw -20°<->+20°, pitch -20°<->+20°, diagonal, 1 m "
-                                        "from the eyes; the glides between the pairs "
-                                        "take 0.5 s and are not steps.", tags=("gaze_steps",)))
+    out.append(
+        Scenario(
+            name="varying_shoulders",
+            duration_s=30.0,
+            target_keys=lissajous(30.0, 25.0, 8.0, f_yaw=0.1, f_pitch=0.17, dist=(0.95, 0.1, 0.04)),
+            shoulder_keys=sh,
+            description="Both shoulder axes sway continuously within ±25° (pitch at 0.13 Hz, roll at 0.21 Hz: "
+            "incommensurate, the wagon) while the doll moves in front of the eyes (±25° yaw at 0.1 Hz, ±8° "
+            "pitch at 0.17 Hz, 0.85-1.05 m).",
+            tags=("varying_shoulders",),
+        )
+    )
+    for name, sh_keys, pitch_c, what in (
+        ("gaze_steps_40", fixed(0, 0), 0.0, "Level shoulders"),
+        ("gaze_steps_40_tilted", fixed(15.0, -10.0), 0.0, "Shoulders fixed at pitch 15°, roll -10°"),
+    ):
+        out.append(
+            Scenario(
+                name=name,
+                duration_s=12.0,
+                target_keys=gaze_steps(pitch_c),
+                shoulder_keys=sh_keys,
+                description=f"{what}; the doll jumps by 40° (keys 1 ms apart) at 1.5, 3, 5.5, 7, 9 and "
+                "10.5 s: yaw -20°<->+20°, pitch -20°<->+20°, diagonal, 1 m "
+                "from the eyes; the glides between the pairs "
+                "take 0.5 s and are not steps.",
+                tags=("gaze_steps",),
+            )
+        )
     out.append(doll_face())
     return out
 
@@ -102,9 +145,20 @@ def diag_half_deg() -> float:
 def gaze_steps(pitch_c: float) -> np.ndarray:
     d = diag_half_deg()
     # (time, yaw, pitch) holds; a step = the previous direction until t, the new one from t + 1 ms
-    plan = [(0.0, -20, 0, "hold"), (1.5, 20, 0, "step"), (3.0, -20, 0, "step"), (4.0, -20, 0, "hold"),
-            (4.5, 0, -20, "glide"), (5.5, 0, 20, "step"), (7.0, 0, -20, "step"), (7.5, 0, -20, "hold"),
-            (8.0, -d, -d, "glide"), (9.0, d, d, "step"), (10.5, -d, -d, "step"), (12.0, -d, -d, "hold")]
+    plan = [
+        (0.0, -20, 0, "hold"),
+        (1.5, 20, 0, "step"),
+        (3.0, -20, 0, "step"),
+        (4.0, -20, 0, "hold"),
+        (4.5, 0, -20, "glide"),
+        (5.5, 0, 20, "step"),
+        (7.0, 0, -20, "step"),
+        (7.5, 0, -20, "hold"),
+        (8.0, -d, -d, "glide"),
+        (9.0, d, d, "step"),
+        (10.5, -d, -d, "step"),
+        (12.0, -d, -d, "hold"),
+    ]
     rows: list[tuple[float, float, float]] = []
     prev: tuple[float, float] | None = None
     for t, yaw, pitch, kind in plan:
@@ -143,13 +197,17 @@ def doll_face() -> Scenario:
     z = z + up * 0.8 * math.sin(elev)
     keys = np.round(np.column_stack([t, EYE[0] + x, EYE[1] + y, EYE[2] + z]), 5)
     return Scenario(
-        name="doll_face", duration_s=25.0, target_keys=keys, shoulder_keys=fixed(0, 0),
+        name="doll_face",
+        duration_s=25.0,
+        target_keys=keys,
+        shoulder_keys=fixed(0, 0),
         description="Level shoulders; the doll is held calmly at eye level 1 m ahead (0-6 s: pleasure), shaken "
-                    "±4 cm side to side (and ±1 cm up and down) at 4.5 Hz (6-9 s: anger), raised to 38° above the eye "
-                    "line and held (10-17 s: awe), "
-                    "brought back to eye level by 19 s and held calmly (pleasure).",
-        tags=("face",), expect_expressions=((1.0, 6.0, "pleasure"), (6.5, 9.0, "anger"), (12.0, 17.0, "awe"),
-                                            (20.0, 25.0, "pleasure")))
+        "±4 cm side to side (and ±1 cm up and down) at 4.5 Hz (6-9 s: anger), raised to 38° above the eye "
+        "line and held (10-17 s: awe), "
+        "brought back to eye level by 19 s and held calmly (pleasure).",
+        tags=("face",),
+        expect_expressions=((1.0, 6.0, "pleasure"), (6.5, 9.0, "anger"), (12.0, 17.0, "awe"), (20.0, 25.0, "pleasure")),
+    )
 
 
 def main() -> None:
@@ -164,10 +222,14 @@ def main() -> None:
             OUT.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
         rel = {e: s.relative_angles_deg(s.sample_times_s(), e) for e in ("neutral", "carried")}
+
         def ext(a: np.ndarray) -> str:
-            return f"yaw [{a[:,0].min():6.1f},{a[:,0].max():5.1f}] pitch [{a[:,1].min():6.1f},{a[:,1].max():5.1f}]"
-        print(f"{s.name:22s} {s.duration_s:4.0f}s keys {len(s.target_keys):4d} {len(text)/1024:5.1f} kB  "
-              f"neutral {ext(rel['neutral'])}  carried {ext(rel['carried'])}")
+            return f"yaw [{a[:, 0].min():6.1f},{a[:, 0].max():5.1f}] pitch [{a[:, 1].min():6.1f},{a[:, 1].max():5.1f}]"
+
+        print(
+            f"{s.name:22s} {s.duration_s:4.0f}s keys {len(s.target_keys):4d} {len(text) / 1024:5.1f} kB  "
+            f"neutral {ext(rel['neutral'])}  carried {ext(rel['carried'])}"
+        )
 
 
 if __name__ == "__main__":

@@ -21,8 +21,11 @@ def main() -> int:
     parser.add_argument("--token", default=None)
     args = parser.parse_args()
     headers = {"Authorization": f"Bearer {args.token}"} if args.token else {}
-    session = httpx.post(f"{args.url}/v1/sessions", json={"controller": "oracle"}, headers=headers,
-                         timeout=60).raise_for_status().json()
+    session = (
+        httpx.post(f"{args.url}/v1/sessions", json={"controller": "oracle"}, headers=headers, timeout=60)
+        .raise_for_status()
+        .json()
+    )
     ws_url = args.url.replace("http", "ws", 1) + session["stream"]
     with connect(ws_url, additional_headers=headers, max_size=None) as ws:
         # The stream is binary protobuf; decode=False makes recv() return bytes (never str) for FromString.
@@ -33,8 +36,10 @@ def main() -> int:
             msg = pb.ServerMessage.FromString(ws.recv(decode=False))
             if msg.WhichOneof("kind") == "frame":
                 frames.append(msg.frame)
-        print(f"10 frames, t = {frames[0].sim_time_s:.2f} .. {frames[-1].sim_time_s:.2f} s, head error "
-              f"{frames[-1].head_error_deg:.2f} deg, controller {frames[-1].controller.active}")
+        print(
+            f"10 frames, t = {frames[0].sim_time_s:.2f} .. {frames[-1].sim_time_s:.2f} s, head error "
+            f"{frames[-1].head_error_deg:.2f} deg, controller {frames[-1].controller.active}"
+        )
         ws.send(pb.ClientMessage(seq=1, move_target=pb.MoveTarget(position_m=[1.0, 0.4, 0.3])).SerializeToString())
         while True:
             msg = pb.ServerMessage.FromString(ws.recv(decode=False))

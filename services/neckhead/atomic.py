@@ -24,8 +24,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import BinaryIO
 
-__all__ = ["DEFAULT_MODE", "TMP_MARK", "atomic_write", "temp_name_prefix", "write_bytes_atomic",
-           "write_text_atomic"]
+__all__ = ["DEFAULT_MODE", "TMP_MARK", "atomic_write", "temp_name_prefix", "write_bytes_atomic", "write_text_atomic"]
 
 TMP_MARK = ".tmp-"
 DEFAULT_MODE = 0o644
@@ -38,8 +37,9 @@ def temp_name_prefix(path: str | os.PathLike[str]) -> str:
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | os.PathLike[str], *, fsync: bool = True, mode: int = DEFAULT_MODE,
-                 make_parents: bool = False) -> Iterator[BinaryIO]:
+def atomic_write(
+    path: str | os.PathLike[str], *, fsync: bool = True, mode: int = DEFAULT_MODE, make_parents: bool = False
+) -> Iterator[BinaryIO]:
     """A binary file to write into; on a clean exit of the block it replaces `path` atomically.
 
     If the block raises (anything, BaseException included), the temporary is removed, `path` is left as it was,
@@ -63,14 +63,27 @@ def atomic_write(path: str | os.PathLike[str], *, fsync: bool = True, mode: int 
         raise
 
 
-def write_bytes_atomic(path: str | os.PathLike[str], data: bytes | bytearray | memoryview, *, fsync: bool = True,
-                       mode: int = DEFAULT_MODE, make_parents: bool = False) -> None:
+def write_bytes_atomic(
+    path: str | os.PathLike[str],
+    data: bytes | bytearray | memoryview,
+    *,
+    fsync: bool = True,
+    mode: int = DEFAULT_MODE,
+    make_parents: bool = False,
+) -> None:
     """All of `data` at `path`, or `path` untouched (see the module doc)."""
     with atomic_write(path, fsync=fsync, mode=mode, make_parents=make_parents) as fh:
         fh.write(data)
 
 
-def write_text_atomic(path: str | os.PathLike[str], text: str, *, encoding: str = "utf-8", fsync: bool = True,
-                      mode: int = DEFAULT_MODE, make_parents: bool = False) -> None:
+def write_text_atomic(
+    path: str | os.PathLike[str],
+    text: str,
+    *,
+    encoding: str = "utf-8",
+    fsync: bool = True,
+    mode: int = DEFAULT_MODE,
+    make_parents: bool = False,
+) -> None:
     """All of `text` (encoded with `encoding`, newlines as given) at `path`, or `path` untouched."""
     write_bytes_atomic(path, text.encode(encoding), fsync=fsync, mode=mode, make_parents=make_parents)

@@ -17,8 +17,9 @@ MAX_CLIENTS = 65_536
 class TokenBuckets:
     """One bucket per key: `rate` tokens a second up to `burst`; `take` answers 0 (allowed) or the seconds to wait."""
 
-    def __init__(self, rate: float, burst: int, clock: Callable[[], float] = time.monotonic,
-                 max_clients: int = MAX_CLIENTS) -> None:
+    def __init__(
+        self, rate: float, burst: int, clock: Callable[[], float] = time.monotonic, max_clients: int = MAX_CLIENTS
+    ) -> None:
         self.rate, self.burst, self.clock, self.max_clients = rate, float(burst), clock, max_clients
         self._buckets: dict[str, tuple[float, float]] = {}  # key -> (tokens, time of that count)
 
@@ -38,5 +39,5 @@ class TokenBuckets:
         full_after = self.burst / self.rate
         self._buckets = {k: v for k, v in self._buckets.items() if now - v[1] < full_after}
         if len(self._buckets) >= self.max_clients:  # all busy: forget the oldest half rather than grow
-            keep = sorted(self._buckets.items(), key=lambda kv: kv[1][1])[len(self._buckets) // 2:]
+            keep = sorted(self._buckets.items(), key=lambda kv: kv[1][1])[len(self._buckets) // 2 :]
             self._buckets = dict(keep)

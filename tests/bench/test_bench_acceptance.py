@@ -15,8 +15,14 @@ from neckhead.bench.sim import controller_specs
 from neckhead.bench.train import acceptance as train_acceptance
 from neckhead.simulation.scenario import Scenario, library_scenarios
 
-SIM_CHECKS = ("deep_never_collapses", "deep_head_rms_vs_oracle", "deep_steps_settle_within_0_4_s",
-              "deep_gaze_rms_outside_saccades_le_1_deg", "shallow_collapses_or_3x_worse", "realtime_factor_ge_5")
+SIM_CHECKS = (
+    "deep_never_collapses",
+    "deep_head_rms_vs_oracle",
+    "deep_steps_settle_within_0_4_s",
+    "deep_gaze_rms_outside_saccades_le_1_deg",
+    "shallow_collapses_or_3x_worse",
+    "realtime_factor_ge_5",
+)
 
 
 def _scenario(name: str, *tags: str) -> Scenario:
@@ -24,16 +30,34 @@ def _scenario(name: str, *tags: str) -> Scenario:
     return replace(template, name=name, tags=tuple(tags))
 
 
-SCENARIOS = [_scenario("level", "level"), _scenario("moving", "varying_shoulders"),
-             _scenario("tilted", "fixed_tilt"), _scenario("steps", "gaze_steps")]
+SCENARIOS = [
+    _scenario("level", "level"),
+    _scenario("moving", "varying_shoulders"),
+    _scenario("tilted", "fixed_tilt"),
+    _scenario("steps", "gaze_steps"),
+]
 
 
 def _row(controller: str, scenario: str, **kw: Any) -> dict[str, Any]:
-    row: dict[str, Any] = {"controller": controller, "model_dir": None, "scenario": scenario, "head_rms_deg": 1.0,
-                           "head_p95_deg": 2.0, "head_max_deg": 3.0, "hold_rms_deg": 0.5, "gaze_rms_deg": 0.5,
-                           "max_settle_s": 0.3, "steps": 2, "all_settled": True, "collapsed": False,
-                           "collapse_time_s": None, "realtime_factor": 8.0, "physics_dt_s": 0.001,
-                           "setpoint": "sensed", "face": None}
+    row: dict[str, Any] = {
+        "controller": controller,
+        "model_dir": None,
+        "scenario": scenario,
+        "head_rms_deg": 1.0,
+        "head_p95_deg": 2.0,
+        "head_max_deg": 3.0,
+        "hold_rms_deg": 0.5,
+        "gaze_rms_deg": 0.5,
+        "max_settle_s": 0.3,
+        "steps": 2,
+        "all_settled": True,
+        "collapsed": False,
+        "collapse_time_s": None,
+        "realtime_factor": 8.0,
+        "physics_dt_s": 0.001,
+        "setpoint": "sensed",
+        "face": None,
+    }
     row.update(kw)
     return row
 
@@ -105,22 +129,34 @@ def test_sim_acceptance_with_only_level_scenarios_is_not_measured() -> None:
 
 
 def test_sim_acceptance_fails_when_sda_exceeds_oracle_ratio() -> None:
-    rows = [_row(r["controller"], r["scenario"], head_rms_deg=1.5) if (r["controller"], r["scenario"]) ==
-            ("sda_aggregated", "tilted") else r for r in _good_run()]  # 1.5 > 1.5 x 0.9
+    rows = [
+        _row(r["controller"], r["scenario"], head_rms_deg=1.5)
+        if (r["controller"], r["scenario"]) == ("sda_aggregated", "tilted")
+        else r
+        for r in _good_run()
+    ]  # 1.5 > 1.5 x 0.9
     checks = sim_acceptance(rows, SCENARIOS)
     assert checks["deep_head_rms_vs_oracle"]["status"] == FAIL
     assert checks["verdict"] == FAIL
 
 
 def test_sim_acceptance_fails_when_sda_exceeds_the_absolute_limit() -> None:
-    rows = [_row(r["controller"], r["scenario"], head_rms_deg=2.5 if r["controller"] == "oracle" else 2.6)
-            if r["scenario"] == "tilted" and r["controller"] != "shallow_level_setpoint" else r for r in _good_run()]
+    rows = [
+        _row(r["controller"], r["scenario"], head_rms_deg=2.5 if r["controller"] == "oracle" else 2.6)
+        if r["scenario"] == "tilted" and r["controller"] != "shallow_level_setpoint"
+        else r
+        for r in _good_run()
+    ]
     assert sim_acceptance(rows, SCENARIOS)["deep_head_rms_vs_oracle"]["status"] == FAIL  # 2.6 > 2.0 on a fixed tilt
 
 
 def test_sim_acceptance_fails_when_the_deep_controller_collapses() -> None:
-    rows = [_row("sda_aggregated", "level", collapsed=True, collapse_time_s=3.0) if
-            (r["controller"], r["scenario"]) == ("sda_aggregated", "level") else r for r in _good_run()]
+    rows = [
+        _row("sda_aggregated", "level", collapsed=True, collapse_time_s=3.0)
+        if (r["controller"], r["scenario"]) == ("sda_aggregated", "level")
+        else r
+        for r in _good_run()
+    ]
     checks = sim_acceptance(rows, SCENARIOS)
     assert checks["deep_never_collapses"]["status"] == FAIL
     assert checks["deep_never_collapses"]["collapsed_on"] == ["level"]
@@ -158,9 +194,12 @@ def test_sim_labels_the_aggregated_state_model_and_records_its_directory(tmp_pat
 
 # ---- bench datagen --------------------------------------------------------------------------------------------
 def _datagen_result(**changes: Any) -> dict[str, Any]:
-    result: dict[str, Any] = {"grid": {"name": "paper"},
-                              "farm": {"wall_s": 47.6, "overhead_ratio": 1.06, "verify_problems": []},
-                              "scaling": {"speedup_2_vs_1": 1.79}, "embedded": {"identical_to_redis_run": True}}
+    result: dict[str, Any] = {
+        "grid": {"name": "paper"},
+        "farm": {"wall_s": 47.6, "overhead_ratio": 1.06, "verify_problems": []},
+        "scaling": {"speedup_2_vs_1": 1.79},
+        "embedded": {"identical_to_redis_run": True},
+    }
     for key, value in changes.items():
         if value is None:
             result.pop(key)
@@ -183,10 +222,14 @@ def test_datagen_acceptance_fails_on_low_speedup() -> None:
 def test_datagen_acceptance_fails_on_overhead_wall_time_bad_bytes_or_a_bad_dataset() -> None:
     assert datagen_acceptance(_datagen_result(farm={"overhead_ratio": 1.2}))["overhead_ratio"]["status"] == FAIL
     assert datagen_acceptance(_datagen_result(farm={"wall_s": 301.0}))["paper_wall_s"]["status"] == FAIL
-    assert datagen_acceptance(_datagen_result(embedded={"identical_to_redis_run": False})
-                              )["embedded_identical"]["status"] == FAIL
-    assert datagen_acceptance(_datagen_result(farm={"verify_problems": ["shard 3: sha256"]})
-                              )["dataset_verifies"]["status"] == FAIL
+    assert (
+        datagen_acceptance(_datagen_result(embedded={"identical_to_redis_run": False}))["embedded_identical"]["status"]
+        == FAIL
+    )
+    assert (
+        datagen_acceptance(_datagen_result(farm={"verify_problems": ["shard 3: sha256"]}))["dataset_verifies"]["status"]
+        == FAIL
+    )
 
 
 def test_datagen_acceptance_without_the_embedded_run_or_on_another_grid_is_not_measured() -> None:

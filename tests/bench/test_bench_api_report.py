@@ -10,8 +10,12 @@ from neckhead.bench.api.report import headline_checks, verify_check
 
 
 def _run(p50: float | None, rps: float | None = 2500.0, clean: bool = True) -> dict[str, Any]:
-    return {"headline": {"batch1_p50_ms": p50, "batch1_p99_ms": 2.0, "max_rps": rps, "batch256_states_per_s": 1.5e5},
-            "clean": dict.fromkeys(TARGETS, clean), "errors": 0, "best_binary_cfg": "threads_1"}
+    return {
+        "headline": {"batch1_p50_ms": p50, "batch1_p99_ms": 2.0, "max_rps": rps, "batch256_states_per_s": 1.5e5},
+        "clean": dict.fromkeys(TARGETS, clean),
+        "errors": 0,
+        "best_binary_cfg": "threads_1",
+    }
 
 
 def test_the_phases_are_declared_as_data() -> None:
@@ -20,7 +24,8 @@ def test_the_phases_are_declared_as_data() -> None:
     names = [p.name for p in phases]
     assert names[0] == "warmup" and phases[0].warmup
     assert {"open_500_v1_json", "closed_1_v1_json", "closed_2_v1_json", "open_2000_v1_json", "b256_oip_binary"} <= set(
-        names)
+        names
+    )
     assert next(p for p in phases if p.name == "open_500_v1_json").duration_s == 2 * cfg.duration_s
     assert all(p.kind == ("open" if p.rate else "closed") for p in phases)
     assert {p.batch for p in two_thread_phases(cfg) if p.name.startswith("b256")} == {256}

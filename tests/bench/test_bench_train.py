@@ -22,8 +22,9 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("bench-train")
     model = builtin_model()
     storage = Storage(str(root / "data"))
-    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
-                                                  StaticsSettings()), model)
+    manifest, _ = prepare_output(
+        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
+    )
     serial_run(storage, manifest, model)
     return root / "data"
 
@@ -33,18 +34,33 @@ def test_fig4_gives_one_validation_curve_per_depth_and_pretraining(tiny: Path, t
     result = fig4_curves(str(tiny), cfg, tmp_path, log=lambda _: None)
     labels = [c["label"] for c in result["curves"]]
     assert len(labels) == 5 and labels[-1].startswith("shallow")
-    assert {(c["depth"], c["pretrained"]) for c in result["curves"][:4]} == {(1, True), (1, False), (2, True),
-                                                                              (2, False)}
+    assert {(c["depth"], c["pretrained"]) for c in result["curves"][:4]} == {
+        (1, True),
+        (1, False),
+        (2, True),
+        (2, False),
+    }
     assert all(len(c["val_rmse_per_epoch"]) == 2 for c in result["curves"])
 
 
 def test_static_accuracy_simulates_network_and_oracle_from_pose_i_to_j(tiny: Path, tmp_path: Path) -> None:
-    cfg = preset_config("sda", "fast", hidden=(48, 48), pairs_per_epoch=8192, batch_size=256,
-                        finetune_max_epochs=3, finetune_lr=1e-2, val_pairs=1000, test_pairs=1000, threads=1,
-                        time_cap_s=0.0)
+    cfg = preset_config(
+        "sda",
+        "fast",
+        hidden=(48, 48),
+        pairs_per_epoch=8192,
+        batch_size=256,
+        finetune_max_epochs=3,
+        finetune_lr=1e-2,
+        val_pairs=1000,
+        test_pairs=1000,
+        threads=1,
+        time_cap_s=0.0,
+    )
     train_run(str(tiny), tmp_path / "run", cfg, progress=False)
-    out = static_accuracy(tmp_path / "run", str(tiny), StaticAccuracyConfig(pairs=6, duration_s=1.0),
-                          log=lambda _: None)
+    out = static_accuracy(
+        tmp_path / "run", str(tiny), StaticAccuracyConfig(pairs=6, duration_s=1.0), log=lambda _: None
+    )
     assert out["pairs"] == 6
     assert math.isfinite(out["network"]["median_deg"])
     assert out["oracle"]["median_deg"] < 2.0  # the exact static optimum + reflex reaches the target pose
@@ -55,8 +71,17 @@ def test_static_accuracy_refuses_a_dataset_of_another_anatomy(tiny: Path, tmp_pa
     import json
     import shutil
 
-    cfg = preset_config("mlp", "fast", hidden=(16,), pairs_per_epoch=2048, finetune_max_epochs=1,
-                        val_pairs=500, test_pairs=500, threads=1, time_cap_s=0.0)
+    cfg = preset_config(
+        "mlp",
+        "fast",
+        hidden=(16,),
+        pairs_per_epoch=2048,
+        finetune_max_epochs=1,
+        val_pairs=500,
+        test_pairs=500,
+        threads=1,
+        time_cap_s=0.0,
+    )
     train_run(str(tiny), tmp_path / "run", cfg, progress=False)
     other = tmp_path / "other"
     shutil.copytree(tiny, other)

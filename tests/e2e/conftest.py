@@ -50,8 +50,9 @@ def e2e_registry(tmp_path_factory: pytest.TempPathFactory) -> Path:
     data = base / "data"
     model = builtin_model()
     storage = Storage(str(data))
-    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
-                                                  StaticsSettings()), model)
+    manifest, _ = prepare_output(
+        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
+    )
     serial_run(storage, manifest, model)
     registry = Registry(base / "registry")
     for arch, name in (("sda", DEEP), ("shallow", SHALLOW)):
@@ -74,16 +75,33 @@ def inference(e2e_registry: Path, tmp_path_factory: pytest.TempPathFactory) -> I
 @pytest.fixture(scope="session")
 def sim(inference: Inference, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sim]:
     if not (WEB_DIST / "index.html").is_file():
-        pytest.fail(f"the viewer is not built ({WEB_DIST} missing): run `npm ci --prefix web && npm run --prefix web "
-                    "build` (or `make setup`)", pytrace=False)
+        pytest.fail(
+            f"the viewer is not built ({WEB_DIST} missing): run `npm ci --prefix web && npm run --prefix web "
+            "build` (or `make setup`)",
+            pytrace=False,
+        )
     port = free_port()
     log = tmp_path_factory.mktemp("e2e-sim") / "sim.log"
     controllers = {"sda": f"{inference.url}/{DEEP}", "shallow": f"{inference.url}/{SHALLOW}"}
-    cmd = [sys.executable, "-m", "neckhead.simulation.service", "--host", "127.0.0.1", "--port", str(port),
-           "--controller", "sda", "--controllers", json.dumps(controllers), "--max-sessions", "6"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "neckhead.simulation.service",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--controller",
+        "sda",
+        "--controllers",
+        json.dumps(controllers),
+        "--max-sessions",
+        "6",
+    ]
     with log.open("ab") as fh:
-        proc = subprocess.Popen(cmd, env=_env(NECKHEAD_SIM_WEB_DIR=str(WEB_DIST)), stdout=fh, stderr=subprocess.STDOUT,
-                                cwd=ROOT)
+        proc = subprocess.Popen(
+            cmd, env=_env(NECKHEAD_SIM_WEB_DIR=str(WEB_DIST)), stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT
+        )
     try:
         _wait_http(f"http://127.0.0.1:{port}/v1/health/ready", proc, log, 90.0)
         yield Sim(port, log, proc)
@@ -100,12 +118,17 @@ def browser_context(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 
     exe = shutil.which("chromium")
     if exe is None:
-        pytest.fail("chromium is not installed (Debian: apt-get install -y chromium; `make setup` does it)",
-                    pytrace=False)
+        pytest.fail(
+            "chromium is not installed (Debian: apt-get install -y chromium; `make setup` does it)", pytrace=False
+        )
     with sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(str(tmp_path_factory.mktemp("chromium-profile")),
-                                                   executable_path=exe, headless=True, args=CHROMIUM_ARGS,
-                                                   viewport=VIEWPORT)  # type: ignore[arg-type]
+        ctx = p.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("chromium-profile")),
+            executable_path=exe,
+            headless=True,
+            args=CHROMIUM_ARGS,
+            viewport=VIEWPORT,  # type: ignore[arg-type]
+        )
         try:
             yield ctx
         finally:

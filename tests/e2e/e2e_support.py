@@ -28,11 +28,27 @@ ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "out" / "e2e"
 WEB_DIST = ROOT / "web" / "dist"
 DEEP, SHALLOW = "sda-tiny", "shallow-tiny"
-SMALL = {"hidden": (48, 48), "pairs_per_epoch": 8192, "batch_size": 256, "pretrain_epochs_per_layer": 1,
-         "finetune_max_epochs": 4, "finetune_lr": 1e-2, "val_pairs": 2000, "test_pairs": 2000, "threads": 1}
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-gpu", "--enable-unsafe-swiftshader",
-                 "--use-angle=swiftshader", "--disable-background-timer-throttling",
-                 "--disable-renderer-backgrounding", "--disable-backgrounding-occluded-windows"]
+SMALL = {
+    "hidden": (48, 48),
+    "pairs_per_epoch": 8192,
+    "batch_size": 256,
+    "pretrain_epochs_per_layer": 1,
+    "finetune_max_epochs": 4,
+    "finetune_lr": 1e-2,
+    "val_pairs": 2000,
+    "test_pairs": 2000,
+    "threads": 1,
+}
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-background-networking",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--use-angle=swiftshader",
+    "--disable-background-timer-throttling",
+    "--disable-renderer-backgrounding",
+    "--disable-backgrounding-occluded-windows",
+]
 VIEWPORT = {"width": 1280, "height": 800}
 
 
@@ -79,8 +95,20 @@ class Inference:
 
     def start(self) -> None:
         exe = Path(sys.executable).with_name("neckhead")
-        cmd = [str(exe), "serve", "--registry", str(self.registry), "--model", DEEP, "--model", SHALLOW,
-               "--host", "127.0.0.1", "--port", str(self.port)]
+        cmd = [
+            str(exe),
+            "serve",
+            "--registry",
+            str(self.registry),
+            "--model",
+            DEEP,
+            "--model",
+            SHALLOW,
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(self.port),
+        ]
         with self.log.open("ab") as fh:
             self.proc = subprocess.Popen(cmd, env=_env(), stdout=fh, stderr=subprocess.STDOUT)
         _wait_http(f"{self.url}/v2/health/ready", self.proc, self.log, 90.0)
@@ -129,8 +157,10 @@ class Viewer:
     def open(self, **params: str) -> Viewer:
         query = "&".join(f"{k}={v}" for k, v in params.items())
         self.page.goto(f"{self.sim.url}/{'?' + query if query else ''}")
-        self.page.wait_for_function("() => window.__neckhead && window.__neckhead.framesReceived > 5 && "
-                                    "window.__neckhead.scene !== null", timeout=30_000)
+        self.page.wait_for_function(
+            "() => window.__neckhead && window.__neckhead.framesReceived > 5 && window.__neckhead.scene !== null",
+            timeout=30_000,
+        )
         sid = self.hook("sessionId")
         self.sim.created.append(sid)
         return self

@@ -34,13 +34,21 @@ RUN_CONFIG = {k: v for k, v in TINY_TRAIN.items() if k not in ("hidden",)}
 """TINY_TRAIN less `hidden` (the form's own field): what the run form's "more config" JSON carries."""
 
 
-def _console(env: dict[str, str], roots: dict[str, Path], serve_url: str, tmp: Path, name: str,
-             **extra: str) -> tuple[Proc, str]:
+def _console(
+    env: dict[str, str], roots: dict[str, Path], serve_url: str, tmp: Path, name: str, **extra: str
+) -> tuple[Proc, str]:
     port = free_port()
-    console_env = {**env, "NECKHEAD_DATA_ROOT": str(roots["data"]), "NECKHEAD_RUNS_ROOT": str(roots["runs"]),
-                   "NECKHEAD_REGISTRY_DIR": str(roots["registry"]), "NECKHEAD_INFERENCE_URL": serve_url,
-                   "NECKHEAD_STATE_DIR": str(tmp / f"state-{name}"), "NECKHEAD_POLL_S": "0.2",
-                   "NECKHEAD_WEB_DIR": str(WEB_DIST), **extra}
+    console_env = {
+        **env,
+        "NECKHEAD_DATA_ROOT": str(roots["data"]),
+        "NECKHEAD_RUNS_ROOT": str(roots["runs"]),
+        "NECKHEAD_REGISTRY_DIR": str(roots["registry"]),
+        "NECKHEAD_INFERENCE_URL": serve_url,
+        "NECKHEAD_STATE_DIR": str(tmp / f"state-{name}"),
+        "NECKHEAD_POLL_S": "0.2",
+        "NECKHEAD_WEB_DIR": str(WEB_DIST),
+        **extra,
+    }
     proc = Proc(["console", "--port", str(port)], console_env, tmp / f"{name}.log")
     url = f"http://127.0.0.1:{port}"
     wait_for(lambda: httpx.get(f"{url}/v1/health", timeout=2).status_code == 200, 30, f"the console ({name})")
@@ -50,8 +58,11 @@ def _console(env: dict[str, str], roots: dict[str, Path], serve_url: str, tmp: P
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     if not (WEB_DIST / "console" / "index.html").is_file():
-        pytest.fail(f"the dashboard is not built ({WEB_DIST}/console/index.html missing): run `npm run --prefix web "
-                    "build` (or `make setup`)", pytrace=False)
+        pytest.fail(
+            f"the dashboard is not built ({WEB_DIST}/console/index.html missing): run `npm run --prefix web "
+            "build` (or `make setup`)",
+            pytrace=False,
+        )
     from svc_helpers import tiny_dataset
 
     from neckhead.modelcard.registry import Registry
@@ -62,25 +73,42 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     roots = {"data": tmp / "data", "runs": tmp / "runs", "registry": tmp / "registry"}
     redis = RedisServer(free_port(), tmp)
     redis.start()
-    env = clean_env(NECKHEAD_BROKER_URL=redis.url, NECKHEAD_EMBEDDED_DIR=str(tmp / "emb"), NECKHEAD_HEARTBEAT_S="0.5",
-                    OMP_NUM_THREADS="1")
-    procs = [Proc(["worker", "--queue", "datagen", "--concurrency", "1", "--loglevel", "WARNING"], env,
-                  tmp / "datagen-worker.log"),
-             Proc(["worker", "--queue", "train", "--loglevel", "WARNING"], env, tmp / "train-worker.log")]
+    env = clean_env(
+        NECKHEAD_BROKER_URL=redis.url,
+        NECKHEAD_EMBEDDED_DIR=str(tmp / "emb"),
+        NECKHEAD_HEARTBEAT_S="0.5",
+        OMP_NUM_THREADS="1",
+    )
+    procs = [
+        Proc(
+            ["worker", "--queue", "datagen", "--concurrency", "1", "--loglevel", "WARNING"],
+            env,
+            tmp / "datagen-worker.log",
+        ),
+        Proc(["worker", "--queue", "train", "--loglevel", "WARNING"], env, tmp / "train-worker.log"),
+    ]
     serve: ServerProcess | None = None
     try:
         # v1 of the model the inference API serves, trained here (on a dataset of its own) while the workers start
         fields = {k: v for k, v in TINY_TRAIN.items() if k != "finetune_max_epochs"}
-        v1 = train_run(str(tiny_dataset(tmp / "v1-data")), tmp / "v1", preset_config(
-            "sda", "fast", **fields, finetune_max_epochs=2), progress=False, verify_data=False)
+        v1 = train_run(
+            str(tiny_dataset(tmp / "v1-data")),
+            tmp / "v1",
+            preset_config("sda", "fast", **fields, finetune_max_epochs=2),
+            progress=False,
+            verify_data=False,
+        )
         Registry(roots["registry"]).register(v1.run_dir, MODEL)
         serve = ServerProcess(MODEL, roots["registry"], env={"NECKHEAD_API_KEY": KEY}, log_path=tmp / "serve.log")
         serve.wait_ready()
         console, url = _console(env, roots, serve.url, tmp, "console", NECKHEAD_API_KEY=KEY)
         procs.append(console)
         wait_for(lambda: httpx.get(f"{url}/v1/health").json()["broker"] == "up", 30, "the console's broker")
-        wait_for(lambda: all(q["alive"] for q in httpx.get(f"{url}/v1/workers").json()["queues"].values()), 90,
-                 "a worker on each queue")
+        wait_for(
+            lambda: all(q["alive"] for q in httpx.get(f"{url}/v1/workers").json()["queues"].values()),
+            90,
+            "a worker on each queue",
+        )
         yield {"url": url, "serve": serve, "redis": redis, "roots": roots, "env": env, "tmp": tmp, "procs": procs}
     finally:
         for p in procs:
@@ -121,8 +149,9 @@ class Page:
 
 
 @pytest.fixture
-def dashboard(browser_context: Any, stack: dict[str, Any],
-              request: pytest.FixtureRequest) -> Iterator[Callable[..., Page]]:
+def dashboard(
+    browser_context: Any, stack: dict[str, Any], request: pytest.FixtureRequest
+) -> Iterator[Callable[..., Page]]:
     pages: list[Page] = []
 
     def _open(url: str | None = None, tab: str = "jobs") -> Page:
@@ -148,8 +177,9 @@ def _ensure_dataset(stack: dict[str, Any]) -> None:
     if not (stack["roots"]["data"] / DATASET / "manifest.json").is_file():
         r = httpx.post(f"{url}/v1/jobs", json={"name": DATASET, "grid": "tiny"}, timeout=10)
         assert r.status_code in (202, 409), r.text
-    wait_for(lambda: httpx.get(f"{url}/v1/jobs/{DATASET}").json()["manifest_status"] == "complete", 180,
-             "the tiny dataset")
+    wait_for(
+        lambda: httpx.get(f"{url}/v1/jobs/{DATASET}").json()["manifest_status"] == "complete", 180, "the tiny dataset"
+    )
 
 
 def _versions(stack: dict[str, Any]) -> list[int]:
@@ -159,8 +189,11 @@ def _versions(stack: dict[str, Any]) -> list[int]:
 
 def _fill_run_form(p: Page, run_id: str, config: dict[str, Any], register: str = "") -> None:
     page = p.page
-    page.wait_for_function(f"() => [...document.querySelectorAll('#run-form select[name=data] option')]"
-                           f".some(o => o.value === '{DATASET}')", timeout=20_000)
+    page.wait_for_function(
+        f"() => [...document.querySelectorAll('#run-form select[name=data] option')]"
+        f".some(o => o.value === '{DATASET}')",
+        timeout=20_000,
+    )
     page.fill("#run-form [name=id]", run_id)
     page.select_option("#run-form [name=data]", DATASET)
     page.select_option("#run-form [name=arch]", "sda")
@@ -170,8 +203,9 @@ def _fill_run_form(p: Page, run_id: str, config: dict[str, Any], register: str =
     page.click("#run-form button[type=submit]")
 
 
-def test_console_datagen_job_progress_reaches_100_percent(dashboard: Callable[..., Page],
-                                                         stack: dict[str, Any]) -> None:
+def test_console_datagen_job_progress_reaches_100_percent(
+    dashboard: Callable[..., Page], stack: dict[str, Any]
+) -> None:
     p = dashboard()
     page = p.page
     # client-side check first: a bad name is refused next to the field, nothing is sent
@@ -211,8 +245,9 @@ def test_console_datagen_job_progress_reaches_100_percent(dashboard: Callable[..
     p.screenshot("test_console_datagen_job_progress_reaches_100_percent")
 
 
-def test_console_training_run_gains_loss_points_then_appears_in_registry(dashboard: Callable[..., Page],
-                                                                         stack: dict[str, Any]) -> None:
+def test_console_training_run_gains_loss_points_then_appears_in_registry(
+    dashboard: Callable[..., Page], stack: dict[str, Any]
+) -> None:
     _ensure_dataset(stack)
     before = _versions(stack)
     p = dashboard(tab="runs")
@@ -240,10 +275,23 @@ def test_console_training_run_gains_loss_points_then_appears_in_registry(dashboa
     legend = page.inner_text("#loss-chart .u-legend")
     assert "run-a · pretrain L1" in legend and "run-a · fine-tune val" in legend
     # the Fig. 4 chart from a bench train JSON (its fig4 section), beside the live curves
-    fig4 = {"fig4": {"config": {}, "curves": [
-        {"label": f"{d}x100 {'pretrained' if pre else 'no pretraining'}", "depth": d, "pretrained": pre, "arch": "sda",
-         "val_rmse_per_epoch": [0.3 / (k + 1) ** (0.5 + 0.2 * pre + 0.1 * d) for k in range(8)], "test_rmse": 0.05}
-        for d in (1, 3) for pre in (True, False)]}}
+    fig4 = {
+        "fig4": {
+            "config": {},
+            "curves": [
+                {
+                    "label": f"{d}x100 {'pretrained' if pre else 'no pretraining'}",
+                    "depth": d,
+                    "pretrained": pre,
+                    "arch": "sda",
+                    "val_rmse_per_epoch": [0.3 / (k + 1) ** (0.5 + 0.2 * pre + 0.1 * d) for k in range(8)],
+                    "test_rmse": 0.05,
+                }
+                for d in (1, 3)
+                for pre in (True, False)
+            ],
+        }
+    }
     bench = stack["tmp"] / "bench-train.json"
     bench.write_text(json.dumps(fig4))
     page.set_input_files("#fig4-file", str(bench))
@@ -261,15 +309,24 @@ def test_console_training_run_gains_loss_points_then_appears_in_registry(dashboa
 def _ensure_second_version(stack: dict[str, Any]) -> int:
     if len(_versions(stack)) < 2:
         _ensure_dataset(stack)
-        r = httpx.post(f"{stack['url']}/v1/runs", json={"id": "run-v2", "data": DATASET, "register": {"name": MODEL},
-                                                        "config": {"arch": "sda", **TINY_TRAIN}}, timeout=10)
+        r = httpx.post(
+            f"{stack['url']}/v1/runs",
+            json={
+                "id": "run-v2",
+                "data": DATASET,
+                "register": {"name": MODEL},
+                "config": {"arch": "sda", **TINY_TRAIN},
+            },
+            timeout=10,
+        )
         assert r.status_code == 202, r.text
         wait_for(lambda: len(_versions(stack)) >= 2, 180, "a second version of the model")
     return max(_versions(stack))
 
 
-def test_console_promote_makes_the_inference_api_serve_the_new_version(dashboard: Callable[..., Page],
-                                                                       stack: dict[str, Any]) -> None:
+def test_console_promote_makes_the_inference_api_serve_the_new_version(
+    dashboard: Callable[..., Page], stack: dict[str, Any]
+) -> None:
     version = _ensure_second_version(stack)
     serve_url = stack["serve"].url
     assert httpx.get(f"{serve_url}/v1/models/{MODEL}").json()["version"] != version
@@ -303,8 +360,9 @@ def test_console_cancel_a_run(dashboard: Callable[..., Page], stack: dict[str, A
     p.screenshot("test_console_cancel_a_run")
 
 
-def test_console_admin_actions_refuse_without_the_key_in_prod(dashboard: Callable[..., Page],
-                                                              stack: dict[str, Any]) -> None:
+def test_console_admin_actions_refuse_without_the_key_in_prod(
+    dashboard: Callable[..., Page], stack: dict[str, Any]
+) -> None:
     _ensure_dataset(stack)
     env = {**stack["env"], "NECKHEAD_ENV": "prod"}
     prod, url = _console(env, stack["roots"], stack["serve"].url, stack["tmp"], "console-prod", NECKHEAD_API_KEY=KEY)
@@ -352,8 +410,7 @@ def test_console_admin_actions_refuse_without_the_key_in_prod(dashboard: Callabl
         prod.stop(5)
 
 
-def test_console_redis_restart_shows_banner_and_recovers(dashboard: Callable[..., Page],
-                                                         stack: dict[str, Any]) -> None:
+def test_console_redis_restart_shows_banner_and_recovers(dashboard: Callable[..., Page], stack: dict[str, Any]) -> None:
     p = dashboard()
     page = p.page
     assert page.is_hidden("#banner")

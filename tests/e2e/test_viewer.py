@@ -47,8 +47,10 @@ def test_viewer_gets_a_webgl_context_and_draws_the_character(open_viewer: OpenVi
     assert webgl["version"] == 2, webgl
     assert webgl["renderer"], webgl
     # the context the viewer draws with really is WebGL2 (not a claim of the hook): ask the canvas itself
-    assert v.page.evaluate("() => { const c = document.getElementById('view'); "
-                           "return c.getContext('webgl2') instanceof WebGL2RenderingContext; }")
+    assert v.page.evaluate(
+        "() => { const c = document.getElementById('view'); "
+        "return c.getContext('webgl2') instanceof WebGL2RenderingContext; }"
+    )
     scene = v.hook("scene")
     assert scene["muscles"] == 72 and scene["muscleObjects"] == 72
     assert scene["skull"] is True
@@ -75,8 +77,10 @@ def test_frames_arrive_at_55_per_second(open_viewer: OpenViewer) -> None:
     rate = (n1 - n0) / (t1 - t0)
     v.screenshot("test_frames_arrive_at_55_per_second")
     # the diagnosis when it fails: frames the session published (seq) vs received, and the real-time factor
-    assert rate >= 55.0, (f"{rate:.1f} frames/s received; the session published {(seq1 - seq0) / (t1 - t0):.1f}/s "
-                          f"(seq), real-time factor {v.frame['realtimeFactor']:.2f}")
+    assert rate >= 55.0, (
+        f"{rate:.1f} frames/s received; the session published {(seq1 - seq0) / (t1 - t0):.1f}/s "
+        f"(seq), real-time factor {v.frame['realtimeFactor']:.2f}"
+    )
 
 
 def _point_at_azimuth(v: Viewer, degrees_left: float) -> list[float]:
@@ -170,8 +174,9 @@ def test_muscle_colours_follow_activations(open_viewer: OpenViewer) -> None:
 def test_bad_command_shows_a_notice_and_session_continues(open_viewer: OpenViewer) -> None:
     v = open_viewer()
     bad = json.dumps({"name": "bad", "duration_s": -5.0, "target": {"keys": [[0.0, 1.0, 0.0, 0.17]]}})
-    v.page.set_input_files("#scenario-file", files=[{"name": "bad.json", "mimeType": "application/json",
-                                                     "buffer": bad.encode()}])
+    v.page.set_input_files(
+        "#scenario-file", files=[{"name": "bad.json", "mimeType": "application/json", "buffer": bad.encode()}]
+    )
     v.wait_until(lambda: any(n["kind"] == "error" for n in v.hook("notices")), 5.0, "an Error notice")
     notice = next(n for n in v.hook("notices") if n["kind"] == "error")
     assert notice["field"].startswith("play_scenario.json"), notice

@@ -14,9 +14,26 @@ def test_quick_demo_runs_from_the_farm_to_the_live_viewer(tmp_path: Path) -> Non
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
     env.update({"NECKHEAD_EMBEDDED_DIR": str(tmp_path / "embedded"), "NECKHEAD_QUEUE": f"demo-{uuid.uuid4().hex}"})
     shot = tmp_path / "viewer.png"
-    result = subprocess.run([sys.executable, "-m", "neckhead.cli", "demo", "--quick", "--data", str(tmp_path / "d"),
-                             "--run", str(tmp_path / "r"), "--viewer-shot", str(shot)],
-                            env=env, capture_output=True, text=True, timeout=300, check=False)
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "neckhead.cli",
+            "demo",
+            "--quick",
+            "--data",
+            str(tmp_path / "d"),
+            "--run",
+            str(tmp_path / "r"),
+            "--viewer-shot",
+            str(shot),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     assert "complete: 1,089 poses" in result.stdout
     assert "datagen tiny" in result.stderr  # the progress bar

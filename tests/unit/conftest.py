@@ -20,16 +20,20 @@ def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("trainer-tiny")
     model = builtin_model()
     storage = Storage(str(root))
-    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
-                                                  StaticsSettings()), model)
+    manifest, _ = prepare_output(
+        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
+    )
     serial_run(storage, manifest, model)
     return root
 
 
 def _require_neck6d() -> None:
     if not neck6d_path().is_file():
-        pytest.fail(f"third-party reference model missing: {neck6d_path()} (the project's ../shared, or set "
-                    "NECKHEAD_NECK6D_MJCF)", pytrace=False)
+        pytest.fail(
+            f"third-party reference model missing: {neck6d_path()} (the project's ../shared, or set "
+            "NECKHEAD_NECK6D_MJCF)",
+            pytrace=False,
+        )
 
 
 @pytest.fixture(scope="session")

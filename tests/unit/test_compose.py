@@ -25,8 +25,10 @@ SECRETS = ("NECKHEAD_REDIS_PASSWORD", "NECKHEAD_API_KEY", "NECKHEAD_SIM_TOKEN")
 TEST_ENV = {name: f"test-{name.lower()}-0123456789abcdef" for name in SECRETS}
 WORKERS = {"datagen-worker": "datagen", "train-worker": "train"}
 HTTP_SERVICES = {"inference": 8000, "simulation": 8100, "console": 8090}
-_VAR = re.compile(r"\$(?:\$|\{(?P<braced>[A-Za-z_][A-Za-z0-9_]*)(?P<op>:?[-?])?(?P<arg>[^}]*)\}|"
-                  r"(?P<bare>[A-Za-z_][A-Za-z0-9_]*))")
+_VAR = re.compile(
+    r"\$(?:\$|\{(?P<braced>[A-Za-z_][A-Za-z0-9_]*)(?P<op>:?[-?])?(?P<arg>[^}]*)\}|"
+    r"(?P<bare>[A-Za-z_][A-Za-z0-9_]*))"
+)
 
 
 class MissingVariableError(Exception):
@@ -35,6 +37,7 @@ class MissingVariableError(Exception):
 
 def interpolate(text: str, env: dict[str, str]) -> str:
     """Compose's interpolation: $$, $VAR, ${VAR}, ${VAR:-default}, ${VAR-default}, ${VAR:?error}, ${VAR?error}."""
+
     def one(m: re.Match[str]) -> str:
         if m.group(0) == "$$":
             return "$"
@@ -48,6 +51,7 @@ def interpolate(text: str, env: dict[str, str]) -> str:
         if op in (":?", "?"):
             raise MissingVariableError(f"{name}: {arg}")
         return arg if op in (":-", "-") else ""
+
     return _VAR.sub(one, text)
 
 
@@ -95,8 +99,9 @@ def _validate(schema: dict[str, Any], doc: dict[str, Any]) -> None:
 
 
 # ---- the specification --------------------------------------------------------------------------------------------
-def test_the_file_is_valid_against_the_compose_specification(schema: dict[str, Any], raw: dict[str, Any],
-                                                             compose: dict[str, Any]) -> None:
+def test_the_file_is_valid_against_the_compose_specification(
+    schema: dict[str, Any], raw: dict[str, Any], compose: dict[str, Any]
+) -> None:
     assert "services" in schema["properties"] and schema["properties"]["services"]  # the real schema, not a stub
     _validate(schema, raw)
     _validate(schema, compose)
@@ -130,8 +135,15 @@ def _long_running(compose: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
 
 def test_every_service_of_the_stack_is_there(compose: dict[str, Any]) -> None:
-    assert set(_long_running(compose)) == {"redis", "datagen-worker", "train-worker", "inference", "simulation",
-                                           "console", "web"}
+    assert set(_long_running(compose)) == {
+        "redis",
+        "datagen-worker",
+        "train-worker",
+        "inference",
+        "simulation",
+        "console",
+        "web",
+    }
 
 
 def test_one_published_port_the_web_front_and_redis_is_never_published(compose: dict[str, Any]) -> None:
@@ -183,8 +195,11 @@ def test_the_app_reaches_redis_as_its_acl_user_with_the_password(compose: dict[s
 
 
 def test_redis_config_is_hardened_persistent_and_never_evicts() -> None:
-    lines = [ln.split() for ln in (ROOT / "infra/redis.conf").read_text().splitlines()
-             if ln.strip() and not ln.startswith("#")]
+    lines = [
+        ln.split()
+        for ln in (ROOT / "infra/redis.conf").read_text().splitlines()
+        if ln.strip() and not ln.startswith("#")
+    ]
     conf = {ln[0]: ln[1:] for ln in lines}
     assert conf["protected-mode"] == ["yes"] and "requirepass" not in conf
     assert conf["appendonly"] == ["yes"] and conf["maxmemory-policy"] == ["noeviction"]
@@ -254,8 +269,14 @@ def test_one_image_per_service_from_a_slim_base_with_its_own_extras(compose: dic
     assert targets["python-base"] == "python:3.11-slim"
     text = (ROOT / "infra/Dockerfile").read_text()
     stages = dict(re.findall(r"^FROM \S+ AS (\S+)$\n((?:(?!^FROM ).*\n?)*)", text, re.M))
-    expected = {"datagen-worker": "datagen", "train-worker": "trainer", "inference": "inference",
-                "simulation": "simulation", "console": "console", "datagen": "datagen"}
+    expected = {
+        "datagen-worker": "datagen",
+        "train-worker": "trainer",
+        "inference": "inference",
+        "simulation": "simulation",
+        "console": "console",
+        "datagen": "datagen",
+    }
     for name, target in expected.items():
         service = compose["services"][name]
         assert service["build"]["target"] == target and targets[target] == "python-base", name
@@ -282,8 +303,9 @@ def test_the_web_front_is_a_multi_stage_build_that_proxies_every_service() -> No
     for prefix, body in locations.items():
         assert f"rewrite ^{prefix}(.*)$ /$1 break;" in body and "X-Forwarded-For" in body
     upstreams = dict(re.findall(r"(NECKHEAD_\w+_UPSTREAM)=(\S+?)(?: \\|\n)", dockerfile))
-    assert upstreams == {f"NECKHEAD_{'SIM' if n == 'simulation' else n.upper()}_UPSTREAM": f"{n}:{p}"
-                         for n, p in HTTP_SERVICES.items()}
+    assert upstreams == {
+        f"NECKHEAD_{'SIM' if n == 'simulation' else n.upper()}_UPSTREAM": f"{n}:{p}" for n, p in HTTP_SERVICES.items()
+    }
 
 
 @pytest.mark.parametrize(("name", "port"), list(HTTP_SERVICES.items()))

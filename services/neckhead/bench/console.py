@@ -33,9 +33,20 @@ import numpy as np
 from neckhead.bench.report import check, verdict
 from neckhead.bench.server_process import free_port
 
-TRAIN = {"hidden": (48, 48), "pairs_per_epoch": 32768, "batch_size": 256, "pretrain_epochs_per_layer": 1,
-         "finetune_max_epochs": 6, "early_stop_patience": 50, "finetune_lr": 1e-2, "val_pairs": 2000,
-         "test_pairs": 2000, "threads": 1, "time_cap_s": 0.0, "device": "cpu"}
+TRAIN = {
+    "hidden": (48, 48),
+    "pairs_per_epoch": 32768,
+    "batch_size": 256,
+    "pretrain_epochs_per_layer": 1,
+    "finetune_max_epochs": 6,
+    "early_stop_patience": 50,
+    "finetune_lr": 1e-2,
+    "val_pairs": 2000,
+    "test_pairs": 2000,
+    "threads": 1,
+    "time_cap_s": 0.0,
+    "device": "cpu",
+}
 
 
 class _Redis:
@@ -44,9 +55,23 @@ class _Redis:
         if exe is None:
             raise RuntimeError("redis-server not found (the bench starts a private one)")
         self.port = free_port()
-        self.proc = subprocess.Popen([exe, "--port", str(self.port), "--bind", "127.0.0.1", "--save", "",
-                                      "--appendonly", "no", "--dir", str(workdir)], stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.DEVNULL)
+        self.proc = subprocess.Popen(
+            [
+                exe,
+                "--port",
+                str(self.port),
+                "--bind",
+                "127.0.0.1",
+                "--save",
+                "",
+                "--appendonly",
+                "no",
+                "--dir",
+                str(workdir),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         self.url = f"redis://127.0.0.1:{self.port}/0"
 
     def stop(self) -> None:
@@ -59,8 +84,13 @@ class _Console:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         with open(log, "ab") as fh:
-            self.proc = subprocess.Popen([sys.executable, "-m", "neckhead.cli", "console", "--port", str(self.port)],
-                                         env=env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "neckhead.cli", "console", "--port", str(self.port)],
+                env=env,
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             with contextlib.suppress(httpx.HTTPError, ValueError):
@@ -100,8 +130,10 @@ class _Sse:
         self.ready.wait(10)
 
     def _run(self) -> None:
-        with contextlib.suppress(httpx.HTTPError), httpx.stream(
-                "GET", f"{self.url}/v1/events", timeout=httpx.Timeout(5.0, read=60.0)) as response:
+        with (
+            contextlib.suppress(httpx.HTTPError),
+            httpx.stream("GET", f"{self.url}/v1/events", timeout=httpx.Timeout(5.0, read=60.0)) as response,
+        ):
             kind = ""
             for line in response.iter_lines():
                 self.ready.set()
@@ -132,12 +164,20 @@ def _latency(log_cls: Any, runs_root: Path, url: str, sse: _Sse, n: int) -> dict
     while sse.count("latency") < n and time.monotonic() < deadline:
         time.sleep(0.05)
     ms = [1000.0 * (t - e["sent_at"]) for t, e in list(sse.got) if e.get("run") == "latency" and "sent_at" in e]
-    return {"events": n, "received": len(ms), "p50_ms": _pct(ms, 50), "p95_ms": _pct(ms, 95), "p99_ms": _pct(ms, 99),
-            "max_ms": round(max(ms), 3) if ms else None, "samples_ms": [round(x, 3) for x in ms]}
+    return {
+        "events": n,
+        "received": len(ms),
+        "p50_ms": _pct(ms, 50),
+        "p95_ms": _pct(ms, 95),
+        "p99_ms": _pct(ms, 99),
+        "max_ms": round(max(ms), 3) if ms else None,
+        "samples_ms": [round(x, 3) for x in ms],
+    }
 
 
-def _soak(log_cls: Any, runs_root: Path, url: str, sse: _Sse, console: _Console, events: int,
-          rate_hz: float) -> dict[str, Any]:
+def _soak(
+    log_cls: Any, runs_root: Path, url: str, sse: _Sse, console: _Console, events: int, rate_hz: float
+) -> dict[str, Any]:
     run_dir = runs_root / "soak"
     run_dir.mkdir(parents=True)
     time.sleep(2.5)
@@ -150,8 +190,15 @@ def _soak(log_cls: Any, runs_root: Path, url: str, sse: _Sse, console: _Console,
         delay = target - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-        log.emit("epoch", phase="finetune", epoch=i + 1, loss=1.0 / (i + 1), val_mse=1.0 / (i + 2),
-                 samples_per_s=10_000, eta_s=float(events - i))
+        log.emit(
+            "epoch",
+            phase="finetune",
+            epoch=i + 1,
+            loss=1.0 / (i + 1),
+            val_mse=1.0 / (i + 2),
+            samples_per_s=10_000,
+            eta_s=float(events - i),
+        )
         now = time.monotonic() - t0
         if now >= next_sample:
             samples.append((round(now, 2), console.rss_mb(), console.cpu_s() - cpu0))
@@ -162,11 +209,20 @@ def _soak(log_cls: Any, runs_root: Path, url: str, sse: _Sse, console: _Console,
     wall = time.monotonic() - t0
     rss1, cpu1 = console.rss_mb(), console.cpu_s()
     samples.append((round(wall, 2), rss1, cpu1 - cpu0))
-    return {"events": events, "rate_hz": rate_hz, "hours_of_a_1_hz_stream": round(events / 3600.0, 3),
-            "scaled_down": events < 36_000, "received": sse.count("soak"), "wall_s": round(wall, 1),
-            "rss_start_mb": round(rss0, 1), "rss_end_mb": round(rss1, 1), "rss_growth_mb": round(rss1 - rss0, 1),
-            "cpu_s": round(cpu1 - cpu0, 2), "cpu_percent_of_a_core": round(100 * (cpu1 - cpu0) / wall, 2),
-            "timeline": [{"t_s": t, "rss_mb": round(r, 1), "cpu_s": round(c, 2)} for t, r, c in samples]}
+    return {
+        "events": events,
+        "rate_hz": rate_hz,
+        "hours_of_a_1_hz_stream": round(events / 3600.0, 3),
+        "scaled_down": events < 36_000,
+        "received": sse.count("soak"),
+        "wall_s": round(wall, 1),
+        "rss_start_mb": round(rss0, 1),
+        "rss_end_mb": round(rss1, 1),
+        "rss_growth_mb": round(rss1 - rss0, 1),
+        "cpu_s": round(cpu1 - cpu0, 2),
+        "cpu_percent_of_a_core": round(100 * (cpu1 - cpu0) / wall, 2),
+        "timeline": [{"t_s": t, "rss_mb": round(r, 1), "cpu_s": round(c, 2)} for t, r, c in samples],
+    }
 
 
 def _train_speed(data: Path, runs_root: Path, tag: str) -> float:
@@ -188,14 +244,21 @@ def _tiny_dataset(root: Path) -> Path:
 
     model = builtin_model()
     storage = Storage(str(root))
-    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
-                                                  StaticsSettings()), model)
+    manifest, _ = prepare_output(
+        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
+    )
     serial_run(storage, manifest, model)
     return root
 
 
-def run_console_bench(out: Path, events: int = 36_000, rate_hz: float = 100.0, latency_events: int = 300,
-                      train_repeats: int = 2, data: Path | None = None) -> dict[str, Any]:
+def run_console_bench(
+    out: Path,
+    events: int = 36_000,
+    rate_hz: float = 100.0,
+    latency_events: int = 300,
+    train_repeats: int = 2,
+    data: Path | None = None,
+) -> dict[str, Any]:
     from neckhead.trainer.events import ProgressLog
 
     tmp = Path(tempfile.mkdtemp(prefix="neckhead-bench-console-"))
@@ -203,11 +266,23 @@ def run_console_bench(out: Path, events: int = 36_000, rate_hz: float = 100.0, l
     runs_root = tmp / "runs"
     runs_root.mkdir()
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
-    env.update({"NECKHEAD_ENV": "dev", "NECKHEAD_BROKER_URL": redis_server.url, "NECKHEAD_RUNS_ROOT": str(runs_root),
-                "NECKHEAD_DATA_ROOT": str(tmp / "data"), "NECKHEAD_REGISTRY_DIR": str(tmp / "registry"),
-                "NECKHEAD_STATE_DIR": str(tmp / "state"), "NECKHEAD_EMBEDDED_DIR": str(tmp / "emb")})
-    report: dict[str, Any] = {"bench": "console", "host": platform.node(), "cpus": os.cpu_count(),
-                              "python": platform.python_version()}
+    env.update(
+        {
+            "NECKHEAD_ENV": "dev",
+            "NECKHEAD_BROKER_URL": redis_server.url,
+            "NECKHEAD_RUNS_ROOT": str(runs_root),
+            "NECKHEAD_DATA_ROOT": str(tmp / "data"),
+            "NECKHEAD_REGISTRY_DIR": str(tmp / "registry"),
+            "NECKHEAD_STATE_DIR": str(tmp / "state"),
+            "NECKHEAD_EMBEDDED_DIR": str(tmp / "emb"),
+        }
+    )
+    report: dict[str, Any] = {
+        "bench": "console",
+        "host": platform.node(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+    }
     console: _Console | None = None
     old_broker = os.environ.get("NECKHEAD_BROKER_URL")
     try:
@@ -221,8 +296,9 @@ def run_console_bench(out: Path, events: int = 36_000, rate_hz: float = 100.0, l
         with_console: list[float] = []
         without: list[float] = []
         _train_speed(dataset, runs_root, "warm-up")  # torch's first run in a process is slower: not measured
-        order = [attached for k in range(train_repeats) for attached in ((True, False) if k % 2 == 0
-                                                                          else (False, True))]
+        order = [
+            attached for k in range(train_repeats) for attached in ((True, False) if k % 2 == 0 else (False, True))
+        ]
         for k, attached in enumerate(order):
             if attached and console is None:
                 console = _Console(env, tmp / "console.log")
@@ -234,11 +310,14 @@ def run_console_bench(out: Path, events: int = 36_000, rate_hz: float = 100.0, l
             rate = _train_speed(dataset, runs_root, f"{'with' if attached else 'without'}-{k}")
             (with_console if attached else without).append(rate)
         a, b = float(np.median(with_console)), float(np.median(without))
-        report["training"] = {"samples_per_s_with_console": [round(x) for x in with_console],
-                              "samples_per_s_without_console": [round(x) for x in without],
-                              "median_with": round(a), "median_without": round(b),
-                              "slowdown_percent": round(100.0 * (b - a) / b, 2) if b > 0 else None,
-                              "config": {k: list(v) if isinstance(v, tuple) else v for k, v in TRAIN.items()}}
+        report["training"] = {
+            "samples_per_s_with_console": [round(x) for x in with_console],
+            "samples_per_s_without_console": [round(x) for x in without],
+            "median_with": round(a),
+            "median_without": round(b),
+            "slowdown_percent": round(100.0 * (b - a) / b, 2) if b > 0 else None,
+            "config": {k: list(v) if isinstance(v, tuple) else v for k, v in TRAIN.items()},
+        }
     finally:
         if old_broker is None:
             os.environ.pop("NECKHEAD_BROKER_URL", None)
@@ -268,12 +347,18 @@ def acceptance(report: dict[str, Any]) -> dict[str, Any]:
     checks = {
         "event_latency_p95_le_100_ms": check(None if p95 is None else p95 <= 100.0, measured=p95, target="<= 100 ms"),
         "soak_every_event_delivered": check(delivered, measured=soak.get("received"), target=soak.get("events")),
-        "soak_rss_growth_le_50_mb": check(None if growth is None else growth <= 50.0, measured=growth,
-                                          target="<= 50 MB", scaled_down=soak.get("scaled_down")),
-        "soak_cpu_le_25_percent_of_a_core": check(None if cpu is None else cpu <= 25.0, measured=cpu,
-                                                  target="<= 25 % at 100 events/s"),
-        "training_slowdown_le_2_percent": check(None if slowdown is None else slowdown <= 2.0, measured=slowdown,
-                                                target="<= 2 %"),
+        "soak_rss_growth_le_50_mb": check(
+            None if growth is None else growth <= 50.0,
+            measured=growth,
+            target="<= 50 MB",
+            scaled_down=soak.get("scaled_down"),
+        ),
+        "soak_cpu_le_25_percent_of_a_core": check(
+            None if cpu is None else cpu <= 25.0, measured=cpu, target="<= 25 % at 100 events/s"
+        ),
+        "training_slowdown_le_2_percent": check(
+            None if slowdown is None else slowdown <= 2.0, measured=slowdown, target="<= 2 %"
+        ),
     }
     return {**checks, "verdict": verdict(checks.values())}
 
@@ -321,8 +406,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.events < 1 or args.rate <= 0 or args.latency_events < 1 or args.train_repeats < 1:
         parser.error("--events, --latency-events and --train-repeats must be >= 1, --rate > 0")
-    report = run_console_bench(args.out, events=args.events, rate_hz=args.rate, latency_events=args.latency_events,
-                               train_repeats=args.train_repeats, data=args.data)
+    report = run_console_bench(
+        args.out,
+        events=args.events,
+        rate_hz=args.rate,
+        latency_events=args.latency_events,
+        train_repeats=args.train_repeats,
+        data=args.data,
+    )
     print(json.dumps(report["acceptance"], indent=2))
     return 0 if report["acceptance"]["verdict"] == "pass" else 1
 

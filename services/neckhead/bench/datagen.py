@@ -56,14 +56,22 @@ def acceptance(result: dict[str, Any]) -> dict[str, Any]:
     grid = result.get("grid", {}).get("name")
     checks: dict[str, Any] = {}
     wall = farm.get("wall_s") if farm and grid == "paper" else None
-    checks["paper_wall_s"] = check(None if wall is None else wall <= TARGETS["paper_wall_s"],
-                                   target=TARGETS["paper_wall_s"], measured=wall, grid=grid)
+    checks["paper_wall_s"] = check(
+        None if wall is None else wall <= TARGETS["paper_wall_s"],
+        target=TARGETS["paper_wall_s"],
+        measured=wall,
+        grid=grid,
+    )
     ratio = farm.get("overhead_ratio") if farm else None
-    checks["overhead_ratio"] = check(None if ratio is None else ratio <= TARGETS["overhead_ratio"],
-                                     target=TARGETS["overhead_ratio"], measured=ratio)
+    checks["overhead_ratio"] = check(
+        None if ratio is None else ratio <= TARGETS["overhead_ratio"], target=TARGETS["overhead_ratio"], measured=ratio
+    )
     speedup = scaling.get("speedup_2_vs_1") if scaling else None
-    checks["speedup_2_vs_1"] = check(None if speedup is None else speedup >= TARGETS["speedup_2_vs_1"],
-                                     target=TARGETS["speedup_2_vs_1"], measured=speedup)
+    checks["speedup_2_vs_1"] = check(
+        None if speedup is None else speedup >= TARGETS["speedup_2_vs_1"],
+        target=TARGETS["speedup_2_vs_1"],
+        measured=speedup,
+    )
     problems = farm.get("verify_problems") if farm else None
     checks["dataset_verifies"] = check(None if problems is None else not problems, target=[], measured=problems)
     identical = embedded.get("identical_to_redis_run") if embedded else None
@@ -99,10 +107,14 @@ def raw_rates(grid_name: str, shards: list[ShardPlan], workers: int) -> dict[str
         parallel_wall = max(s for _, s in results)
         del t0
     parallel_poses = sum(p for p, _ in results)
-    return {"sample_shards": ids, "sample_poses": poses,
-            "serial_poses_per_s": poses / seconds,
-            "parallel_processes": workers, "parallel_poses_per_s": parallel_poses / parallel_wall,
-            "parallel_efficiency": parallel_poses / parallel_wall / (workers * poses / seconds)}
+    return {
+        "sample_shards": ids,
+        "sample_poses": poses,
+        "serial_poses_per_s": poses / seconds,
+        "parallel_processes": workers,
+        "parallel_poses_per_s": parallel_poses / parallel_wall,
+        "parallel_efficiency": parallel_poses / parallel_wall / (workers * poses / seconds),
+    }
 
 
 def _job(grid: GridSpec, out: Path, settings: DatagenSettings, workers: int, progress: bool) -> JobReport:
@@ -131,8 +143,10 @@ def run_datagen_bench(cfg: DatagenBenchConfig, log: Callable[[str], None] = prin
         log(f"raw statics rate on {cfg.raw_sample_shards} sample shards of {grid.name} ...")
         raw = raw_rates(grid.name, _sample(grid, cfg.raw_sample_shards), cfg.workers)
         result["raw"] = raw
-        log(f"  {raw['serial_poses_per_s']:,.0f} poses/s in one process, {raw['parallel_poses_per_s']:,.0f} in "
-            f"{cfg.workers}")
+        log(
+            f"  {raw['serial_poses_per_s']:,.0f} poses/s in one process, {raw['parallel_poses_per_s']:,.0f} in "
+            f"{cfg.workers}"
+        )
         result["farm"], timeline = _farm_run(cfg, grid, raw, work, redis_settings, log)
         result["scaling"] = _scaling_runs(small, work, redis_settings, log)
         if cfg.embedded_compare:
@@ -150,9 +164,14 @@ def run_datagen_bench(cfg: DatagenBenchConfig, log: Callable[[str], None] = prin
     return result
 
 
-def _farm_run(cfg: DatagenBenchConfig, grid: GridSpec, raw: dict[str, Any], work: Path,
-              redis_settings: DatagenSettings,
-              log: Callable[[str], None]) -> tuple[dict[str, Any], list[tuple[float, int]]]:
+def _farm_run(
+    cfg: DatagenBenchConfig,
+    grid: GridSpec,
+    raw: dict[str, Any],
+    work: Path,
+    redis_settings: DatagenSettings,
+    log: Callable[[str], None],
+) -> tuple[dict[str, Any], list[tuple[float, int]]]:
     """The whole grid through Celery on Redis, verified, against the raw rates; (its figures, its timeline)."""
     out = cfg.keep_dir or work / grid.name
     if cfg.keep_dir is not None and cfg.keep_dir.exists():
@@ -169,16 +188,19 @@ def _farm_run(cfg: DatagenBenchConfig, grid: GridSpec, raw: dict[str, Any], work
         "ideal_s_at_parallel_raw_rate": ideal_parallel_s,
         "verify_problems": problems,
     }
-    log(f"  wall {report.wall_s:.1f} s, {report.poses_per_s:,.0f} poses/s, overhead x"
+    log(
+        f"  wall {report.wall_s:.1f} s, {report.poses_per_s:,.0f} poses/s, overhead x"
         f"{farm['overhead_ratio']:.3f} (x{farm['overhead_ratio_vs_serial_rate']:.3f} vs "
-        f"{cfg.workers} x the one-process rate); verify: {problems or 'ok'}")
+        f"{cfg.workers} x the one-process rate); verify: {problems or 'ok'}"
+    )
     if cfg.keep_dir is None:
         shutil.rmtree(out, ignore_errors=True)
     return farm, report.timeline
 
 
-def _scaling_runs(small: GridSpec, work: Path, redis_settings: DatagenSettings,
-                  log: Callable[[str], None]) -> dict[str, Any]:
+def _scaling_runs(
+    small: GridSpec, work: Path, redis_settings: DatagenSettings, log: Callable[[str], None]
+) -> dict[str, Any]:
     """The small grid with 1 and 2 worker processes: the speed-up."""
     scaling: dict[str, Any] = {"grid": small.name, "poses": small.n_poses}
     for n in (1, 2):
@@ -187,8 +209,7 @@ def _scaling_runs(small: GridSpec, work: Path, redis_settings: DatagenSettings,
         scaling[f"workers_{n}"] = _summary(r)
         log(f"  {r.wall_s:.2f} s, {r.poses_per_s:,.0f} poses/s")
     scaling["speedup_2_vs_1"] = scaling["workers_1"]["wall_s"] / scaling["workers_2"]["wall_s"]
-    scaling["speedup_2_vs_1_end_to_end"] = (scaling["workers_1"]["end_to_end_s"]
-                                            / scaling["workers_2"]["end_to_end_s"])
+    scaling["speedup_2_vs_1_end_to_end"] = scaling["workers_1"]["end_to_end_s"] / scaling["workers_2"]["end_to_end_s"]
     log(f"  speed-up 2 vs 1: x{scaling['speedup_2_vs_1']:.2f}")
     return scaling
 
@@ -200,23 +221,32 @@ def _embedded_run(small: GridSpec, work: Path, scaling: dict[str, Any], log: Cal
     r = _job(small, work / f"{small.name}-embedded", embedded, 2, progress=False)
     redis_shas = [s["sha256"] for s in Dataset(str(work / f"{small.name}-2")).shards]
     embedded_shas = [s["sha256"] for s in Dataset(str(work / f"{small.name}-embedded")).shards]
-    out = {**_summary(r), "identical_to_redis_run": redis_shas == embedded_shas,
-           "wall_ratio_vs_redis": r.wall_s / scaling["workers_2"]["wall_s"]}
-    log(f"  {r.wall_s:.2f} s (x{out['wall_ratio_vs_redis']:.2f} the Redis run), identical: "
-        f"{redis_shas == embedded_shas}")
+    out = {
+        **_summary(r),
+        "identical_to_redis_run": redis_shas == embedded_shas,
+        "wall_ratio_vs_redis": r.wall_s / scaling["workers_2"]["wall_s"],
+    }
+    log(
+        f"  {r.wall_s:.2f} s (x{out['wall_ratio_vs_redis']:.2f} the Redis run), identical: "
+        f"{redis_shas == embedded_shas}"
+    )
     return out
 
 
 def _bench_summary(result: dict[str, Any], grid: GridSpec) -> dict[str, Any]:
     farm = result["farm"]
     return {
-        "grid": grid.name, "poses": grid.n_poses, "wall_s": round(farm["wall_s"], 2),
-        "end_to_end_s": round(farm["end_to_end_s"], 2), "poses_per_s": round(farm["poses_per_s"]),
+        "grid": grid.name,
+        "poses": grid.n_poses,
+        "wall_s": round(farm["wall_s"], 2),
+        "end_to_end_s": round(farm["end_to_end_s"], 2),
+        "poses_per_s": round(farm["poses_per_s"]),
         "raw_poses_per_s_one_process": round(result["raw"]["serial_poses_per_s"]),
         "raw_poses_per_s_parallel": round(result["raw"]["parallel_poses_per_s"]),
         "overhead_ratio": round(farm["overhead_ratio"], 4),
         "overhead_ratio_vs_serial_rate": round(farm["overhead_ratio_vs_serial_rate"], 4),
         "speedup_2_vs_1_workers": round(result["scaling"]["speedup_2_vs_1"], 3),
         "embedded_identical": result.get("embedded", {}).get("identical_to_redis_run"),
-        "paper_days": 6.5, "speedup_vs_paper": round(6.5 * 86400 / farm["wall_s"]),
+        "paper_days": 6.5,
+        "speedup_vs_paper": round(6.5 * 86400 / farm["wall_s"]),
     }

@@ -232,8 +232,7 @@ def _check_assembled_states(model: Any, state: Any, states: Any, pose: Mapping[s
         q_err = np.asarray(state.getQErr().to_numpy(), dtype=np.float64)
         if q_err.size and float(np.max(np.abs(q_err))) > _CONSTRAINT_TOL:
             raise RuntimeError(
-                f"OpenSim's assembled frame {i} violates the model's constraints by "
-                f"{float(np.max(np.abs(q_err))):.3g}"
+                f"OpenSim's assembled frame {i} violates the model's constraints by {float(np.max(np.abs(q_err))):.3g}"
             )
 
 
@@ -306,8 +305,15 @@ def run_opensim_static_optimization(
     )
 
 
-def _analyze_tool(osim: Any, model: Any, state: Any, work_dir: Path, times: FloatArray, motion_path: Path,
-                  pose: Mapping[str, FloatArray]) -> tuple[Any, Any]:
+def _analyze_tool(
+    osim: Any,
+    model: Any,
+    state: Any,
+    work_dir: Path,
+    times: FloatArray,
+    motion_path: Path,
+    pose: Mapping[str, FloatArray],
+) -> tuple[Any, Any]:
     """An AnalyzeTool running one StaticOptimization over `times`, its states assembled from the motion file (and
     checked against `pose`), and the StaticOptimization it cloned; the logger is left at Error level."""
     logger = osim.Logger
@@ -331,8 +337,9 @@ def _analyze_tool(osim: Any, model: Any, state: Any, work_dir: Path, times: Floa
     return tool, so
 
 
-def _activations_by_muscle(so_activations: FloatArray, so_labels: list[str], muscle_names: tuple[str, ...],
-                           n_frames: int) -> FloatArray:
+def _activations_by_muscle(
+    so_activations: FloatArray, so_labels: list[str], muscle_names: tuple[str, ...], n_frames: int
+) -> FloatArray:
     """(n_frames, n_muscles) in the model's muscle order; NaN for a muscle the solver did not report (disabled)."""
     column = {label: k for k, label in enumerate(so_labels)}
     activations = np.full((n_frames, len(muscle_names)), np.nan)  # NaN: muscle disabled in the .osim

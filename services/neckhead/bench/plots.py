@@ -22,12 +22,15 @@ def plot_statics(result: dict[str, Any], arrays: dict[str, np.ndarray], poses_ra
     ax1.scatter(deg[~ok, 0], deg[~ok, 1], s=8, c="tab:red", label=f"infeasible or out of range ({(~ok).sum()})")
     ax1.set_xlabel("head yaw rel. shoulders (deg)")
     ax1.set_ylabel("head pitch rel. shoulders (deg)")
-    ax1.set_title(f"{result['model']['model']}: static optimization, "
-                  f"{result['statics']['samples_per_s']:.0f} samples/s")
+    ax1.set_title(
+        f"{result['model']['model']}: static optimization, {result['statics']['samples_per_s']:.0f} samples/s"
+    )
     ax1.legend(loc="lower left", fontsize=8)
     hold = result["hold"]
-    for key, label, color in (("open_loop_drifts_deg", "open loop", "tab:red"),
-                              ("reflex_drifts_deg", "stretch reflex", "tab:blue")):
+    for key, label, color in (
+        ("open_loop_drifts_deg", "open loop", "tab:red"),
+        ("reflex_drifts_deg", "stretch reflex", "tab:blue"),
+    ):
         values = np.sort(np.maximum(np.asarray(hold[key]), 1e-6))
         ax2.plot(values, np.linspace(0, 1, len(values)), label=label, color=color)
     ax2.set_xscale("log")
@@ -54,14 +57,21 @@ def plot_datagen(result: dict[str, Any], timeline: list[tuple[float, int]], out:
     farm = result["farm"]
     raw = result["raw"]
     ax1.plot(t, n / 1e6, label=f"farm ({farm['workers']} workers, Redis)", color="tab:blue")
-    ax1.plot([0, farm["ideal_s_at_parallel_raw_rate"]], [0, result["grid"]["n_poses"] / 1e6], ls="--", color="0.5",
-             label=f"raw statics rate ({raw['parallel_poses_per_s']:,.0f}/s)")
+    ax1.plot(
+        [0, farm["ideal_s_at_parallel_raw_rate"]],
+        [0, result["grid"]["n_poses"] / 1e6],
+        ls="--",
+        color="0.5",
+        label=f"raw statics rate ({raw['parallel_poses_per_s']:,.0f}/s)",
+    )
     ax1.set_xlabel("seconds since the first task was sent")
     ax1.set_ylabel("poses committed (millions)")
     ax1.set_title(f"{result['grid']['name']} grid: {farm['wall_s']:.1f} s, overhead x{farm['overhead_ratio']:.3f}")
     ax1.legend(fontsize=8)
-    labels, rates = ["raw, 1 proc", f"raw, {raw['parallel_processes']} procs"], [raw["serial_poses_per_s"],
-                                                                               raw["parallel_poses_per_s"]]
+    labels, rates = (
+        ["raw, 1 proc", f"raw, {raw['parallel_processes']} procs"],
+        [raw["serial_poses_per_s"], raw["parallel_poses_per_s"]],
+    )
     labels.append(f"{result['grid']['name']}, Redis")
     rates.append(farm["poses_per_s"])
     scaling = result["scaling"]

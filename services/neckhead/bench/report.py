@@ -55,8 +55,15 @@ def spread(values: Sequence[float | None]) -> dict[str, Any]:
     got = np.asarray([v for v in values if v is not None], dtype=np.float64)
     out: dict[str, Any] = {"runs": len(values), "measured_runs": int(got.size), "values": list(values)}
     if got.size:
-        out.update({"median": float(np.median(got)), "min": float(got.min()), "max": float(got.max()),
-                    "p25": float(np.percentile(got, 25)), "p75": float(np.percentile(got, 75))})
+        out.update(
+            {
+                "median": float(np.median(got)),
+                "min": float(got.min()),
+                "max": float(got.max()),
+                "p25": float(np.percentile(got, 25)),
+                "p75": float(np.percentile(got, 75)),
+            }
+        )
     else:
         out.update({"median": None, "min": None, "max": None, "p25": None, "p75": None})
     return out

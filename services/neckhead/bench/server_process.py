@@ -42,8 +42,14 @@ class ServerProcess:
     kills after `timeout_s`, and returns the exit code.
     """
 
-    def __init__(self, models: str | Sequence[str], registry: Path | None = None, env: dict[str, str] | None = None,
-                 cpu: int | None = None, log_path: Path | None = None) -> None:
+    def __init__(
+        self,
+        models: str | Sequence[str],
+        registry: Path | None = None,
+        env: dict[str, str] | None = None,
+        cpu: int | None = None,
+        log_path: Path | None = None,
+    ) -> None:
         self.port = free_port()
         refs = [models] if isinstance(models, str) else list(models)
         cmd = [sys.executable, "-m", "neckhead.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port)]
@@ -61,8 +67,9 @@ class ServerProcess:
                 os.sched_setaffinity(0, {cpu})
 
         if log_path is None:
-            self.proc = subprocess.Popen(cmd, env=full_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                         preexec_fn=pre_exec)
+            self.proc = subprocess.Popen(
+                cmd, env=full_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=pre_exec
+            )
         else:
             with log_path.open("ab") as log:  # the child keeps its own descriptor
                 self.proc = subprocess.Popen(cmd, env=full_env, stdout=log, stderr=log, preexec_fn=pre_exec)
@@ -80,16 +87,19 @@ class ServerProcess:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
-                raise ServerStartError(f"the server exited with code {self.proc.returncode} before it was ready "
-                                       f"(log: {self.log_path}):\n{self.log_text()[-4000:]}")
+                raise ServerStartError(
+                    f"the server exited with code {self.proc.returncode} before it was ready "
+                    f"(log: {self.log_path}):\n{self.log_text()[-4000:]}"
+                )
             try:
                 if httpx.get(f"{self.url}/v2/health/ready", timeout=1.0).status_code == 200:
                     return
             except httpx.HTTPError:
                 pass
             time.sleep(poll_s)
-        raise ServerStartError(f"the server was not ready within {timeout_s:.0f} s (log: {self.log_path}):\n"
-                               f"{self.log_text()[-4000:]}")
+        raise ServerStartError(
+            f"the server was not ready within {timeout_s:.0f} s (log: {self.log_path}):\n{self.log_text()[-4000:]}"
+        )
 
     def stop(self, timeout_s: float = 30.0) -> int:
         if self.proc.poll() is None:

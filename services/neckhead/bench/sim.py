@@ -49,8 +49,10 @@ def _run_one(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
     metrics, rollout = evaluate(_MODEL, controller, scenario, settings)
     metrics["label"] = label
     metrics["model_dir"] = spec if spec not in ("oracle", "reflex") else None
-    metrics["series"] = {"t_s": rollout.t_s[::5].round(3).tolist(),
-                         "head_error_deg": np.nan_to_num(rollout.head_error_deg[::5]).round(3).tolist()}
+    metrics["series"] = {
+        "t_s": rollout.t_s[::5].round(3).tolist(),
+        "head_error_deg": np.nan_to_num(rollout.head_error_deg[::5]).round(3).tolist(),
+    }
     return metrics
 
 
@@ -74,24 +76,39 @@ def controller_specs(sda: Path | None, state: Path | None, shallow: Path | None)
 
 def _row(m: dict[str, Any]) -> dict[str, Any]:
     he, ge, hold = m["head_error_deg"], m["gaze_error_deg"], m["hold_head_error_deg"]
-    return {"controller": m["label"], "model_dir": m.get("model_dir"), "scenario": m["scenario"],
-            "head_rms_deg": he["rms"], "head_p95_deg": he["p95"],
-            "head_max_deg": he["max"], "hold_rms_deg": hold["rms"], "gaze_rms_deg": ge["rms"],
-            "max_settle_s": m["steps"]["max_settle_s"], "steps": m["steps"]["count"],
-            "all_settled": m["steps"]["all_settled"], "collapsed": m["collapsed"],
-            "collapse_time_s": m["collapse_time_s"], "realtime_factor": m["realtime_factor"],
-            "physics_dt_s": m["loop"]["physics_dt_s"], "setpoint": m["loop"]["setpoint"],
-            "face": m["face"]}
+    return {
+        "controller": m["label"],
+        "model_dir": m.get("model_dir"),
+        "scenario": m["scenario"],
+        "head_rms_deg": he["rms"],
+        "head_p95_deg": he["p95"],
+        "head_max_deg": he["max"],
+        "hold_rms_deg": hold["rms"],
+        "gaze_rms_deg": ge["rms"],
+        "max_settle_s": m["steps"]["max_settle_s"],
+        "steps": m["steps"]["count"],
+        "all_settled": m["steps"]["all_settled"],
+        "collapsed": m["collapsed"],
+        "collapse_time_s": m["collapse_time_s"],
+        "realtime_factor": m["realtime_factor"],
+        "physics_dt_s": m["loop"]["physics_dt_s"],
+        "setpoint": m["loop"]["setpoint"],
+        "face": m["face"],
+    }
 
 
 def table(rows: list[dict[str, Any]]) -> str:
-    lines = ["| controller | scenario | head RMS° | p95° | max° | hold RMS° | gaze RMS° | max settle s | collapsed "
-             "| RTF |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| controller | scenario | head RMS° | p95° | max° | hold RMS° | gaze RMS° | max settle s | collapsed | RTF |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         coll = f"at {r['collapse_time_s']:.1f} s" if r["collapsed"] else "no"
-        lines.append(f"| {r['controller']} | {r['scenario']} | {fmt(r['head_rms_deg'])} | {fmt(r['head_p95_deg'])} | "
-                     f"{fmt(r['head_max_deg'])} | {fmt(r['hold_rms_deg'])} | {fmt(r['gaze_rms_deg'])} | "
-                     f"{fmt(r['max_settle_s'])} | {coll} | {fmt(r['realtime_factor'], 1)} |")
+        lines.append(
+            f"| {r['controller']} | {r['scenario']} | {fmt(r['head_rms_deg'])} | {fmt(r['head_p95_deg'])} | "
+            f"{fmt(r['head_max_deg'])} | {fmt(r['hold_rms_deg'])} | {fmt(r['gaze_rms_deg'])} | "
+            f"{fmt(r['max_settle_s'])} | {coll} | {fmt(r['realtime_factor'], 1)} |"
+        )
     return "\n".join(lines)
 
 
@@ -104,9 +121,11 @@ def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario]) -> dict[st
     deep = "sda_aggregated"
     checks: dict[str, Any] = {}
     deep_rows = [r for r in rows if r["controller"] == deep]
-    checks["deep_never_collapses"] = check(not any(r["collapsed"] for r in deep_rows) if deep_rows else None,
-                                           rows=len(deep_rows),
-                                           collapsed_on=[r["scenario"] for r in deep_rows if r["collapsed"]])
+    checks["deep_never_collapses"] = check(
+        not any(r["collapsed"] for r in deep_rows) if deep_rows else None,
+        rows=len(deep_rows),
+        collapsed_on=[r["scenario"] for r in deep_rows if r["collapsed"]],
+    )
     ratio_checks = []
     for r in deep_rows:
         sc_tags = tags.get(r["scenario"], set())
@@ -116,20 +135,31 @@ def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario]) -> dict[st
         limit = 3.0 if "varying_shoulders" in sc_tags else 2.0
         rms, floor = r["head_rms_deg"], oracle["head_rms_deg"]
         ok = rms is not None and floor is not None and rms <= 1.5 * floor and rms <= limit
-        ratio_checks.append({"scenario": r["scenario"], "head_rms_deg": rms, "oracle_rms_deg": floor,
-                             "ratio": (rms / floor) if rms is not None and floor else None, "limit_deg": limit,
-                             "pass": bool(ok)})
+        ratio_checks.append(
+            {
+                "scenario": r["scenario"],
+                "head_rms_deg": rms,
+                "oracle_rms_deg": floor,
+                "ratio": (rms / floor) if rms is not None and floor else None,
+                "limit_deg": limit,
+                "pass": bool(ok),
+            }
+        )
     checks["deep_head_rms_vs_oracle"] = check_all(ratio_checks, rows=ratio_checks)
     step_rows = [r for r in deep_rows if "gaze_steps" in tags.get(r["scenario"], set())]
     checks["deep_steps_settle_within_0_4_s"] = check(
         all(r["all_settled"] and r["max_settle_s"] is not None and r["max_settle_s"] <= 0.4 for r in step_rows)
-        if step_rows else None,
-        rows=[{"scenario": r["scenario"], "max_settle_s": r["max_settle_s"]} for r in step_rows])
+        if step_rows
+        else None,
+        rows=[{"scenario": r["scenario"], "max_settle_s": r["max_settle_s"]} for r in step_rows],
+    )
     gaze = [r["gaze_rms_deg"] for r in deep_rows]
     checks["deep_gaze_rms_outside_saccades_le_1_deg"] = check(
         all(g is not None and g <= 1.0 for g in gaze) if gaze else None,
-        rows=len(gaze), max_deg=None if not gaze or None in gaze else max(gaze),
-        unmeasured_scenarios=[r["scenario"] for r in deep_rows if r["gaze_rms_deg"] is None])
+        rows=len(gaze),
+        max_deg=None if not gaze or None in gaze else max(gaze),
+        unmeasured_scenarios=[r["scenario"] for r in deep_rows if r["gaze_rms_deg"] is None],
+    )
     shallow_checks = []
     for r in rows:
         if r["controller"] != "shallow_level_setpoint":
@@ -141,19 +171,35 @@ def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario]) -> dict[st
             continue
         ratio = None if r["head_rms_deg"] is None else r["head_rms_deg"] / d["head_rms_deg"]
         worse = bool(r["collapsed"] or (ratio is not None and ratio >= 3))
-        shallow_checks.append({"scenario": r["scenario"], "collapsed": r["collapsed"],
-                               "head_rms_deg": r["head_rms_deg"], "ratio_to_deep": ratio, "pass": worse})
+        shallow_checks.append(
+            {
+                "scenario": r["scenario"],
+                "collapsed": r["collapsed"],
+                "head_rms_deg": r["head_rms_deg"],
+                "ratio_to_deep": ratio,
+                "pass": worse,
+            }
+        )
     checks["shallow_collapses_or_3x_worse"] = check_all(shallow_checks, rows=shallow_checks)
     one_ms = [r["realtime_factor"] for r in deep_rows if math.isclose(r["physics_dt_s"], 0.001)]
-    checks["realtime_factor_ge_5"] = check(min(one_ms) >= 5.0 if one_ms else None,
-                                           min_at_1ms=min(one_ms) if one_ms else None)
+    checks["realtime_factor_ge_5"] = check(
+        min(one_ms) >= 5.0 if one_ms else None, min_at_1ms=min(one_ms) if one_ms else None
+    )
     checks["verdict"] = verdict(checks.values())
     return checks
 
 
-def run_bench(out: Path, *, sda: Path | None, state: Path | None, shallow: Path | None,
-              scenario_refs: list[str] | None = None, workers: int = 2, dt2ms: bool = True,
-              loop: LoopSettings | None = None) -> dict[str, Any]:
+def run_bench(
+    out: Path,
+    *,
+    sda: Path | None,
+    state: Path | None,
+    shallow: Path | None,
+    scenario_refs: list[str] | None = None,
+    workers: int = 2,
+    dt2ms: bool = True,
+    loop: LoopSettings | None = None,
+) -> dict[str, Any]:
     loop = loop or LoopSettings()
     scenarios = [load_scenario(s) for s in scenario_refs] if scenario_refs else list(library_scenarios())
     refs = scenario_refs or [s.name for s in scenarios]
@@ -173,17 +219,26 @@ def run_bench(out: Path, *, sda: Path | None, state: Path | None, shallow: Path 
         for i, res in enumerate(pool.map(_run_one, jobs), start=1):
             results.append(res)
             r = _row(res)
-            print(f"[{i}/{len(jobs)}] {r['controller']:>24} {r['scenario']:<22} head RMS {fmt(r['head_rms_deg'])} deg"
-                  f"{'  COLLAPSED' if r['collapsed'] else ''}  RTF {fmt(r['realtime_factor'], 1)}", flush=True)
+            print(
+                f"[{i}/{len(jobs)}] {r['controller']:>24} {r['scenario']:<22} head RMS {fmt(r['head_rms_deg'])} deg"
+                f"{'  COLLAPSED' if r['collapsed'] else ''}  RTF {fmt(r['realtime_factor'], 1)}",
+                flush=True,
+            )
     rows = [_row(m) for m in results]
     report = {
         "bench": "sim",
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-                    "workers": workers},
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "workers": workers,
+        },
         "loop": loop.to_dict(),
         "controllers": [{"label": label, "spec": spec} for label, spec in specs],
-        "scenarios": [{"name": s.name, "duration_s": s.duration_s, "tags": list(s.tags), "description": s.description}
-                      for s in scenarios],
+        "scenarios": [
+            {"name": s.name, "duration_s": s.duration_s, "tags": list(s.tags), "description": s.description}
+            for s in scenarios
+        ],
         "wall_s": time.perf_counter() - t0,
         "rows": rows,
         "acceptance": acceptance(rows, scenarios),

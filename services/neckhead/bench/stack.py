@@ -31,11 +31,37 @@ import numpy as np
 
 from neckhead.stack.supervisor import free_port
 
-TRAIN_FLAGS = ["--arch", "sda", "--preset", "fast", "--pairs-per-epoch", "8192", "--batch-size", "256",
-               "--pretrain-epochs-per-layer", "1", "--finetune-max-epochs", "6", "--threads", "1", "--seed", "0",
-               "--device", "cpu"]
-TINY_MODEL = {"hidden": (48, 48), "pairs_per_epoch": 8192, "batch_size": 256, "pretrain_epochs_per_layer": 1,
-              "finetune_max_epochs": 4, "finetune_lr": 1e-2, "val_pairs": 2000, "test_pairs": 2000, "threads": 1}
+TRAIN_FLAGS = [
+    "--arch",
+    "sda",
+    "--preset",
+    "fast",
+    "--pairs-per-epoch",
+    "8192",
+    "--batch-size",
+    "256",
+    "--pretrain-epochs-per-layer",
+    "1",
+    "--finetune-max-epochs",
+    "6",
+    "--threads",
+    "1",
+    "--seed",
+    "0",
+    "--device",
+    "cpu",
+]
+TINY_MODEL = {
+    "hidden": (48, 48),
+    "pairs_per_epoch": 8192,
+    "batch_size": 256,
+    "pretrain_epochs_per_layer": 1,
+    "finetune_max_epochs": 4,
+    "finetune_lr": 1e-2,
+    "val_pairs": 2000,
+    "test_pairs": 2000,
+    "threads": 1,
+}
 
 
 @dataclass(frozen=True)
@@ -82,9 +108,26 @@ class _Redis:
         if exe is None:
             raise RuntimeError("redis-server not found (Debian: apt-get install -y redis-server)")
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.proc = subprocess.Popen([exe, "--port", str(self.port), "--bind", "127.0.0.1", "--dir", str(self.dir),
-                                      "--appendonly", "yes", "--appendfsync", "everysec", "--save", ""],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        self.proc = subprocess.Popen(
+            [
+                exe,
+                "--port",
+                str(self.port),
+                "--bind",
+                "127.0.0.1",
+                "--dir",
+                str(self.dir),
+                "--appendonly",
+                "yes",
+                "--appendfsync",
+                "everysec",
+                "--save",
+                "",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
         import redis
 
         client = redis.Redis(port=self.port, socket_connect_timeout=0.2)
@@ -125,8 +168,9 @@ def _tiny_registry(base: Path) -> tuple[Path, Path]:
     data = base / "tiny-data"
     model = builtin_model()
     storage = Storage(str(data))
-    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
-                                                  StaticsSettings()), model)
+    manifest, _ = prepare_output(
+        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
+    )
     serial_run(storage, manifest, model)
     cfg = preset_config("sda", "fast", **TINY_MODEL)
     run = train_run(str(data), base / "tiny-run", cfg, progress=False, verify_data=False)
@@ -143,8 +187,9 @@ def _serial_shards(grid: str, out: Path) -> tuple[dict[str, str], float]:
 
     model = builtin_model()
     storage = Storage(str(out))
-    manifest, _ = prepare_output(storage, JobSpec(parse_grid(grid), ModelRef.of(model, None, None, None),
-                                                  StaticsSettings()), model)
+    manifest, _ = prepare_output(
+        storage, JobSpec(parse_grid(grid), ModelRef.of(model, None, None, None), StaticsSettings()), model
+    )
     t = time.perf_counter()
     serial_run(storage, manifest, model)
     return _dataset_shas(out), time.perf_counter() - t
@@ -248,8 +293,14 @@ class _Session(threading.Thread):
                         msg = pb.ServerMessage.FromString(raw if isinstance(raw, bytes) else raw.encode())
                         if msg.WhichOneof("kind") == "frame":
                             f = msg.frame
-                            self.frames.append((time.perf_counter() - self.t0, f.sim_time_s, f.realtime_factor,
-                                                bool(f.controller.fallback)))
+                            self.frames.append(
+                                (
+                                    time.perf_counter() - self.t0,
+                                    f.sim_time_s,
+                                    f.realtime_factor,
+                                    bool(f.controller.fallback),
+                                )
+                            )
             except Exception as exc:
                 if self.stop.is_set():
                     break
@@ -323,8 +374,9 @@ def _api_figures(results: list[tuple[float, float, int]], windows: dict[str, tup
         good = lat[mask & ok]
         out: dict[str, Any] = {"requests": int(mask.sum()), "errors": int((mask & ~ok).sum())}
         if good.size:
-            out.update({"p50_ms": round(float(np.percentile(good, 50)), 2),
-                        "p99_ms": round(float(np.percentile(good, 99)), 2)})
+            out.update(
+                {"p50_ms": round(float(np.percentile(good, 50)), 2), "p99_ms": round(float(np.percentile(good, 99)), 2)}
+            )
         span = float(t[mask].max() - t[mask].min()) if mask.sum() > 1 else 0.0
         out["achieved_rps"] = round(float((mask & ok).sum()) / span, 1) if span > 0 else None
         return out
@@ -340,9 +392,15 @@ def _api_figures(results: list[tuple[float, float, int]], windows: dict[str, tup
     for b in np.unique(_bins(t)):
         m = _bins(t) == b
         good = lat[m & ok]
-        per_s.append({"t": int(b), "p50_ms": float(np.percentile(good, 50)) if good.size else None,
-                      "p99_ms": float(np.percentile(good, 99)) if good.size else None,
-                      "errors": int((m & ~ok).sum()), "requests": int(m.sum())})
+        per_s.append(
+            {
+                "t": int(b),
+                "p50_ms": float(np.percentile(good, 50)) if good.size else None,
+                "p99_ms": float(np.percentile(good, 99)) if good.size else None,
+                "errors": int((m & ~ok).sum()),
+                "requests": int(m.sum()),
+            }
+        )
     out["per_s"] = per_s
     return out
 
@@ -358,26 +416,37 @@ def _session_figures(sessions: list[_Session], windows: dict[str, tuple[float, f
             if m.sum() > 1:
                 sim_span = float(f[m, 1].max() - f[m, 1].min())
                 wall_span = float(f[m, 0].max() - f[m, 0].min())
-                rec[name] = {"fps": round(float(m.sum()) / span, 1),
-                             "realtime_factor": round(sim_span / wall_span, 3) if wall_span > 0 else None,
-                             "reported_rtf_median": round(float(np.median(f[m, 2])), 3),
-                             "fallback_frames": int(f[m, 3].sum())}
+                rec[name] = {
+                    "fps": round(float(m.sum()) / span, 1),
+                    "realtime_factor": round(sim_span / wall_span, 3) if wall_span > 0 else None,
+                    "reported_rtf_median": round(float(np.median(f[m, 2])), 3),
+                    "fallback_frames": int(f[m, 3].sum()),
+                }
             else:
                 rec[name] = {"fps": 0.0, "realtime_factor": None, "fallback_frames": 0}
         per_s = []
         if len(f):
             for b in np.unique(_bins(f[:, 0])):
                 m = _bins(f[:, 0]) == b
-                per_s.append({"t": int(b), "frames": int(m.sum()), "rtf": float(np.median(f[m, 2])),
-                              "fallback": int(f[m, 3].sum())})
+                per_s.append(
+                    {
+                        "t": int(b),
+                        "frames": int(m.sum()),
+                        "rtf": float(np.median(f[m, 2])),
+                        "fallback": int(f[m, 3].sum()),
+                    }
+                )
         rec["per_s"] = per_s
         out["sessions"].append(rec)
     for name in windows:
         vals = [r[name]["fps"] for r in out["sessions"]]
         rtfs = [r[name]["realtime_factor"] for r in out["sessions"] if r[name]["realtime_factor"] is not None]
-        out[name] = {"fps_min": min(vals) if vals else None, "fps_median": float(np.median(vals)) if vals else None,
-                     "rtf_min": min(rtfs) if rtfs else None,
-                     "rtf_median": float(np.median(rtfs)) if rtfs else None}
+        out[name] = {
+            "fps_min": min(vals) if vals else None,
+            "fps_median": float(np.median(vals)) if vals else None,
+            "rtf_min": min(rtfs) if rtfs else None,
+            "rtf_median": float(np.median(rtfs)) if rtfs else None,
+        }
     return out
 
 
@@ -393,33 +462,74 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
     if work_dir.exists():
         shutil.rmtree(work_dir)
     work_dir.mkdir(parents=True)
-    result: dict[str, Any] = {"config": {"rate": cfg.rate, "sessions": cfg.sessions, "phase_s": cfg.phase_s,
-                                         "grid": cfg.grid, "cpus": os.cpu_count()}}
+    result: dict[str, Any] = {
+        "config": {
+            "rate": cfg.rate,
+            "sessions": cfg.sessions,
+            "phase_s": cfg.phase_s,
+            "grid": cfg.grid,
+            "cpus": os.cpu_count(),
+        }
+    }
     t_setup = time.perf_counter()
-    print("bench stack: a tiny model for the sessions and the load, then the references (serial shards, an "
-          "unbroken training run) ...", flush=True)
+    print(
+        "bench stack: a tiny model for the sessions and the load, then the references (serial shards, an "
+        "unbroken training run) ...",
+        flush=True,
+    )
     registry, tiny = _tiny_registry(work_dir)
     serial, serial_s = _serial_shards(cfg.grid, work_dir / "serial")
     ref_run = work_dir / "reference-run"
-    subprocess.run(_neckhead("train", "--data", str(tiny), "--out", str(ref_run), *TRAIN_FLAGS, "--quiet"),
-                   env=_env(), check=True, stdout=subprocess.DEVNULL)
-    result["references"] = {"serial_shards": len(serial) - 1, "serial_s": round(serial_s, 2),
-                            "unbroken_model_sha256": _sha(ref_run / "model.onnx")}
-    print(f"  serial: {len(serial) - 1} shards in {serial_s:.1f} s; unbroken run {ref_run} "
-          f"({time.perf_counter() - t_setup:.0f} s so far)", flush=True)
+    subprocess.run(
+        _neckhead("train", "--data", str(tiny), "--out", str(ref_run), *TRAIN_FLAGS, "--quiet"),
+        env=_env(),
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    result["references"] = {
+        "serial_shards": len(serial) - 1,
+        "serial_s": round(serial_s, 2),
+        "unbroken_model_sha256": _sha(ref_run / "model.onnx"),
+    }
+    print(
+        f"  serial: {len(serial) - 1} shards in {serial_s:.1f} s; unbroken run {ref_run} "
+        f"({time.perf_counter() - t_setup:.0f} s so far)",
+        flush=True,
+    )
 
     rds = _Redis(work_dir / "redis")
     rds.start()
     port = free_port()
     base = f"http://127.0.0.1:{port}"
     up_log = work_dir / "up.log"
-    env = _env(NECKHEAD_BROKER_URL=rds.url, NECKHEAD_STALL_TIMEOUT_S="5", NECKHEAD_SOFT_SHUTDOWN_TIMEOUT_S="10",
-               NECKHEAD_UNACKED_RESTORE_INTERVAL_S="2", NECKHEAD_VISIBILITY_TIMEOUT_S="600",
-               NECKHEAD_TASK_TIME_LIMIT_S="120", NECKHEAD_TASK_SOFT_TIME_LIMIT_S="100")
+    env = _env(
+        NECKHEAD_BROKER_URL=rds.url,
+        NECKHEAD_STALL_TIMEOUT_S="5",
+        NECKHEAD_SOFT_SHUTDOWN_TIMEOUT_S="10",
+        NECKHEAD_UNACKED_RESTORE_INTERVAL_S="2",
+        NECKHEAD_VISIBILITY_TIMEOUT_S="600",
+        NECKHEAD_TASK_TIME_LIMIT_S="120",
+        NECKHEAD_TASK_SOFT_TIME_LIMIT_S="100",
+    )
     with up_log.open("wb") as fh:
-        up = subprocess.Popen(_neckhead("up", "--port", str(port), "--registry", str(registry), "--data-root",
-                                        str(work_dir / "data"), "--runs-root", str(work_dir / "runs"), "--state-dir",
-                                        str(work_dir / "state")), env=env, stdout=fh, stderr=subprocess.STDOUT)
+        up = subprocess.Popen(
+            _neckhead(
+                "up",
+                "--port",
+                str(port),
+                "--registry",
+                str(registry),
+                "--data-root",
+                str(work_dir / "data"),
+                "--runs-root",
+                str(work_dir / "runs"),
+                "--state-dir",
+                str(work_dir / "state"),
+            ),
+            env=env,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+        )
     faults: list[dict[str, Any]] = []
     stop_sessions = threading.Event()
     ctx = multiprocessing.get_context("spawn")
@@ -436,8 +546,10 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
         from neckhead.bench.api.payloads import v1_body
 
         body = json.dumps(v1_body(info["v1_fields"], 1, np.random.default_rng(0), False)).encode()
-        request = (f"POST /api/inference/v1/activations HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Type: "
-                   f"application/json\r\nContent-Length: {len(body)}\r\n\r\n").encode() + body
+        request = (
+            f"POST /api/inference/v1/activations HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Type: "
+            f"application/json\r\nContent-Length: {len(body)}\r\n\r\n"
+        ).encode() + body
         parent, child = ctx.Pipe(duplex=False)
         loadgen = ctx.Process(target=_loadgen, args=(port, request, cfg.rate, stop_load, child), daemon=True)
         t0 = time.perf_counter()
@@ -447,19 +559,29 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
             s.start()
         run_id = "bench-run"
         run_dir = work_dir / "runs" / run_id
-        subprocess.run(_neckhead("train", "--data", str(tiny), "--out", str(run_dir), *TRAIN_FLAGS, "--submit",
-                                 "--detach"), env=env, check=True, stdout=subprocess.DEVNULL)
-        print(f"stack ready in {result['up_ready_s']} s at {base}/: {cfg.rate:g} req/s, {cfg.sessions} sessions, a "
-              f"training run; the datagen job and the faults after {cfg.phase_s:g} s", flush=True)
+        subprocess.run(
+            _neckhead("train", "--data", str(tiny), "--out", str(run_dir), *TRAIN_FLAGS, "--submit", "--detach"),
+            env=env,
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+        print(
+            f"stack ready in {result['up_ready_s']} s at {base}/: {cfg.rate:g} req/s, {cfg.sessions} sessions, a "
+            f"training run; the datagen job and the faults after {cfg.phase_s:g} s",
+            flush=True,
+        )
 
         def now() -> float:
             return time.perf_counter() - t0
 
         time.sleep(cfg.phase_s)
         job_out = work_dir / "data" / "bench-job"
-        job = subprocess.Popen(_neckhead("datagen", "--grid", cfg.grid, "--out", str(job_out), "--workers", "0",
-                                         "--quiet", "--json"), env=env, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE)
+        job = subprocess.Popen(
+            _neckhead("datagen", "--grid", cfg.grid, "--out", str(job_out), "--workers", "0", "--quiet", "--json"),
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
         job_started = now()
         # Fault 1: SIGKILL the datagen worker once a shard is in flight (its pool child computing it).
         deadline = time.monotonic() + 30
@@ -531,56 +653,105 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
         rds.stop()
     left = sorted(p for p in tree if _alive(p))
     state = _state(work_dir)
-    windows = {"before": (1.0, faults[0]["t"] if faults else end), "faults": (faults[0]["t"] if faults else end,
-                                                                           last_fault + 5.0),
-               "after": (last_fault + 5.0, end)}
+    windows = {
+        "before": (1.0, faults[0]["t"] if faults else end),
+        "faults": (faults[0]["t"] if faults else end, last_fault + 5.0),
+        "after": (last_fault + 5.0, end),
+    }
     job_shas = _dataset_shas(work_dir / "data" / "bench-job")
     identical = job_shas == serial
     model = run_dir / "model.onnx"
     same_weights = model.is_file() and _sha(model) == result["references"]["unbroken_model_sha256"]
     api = _api_figures(load_results, windows)
     sess = _session_figures(sessions, windows)
-    restarts = [e for e in state.get("events", []) if e["kind"] in ("exited", "restarted", "ready")
-                and e.get("t", 0) > 0 and e["service"] in ("datagen", "inference")]
-    result.update({
-        "faults": faults, "windows_s": {k: [round(a, 2), round(b, 2)] for k, (a, b) in windows.items()},
-        "datagen": {"job": {k: job_report.get(k) for k in ("status", "shards_committed", "shards_total", "poses",
-                                                           "wall_s", "exit_code", "finished_t", "dead_letters",
-                                                           "error")},
-                    "started_t": round(job_started, 2), "shards": len(job_shas) - (1 if job_shas else 0),
-                    "byte_identical_to_serial": identical,
-                    "differing": sorted(k for k in set(serial) | set(job_shas) if serial.get(k) != job_shas.get(k))},
-        "training": {"status": run_record.get("status"), "attempts": run_record.get("attempts"),
-                     "error": run_record.get("error"), "same_weights_as_unbroken": same_weights,
-                     "model_sha256": _sha(model) if model.is_file() else None},
-        "sessions": sess, "api": api,
-        "supervisor": {"restarts": {k: v.get("restarts") for k, v in state.get("services", {}).items()},
-                       "events": restarts},
-        "stop": {"exit_code": up_code, "stop_s": round(stop_s, 1), "processes_seen": len(tree),
-                 "left_behind": left},
-        "wall_s": round(time.perf_counter() - t_setup, 1),
-    })
-    lost = {"datagen_shards_missing_or_different": len(result["datagen"]["differing"]),
-            "training_run_lost": run_record.get("status") != "done",
-            "sessions_lost": sum(1 for s in sessions if not s.frames or s.frames[-1][0] < end - 5.0),
-            "api_requests_failed": api.get("all", {}).get("errors")}
+    restarts = [
+        e
+        for e in state.get("events", [])
+        if e["kind"] in ("exited", "restarted", "ready")
+        and e.get("t", 0) > 0
+        and e["service"] in ("datagen", "inference")
+    ]
+    result.update(
+        {
+            "faults": faults,
+            "windows_s": {k: [round(a, 2), round(b, 2)] for k, (a, b) in windows.items()},
+            "datagen": {
+                "job": {
+                    k: job_report.get(k)
+                    for k in (
+                        "status",
+                        "shards_committed",
+                        "shards_total",
+                        "poses",
+                        "wall_s",
+                        "exit_code",
+                        "finished_t",
+                        "dead_letters",
+                        "error",
+                    )
+                },
+                "started_t": round(job_started, 2),
+                "shards": len(job_shas) - (1 if job_shas else 0),
+                "byte_identical_to_serial": identical,
+                "differing": sorted(k for k in set(serial) | set(job_shas) if serial.get(k) != job_shas.get(k)),
+            },
+            "training": {
+                "status": run_record.get("status"),
+                "attempts": run_record.get("attempts"),
+                "error": run_record.get("error"),
+                "same_weights_as_unbroken": same_weights,
+                "model_sha256": _sha(model) if model.is_file() else None,
+            },
+            "sessions": sess,
+            "api": api,
+            "supervisor": {
+                "restarts": {k: v.get("restarts") for k, v in state.get("services", {}).items()},
+                "events": restarts,
+            },
+            "stop": {
+                "exit_code": up_code,
+                "stop_s": round(stop_s, 1),
+                "processes_seen": len(tree),
+                "left_behind": left,
+            },
+            "wall_s": round(time.perf_counter() - t_setup, 1),
+        }
+    )
+    lost = {
+        "datagen_shards_missing_or_different": len(result["datagen"]["differing"]),
+        "training_run_lost": run_record.get("status") != "done",
+        "sessions_lost": sum(1 for s in sessions if not s.frames or s.frames[-1][0] < end - 5.0),
+        "api_requests_failed": api.get("all", {}).get("errors"),
+    }
     result["lost"] = lost
     faults_rtf = sess.get("faults", {}).get("rtf_min")
     result["acceptance"] = {
-        "datagen_byte_identical": _check(f"{result['datagen']['shards']} shards", identical if job_shas else None,
-                                         "every shard's sha256 as the serial run's"),
-        "training_same_weights": _check(run_record.get("status"), same_weights if model.is_file() else None,
-                                        "model.onnx identical to an unbroken run's"),
-        "sessions_through_faults": _check(faults_rtf, None if faults_rtf is None else lost["sessions_lost"] == 0,
-                                          "every session streaming to the end"),
-        "sessions_realtime": _check(sess.get("before", {}).get("rtf_min"),
-                                    None if sess.get("before", {}).get("rtf_min") is None
-                                    else sess["before"]["rtf_min"] >= 0.9, "real-time factor >= 0.9 before faults"),
-        "api_nothing_lost": _check(api.get("all", {}).get("errors"),
-                                   None if not api else api["all"]["errors"] == 0, "0 failed requests"),
-        "api_p99_before_faults": _check(api.get("before", {}).get("p99_ms"),
-                                        None if api.get("before", {}).get("p99_ms") is None
-                                        else api["before"]["p99_ms"] <= 50.0, "p99 <= 50 ms at the offered rate"),
+        "datagen_byte_identical": _check(
+            f"{result['datagen']['shards']} shards",
+            identical if job_shas else None,
+            "every shard's sha256 as the serial run's",
+        ),
+        "training_same_weights": _check(
+            run_record.get("status"),
+            same_weights if model.is_file() else None,
+            "model.onnx identical to an unbroken run's",
+        ),
+        "sessions_through_faults": _check(
+            faults_rtf, None if faults_rtf is None else lost["sessions_lost"] == 0, "every session streaming to the end"
+        ),
+        "sessions_realtime": _check(
+            sess.get("before", {}).get("rtf_min"),
+            None if sess.get("before", {}).get("rtf_min") is None else sess["before"]["rtf_min"] >= 0.9,
+            "real-time factor >= 0.9 before faults",
+        ),
+        "api_nothing_lost": _check(
+            api.get("all", {}).get("errors"), None if not api else api["all"]["errors"] == 0, "0 failed requests"
+        ),
+        "api_p99_before_faults": _check(
+            api.get("before", {}).get("p99_ms"),
+            None if api.get("before", {}).get("p99_ms") is None else api["before"]["p99_ms"] <= 50.0,
+            "p99 <= 50 ms at the offered rate",
+        ),
         "clean_stop": _check(up_code, up_code == 0 and not left, "exit 0, no process left"),
     }
     if cfg.plot is not None:
@@ -615,10 +786,11 @@ def _plot(result: dict[str, Any], path: Path) -> None:
         for f in result["faults"]:
             a.axvline(f["t"], color="k", ls="--", lw=0.8)
     for f in result["faults"]:
-        a1.annotate(f["fault"], (f["t"], 1), rotation=90, fontsize=7, xycoords=("data", "axes fraction"),
-                    va="top")
-    fig.suptitle(f"bench stack: {result['config']['rate']:g} req/s + {result['config']['sessions']} sessions + a farm "
-                 "job + a training run, with faults")
+        a1.annotate(f["fault"], (f["t"], 1), rotation=90, fontsize=7, xycoords=("data", "axes fraction"), va="top")
+    fig.suptitle(
+        f"bench stack: {result['config']['rate']:g} req/s + {result['config']['sessions']} sessions + a farm "
+        "job + a training run, with faults"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

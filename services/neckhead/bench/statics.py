@@ -63,8 +63,14 @@ def paper_poses(n: int, rng: np.random.Generator, head_range_deg: float, tilt: b
 def _percentiles(values: np.ndarray) -> dict[str, float]:
     if values.size == 0:
         return {"n": 0}
-    return {"n": int(values.size), "p50": float(np.percentile(values, 50)), "p90": float(np.percentile(values, 90)),
-            "p99": float(np.percentile(values, 99)), "max": float(np.max(values)), "mean": float(np.mean(values))}
+    return {
+        "n": int(values.size),
+        "p50": float(np.percentile(values, 50)),
+        "p90": float(np.percentile(values, 90)),
+        "p99": float(np.percentile(values, 99)),
+        "max": float(np.max(values)),
+        "mean": float(np.mean(values)),
+    }
 
 
 def _pin_one_core() -> int | None:
@@ -86,8 +92,9 @@ def run_statics_throughput(model: NeckModel, poses: np.ndarray, progress: bool =
     qpos = np.zeros((n, model.mj.nq))
     in_range = np.ones(n, dtype=bool)
     t0 = time.perf_counter()
-    for i, (yaw, pitch, sp, sr) in enumerate(tqdm(poses, desc="statics", unit="pose", disable=not progress,
-                                                   mininterval=1.0)):
+    for i, (yaw, pitch, sp, sr) in enumerate(
+        tqdm(poses, desc="statics", unit="pose", disable=not progress, mininterval=1.0)
+    ):
         try:
             res = opt.solve_pose(float(yaw), float(pitch), float(sp), float(sr))
         except PoseRangeError:
@@ -137,9 +144,12 @@ def compare_qp_solvers(model: NeckModel, poses: np.ndarray) -> dict[str, Any]:
             continue
     out: dict[str, Any] = {"problems": len(problems)}
     ref = None
-    for label, settings in (("daqp_warm", StaticsSettings("daqp", warm_start=True)),
-                            ("daqp_cold", StaticsSettings("daqp", warm_start=False)),
-                            ("osqp", StaticsSettings("osqp")), ("quadprog", StaticsSettings("quadprog"))):
+    for label, settings in (
+        ("daqp_warm", StaticsSettings("daqp", warm_start=True)),
+        ("daqp_cold", StaticsSettings("daqp", warm_start=False)),
+        ("osqp", StaticsSettings("osqp")),
+        ("quadprog", StaticsSettings("quadprog")),
+    ):
         secs, sols, failures = _time_solver(StaticOptimizer(model, settings), problems)
         entry: dict[str, Any] = {"us_per_qp": 1e6 * secs, "infeasible_or_failed": failures}
         if ref is None:
@@ -152,8 +162,14 @@ def compare_qp_solvers(model: NeckModel, poses: np.ndarray) -> dict[str, Any]:
     return out
 
 
-def run_hold(model: NeckModel, arrays: dict[str, np.ndarray], poses: np.ndarray, cfg: StaticsBenchConfig,
-             rng: np.random.Generator, progress: bool = True) -> dict[str, Any]:
+def run_hold(
+    model: NeckModel,
+    arrays: dict[str, np.ndarray],
+    poses: np.ndarray,
+    cfg: StaticsBenchConfig,
+    rng: np.random.Generator,
+    progress: bool = True,
+) -> dict[str, Any]:
     """Hold solved poses for cfg.hold_duration_s after a random joint-velocity kick, reflex off and on."""
     feasible_idx = np.flatnonzero(arrays["feasible"])
     model.mj.opt.timestep = cfg.hold_timestep_s  # a simulation setting (neck6d's file says 5 ms), reported below
@@ -164,8 +180,13 @@ def run_hold(model: NeckModel, arrays: dict[str, np.ndarray], poses: np.ndarray,
     t0 = time.perf_counter()
     for i in tqdm(chosen, desc="hold", unit="pose", disable=not progress, mininterval=1.0):
         kick = rng.normal(0.0, cfg.kick_sigma_rad_s, len(model.neck_dofs))
-        common: dict[str, Any] = {"shoulder_pitch_rad": float(poses[i, 2]), "shoulder_roll_rad": float(poses[i, 3]),
-                                  "duration_s": cfg.hold_duration_s, "kick_qvel": kick, "data": data}
+        common: dict[str, Any] = {
+            "shoulder_pitch_rad": float(poses[i, 2]),
+            "shoulder_roll_rad": float(poses[i, 3]),
+            "duration_s": cfg.hold_duration_s,
+            "kick_qvel": kick,
+            "data": data,
+        }
         ol = hold_pose(model, arrays["qpos"][i], arrays["activations"][i], reflex=None, **common)
         cl = hold_pose(model, arrays["qpos"][i], arrays["activations"][i], reflex=StretchReflex(model, gains), **common)
         diverged_open += ol.diverged
@@ -174,8 +195,11 @@ def run_hold(model: NeckModel, arrays: dict[str, np.ndarray], poses: np.ndarray,
         peaks.append(180.0 if cl.diverged else cl.peak_drift_deg)
     sim_s = 2 * len(chosen) * cfg.hold_duration_s
     return {
-        "poses": len(chosen), "duration_s": cfg.hold_duration_s, "kick_sigma_rad_s": cfg.kick_sigma_rad_s,
-        "timestep_s": model.mj.opt.timestep, "reflex_gains": gains.to_dict(),
+        "poses": len(chosen),
+        "duration_s": cfg.hold_duration_s,
+        "kick_sigma_rad_s": cfg.kick_sigma_rad_s,
+        "timestep_s": model.mj.opt.timestep,
+        "reflex_gains": gains.to_dict(),
         "open_loop_final_drift_deg": _percentiles(np.array(open_loop)),
         "open_loop_diverged": diverged_open,
         "reflex_final_drift_deg": _percentiles(np.array(closed)),
@@ -191,8 +215,9 @@ OPENSIM_EQUAL_ASSUMPTIONS = StaticsSettings(passive_fibre_force=False, min_activ
 Millard muscles' minimum control), and its default cost min sum(a^2) (activation exponent 2), which is ours too."""
 
 
-def _ours_on_frames(model: NeckModel, joint_ids: list[int], coords: np.ndarray, settings: StaticsSettings
-                    ) -> tuple[np.ndarray, int, float]:
+def _ours_on_frames(
+    model: NeckModel, joint_ids: list[int], coords: np.ndarray, settings: StaticsSettings
+) -> tuple[np.ndarray, int, float]:
     """(activations (n, n_muscles), feasible frames, ms per frame): problem build + QP per frame, no IK."""
     m = model.mj
     opt = StaticOptimizer(model, settings)
@@ -226,8 +251,12 @@ def _corr_summary(corr: list[float]) -> dict[str, Any]:
     if not corr:
         return {"frames": 0, "median": None, "p10": None, "min": None}
     c = np.asarray(corr)
-    return {"frames": int(c.size), "median": float(np.median(c)), "p10": float(np.percentile(c, 10)),
-            "min": float(c.min())}
+    return {
+        "frames": int(c.size),
+        "median": float(np.median(c)),
+        "p10": float(np.percentile(c, 10)),
+        "min": float(c.min()),
+    }
 
 
 def run_vs_opensim(model: NeckModel, cfg: StaticsBenchConfig, rng: np.random.Generator) -> dict[str, Any]:
@@ -244,8 +273,11 @@ def run_vs_opensim(model: NeckModel, cfg: StaticsBenchConfig, rng: np.random.Gen
 
     osim = neck6d_path().parent / "osim" / "neck6d.osim"
     m = model.mj
-    names = [m.joint(int(j)).name for j in model.chain_joint_ids
-             if int(m.jnt_qposadr[j]) in set(model.independent_qadr.tolist())]
+    names = [
+        m.joint(int(j)).name
+        for j in model.chain_joint_ids
+        if int(m.jnt_qposadr[j]) in set(model.independent_qadr.tolist())
+    ]
     joint_ids = [m.joint(n).id for n in names]
     lo = np.array([m.jnt_range[j, 0] for j in joint_ids])
     hi = np.array([m.jnt_range[j, 1] for j in joint_ids])
@@ -258,41 +290,48 @@ def run_vs_opensim(model: NeckModel, cfg: StaticsBenchConfig, rng: np.random.Gen
     ours, feasible, ours_ms = _ours_on_frames(model, joint_ids, coords, StaticsSettings())
     equal, equal_feasible, equal_ms = _ours_on_frames(model, joint_ids, coords, OPENSIM_EQUAL_ASSUMPTIONS)
     with tempfile.TemporaryDirectory() as work:
-        short = run_opensim_static_optimization(osim, dict(zip(names, coords[:MIN_FRAMES].T, strict=True)),
-                                                Path(work) / "short")
+        short = run_opensim_static_optimization(
+            osim, dict(zip(names, coords[:MIN_FRAMES].T, strict=True)), Path(work) / "short"
+        )
         peer = run_opensim_static_optimization(osim, dict(zip(names, coords.T, strict=True)), Path(work) / "long")
     marginal = marginal_ms_per_frame(short, peer)
     corr_default = _corr_summary(activation_correlations(ours, peer.activations))
     corr_equal = _corr_summary(activation_correlations(equal, peer.activations))
     return {
-        "frames": n, "coordinates": names, "opensim_version": peer.opensim_version,
+        "frames": n,
+        "coordinates": names,
+        "opensim_version": peer.opensim_version,
         "opensim_ms_per_frame": peer.ms_per_frame,
         "opensim_ms_per_frame_total": peer.ms_per_frame,
         "opensim_ms_per_frame_marginal": marginal,
         "opensim_short_run": {"frames": short.n_frames, "wall_s": short.wall_s},
-        "opensim_all_solved": peer.all_solved, "opensim_unsolved_frames": list(peer.unsolved_frames),
-        "neckhead_ms_per_frame": ours_ms, "neckhead_feasible_frames": feasible,
+        "opensim_all_solved": peer.all_solved,
+        "opensim_unsolved_frames": list(peer.unsolved_frames),
+        "neckhead_ms_per_frame": ours_ms,
+        "neckhead_feasible_frames": feasible,
         "speedup_vs_opensim": peer.ms_per_frame / ours_ms,
         "speedup_vs_opensim_marginal": marginal / ours_ms,
         "activation_correlation_median": corr_default["median"],
         "activation_correlation": corr_default,
         "equal_assumptions": {
             "settings": OPENSIM_EQUAL_ASSUMPTIONS.to_dict(),
-            "neckhead_ms_per_frame": equal_ms, "neckhead_feasible_frames": equal_feasible,
+            "neckhead_ms_per_frame": equal_ms,
+            "neckhead_feasible_frames": equal_feasible,
             "speedup_vs_opensim_total": peer.ms_per_frame / equal_ms,
             "speedup_vs_opensim_marginal": marginal / equal_ms,
             "activation_correlation": corr_equal,
         },
         "note": "OpenSim's time is AnalyzeTool.run() (its initSystem and every frame's assembly included: 'total'); "
-                "'marginal' is the cost of one more frame. The default mode counts passive fibre force and lets "
-                "activations reach 0; the equal-assumptions mode drops passive fibre force and bounds activations "
-                "below by 0.01, as OpenSim's SO does (both minimize sum(a^2)). The MuJoCo conversion also moves joint "
-                "centres and drops bushings (NOTES.md), so even equal assumptions need not give equal activations.",
+        "'marginal' is the cost of one more frame. The default mode counts passive fibre force and lets "
+        "activations reach 0; the equal-assumptions mode drops passive fibre force and bounds activations "
+        "below by 0.01, as OpenSim's SO does (both minimize sum(a^2)). The MuJoCo conversion also moves joint "
+        "centres and drops bushings (NOTES.md), so even equal assumptions need not give equal activations.",
     }
 
 
-def run_statics_bench(model: NeckModel, cfg: StaticsBenchConfig,
-                      log: Callable[[str], None] = print, progress: bool = True) -> dict[str, Any]:
+def run_statics_bench(
+    model: NeckModel, cfg: StaticsBenchConfig, log: Callable[[str], None] = print, progress: bool = True
+) -> dict[str, Any]:
     """The whole benchmark on one core (the affinity is restored afterwards)."""
     affinity = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     try:
@@ -302,8 +341,9 @@ def run_statics_bench(model: NeckModel, cfg: StaticsBenchConfig,
             os.sched_setaffinity(0, affinity)
 
 
-def _run_statics_bench(model: NeckModel, cfg: StaticsBenchConfig, log: Callable[[str], None],
-                       progress: bool) -> dict[str, Any]:
+def _run_statics_bench(
+    model: NeckModel, cfg: StaticsBenchConfig, log: Callable[[str], None], progress: bool
+) -> dict[str, Any]:
     rng = np.random.default_rng(cfg.seed)
     cpu = _pin_one_core() if cfg.pin_one_core else None
     poses = paper_poses(cfg.samples, rng, cfg.head_range_deg, cfg.tilt_shoulders)
@@ -311,18 +351,27 @@ def _run_statics_bench(model: NeckModel, cfg: StaticsBenchConfig, log: Callable[
     throughput = run_statics_throughput(model, poses, progress)
     arrays = throughput.pop("_arrays")
     log(f"  {throughput['samples_per_s']:.0f} samples/s, feasible {100 * throughput['feasible_fraction']:.2f} %")
-    qp = compare_qp_solvers(model, poses[rng.choice(len(poses), min(cfg.qp_compare_samples, len(poses)),
-                                                    replace=False)])
-    log(f"  QP: daqp {qp['daqp_warm']['us_per_qp']:.0f} us, osqp x{qp['osqp']['slowdown_vs_daqp_warm']:.1f}, "
-        f"quadprog x{qp['quadprog']['slowdown_vs_daqp_warm']:.1f}")
+    qp = compare_qp_solvers(
+        model, poses[rng.choice(len(poses), min(cfg.qp_compare_samples, len(poses)), replace=False)]
+    )
+    log(
+        f"  QP: daqp {qp['daqp_warm']['us_per_qp']:.0f} us, osqp x{qp['osqp']['slowdown_vs_daqp_warm']:.1f}, "
+        f"quadprog x{qp['quadprog']['slowdown_vs_daqp_warm']:.1f}"
+    )
     hold = run_hold(model, arrays, poses, cfg, rng, progress)
-    log(f"  hold: reflex p90 {hold['reflex_final_drift_deg'].get('p90', float('nan')):.4f} deg, "
-        f"max {hold['reflex_final_drift_deg'].get('max', float('nan')):.4f} deg")
+    log(
+        f"  hold: reflex p90 {hold['reflex_final_drift_deg'].get('p90', float('nan')):.4f} deg, "
+        f"max {hold['reflex_final_drift_deg'].get('max', float('nan')):.4f} deg"
+    )
     result: dict[str, Any] = {
         "benchmark": "statics",
         "model": model.info() | {"muscle_order": None, "bodies": None},
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "pinned_cpu": cpu,
-                    "cpus": os.cpu_count()},
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor(),
+            "pinned_cpu": cpu,
+            "cpus": os.cpu_count(),
+        },
         "config": cfg.__dict__,
         "solver_settings": StaticsSettings().to_dict(),
         "statics": throughput,
@@ -333,12 +382,14 @@ def _run_statics_bench(model: NeckModel, cfg: StaticsBenchConfig, log: Callable[
         result["vs_opensim"] = run_vs_opensim(model, cfg, rng)
         vs = result["vs_opensim"]
         eq = vs["equal_assumptions"]
-        log(f"  OpenSim {vs['opensim_ms_per_frame_total']:.1f} ms/frame total, "
+        log(
+            f"  OpenSim {vs['opensim_ms_per_frame_total']:.1f} ms/frame total, "
             f"{vs['opensim_ms_per_frame_marginal']:.1f} marginal; ours {vs['neckhead_ms_per_frame']:.3f} ms/frame "
             f"(x{vs['speedup_vs_opensim']:.0f} total, x{vs['speedup_vs_opensim_marginal']:.0f} marginal; activation r "
             f"{_fmt(vs['activation_correlation']['median'], 3)}), equal assumptions {eq['neckhead_ms_per_frame']:.3f} "
             f"ms/frame (x{eq['speedup_vs_opensim_marginal']:.0f} marginal; r "
-            f"{_fmt(eq['activation_correlation']['median'], 3)})")
+            f"{_fmt(eq['activation_correlation']['median'], 3)})"
+        )
     result["summary"] = {
         "samples_per_s": throughput["samples_per_s"],
         "feasible_fraction": throughput["feasible_fraction"],

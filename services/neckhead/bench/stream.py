@@ -29,8 +29,13 @@ import numpy as np
 from neckhead.bench.report import check, verdict
 from neckhead.ports import free_port
 
-TARGETS = {"headroom_1_session_api": 2.0, "rtf_4_sessions": 0.98, "fps_4_sessions": 55.0, "bytes_per_frame": 4096,
-           "command_p95_ms": 50.0}
+TARGETS = {
+    "headroom_1_session_api": 2.0,
+    "rtf_4_sessions": 0.98,
+    "fps_4_sessions": 55.0,
+    "bytes_per_frame": 4096,
+    "command_p95_ms": 50.0,
+}
 
 
 def _wait(url: str, proc: subprocess.Popen[bytes], timeout_s: float = 90.0) -> None:
@@ -70,12 +75,23 @@ def train_tiny_sda(work: Path) -> Path:
 
     model = builtin_model()
     storage = Storage(str(work / "data"))
-    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
-                                                  StaticsSettings()), model)
+    manifest, _ = prepare_output(
+        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
+    )
     serial_run(storage, manifest, model)
-    cfg = preset_config("sda", "fast", pairs_per_epoch=4096, batch_size=256, pretrain_epochs_per_layer=1,
-                        finetune_max_epochs=2, val_pairs=1000, test_pairs=1000, threads=1, time_cap_s=0.0,
-                        device="cpu")
+    cfg = preset_config(
+        "sda",
+        "fast",
+        pairs_per_epoch=4096,
+        batch_size=256,
+        pretrain_epochs_per_layer=1,
+        finetune_max_epochs=2,
+        val_pairs=1000,
+        test_pairs=1000,
+        threads=1,
+        time_cap_s=0.0,
+        device="cpu",
+    )
     return train_run(str(work / "data"), work / "sda", cfg, progress=False).run_dir
 
 
@@ -133,8 +149,15 @@ def _client(ws_url: str, duration_s: float, result: dict[str, Any], commands: bo
                 fall_pending, next_cmd = False, time.monotonic() + 0.7
             prev_err = f.head_error_deg
         wall = time.monotonic() - t0
-    result.update({"frames": frames, "frames_per_s": frames / wall, "bytes_per_frame": nbytes / max(frames, 1),
-                   "command_to_frame_ms": latencies, "command_to_falling_error_ms": falling})
+    result.update(
+        {
+            "frames": frames,
+            "frames_per_s": frames / wall,
+            "bytes_per_frame": nbytes / max(frames, 1),
+            "command_to_frame_ms": latencies,
+            "command_to_falling_error_ms": falling,
+        }
+    )
 
 
 def _pct(values: list[float], q: float) -> float | None:
@@ -144,15 +167,21 @@ def _pct(values: list[float], q: float) -> float | None:
 def _measure(sim_url: str, sim_pid: int, controller: str, n: int, duration_s: float) -> dict[str, Any]:
     import httpx
 
-    ids = [httpx.post(f"{sim_url}/v1/sessions", json={"controller": controller}, timeout=120).raise_for_status()
-           .json()["id"] for _ in range(n)]
+    ids = [
+        httpx.post(f"{sim_url}/v1/sessions", json={"controller": controller}, timeout=120)
+        .raise_for_status()
+        .json()["id"]
+        for _ in range(n)
+    ]
     try:
         time.sleep(1.5)  # settle
         before = {i: httpx.get(f"{sim_url}/v1/sessions/{i}").json() for i in ids}
         cpu0, w0 = _children_cpu_s(sim_pid), time.monotonic()
         results: list[dict[str, Any]] = [{} for _ in ids]
-        threads = [threading.Thread(target=_client, args=(f"ws{sim_url[4:]}/v1/sessions/{i}/stream", duration_s, r,
-                                                          True)) for i, r in zip(ids, results, strict=True)]
+        threads = [
+            threading.Thread(target=_client, args=(f"ws{sim_url[4:]}/v1/sessions/{i}/stream", duration_s, r, True))
+            for i, r in zip(ids, results, strict=True)
+        ]
         for t in threads:
             t.start()
         for t in threads:
@@ -167,23 +196,32 @@ def _measure(sim_url: str, sim_pid: int, controller: str, n: int, duration_s: fl
     cpu = [(cpu1[p] - cpu0.get(p, 0.0)) / wall for p in cpu1 if p in cpu0]
     lat = [x for r in results for x in r.get("command_to_frame_ms", [])]
     fall = [x for r in results for x in r.get("command_to_falling_error_ms", [])]
-    return {"controller": controller, "sessions": n, "wall_s": wall, "rtf_per_session": rtf,
-            "rtf_min": min(rtf) if rtf else None,
-            "fallback_any": any(after[i]["controller"]["fallback"] for i in ids),
-            "frames_per_s_per_client": [r.get("frames_per_s") for r in results],
-            "fps_min": min((r.get("frames_per_s") or 0.0) for r in results) if results else None,
-            "bytes_per_frame": float(np.mean([r["bytes_per_frame"] for r in results if r.get("frames")]))
-            if any(r.get("frames") for r in results) else None,
-            "command_to_frame_ms": {"n": len(lat), "p50": _pct(lat, 50), "p95": _pct(lat, 95)},
-            "command_to_falling_error_ms": {"n": len(fall), "p50": _pct(fall, 50), "p95": _pct(fall, 95)},
-            "cpu_cores_per_session": cpu}
+    return {
+        "controller": controller,
+        "sessions": n,
+        "wall_s": wall,
+        "rtf_per_session": rtf,
+        "rtf_min": min(rtf) if rtf else None,
+        "fallback_any": any(after[i]["controller"]["fallback"] for i in ids),
+        "frames_per_s_per_client": [r.get("frames_per_s") for r in results],
+        "fps_min": min((r.get("frames_per_s") or 0.0) for r in results) if results else None,
+        "bytes_per_frame": float(np.mean([r["bytes_per_frame"] for r in results if r.get("frames")]))
+        if any(r.get("frames") for r in results)
+        else None,
+        "command_to_frame_ms": {"n": len(lat), "p50": _pct(lat, 50), "p95": _pct(lat, 95)},
+        "command_to_falling_error_ms": {"n": len(fall), "p50": _pct(fall, 50), "p95": _pct(fall, 95)},
+        "cpu_cores_per_session": cpu,
+    }
 
 
 def _headroom(sim_url: str, controller: str, seconds: float = 4.0) -> float | None:
     import httpx
 
-    sid = httpx.post(f"{sim_url}/v1/sessions", json={"controller": controller}, timeout=120).raise_for_status() \
+    sid = (
+        httpx.post(f"{sim_url}/v1/sessions", json={"controller": controller}, timeout=120)
+        .raise_for_status()
         .json()["id"]
+    )
     try:
         time.sleep(1.0)
         a, w0 = httpx.get(f"{sim_url}/v1/sessions/{sid}").json()["sim_time_s"], time.monotonic()
@@ -197,8 +235,20 @@ def _headroom(sim_url: str, controller: str, seconds: float = 4.0) -> float | No
 def _start_sim(controllers: dict[str, str], *extra: str, log: Path) -> tuple[subprocess.Popen[bytes], str]:
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
-    cmd = [sys.executable, "-m", "neckhead.simulation.service", "--host", "127.0.0.1", "--port", str(port),
-           "--controllers", json.dumps(controllers), "--max-sessions", "4", *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "neckhead.simulation.service",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--controllers",
+        json.dumps(controllers),
+        "--max-sessions",
+        "4",
+        *extra,
+    ]
     with log.open("ab") as fh:
         proc = subprocess.Popen(cmd, env=env, stdout=fh, stderr=fh)
     url = f"http://127.0.0.1:{port}"
@@ -206,8 +256,14 @@ def _start_sim(controllers: dict[str, str], *extra: str, log: Path) -> tuple[sub
     return proc, url
 
 
-def run_stream_bench(out: Path, *, sessions: tuple[int, ...] = (1, 2, 4), duration_s: float = 8.0,
-                     model_dir: Path | None = None, work: Path | None = None) -> dict[str, Any]:
+def run_stream_bench(
+    out: Path,
+    *,
+    sessions: tuple[int, ...] = (1, 2, 4),
+    duration_s: float = 8.0,
+    model_dir: Path | None = None,
+    work: Path | None = None,
+) -> dict[str, Any]:
     from neckhead.modelcard.registry import Registry
 
     tmp = tempfile.TemporaryDirectory(prefix="bench-stream-")
@@ -221,9 +277,25 @@ def run_stream_bench(out: Path, *, sessions: tuple[int, ...] = (1, 2, 4), durati
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
     env.update({"NECKHEAD_ENV": "dev", "NECKHEAD_ACCESS_LOG": "false"})
     with (root / "serve.log").open("ab") as fh:
-        serve = subprocess.Popen([sys.executable, "-m", "neckhead.cli", "serve", "--registry", str(reg_dir),
-                                  "--port", str(port), "--host", "127.0.0.1", "--model", "sda-bench"], env=env,
-                                 stdout=fh, stderr=fh)
+        serve = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "neckhead.cli",
+                "serve",
+                "--registry",
+                str(reg_dir),
+                "--port",
+                str(port),
+                "--host",
+                "127.0.0.1",
+                "--model",
+                "sda-bench",
+            ],
+            env=env,
+            stdout=fh,
+            stderr=fh,
+        )
     api = f"http://127.0.0.1:{port}/sda-bench"
     controllers = {"sda_api": api, "sda_onnx": str(model_dir)}
     rows: list[dict[str, Any]] = []
@@ -243,17 +315,26 @@ def run_stream_bench(out: Path, *, sessions: tuple[int, ...] = (1, 2, 4), durati
                 for c in ("sda_api", "sda_onnx"):
                     row = _measure(url, sim.pid, c, n, duration_s)
                     rows.append(row)
-                    print(f"{c:9} x{n}: RTF min {row['rtf_min']:.3f}, fps min {row['fps_min']:.1f}, "
-                          f"{row['bytes_per_frame']:.0f} B/frame, cmd p95 {row['command_to_frame_ms']['p95']} ms, "
-                          f"CPU/session {np.round(row['cpu_cores_per_session'], 2).tolist()}", flush=True)
+                    print(
+                        f"{c:9} x{n}: RTF min {row['rtf_min']:.3f}, fps min {row['fps_min']:.1f}, "
+                        f"{row['bytes_per_frame']:.0f} B/frame, cmd p95 {row['command_to_frame_ms']['p95']} ms, "
+                        f"CPU/session {np.round(row['cpu_cores_per_session'], 2).tolist()}",
+                        flush=True,
+                    )
         finally:
             _stop(sim)
     finally:
         _stop(serve)
-    report = {"bench": "stream", "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
-                                             "loadavg_at_end": os.getloadavg()},
-              "duration_s": duration_s, "sessions": list(sessions), "headroom_unpaced": headroom, "rows": rows,
-              "acceptance": acceptance(rows, headroom), "wall_s": time.perf_counter() - t_start}
+    report = {
+        "bench": "stream",
+        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "loadavg_at_end": os.getloadavg()},
+        "duration_s": duration_s,
+        "sessions": list(sessions),
+        "headroom_unpaced": headroom,
+        "rows": rows,
+        "acceptance": acceptance(rows, headroom),
+        "wall_s": time.perf_counter() - t_start,
+    }
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=2))
     plot(report, out.with_suffix(".png"))
@@ -273,18 +354,25 @@ def acceptance(rows: list[dict[str, Any]], headroom: dict[str, float | None]) ->
     rtfs = [r["rtf_min"] for r in four if r["rtf_min"] is not None]
     fps = [r["fps_min"] for r in four if r["fps_min"] is not None]
     checks = {
-        "one_session_headroom_ge_2x_via_api": check(None if api_headroom is None else api_headroom >= 2.0,
-                                                    measured=api_headroom, target=">= 2.0x"),
-        "four_sessions_each_ge_0_98x_real_time": check(min(rtfs) >= 0.98 if rtfs else None,
-                                                       measured={r["controller"]: r["rtf_min"] for r in four},
-                                                       target=">= 0.98x each"),
-        "four_sessions_ge_55_frames_per_s": check(min(fps) >= 55 if fps else None,
-                                                  measured={r["controller"]: r["fps_min"] for r in four},
-                                                  target=">= 55 frames/s each"),
-        "frames_le_4_kb": check(max(bytes_all) <= 4096 if bytes_all else None,
-                                measured=max(bytes_all, default=None), target="<= 4096 B"),
-        "command_to_frame_p95_le_50_ms": check(max(p95s) <= 50.0 if p95s else None,
-                                               measured=max(p95s, default=None), target="<= 50 ms"),
+        "one_session_headroom_ge_2x_via_api": check(
+            None if api_headroom is None else api_headroom >= 2.0, measured=api_headroom, target=">= 2.0x"
+        ),
+        "four_sessions_each_ge_0_98x_real_time": check(
+            min(rtfs) >= 0.98 if rtfs else None,
+            measured={r["controller"]: r["rtf_min"] for r in four},
+            target=">= 0.98x each",
+        ),
+        "four_sessions_ge_55_frames_per_s": check(
+            min(fps) >= 55 if fps else None,
+            measured={r["controller"]: r["fps_min"] for r in four},
+            target=">= 55 frames/s each",
+        ),
+        "frames_le_4_kb": check(
+            max(bytes_all) <= 4096 if bytes_all else None, measured=max(bytes_all, default=None), target="<= 4096 B"
+        ),
+        "command_to_frame_p95_le_50_ms": check(
+            max(p95s) <= 50.0 if p95s else None, measured=max(p95s, default=None), target="<= 50 ms"
+        ),
     }
     return {**checks, "verdict": verdict(checks.values())}
 
@@ -302,9 +390,11 @@ def plot(report: dict[str, Any], path: Path) -> None:
         axes[0].plot(n, [r["rtf_min"] for r in rs], marker=marker, label=c)
         axes[1].plot(n, [r["fps_min"] for r in rs], marker=marker, label=c)
         axes[2].plot(n, [r["command_to_frame_ms"]["p95"] or 0 for r in rs], marker=marker, label=c)
-    for ax, title, target in ((axes[0], "min real-time factor per session", 0.98),
-                              (axes[1], "min frames/s delivered per client", 55),
-                              (axes[2], "command-to-frame p95 (ms)", 50)):
+    for ax, title, target in (
+        (axes[0], "min real-time factor per session", 0.98),
+        (axes[1], "min frames/s delivered per client", 55),
+        (axes[2], "command-to-frame p95 (ms)", 50),
+    ):
         ax.axhline(target, color="red", lw=0.8, ls="--")
         ax.set_title(title)
         ax.set_xlabel("concurrent sessions")

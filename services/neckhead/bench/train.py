@@ -49,9 +49,19 @@ class StaticAccuracyConfig:
     """Also run no network at all: keep pose i's activations, only the reflex pulls toward j's lengths."""
 
 
-def _simulate(model: NeckModel, opt: StaticOptimizer, data: mujoco.MjData, reflex: StretchReflex,
-              start_qpos: np.ndarray, start_act: np.ndarray, voluntary: np.ndarray, target_lengths: np.ndarray,
-              tilt: tuple[float, float], target_dir_world: np.ndarray, duration_s: float) -> float:
+def _simulate(
+    model: NeckModel,
+    opt: StaticOptimizer,
+    data: mujoco.MjData,
+    reflex: StretchReflex,
+    start_qpos: np.ndarray,
+    start_act: np.ndarray,
+    voluntary: np.ndarray,
+    target_lengths: np.ndarray,
+    tilt: tuple[float, float],
+    target_dir_world: np.ndarray,
+    duration_s: float,
+) -> float:
     """Final angle (deg) between the head's forward axis and the target direction after `duration_s`."""
     m = model.mj
     mujoco.mj_resetData(m, data)
@@ -74,12 +84,20 @@ def _simulate(model: NeckModel, opt: StaticOptimizer, data: mujoco.MjData, refle
 
 
 def _stats(errors: np.ndarray) -> dict[str, float]:
-    return {"median_deg": float(np.median(errors)), "p95_deg": float(np.percentile(errors, 95)),
-            "max_deg": float(np.max(errors)), "mean_deg": float(np.mean(errors))}
+    return {
+        "median_deg": float(np.median(errors)),
+        "p95_deg": float(np.percentile(errors, 95)),
+        "max_deg": float(np.max(errors)),
+        "mean_deg": float(np.mean(errors)),
+    }
 
 
-def static_accuracy(model_dir: Path, data_url: str, cfg: StaticAccuracyConfig = StaticAccuracyConfig(),
-                    log: Callable[[str], None] = print) -> dict[str, Any]:
+def static_accuracy(
+    model_dir: Path,
+    data_url: str,
+    cfg: StaticAccuracyConfig = StaticAccuracyConfig(),
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
     """For test pairs (i, j): start at pose i, drive the network's activations for j with the reflex toward j's
     muscle lengths, and measure the final head error to j's direction."""
     import onnxruntime as ort
@@ -119,20 +137,29 @@ def static_accuracy(model_dir: Path, data_url: str, cfg: StaticAccuracyConfig = 
         qpos_j = opt.pose_qpos(float(table.yaw_rad[b]), float(table.pitch_rad[b]))
         lengths_j = opt.problem(qpos_j, *tilt).muscle_lengths
         rot = base_rotations(np.array([tilt[0]]), np.array([tilt[1]]))[0]
-        target = rot @ directions(table.yaw_rad[b:b + 1], table.pitch_rad[b:b + 1])[0]
+        target = rot @ directions(table.yaw_rad[b : b + 1], table.pitch_rad[b : b + 1])[0]
         start_act = table.activations[a].astype(np.float64)
         for name, acts in variants.items():
-            errors[name].append(_simulate(model, opt, data, reflex, qpos_i, start_act, acts[n], lengths_j, tilt,
-                                          target, cfg.duration_s))
+            errors[name].append(
+                _simulate(model, opt, data, reflex, qpos_i, start_act, acts[n], lengths_j, tilt, target, cfg.duration_s)
+            )
         if (n + 1) % 100 == 0:
             log(f"  static accuracy: {n + 1}/{len(i)} pairs, {time.perf_counter() - t0:.0f} s")
-    pair_error = np.degrees(angles_between(directions(table.yaw_rad[i], table.pitch_rad[i]),
-                                           directions(table.yaw_rad[j], table.pitch_rad[j])))
-    return {"pairs": len(i), "duration_s": cfg.duration_s, "reflex": cfg.gains.to_dict(),
-            "start_error_deg": _stats(pair_error),
-            **{name: _stats(np.asarray(e)) for name, e in errors.items()},
-            "activation_rmse": float(np.sqrt(np.mean((variants["network"] - y) ** 2))),
-            "model": card["name"], "arch": card["arch"]}
+    pair_error = np.degrees(
+        angles_between(
+            directions(table.yaw_rad[i], table.pitch_rad[i]), directions(table.yaw_rad[j], table.pitch_rad[j])
+        )
+    )
+    return {
+        "pairs": len(i),
+        "duration_s": cfg.duration_s,
+        "reflex": cfg.gains.to_dict(),
+        "start_error_deg": _stats(pair_error),
+        **{name: _stats(np.asarray(e)) for name, e in errors.items()},
+        "activation_rmse": float(np.sqrt(np.mean((variants["network"] - y) ** 2))),
+        "model": card["name"],
+        "arch": card["arch"],
+    }
 
 
 @dataclass(frozen=True)
@@ -155,16 +182,26 @@ def fig4_curves(data_url: str, cfg: Fig4Config, work: Path, log: Callable[[str],
     from neckhead.trainer.config import preset_config
     from neckhead.trainer.loop import Trainer, load_data
 
-    common = {"pairs_per_epoch": cfg.pairs_per_epoch, "finetune_max_epochs": cfg.finetune_epochs,
-              "early_stop_patience": cfg.finetune_epochs + 1,
-              "pretrain_epochs_per_layer": cfg.pretrain_epochs_per_layer,
-              "batch_size": cfg.batch_size, "seed": cfg.seed, "time_cap_s": 0.0, "val_pairs": 20_000,
-              "test_pairs": 20_000}
+    common = {
+        "pairs_per_epoch": cfg.pairs_per_epoch,
+        "finetune_max_epochs": cfg.finetune_epochs,
+        "early_stop_patience": cfg.finetune_epochs + 1,
+        "pretrain_epochs_per_layer": cfg.pretrain_epochs_per_layer,
+        "batch_size": cfg.batch_size,
+        "seed": cfg.seed,
+        "time_cap_s": 0.0,
+        "val_pairs": 20_000,
+        "test_pairs": 20_000,
+    }
     runs: list[tuple[str, Any]] = []
     for depth in cfg.depths:
         for pretrain in (True, False):
-            runs.append((f"{depth}x{cfg.width} {'pretrained' if pretrain else 'no pretraining'}",
-                         preset_config("sda", "fast", hidden=(cfg.width,) * depth, pretrain=pretrain, **common)))
+            runs.append(
+                (
+                    f"{depth}x{cfg.width} {'pretrained' if pretrain else 'no pretraining'}",
+                    preset_config("sda", "fast", hidden=(cfg.width,) * depth, pretrain=pretrain, **common),
+                )
+            )
     if cfg.include_shallow:
         runs.append(("shallow (Lee & Terzopoulos 2006)", preset_config("shallow", "fast", **common)))
     loaded: dict[str, Any] = {}
@@ -178,13 +215,23 @@ def fig4_curves(data_url: str, cfg: Fig4Config, work: Path, log: Callable[[str],
         trainer = Trainer(loaded[train_cfg.pair_inputs], train_cfg, run_dir, data_url, progress=False)
         metrics = trainer.run()
         val = [math.sqrt(h["val_mse"]) for h in trainer.state.history if h["phase"] == "finetune"]
-        curves.append({"label": label, "depth": len(train_cfg.hidden), "pretrained": train_cfg.pretrain,
-                       "arch": train_cfg.arch, "val_rmse_per_epoch": val, "test_rmse": metrics["test_rmse"],
-                       "test_rmse_level_shoulders": metrics["test_rmse_level_shoulders"],
-                       "test_rmse_tilted_shoulders": metrics["test_rmse_tilted_shoulders"],
-                       "wall_s": time.perf_counter() - t0})
-        log(f"  {label}: val RMSE {val[0]:.4f} -> {val[-1]:.4f}, test {metrics['test_rmse']:.4f} "
-            f"(tilted {metrics['test_rmse_tilted_shoulders']:.4f}) in {time.perf_counter() - t0:.0f} s")
+        curves.append(
+            {
+                "label": label,
+                "depth": len(train_cfg.hidden),
+                "pretrained": train_cfg.pretrain,
+                "arch": train_cfg.arch,
+                "val_rmse_per_epoch": val,
+                "test_rmse": metrics["test_rmse"],
+                "test_rmse_level_shoulders": metrics["test_rmse_level_shoulders"],
+                "test_rmse_tilted_shoulders": metrics["test_rmse_tilted_shoulders"],
+                "wall_s": time.perf_counter() - t0,
+            }
+        )
+        log(
+            f"  {label}: val RMSE {val[0]:.4f} -> {val[-1]:.4f}, test {metrics['test_rmse']:.4f} "
+            f"(tilted {metrics['test_rmse_tilted_shoulders']:.4f}) in {time.perf_counter() - t0:.0f} s"
+        )
     return {"config": cfg.__dict__, "curves": curves}
 
 
@@ -210,7 +257,7 @@ def paper_preset_timing(data_url: str, seconds_per_stage: float = 5.0, threads: 
         n, t0, k = 0, time.perf_counter(), 0
         while time.perf_counter() - t0 < seconds_per_stage:
             start = (k * cfg.batch_size) % (len(x_t) - cfg.batch_size)
-            step(x_t[start:start + cfg.batch_size], y_t[start:start + cfg.batch_size])
+            step(x_t[start : start + cfg.batch_size], y_t[start : start + cfg.batch_size])
             n += cfg.batch_size
             k += 1
         return n / (time.perf_counter() - t0)
@@ -220,8 +267,9 @@ def paper_preset_timing(data_url: str, seconds_per_stage: float = 5.0, threads: 
         stage = dae_stage(model, layer, cfg.masking_noise)
         opt = torch.optim.SGD(stage.parameters(), lr=cfg.pretrain_lr)
 
-        def pre(x: torch.Tensor, _y: torch.Tensor, stage: nn.Module = stage, opt: Any = opt,
-                layer: int = layer) -> None:
+        def pre(
+            x: torch.Tensor, _y: torch.Tensor, stage: nn.Module = stage, opt: Any = opt, layer: int = layer
+        ) -> None:
             with torch.no_grad():
                 h = model.encode(x, layer)
             loss = nn.functional.mse_loss(stage(h), h)
@@ -240,6 +288,11 @@ def paper_preset_timing(data_url: str, seconds_per_stage: float = 5.0, threads: 
 
     per_epoch["finetune_s"] = cfg.pairs_per_epoch / rate(fine)
     pretrain_total = cfg.pretrain_epochs_per_layer * sum(v for k, v in per_epoch.items() if k.startswith("pretrain"))
-    return {"threads": threads, "batch_size": cfg.batch_size, "pairs_per_epoch": cfg.pairs_per_epoch,
-            "seconds_per_epoch": per_epoch, "pretraining_projected_h": pretrain_total / 3600,
-            "finetune_hours_per_100_epochs": 100 * per_epoch["finetune_s"] / 3600}
+    return {
+        "threads": threads,
+        "batch_size": cfg.batch_size,
+        "pairs_per_epoch": cfg.pairs_per_epoch,
+        "seconds_per_epoch": per_epoch,
+        "pretraining_projected_h": pretrain_total / 3600,
+        "finetune_hours_per_100_epochs": 100 * per_epoch["finetune_s"] / 3600,
+    }

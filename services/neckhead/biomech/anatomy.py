@@ -91,8 +91,17 @@ class Muscle:
 
     def mirrored(self, name: str) -> Muscle:
         path = tuple(PathPoint(p.body, (p.pos_m[0], -p.pos_m[1], p.pos_m[2])) for p in self.path)
-        return Muscle(name, self.label, self.layer, path, self.max_force_n, self.optimal_fiber_length_m,
-                      self.tendon_slack_length_m, self.source, self.level)
+        return Muscle(
+            name,
+            self.label,
+            self.layer,
+            path,
+            self.max_force_n,
+            self.optimal_fiber_length_m,
+            self.tendon_slack_length_m,
+            self.source,
+            self.level,
+        )
 
 
 @dataclass(frozen=True)
@@ -141,8 +150,11 @@ def _nonnegative(value: Any, where: str) -> float:
 
 
 def _vec3(value: Any, where: str) -> Vec3:
-    if not (isinstance(value, list) and len(value) == 3 and all(
-            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in value)):
+    if not (
+        isinstance(value, list)
+        and len(value) == 3
+        and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in value)
+    ):
         raise AnatomyError(f"{where}: expected 3 finite numbers, got {value!r}")
     return (float(value[0]), float(value[1]), float(value[2]))
 
@@ -161,16 +173,28 @@ def _positive(value: Any, where: str) -> float:
 
 def _ik_fraction(row: dict[str, Any]) -> IkFraction:
     frac = row["ik_fraction"]
-    return IkFraction(*(_nonnegative(frac[axis], f"joint {row['name']} ik_fraction.{axis}")
-                        for axis in ("roll", "pitch", "yaw")))
+    return IkFraction(
+        *(_nonnegative(frac[axis], f"joint {row['name']} ik_fraction.{axis}") for axis in ("roll", "pitch", "yaw"))
+    )
 
 
 def _muscle_rows(rows: list[dict[str, Any]]) -> tuple[Muscle, ...]:
     muscles: list[Muscle] = []
     for row in rows:
         where = f"muscle {row.get('name', '?')!r}"
-        for key in ("name", "label", "layer", "origin_body", "origin_pos_m", "insertion_body", "insertion_pos_m",
-                    "max_force_n", "optimal_fiber_length_m", "tendon_slack_length_m", "source"):
+        for key in (
+            "name",
+            "label",
+            "layer",
+            "origin_body",
+            "origin_pos_m",
+            "insertion_body",
+            "insertion_pos_m",
+            "max_force_n",
+            "optimal_fiber_length_m",
+            "tendon_slack_length_m",
+            "source",
+        ):
             if key not in row:
                 raise AnatomyError(f"{where}: missing field {key!r}")
         if row["layer"] not in names.LAYERS:
@@ -180,11 +204,17 @@ def _muscle_rows(rows: list[dict[str, Any]]) -> tuple[Muscle, ...]:
             *(PathPoint(v["body"], _vec3(v["pos_m"], f"{where} via")) for v in row.get("via", [])),
             PathPoint(row["insertion_body"], _vec3(row["insertion_pos_m"], f"{where} insertion_pos_m")),
         )
-        right = Muscle(row["name"] + "_r", row["label"], row["layer"], path,
-                       _positive(row["max_force_n"], f"{where} max_force_n"),
-                       _positive(row["optimal_fiber_length_m"], f"{where} optimal_fiber_length_m"),
-                       _positive(row["tendon_slack_length_m"], f"{where} tendon_slack_length_m"),
-                       row["source"], row.get("level"))
+        right = Muscle(
+            row["name"] + "_r",
+            row["label"],
+            row["layer"],
+            path,
+            _positive(row["max_force_n"], f"{where} max_force_n"),
+            _positive(row["optimal_fiber_length_m"], f"{where} optimal_fiber_length_m"),
+            _positive(row["tendon_slack_length_m"], f"{where} tendon_slack_length_m"),
+            row["source"],
+            row.get("level"),
+        )
         if any(p.pos_m[1] > 1e-9 for p in path):
             raise AnatomyError(f"{where}: rows describe the right side (y <= 0); a point has y > 0")
         muscles += [right, right.mirrored(row["name"] + "_l")]
@@ -196,35 +226,59 @@ def parse_anatomy(data: dict[str, Any]) -> Anatomy:
     try:
         meta = data["meta"]
         bodies = tuple(
-            Body(b["name"], b["parent"], _positive(b["mass_kg"], f"body {b['name']} mass_kg"),
-                 _vec3(b["com_m"], f"body {b['name']} com_m"), _vec3(b["inertia_kgm2"], f"body {b['name']} inertia"),
-                 b["source"], bool(b.get("mocap", False)))
+            Body(
+                b["name"],
+                b["parent"],
+                _positive(b["mass_kg"], f"body {b['name']} mass_kg"),
+                _vec3(b["com_m"], f"body {b['name']} com_m"),
+                _vec3(b["inertia_kgm2"], f"body {b['name']} inertia"),
+                b["source"],
+                bool(b.get("mocap", False)),
+            )
             for b in data["body"]
         )
         joints = tuple(
-            Joint(j["name"], j["body"], _vec3(j["centre_m"], f"joint {j['name']} centre_m"),
-                  _nonnegative(j["stiffness_nm_per_rad"], f"joint {j['name']} stiffness_nm_per_rad"),
-                  _nonnegative(j["damping_nms_per_rad"], f"joint {j['name']} damping_nms_per_rad"),
-                  _nonnegative(j["armature_kgm2"], f"joint {j['name']} armature_kgm2"),
-                  _positive(j["limit_deg"], f"joint {j['name']} limit_deg"), _ik_fraction(j),
-                  j["source"])
+            Joint(
+                j["name"],
+                j["body"],
+                _vec3(j["centre_m"], f"joint {j['name']} centre_m"),
+                _nonnegative(j["stiffness_nm_per_rad"], f"joint {j['name']} stiffness_nm_per_rad"),
+                _nonnegative(j["damping_nms_per_rad"], f"joint {j['name']} damping_nms_per_rad"),
+                _nonnegative(j["armature_kgm2"], f"joint {j['name']} armature_kgm2"),
+                _positive(j["limit_deg"], f"joint {j['name']} limit_deg"),
+                _ik_fraction(j),
+                j["source"],
+            )
             for j in data["joint"]
         )
         eyes = tuple(
-            Eye(e["name"], _vec3(e["centre_m"], f"eye {e['name']}"), _positive(e["radius_m"], "eye radius_m"),
-                _positive(e["mass_kg"], "eye mass_kg"), _pair(e["yaw_range_deg"], "eye yaw_range_deg"),
-                _pair(e["pitch_range_deg"], "eye pitch_range_deg"), e["source"])
+            Eye(
+                e["name"],
+                _vec3(e["centre_m"], f"eye {e['name']}"),
+                _positive(e["radius_m"], "eye radius_m"),
+                _positive(e["mass_kg"], "eye mass_kg"),
+                _pair(e["yaw_range_deg"], "eye yaw_range_deg"),
+                _pair(e["pitch_range_deg"], "eye pitch_range_deg"),
+                e["source"],
+            )
             for e in data["eye"]
         )
         hr = meta["head_range_deg"]
         anatomy = Anatomy(
-            name=meta["name"], version=meta["version"], gravity_m_s2=_vec3(meta["gravity_m_s2"], "meta gravity"),
+            name=meta["name"],
+            version=meta["version"],
+            gravity_m_s2=_vec3(meta["gravity_m_s2"], "meta gravity"),
             activation_time_constants_s=_pair(meta["muscle_activation_time_constants_s"], "meta time constants"),
             muscle_operating_range=_pair(meta["muscle_operating_range"], "meta muscle_operating_range"),
-            head_range=HeadRange(_positive(hr["yaw"], "meta head_range_deg.yaw"),
-                                 _positive(hr["pitch_down"], "meta head_range_deg.pitch_down"),
-                                 _positive(hr["pitch_up"], "meta head_range_deg.pitch_up")),
-            bodies=bodies, joints=joints, eyes=eyes, muscles=_muscle_rows(data["muscle"]),
+            head_range=HeadRange(
+                _positive(hr["yaw"], "meta head_range_deg.yaw"),
+                _positive(hr["pitch_down"], "meta head_range_deg.pitch_down"),
+                _positive(hr["pitch_up"], "meta head_range_deg.pitch_up"),
+            ),
+            bodies=bodies,
+            joints=joints,
+            eyes=eyes,
+            muscles=_muscle_rows(data["muscle"]),
         )
     except KeyError as exc:
         raise AnatomyError(f"anatomy table: missing field {exc}") from exc

@@ -31,8 +31,9 @@ def direction(yaw_rad: float, pitch_rad: float) -> np.ndarray:
 def directions(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
     """Unit vectors (..., 3) of yaw and pitch arrays (broadcast)."""
     th, ph = np.asarray(yaw_rad, dtype=np.float64), np.asarray(pitch_rad, dtype=np.float64)
-    out: np.ndarray = np.stack(np.broadcast_arrays(np.cos(ph) * np.cos(th), np.cos(ph) * np.sin(th), np.sin(ph)),
-                               axis=-1)
+    out: np.ndarray = np.stack(
+        np.broadcast_arrays(np.cos(ph) * np.cos(th), np.cos(ph) * np.sin(th), np.sin(ph)), axis=-1
+    )
     return out
 
 
@@ -94,11 +95,14 @@ def base_rotations(pitch_rad: np.ndarray, roll_rad: np.ndarray) -> np.ndarray:
     pitch, roll = np.asarray(pitch_rad, dtype=np.float64), np.asarray(roll_rad, dtype=np.float64)
     cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
     zero = np.zeros_like(cp * cr)
-    rot: np.ndarray = np.stack([
-        np.stack(np.broadcast_arrays(cp, sp * sr, sp * cr), axis=-1),
-        np.stack(np.broadcast_arrays(zero, cr, -sr), axis=-1),
-        np.stack(np.broadcast_arrays(-sp, cp * sr, cp * cr), axis=-1),
-    ], axis=-2)
+    rot: np.ndarray = np.stack(
+        [
+            np.stack(np.broadcast_arrays(cp, sp * sr, sp * cr), axis=-1),
+            np.stack(np.broadcast_arrays(zero, cr, -sr), axis=-1),
+            np.stack(np.broadcast_arrays(-sp, cp * sr, cp * cr), axis=-1),
+        ],
+        axis=-2,
+    )
     return rot
 
 

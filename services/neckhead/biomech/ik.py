@@ -88,8 +88,10 @@ class NumericIK:
             step = jac.T @ np.linalg.solve(jac @ jac.T + self.damping**2 * np.eye(3), err)
             self._apply(d.qpos, step)
         else:
-            raise PoseRangeError(f"numeric IK did not converge for yaw={math.degrees(yaw_rad):.2f} deg, "
-                                 f"pitch={math.degrees(pitch_rad):.2f} deg (error {np.linalg.norm(err):.2e} rad)")
+            raise PoseRangeError(
+                f"numeric IK did not converge for yaw={math.degrees(yaw_rad):.2f} deg, "
+                f"pitch={math.degrees(pitch_rad):.2f} deg (error {np.linalg.norm(err):.2e} rad)"
+            )
         self._check_limits(d.qpos)
         return np.array(d.qpos, dtype=np.float64)
 
@@ -97,7 +99,7 @@ class NumericIK:
         col = 0
         for kind, qa, _ in self._columns:
             if kind == "ball":
-                mujoco.mju_quatIntegrate(qpos[qa:qa + 4], step[col:col + 3], 1.0)
+                mujoco.mju_quatIntegrate(qpos[qa : qa + 4], step[col : col + 3], 1.0)
                 col += 3
             else:
                 qpos[qa] += step[col]
@@ -111,10 +113,14 @@ class NumericIK:
                 continue
             lo, hi = m.jnt_range[j]
             if m.jnt_type[j] == JNT_BALL:
-                angle = rotation_angle(qpos[qa:qa + 4])
+                angle = rotation_angle(qpos[qa : qa + 4])
                 if angle > hi:
-                    raise PoseRangeError(f"pose outside the model's range: joint {m.joint(j).name!r} at "
-                                         f"{math.degrees(angle):.2f} deg exceeds its {math.degrees(hi):.2f} deg cone")
+                    raise PoseRangeError(
+                        f"pose outside the model's range: joint {m.joint(j).name!r} at "
+                        f"{math.degrees(angle):.2f} deg exceeds its {math.degrees(hi):.2f} deg cone"
+                    )
             elif not lo - 1e-9 <= qpos[qa] <= hi + 1e-9:
-                raise PoseRangeError(f"pose outside the model's range: joint {m.joint(j).name!r} at "
-                                     f"{qpos[qa]:.4f} rad is outside [{lo:.4f}, {hi:.4f}]")
+                raise PoseRangeError(
+                    f"pose outside the model's range: joint {m.joint(j).name!r} at "
+                    f"{qpos[qa]:.4f} rad is outside [{lo:.4f}, {hi:.4f}]"
+                )

@@ -50,25 +50,54 @@ def _add_body(parent_el: ET.Element, anatomy: Anatomy, body: Body, parent_origin
         attrs["mocap"] = "true"
     el = ET.SubElement(parent_el, "body", attrs)
     if not body.mocap:
-        ET.SubElement(el, "inertial", {"pos": _fmt(_sub(body.com_m, origin)), "mass": f"{body.mass_kg:.6g}",
-                                       "diaginertia": _fmt(body.inertia_kgm2)})
+        ET.SubElement(
+            el,
+            "inertial",
+            {
+                "pos": _fmt(_sub(body.com_m, origin)),
+                "mass": f"{body.mass_kg:.6g}",
+                "diaginertia": _fmt(body.inertia_kgm2),
+            },
+        )
     joint = anatomy.joint_of(body.name)
     if joint is not None:
-        ET.SubElement(el, "joint", {"name": joint.name, "type": "ball",
-                                    "range": f"0 {math.radians(joint.limit_deg):.6g}",
-                                    "stiffness": f"{joint.stiffness_nm_per_rad:.6g}",
-                                    "damping": f"{joint.damping_nms_per_rad:.6g}",
-                                    "armature": f"{joint.armature_kgm2:.6g}"})
+        ET.SubElement(
+            el,
+            "joint",
+            {
+                "name": joint.name,
+                "type": "ball",
+                "range": f"0 {math.radians(joint.limit_deg):.6g}",
+                "stiffness": f"{joint.stiffness_nm_per_rad:.6g}",
+                "damping": f"{joint.damping_nms_per_rad:.6g}",
+                "armature": f"{joint.armature_kgm2:.6g}",
+            },
+        )
     _add_visual_geoms(el, body, origin)
     for muscle in anatomy.muscles:
         for idx, point in enumerate(muscle.path):
             if point.body == body.name:
-                ET.SubElement(el, "site", {"name": names.site_name(muscle.name, _point_label(idx, len(muscle.path))),
-                                           "pos": _fmt(_sub(point.pos_m, origin)), "size": "0.0015", "group": "3"})
+                ET.SubElement(
+                    el,
+                    "site",
+                    {
+                        "name": names.site_name(muscle.name, _point_label(idx, len(muscle.path))),
+                        "pos": _fmt(_sub(point.pos_m, origin)),
+                        "size": "0.0015",
+                        "group": "3",
+                    },
+                )
     if body.name == names.HEAD_BODY:
         for eye in anatomy.eyes:
-            _add_eye(el, eye.name, _sub(eye.centre_m, origin), eye.radius_m, eye.mass_kg,
-                     eye.yaw_range_deg, eye.pitch_range_deg)
+            _add_eye(
+                el,
+                eye.name,
+                _sub(eye.centre_m, origin),
+                eye.radius_m,
+                eye.mass_kg,
+                eye.yaw_range_deg,
+                eye.pitch_range_deg,
+            )
     for child in anatomy.bodies:
         if child.parent == body.name:
             _add_body(el, anatomy, child, origin)
@@ -77,37 +106,101 @@ def _add_body(parent_el: ET.Element, anatomy: Anatomy, body: Body, parent_origin
 def _add_visual_geoms(el: ET.Element, body: Body, origin: Vec3) -> None:
     com = _sub(body.com_m, origin)
     if body.mocap:
-        ET.SubElement(el, "geom", {"name": f"{body.name}_geom", "type": "box", "size": "0.06 0.14 0.05",
-                                   "pos": "-0.06 0 -0.07", "rgba": "0.8 0.7 0.6 0.4"})
+        ET.SubElement(
+            el,
+            "geom",
+            {
+                "name": f"{body.name}_geom",
+                "type": "box",
+                "size": "0.06 0.14 0.05",
+                "pos": "-0.06 0 -0.07",
+                "rgba": "0.8 0.7 0.6 0.4",
+            },
+        )
     elif body.name == names.HEAD_BODY:
-        ET.SubElement(el, "geom", {"name": f"{body.name}_geom", "type": "ellipsoid", "size": "0.095 0.075 0.085",
-                                   "pos": _fmt(com), "rgba": "0.92 0.88 0.78 0.5"})
+        ET.SubElement(
+            el,
+            "geom",
+            {
+                "name": f"{body.name}_geom",
+                "type": "ellipsoid",
+                "size": "0.095 0.075 0.085",
+                "pos": _fmt(com),
+                "rgba": "0.92 0.88 0.78 0.5",
+            },
+        )
     else:
-        ET.SubElement(el, "geom", {"name": f"{body.name}_geom", "type": "cylinder", "size": "0.012 0.006",
-                                   "pos": _fmt(com), "rgba": _GEOM_RGBA["bone"]})
+        ET.SubElement(
+            el,
+            "geom",
+            {
+                "name": f"{body.name}_geom",
+                "type": "cylinder",
+                "size": "0.012 0.006",
+                "pos": _fmt(com),
+                "rgba": _GEOM_RGBA["bone"],
+            },
+        )
 
 
-def _add_eye(el: ET.Element, name: str, pos: Vec3, radius: float, mass: float,
-             yaw_range_deg: tuple[float, float], pitch_range_deg: tuple[float, float]) -> None:
+def _add_eye(
+    el: ET.Element,
+    name: str,
+    pos: Vec3,
+    radius: float,
+    mass: float,
+    yaw_range_deg: tuple[float, float],
+    pitch_range_deg: tuple[float, float],
+) -> None:
     eye = ET.SubElement(el, "body", {"name": name, "pos": _fmt(pos)})
     inertia = 0.4 * mass * radius**2
     ET.SubElement(eye, "inertial", {"pos": "0 0 0", "mass": f"{mass:.6g}", "diaginertia": _fmt([inertia] * 3)})
-    ET.SubElement(eye, "joint", {"name": f"{name}_yaw", "type": "hinge", "axis": "0 0 1",
-                                 "range": _fmt(math.radians(v) for v in yaw_range_deg), "damping": "1e-4"})
-    ET.SubElement(eye, "joint", {"name": f"{name}_pitch", "type": "hinge", "axis": "0 -1 0",
-                                 "range": _fmt(math.radians(v) for v in pitch_range_deg), "damping": "1e-4"})
-    ET.SubElement(eye, "geom", {"name": f"{name}_geom", "type": "sphere", "size": f"{radius:.6g}",
-                                "rgba": _GEOM_RGBA["eye"]})
-    ET.SubElement(eye, "geom", {"name": f"{name}_iris", "type": "cylinder", "size": f"{radius * 0.45:.6g} 0.001",
-                                "pos": f"{radius:.6g} 0 0", "zaxis": "1 0 0", "rgba": _GEOM_RGBA["iris"]})
+    ET.SubElement(
+        eye,
+        "joint",
+        {
+            "name": f"{name}_yaw",
+            "type": "hinge",
+            "axis": "0 0 1",
+            "range": _fmt(math.radians(v) for v in yaw_range_deg),
+            "damping": "1e-4",
+        },
+    )
+    ET.SubElement(
+        eye,
+        "joint",
+        {
+            "name": f"{name}_pitch",
+            "type": "hinge",
+            "axis": "0 -1 0",
+            "range": _fmt(math.radians(v) for v in pitch_range_deg),
+            "damping": "1e-4",
+        },
+    )
+    ET.SubElement(
+        eye, "geom", {"name": f"{name}_geom", "type": "sphere", "size": f"{radius:.6g}", "rgba": _GEOM_RGBA["eye"]}
+    )
+    ET.SubElement(
+        eye,
+        "geom",
+        {
+            "name": f"{name}_iris",
+            "type": "cylinder",
+            "size": f"{radius * 0.45:.6g} 0.001",
+            "pos": f"{radius:.6g} 0 0",
+            "zaxis": "1 0 0",
+            "rgba": _GEOM_RGBA["iris"],
+        },
+    )
 
 
 def mjcf_xml(anatomy: Anatomy, length_ranges: np.ndarray | None = None) -> str:
     """The model as MJCF text; with no length ranges, placeholders (for the kinematic sweep only)."""
     root = ET.Element("mujoco", {"model": anatomy.name})
     ET.SubElement(root, "compiler", {"angle": "radian", "autolimits": "true"})
-    option = ET.SubElement(root, "option", {"timestep": "0.001", "integrator": "implicitfast",
-                                            "gravity": _fmt(anatomy.gravity_m_s2)})
+    option = ET.SubElement(
+        root, "option", {"timestep": "0.001", "integrator": "implicitfast", "gravity": _fmt(anatomy.gravity_m_s2)}
+    )
     ET.SubElement(option, "flag", {"contact": "disable"})
     ET.SubElement(ET.SubElement(root, "visual"), "global", {"offwidth": "1280", "offheight": "960"})
     default = ET.SubElement(root, "default")
@@ -126,13 +219,25 @@ def mjcf_xml(anatomy: Anatomy, length_ranges: np.ndarray | None = None) -> str:
         for pidx in range(len(muscle.path)):
             ET.SubElement(spatial, "site", {"site": names.site_name(muscle.name, _point_label(pidx, len(muscle.path)))})
         lr = (0.0, 1.0) if length_ranges is None else (float(length_ranges[idx, 0]), float(length_ranges[idx, 1]))
-        ET.SubElement(actuators, "muscle", {
-            "name": muscle.name, "tendon": names.tendon_name(muscle.name), "force": f"{muscle.max_force_n:.6g}",
-            "lengthrange": _fmt(lr), "range": _fmt(anatomy.muscle_operating_range),
-            "timeconst": _fmt((tau_act, tau_deact)), "group": "0"})
+        ET.SubElement(
+            actuators,
+            "muscle",
+            {
+                "name": muscle.name,
+                "tendon": names.tendon_name(muscle.name),
+                "force": f"{muscle.max_force_n:.6g}",
+                "lengthrange": _fmt(lr),
+                "range": _fmt(anatomy.muscle_operating_range),
+                "timeconst": _fmt((tau_act, tau_deact)),
+                "group": "0",
+            },
+        )
     for joint in names.EYE_JOINTS:
-        ET.SubElement(actuators, "position", {"name": joint, "joint": joint, "kp": "0.05", "dampratio": "1",
-                                              "ctrlrange": "-1 1", "group": "1"})
+        ET.SubElement(
+            actuators,
+            "position",
+            {"name": joint, "joint": joint, "kp": "0.05", "dampratio": "1", "ctrlrange": "-1 1", "group": "1"},
+        )
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
 
@@ -150,7 +255,7 @@ def sweep_length_ranges(anatomy: Anatomy, model: mujoco.MjModel, samples_per_axi
     for yaw in yaws:
         for pitch in pitches:
             for adr, quat in zip(level_qadr, split_head_rotation(anatomy, float(yaw), float(pitch)), strict=True):
-                data.qpos[adr:adr + 4] = quat
+                data.qpos[adr : adr + 4] = quat
             mujoco.mj_kinematics(model, data)
             mujoco.mj_tendon(model, data)
             lengths = data.ten_length[tendon_ids]

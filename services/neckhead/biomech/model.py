@@ -173,8 +173,7 @@ class NeckModel:
         OpenSim y-up frame, rotated 90° in the world), so level shoulders keep the model's neutral posture.
         """
         mocap = self.mj.body_mocapid[self.base_body_id]
-        mujoco.mju_mulQuat(data.mocap_quat[mocap], base_quat(pitch_rad, roll_rad),
-                           self.mj.body_quat[self.base_body_id])
+        mujoco.mju_mulQuat(data.mocap_quat[mocap], base_quat(pitch_rad, roll_rad), self.mj.body_quat[self.base_body_id])
 
     def info(self) -> dict[str, Any]:
         m = self.mj
@@ -192,17 +191,23 @@ class NeckModel:
             "bodies": [m.body(b).name for b in range(1, m.nbody)],
             "base_body": m.body(self.base_body_id).name,
             "head_body": m.body(self.head_body_id).name,
-            "neck_joints": [{"name": n, "type": types[int(m.jnt_type[j])]} for n, j in zip(chain, self.chain_joint_ids,
-                                                                                       strict=True)],
+            "neck_joints": [
+                {"name": n, "type": types[int(m.jnt_type[j])]} for n, j in zip(chain, self.chain_joint_ids, strict=True)
+            ],
             "n_ball_joints": int(sum(m.jnt_type[j] == JNT_BALL for j in self.chain_joint_ids)),
             "neck_dofs": len(self.neck_dofs),
             "independent_dofs": len(self.neck_dofs) - len(self.couplings),
             "coupling_constraints": len(self.couplings),
             "muscles": {"total": self.n_muscles, "by_layer": layers},
             "muscle_order": list(self.muscle_names),
-            "eyes": {"joints": [m.joint(int(m.actuator_trnid[a, 0])).name for a in self.eye_actuator_ids],
-                     "dofs": len(self.eye_actuator_ids)},
-            "nq": m.nq, "nv": m.nv, "nu": m.nu, "ntendon": m.ntendon,
+            "eyes": {
+                "joints": [m.joint(int(m.actuator_trnid[a, 0])).name for a in self.eye_actuator_ids],
+                "dofs": len(self.eye_actuator_ids),
+            },
+            "nq": m.nq,
+            "nv": m.nv,
+            "nu": m.nu,
+            "ntendon": m.ntendon,
             "timestep_s": m.opt.timestep,
             "compat_fixes": list(self.compat_fixes),
         }
@@ -213,8 +218,9 @@ def _chain(m: mujoco.MjModel, base_id: int, head_id: int) -> tuple[int, ...]:
     b = head_id
     while b != base_id:
         if b == 0:
-            raise ModelError(f"head body {m.body(head_id).name!r} is not a descendant of base body "
-                             f"{m.body(base_id).name!r}")
+            raise ModelError(
+                f"head body {m.body(head_id).name!r} is not a descendant of base body {m.body(base_id).name!r}"
+            )
         bodies.append(b)
         b = int(m.body_parentid[b])
     joints: list[int] = []
@@ -226,8 +232,12 @@ def _chain(m: mujoco.MjModel, base_id: int, head_id: int) -> tuple[int, ...]:
 
 
 def _muscle_actuators(m: mujoco.MjModel) -> np.ndarray:
-    ids = [a for a in range(m.nu) if m.actuator_gaintype[a] == int(mujoco.mjtGain.mjGAIN_MUSCLE)
-           and m.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_TENDON)]
+    ids = [
+        a
+        for a in range(m.nu)
+        if m.actuator_gaintype[a] == int(mujoco.mjtGain.mjGAIN_MUSCLE)
+        and m.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_TENDON)
+    ]
     return np.array(ids, dtype=np.int64)
 
 
@@ -241,15 +251,25 @@ def _couplings(m: mujoco.MjModel, chain: tuple[int, ...]) -> tuple[JointCoupling
         if j1 not in chain_set:
             continue
         if j2 < 0 or j2 not in chain_set:
-            raise ModelError(f"equality {m.equality(e).name!r} locks neck joint {m.joint(j1).name!r} to a constant: "
-                             "not supported")
+            raise ModelError(
+                f"equality {m.equality(e).name!r} locks neck joint {m.joint(j1).name!r} to a constant: not supported"
+            )
         coef = tuple(float(c) for c in m.eq_data[e, :5])
         out.append(JointCoupling(int(m.jnt_qposadr[j1]), int(m.jnt_qposadr[j2]), coef))  # type: ignore[arg-type]
     return tuple(out)
 
 
-def _finish(mj: mujoco.MjModel, name: str, xml: str, head: str, base: str, *, anatomy: Anatomy | None = None,
-            compat_fixes: tuple[str, ...] = (), source: str = "builtin") -> NeckModel:
+def _finish(
+    mj: mujoco.MjModel,
+    name: str,
+    xml: str,
+    head: str,
+    base: str,
+    *,
+    anatomy: Anatomy | None = None,
+    compat_fixes: tuple[str, ...] = (),
+    source: str = "builtin",
+) -> NeckModel:
     ids = {}
     for role, body in (("head", head), ("base", base)):
         bid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, body)
@@ -267,18 +287,30 @@ def _finish(mj: mujoco.MjModel, name: str, xml: str, head: str, base: str, *, an
     data = mujoco.MjData(mj)
     mujoco.mj_kinematics(mj, data)
     head_rot = data.xmat[ids["head"]].reshape(3, 3)
-    return NeckModel(mj=mj, name=name, xml=xml, head_body_id=ids["head"], base_body_id=ids["base"],
-                     chain_joint_ids=chain, muscle_ids=muscles, eye_actuator_ids=eyes,
-                     couplings=_couplings(mj, chain), anatomy=anatomy, compat_fixes=compat_fixes, source=source,
-                     head_forward_local=head_rot.T @ np.array([1.0, 0.0, 0.0]))
+    return NeckModel(
+        mj=mj,
+        name=name,
+        xml=xml,
+        head_body_id=ids["head"],
+        base_body_id=ids["base"],
+        chain_joint_ids=chain,
+        muscle_ids=muscles,
+        eye_actuator_ids=eyes,
+        couplings=_couplings(mj, chain),
+        anatomy=anatomy,
+        compat_fixes=compat_fixes,
+        source=source,
+        head_forward_local=head_rot.T @ np.array([1.0, 0.0, 0.0]),
+    )
 
 
 def builtin_model(anatomy: Anatomy | None = None) -> NeckModel:
     """The neck72 model built from its anatomy table."""
     anatomy = anatomy or load_anatomy()
     xml = build_mjcf(anatomy)
-    return _finish(mujoco.MjModel.from_xml_string(xml), anatomy.name, xml, names.HEAD_BODY, names.BASE_BODY,
-                   anatomy=anatomy)
+    return _finish(
+        mujoco.MjModel.from_xml_string(xml), anatomy.name, xml, names.HEAD_BODY, names.BASE_BODY, anatomy=anatomy
+    )
 
 
 def _compat_xml(text: str) -> tuple[str, list[str]]:
@@ -288,8 +320,10 @@ def _compat_xml(text: str) -> tuple[str, list[str]]:
     option = root.find("option")
     if option is not None and "collision" in option.attrib:
         value = option.attrib.pop("collision")
-        fixes.append(f'removed <option collision="{value}">: MuJoCo 4 dropped the attribute (it only selected which '
-                     "contacts to test; neckhead disables contacts anyway)")
+        fixes.append(
+            f'removed <option collision="{value}">: MuJoCo 4 dropped the attribute (it only selected which '
+            "contacts to test; neckhead disables contacts anyway)"
+        )
     return ET.tostring(root, encoding="unicode"), fixes
 
 
@@ -362,8 +396,10 @@ def _hold_base(spec: mujoco.MjSpec, base: mujoco.MjsBody, base_body: str) -> lis
     base.mocap = True
     if not locked:
         return []
-    return [f"base body {base_body!r}: joints {sorted(locked)} and their lock equalities removed, "
-            "body made mocap (shoulders held, as the locks intended)"]
+    return [
+        f"base body {base_body!r}: joints {sorted(locked)} and their lock equalities removed, "
+        "body made mocap (shoulders held, as the locks intended)"
+    ]
 
 
 def load_model(mjcf: Path | None = None, head_body: str | None = None, base_body: str | None = None) -> NeckModel:

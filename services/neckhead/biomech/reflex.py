@@ -86,9 +86,18 @@ class HoldResult:
     diverged: bool
 
 
-def hold_pose(model: NeckModel, qpos: np.ndarray, activations: np.ndarray, *, shoulder_pitch_rad: float = 0.0,
-              shoulder_roll_rad: float = 0.0, duration_s: float = 2.0, kick_qvel: np.ndarray | None = None,
-              reflex: StretchReflex | None = None, data: mujoco.MjData | None = None) -> HoldResult:
+def hold_pose(
+    model: NeckModel,
+    qpos: np.ndarray,
+    activations: np.ndarray,
+    *,
+    shoulder_pitch_rad: float = 0.0,
+    shoulder_roll_rad: float = 0.0,
+    duration_s: float = 2.0,
+    kick_qvel: np.ndarray | None = None,
+    reflex: StretchReflex | None = None,
+    data: mujoco.MjData | None = None,
+) -> HoldResult:
     """Simulate from a solved pose (act = a*, optional joint-velocity kick) with the reflex on or off."""
     m = model.mj
     d = data if data is not None else mujoco.MjData(m)

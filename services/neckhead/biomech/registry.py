@@ -57,11 +57,20 @@ class RegisteredModel:
 
 
 REGISTRY: dict[str, RegisteredModel] = {
-    "neck72": RegisteredModel("neck72", "built-in 72-muscle, 8-ball-joint neck-head from the anatomy table",
-                              builtin_model, names.HEAD_BODY, names.BASE_BODY),
-    "neck6d": RegisteredModel("neck6d", "HYOID 1.2 (Mortensen 2018) via MyoConverter, 6 independent DOFs",
-                              lambda: load_mjcf(neck6d_path(), NECK6D_HEAD_BODY, NECK6D_BASE_BODY),
-                              NECK6D_HEAD_BODY, NECK6D_BASE_BODY),
+    "neck72": RegisteredModel(
+        "neck72",
+        "built-in 72-muscle, 8-ball-joint neck-head from the anatomy table",
+        builtin_model,
+        names.HEAD_BODY,
+        names.BASE_BODY,
+    ),
+    "neck6d": RegisteredModel(
+        "neck6d",
+        "HYOID 1.2 (Mortensen 2018) via MyoConverter, 6 independent DOFs",
+        lambda: load_mjcf(neck6d_path(), NECK6D_HEAD_BODY, NECK6D_BASE_BODY),
+        NECK6D_HEAD_BODY,
+        NECK6D_BASE_BODY,
+    ),
 }
 
 

@@ -47,8 +47,9 @@ def check_head_range(anatomy: Anatomy, yaw_rad: float, pitch_rad: float) -> None
     if abs(yaw_deg) > hr.yaw_deg + 1e-9:
         raise PoseRangeError(f"yaw {yaw_deg:.3f} deg is outside the model's range ±{hr.yaw_deg:g} deg")
     if not -hr.pitch_down_deg - 1e-9 <= pitch_deg <= hr.pitch_up_deg + 1e-9:
-        raise PoseRangeError(f"pitch {pitch_deg:.3f} deg is outside the model's range "
-                             f"[-{hr.pitch_down_deg:g}, {hr.pitch_up_deg:g}] deg")
+        raise PoseRangeError(
+            f"pitch {pitch_deg:.3f} deg is outside the model's range [-{hr.pitch_down_deg:g}, {hr.pitch_up_deg:g}] deg"
+        )
 
 
 class SplitIK:

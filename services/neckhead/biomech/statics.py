@@ -126,14 +126,15 @@ class StaticOptimizer:
             quats = self.split_ik.solve(yaw_rad, pitch_rad)
             qpos: np.ndarray = np.array(self.model.mj.qpos0, dtype=np.float64)
             for adr, quat in zip(self._chain_level_qadr, quats, strict=True):
-                qpos[adr:adr + 4] = quat
+                qpos[adr : adr + 4] = quat
             return qpos
         assert self.numeric_ik is not None
         return self.numeric_ik.solve(yaw_rad, pitch_rad)
 
     # --- statics ---
-    def problem(self, qpos: np.ndarray, shoulder_pitch_rad: float = 0.0,
-                shoulder_roll_rad: float = 0.0) -> StaticProblem:
+    def problem(
+        self, qpos: np.ndarray, shoulder_pitch_rad: float = 0.0, shoulder_roll_rad: float = 0.0
+    ) -> StaticProblem:
         """Moment balance of a pose at rest: E (n_independent x n_muscles), r."""
         m, d, model = self.model.mj, self.data, self.model
         d.qpos[:] = qpos
@@ -185,8 +186,9 @@ class StaticOptimizer:
         blower = np.concatenate([self._lower, prob.r])
         sense = np.concatenate([np.zeros(n, dtype=np.int32), np.full(n_eq, 5, dtype=np.int32)])
         start = self._last_x if self.settings.warm_start else None
-        x, _fval, exitflag, info = daqp.solve(self._hessian, f, np.ascontiguousarray(prob.E), bupper, blower, sense,
-                                              primal_start=start, primal_tol=1e-9)
+        x, _fval, exitflag, info = daqp.solve(
+            self._hessian, f, np.ascontiguousarray(prob.E), bupper, blower, sense, primal_start=start, primal_tol=1e-9
+        )
         ok = exitflag == 1
         x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
         self._last_x = x if ok else None
@@ -197,12 +199,14 @@ class StaticOptimizer:
         n = prob.E.shape[1]
         H = self._hessian + w * prob.E.T @ prob.E
         f = -w * prob.E.T @ prob.r
-        x, _fval, _exitflag, _info = daqp.solve(H, f, np.zeros((0, n)), self._upper.copy(), self._lower.copy(),
-                                               np.zeros(n, dtype=np.int32), primal_tol=1e-9)
+        x, _fval, _exitflag, _info = daqp.solve(
+            H, f, np.zeros((0, n)), self._upper.copy(), self._lower.copy(), np.zeros(n, dtype=np.int32), primal_tol=1e-9
+        )
         return np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
 
-    def solve_pose(self, yaw_rad: float, pitch_rad: float, shoulder_pitch_rad: float = 0.0,
-                   shoulder_roll_rad: float = 0.0) -> StaticsResult:
+    def solve_pose(
+        self, yaw_rad: float, pitch_rad: float, shoulder_pitch_rad: float = 0.0, shoulder_roll_rad: float = 0.0
+    ) -> StaticsResult:
         """IK + statics of one pose given relative to the shoulder base."""
         for label, value in (("shoulder pitch", shoulder_pitch_rad), ("shoulder roll", shoulder_roll_rad)):
             if not math.isfinite(value):
@@ -214,9 +218,16 @@ class StaticOptimizer:
         act, residual, feasible, iters = self.solve_problem(prob)
         fwd = self.data.xmat[self.model.head_body_id].reshape(3, 3) @ self.model.head_forward_local
         yaw_w, pitch_w = direction_angles(fwd)
-        return StaticsResult(activations=act, residual_nm=residual, feasible=feasible,
-                             muscle_lengths=prob.muscle_lengths, qpos=qpos, head_yaw_world_rad=yaw_w,
-                             head_pitch_world_rad=pitch_w, iterations=iters)
+        return StaticsResult(
+            activations=act,
+            residual_nm=residual,
+            feasible=feasible,
+            muscle_lengths=prob.muscle_lengths,
+            qpos=qpos,
+            head_yaw_world_rad=yaw_w,
+            head_pitch_world_rad=pitch_w,
+            iterations=iters,
+        )
 
     def solve_tilt_sweep(self, yaw_rad: float, pitch_rad: float, tilts_rad: np.ndarray) -> TiltSweep:
         """One head pose (relative to the base) at each (shoulder pitch, roll) row of `tilts_rad` (k, 2).
@@ -269,9 +280,15 @@ def _tilt_sweep(opt: StaticOptimizer, yaw_rad: float, pitch_rad: float, tilts_ra
     head_yaw_world, head_pitch_world = directions_angles(fwd)
     E = np.ascontiguousarray(level.E)
     n, k = E.shape[1], len(tilts_rad)
-    out = TiltSweep(qpos=qpos, muscle_lengths=level.muscle_lengths, activations=np.zeros((k, n)),
-                    residual_nm=np.zeros(k), feasible=np.zeros(k, dtype=bool),
-                    head_yaw_world_rad=head_yaw_world, head_pitch_world_rad=head_pitch_world)
+    out = TiltSweep(
+        qpos=qpos,
+        muscle_lengths=level.muscle_lengths,
+        activations=np.zeros((k, n)),
+        residual_nm=np.zeros(k),
+        feasible=np.zeros(k, dtype=bool),
+        head_yaw_world_rad=head_yaw_world,
+        head_pitch_world_rad=head_pitch_world,
+    )
     _solve_tilts(opt, level, E, rhs, snake_order(tilts_rad), out)
     out.feasible[:] = out.residual_nm <= opt.settings.feasibility_tol_nm
     return out
@@ -295,8 +312,9 @@ def _unit_gravity_forces(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
     return basis
 
 
-def _solve_tilts(opt: StaticOptimizer, level: StaticProblem, E: np.ndarray, rhs: np.ndarray, order: np.ndarray,
-                 out: TiltSweep) -> None:
+def _solve_tilts(
+    opt: StaticOptimizer, level: StaticProblem, E: np.ndarray, rhs: np.ndarray, order: np.ndarray, out: TiltSweep
+) -> None:
     """Solve the QP of each tilt (row of `rhs`) in `order` into `out`, warm-starting each from the last.
 
     An infeasible tilt gets the penalized answer and the next one starts from a fresh workspace.
@@ -325,8 +343,9 @@ def _solve_tilts(opt: StaticOptimizer, level: StaticProblem, E: np.ndarray, rhs:
         np.minimum(act, 1.0, out=act)
         residual = float(np.abs(E @ act - r).max()) if n_eq else 0.0
         if exitflag != 1 or not residual <= tol:
-            act = opt._solve_penalized(StaticProblem(E=E, r=r, muscle_lengths=level.muscle_lengths,
-                                                     gain=level.gain, bias=level.bias))
+            act = opt._solve_penalized(
+                StaticProblem(E=E, r=r, muscle_lengths=level.muscle_lengths, gain=level.gain, bias=level.bias)
+            )
             residual = float(np.abs(E @ act - r).max())
             qp = None  # the next tilt starts from a fresh workspace
         out.activations[i] = act
@@ -343,8 +362,18 @@ def _solve_osqp(prob: StaticProblem) -> tuple[np.ndarray, int, bool]:
     lo = np.concatenate([prob.r, np.zeros(n)])
     hi = np.concatenate([prob.r, np.ones(n)])
     solver = osqp.OSQP()
-    solver.setup(P=sparse.eye(n, format="csc"), q=np.zeros(n), A=A, l=lo, u=hi, verbose=False,
-                 eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=20000)
+    solver.setup(
+        P=sparse.eye(n, format="csc"),
+        q=np.zeros(n),
+        A=A,
+        l=lo,
+        u=hi,
+        verbose=False,
+        eps_abs=1e-9,
+        eps_rel=1e-9,
+        polishing=True,
+        max_iter=20000,
+    )
     res = solver.solve(raise_error=False)
     ok = res.info.status_val in (1, 2)
     x = np.zeros(n) if res.x is None else np.clip(np.asarray(res.x), 0.0, 1.0)

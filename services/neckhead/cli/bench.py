@@ -43,12 +43,20 @@ def cmd_bench_statics(args: argparse.Namespace) -> int:
         if not opensim_available():
             raise CliError(f"--vs-opensim needs OpenSim: {INSTALL_HINT}")
         if model.name != "neck6d":
-            raise CliError("--vs-opensim compares on neck6d: pass --mjcf .../neck6d.xml --head-body skull "
-                           "--base-body spine")
+            raise CliError(
+                "--vs-opensim compares on neck6d: pass --mjcf .../neck6d.xml --head-body skull --base-body spine"
+            )
     tilt = args.mjcf is None if args.tilt is None else args.tilt
-    cfg = StaticsBenchConfig(samples=args.samples, hold_poses=args.hold_poses, tilt_shoulders=tilt,
-                             head_range_deg=args.head_range_deg, seed=args.seed, vs_opensim=args.vs_opensim,
-                             opensim_frames=args.opensim_frames, plot=args.out.with_suffix(".png"))
+    cfg = StaticsBenchConfig(
+        samples=args.samples,
+        hold_poses=args.hold_poses,
+        tilt_shoulders=tilt,
+        head_range_deg=args.head_range_deg,
+        seed=args.seed,
+        vs_opensim=args.vs_opensim,
+        opensim_frames=args.opensim_frames,
+        plot=args.out.with_suffix(".png"),
+    )
     result = run_statics_bench(model, cfg)
     write_json(args.out, result)
     print(json.dumps(result["summary"], indent=2))
@@ -73,12 +81,14 @@ def cmd_bench_datagen(args: argparse.Namespace) -> int:
     from neckhead.bench.datagen import DatagenBenchConfig, run_datagen_bench
 
     if urlsplit(broker).scheme not in ("redis", "rediss"):
-        raise CliError(f"--broker: the datagen bench measures Celery on Redis: need redis://HOST:PORT/DB, got "
-                       f"{broker!r}")
+        raise CliError(
+            f"--broker: the datagen bench measures Celery on Redis: need redis://HOST:PORT/DB, got {broker!r}"
+        )
     if args.keep is not None:
         _check_keep(args.keep)
-    cfg = DatagenBenchConfig(broker_url=broker, workers=args.workers, grid=args.grid, keep_dir=args.keep,
-                             plot=args.out.with_suffix(".png"))
+    cfg = DatagenBenchConfig(
+        broker_url=broker, workers=args.workers, grid=args.grid, keep_dir=args.keep, plot=args.out.with_suffix(".png")
+    )
     result = run_datagen_bench(cfg)
     write_json(args.out, result)
     print(json.dumps(result["summary"], indent=2))
@@ -114,11 +124,15 @@ def _static_accuracy(model: Path, data: str, pairs: int) -> dict[str, Any]:
 
     print(f"static accuracy of {model} on {pairs} test pairs ...")
     sa = static_accuracy(model, data, StaticAccuracyConfig(pairs=pairs))
-    print(f"  network: median {sa['network']['median_deg']:.3f}°, p95 {sa['network']['p95_deg']:.3f}°; "
-          f"oracle median {sa['oracle']['median_deg']:.3f}°")
+    print(
+        f"  network: median {sa['network']['median_deg']:.3f}°, p95 {sa['network']['p95_deg']:.3f}°; "
+        f"oracle median {sa['oracle']['median_deg']:.3f}°"
+    )
     metrics_file = model / "metrics.json"
-    return {"static_accuracy": sa,
-            "model_metrics": json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}}
+    return {
+        "static_accuracy": sa,
+        "model_metrics": json.loads(metrics_file.read_text()) if metrics_file.is_file() else {},
+    }
 
 
 def _paper_timing(data: str) -> dict[str, Any]:
@@ -135,8 +149,10 @@ def _fig4(data: str, pairs_per_epoch: int, epochs: int, plot: Path) -> Any:
     from neckhead.bench.train import Fig4Config, fig4_curves
 
     cfg = Fig4Config(pairs_per_epoch=pairs_per_epoch, finetune_epochs=epochs)
-    print(f"Fig. 4: depths {cfg.depths}, with/without pretraining, {cfg.finetune_epochs} epochs of "
-          f"{cfg.pairs_per_epoch:,} pairs ...")
+    print(
+        f"Fig. 4: depths {cfg.depths}, with/without pretraining, {cfg.finetune_epochs} epochs of "
+        f"{cfg.pairs_per_epoch:,} pairs ..."
+    )
     with tempfile.TemporaryDirectory(prefix="neckhead-fig4-") as work:
         curves = fig4_curves(data, cfg, Path(work))
     plot_fig4(curves, plot)
@@ -168,8 +184,16 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
 
     loop = _loop_settings(args)
     _check_bench_sim(args)
-    report = run_bench(args.out, sda=args.sda, state=args.state, shallow=args.shallow, scenario_refs=args.scenario,
-                       workers=args.workers, dt2ms=args.dt2ms, loop=loop)
+    report = run_bench(
+        args.out,
+        sda=args.sda,
+        state=args.state,
+        shallow=args.shallow,
+        scenario_refs=args.scenario,
+        workers=args.workers,
+        dt2ms=args.dt2ms,
+        loop=loop,
+    )
     write_json(args.out, report, allow_nan=False)
     print(report["table_markdown"])
     _print_checks(report["acceptance"])
@@ -183,9 +207,17 @@ def cmd_bench_api(args: argparse.Namespace) -> int:
 
     check_out_file(args.out, "--out")
     Registry(args.registry or Path("out/registry")).resolve(args.model, promoted=True)
-    cfg = ApiBenchConfig(model=args.model, registry=args.registry, duration_s=args.duration_s,
-                         max_requests=args.requests, rate=args.rate, pin=args.pin, plot=args.out.with_suffix(".png"),
-                         server_log=args.out.with_suffix(".server.log"), repeat=args.repeat)
+    cfg = ApiBenchConfig(
+        model=args.model,
+        registry=args.registry,
+        duration_s=args.duration_s,
+        max_requests=args.requests,
+        rate=args.rate,
+        pin=args.pin,
+        plot=args.out.with_suffix(".png"),
+        server_log=args.out.with_suffix(".server.log"),
+        repeat=args.repeat,
+    )
     result, _ = run_api_bench(cfg)
     write_json(args.out, result)
     print(json.dumps(result["summary"], indent=2))
@@ -222,8 +254,14 @@ def cmd_bench_console(args: argparse.Namespace) -> int:
     check_out_file(args.out, "--out")
     if args.data is not None:
         check_dataset(args.data, "--data")
-    report = run_console_bench(args.out, events=args.events, rate_hz=args.rate, latency_events=args.latency_events,
-                               train_repeats=args.train_repeats, data=args.data)
+    report = run_console_bench(
+        args.out,
+        events=args.events,
+        rate_hz=args.rate,
+        latency_events=args.latency_events,
+        train_repeats=args.train_repeats,
+        data=args.data,
+    )
     _print_checks(report["acceptance"])
     print(f"wrote {args.out}")
     return 0

@@ -54,8 +54,10 @@ def _check_new_out(out: str, job_id: str) -> None:
     if (path / MANIFEST).exists():
         existing = check_dataset(path, "--out")
         if existing.get("job_id") != job_id:
-            raise CliError(f"--out: {out} holds another job's data (job {existing.get('job_id')}, grid "
-                           f"{existing.get('grid', {}).get('name')!r}); choose an empty or new directory")
+            raise CliError(
+                f"--out: {out} holds another job's data (job {existing.get('job_id')}, grid "
+                f"{existing.get('grid', {}).get('name')!r}); choose an empty or new directory"
+            )
     elif path.is_dir() and [p for p in path.iterdir() if not p.name.startswith(".")]:
         raise CliError(f"--out: {out} is not empty and not a neckhead dataset; choose an empty or new directory")
 
@@ -64,13 +66,16 @@ def _print_report(report: Any, as_json: bool) -> int:
     if as_json:
         print(json.dumps(report.to_dict(), indent=2, default=_json_default))
     else:
-        print(f"{report.status}: {report.shards_committed}/{report.shards_total} shards, {report.poses:,} poses in "
-              f"{report.out} (job {report.job_id}); computed {report.poses_computed:,} poses in {report.wall_s:.1f} s "
-              f"= {report.poses_per_s:,.0f} poses/s on {report.workers} local worker process(es), broker "
-              f"{report.broker}")
+        print(
+            f"{report.status}: {report.shards_committed}/{report.shards_total} shards, {report.poses:,} poses in "
+            f"{report.out} (job {report.job_id}); computed {report.poses_computed:,} poses in {report.wall_s:.1f} s "
+            f"= {report.poses_per_s:,.0f} poses/s on {report.workers} local worker process(es), broker "
+            f"{report.broker}"
+        )
         for dead in report.dead_letters:
-            print(f"dead-lettered {dead['name']} after {dead['attempts']} attempt(s): {dead['reason']}: "
-                  f"{dead['error']}")
+            print(
+                f"dead-lettered {dead['name']} after {dead['attempts']} attempt(s): {dead['reason']}: {dead['error']}"
+            )
         if report.status != "complete":
             print(f"incomplete: fix the cause, then run `neckhead datagen resume {report.out}`")
     return 0 if report.status == "complete" else 1
@@ -86,6 +91,7 @@ def cmd_datagen(args: argparse.Namespace) -> int:
     grid = parse_grid(args.grid)
     settings = _datagen_settings(args)
     from neckhead.datagen.coordinator import run_job
+
     _check_model_args(args)
     model = _model(args)
     spec = JobSpec(grid, ModelRef.of(model, args.mjcf, args.head_body, args.base_body), StaticsSettings())
@@ -94,8 +100,11 @@ def cmd_datagen(args: argparse.Namespace) -> int:
     from neckhead.datagen.settings import redact
 
     broker = "embedded" if settings.embedded else redact(settings.broker_url or "")
-    print(f"datagen: grid {grid.name} ({grid.n_poses:,} poses, {len(grid.shards())} shards), model {model.name}, "
-          f"job {spec.job_id}, broker {broker}, {workers} local worker process(es)", file=sys.stderr)
+    print(
+        f"datagen: grid {grid.name} ({grid.n_poses:,} poses, {len(grid.shards())} shards), model {model.name}, "
+        f"job {spec.job_id}, broker {broker}, {workers} local worker process(es)",
+        file=sys.stderr,
+    )
     report = run_job(spec, model, str(args.out), settings, workers, show_progress=not args.quiet)
     return _print_report(report, args.json)
 
@@ -123,20 +132,27 @@ def cmd_datagen_status(args: argparse.Namespace) -> int:
 
 
 def _print_status(status: dict[str, Any]) -> None:
-    print(f"{status['out']}: job {status['job_id']}, grid {status['grid']}, manifest {status['manifest_status']}; "
-          f"{status['shards_committed']}/{status['shards']} shards, {status['poses_committed']:,}/"
-          f"{status['poses']:,} poses, {len(status['dead_letters'])} dead-lettered")
+    print(
+        f"{status['out']}: job {status['job_id']}, grid {status['grid']}, manifest {status['manifest_status']}; "
+        f"{status['shards_committed']}/{status['shards']} shards, {status['poses_committed']:,}/"
+        f"{status['poses']:,} poses, {len(status['dead_letters'])} dead-lettered"
+    )
     farm = status["farm"]
     if "error" in farm:
         print(f"farm: {farm['error']}")
     else:
         live = farm.get("live", {})
-        rate = f", last run {live['state']} at {float(live['poses_per_s']):,.0f} poses/s" \
-            if live.get("poses_per_s") else ""
+        rate = (
+            f", last run {live['state']} at {float(live['poses_per_s']):,.0f} poses/s"
+            if live.get("poses_per_s")
+            else ""
+        )
         from neckhead.datagen.settings import redact
 
-        print(f"farm ({redact(farm['broker'])}): {farm['running']} running, {len(farm['workers_alive'])} worker "
-              f"process(es) alive{rate}")
+        print(
+            f"farm ({redact(farm['broker'])}): {farm['running']} running, {len(farm['workers_alive'])} worker "
+            f"process(es) alive{rate}"
+        )
     for problem in status.get("verify_problems", []):
         print(f"verify: {problem}")
 
@@ -156,8 +172,17 @@ def cmd_worker(args: argparse.Namespace) -> int:
     os.environ.update({**settings.env(), **WORKER_ENV})
     app = create_app(settings)
     concurrency = args.concurrency or os.cpu_count() or 1
-    argv = ["worker", "--pool", "prefork", "--concurrency", str(concurrency), "--queues", settings.queue,
-            "--loglevel", args.loglevel]
+    argv = [
+        "worker",
+        "--pool",
+        "prefork",
+        "--concurrency",
+        str(concurrency),
+        "--queues",
+        settings.queue,
+        "--loglevel",
+        args.loglevel,
+    ]
     if settings.embedded:
         argv += ["--without-mingle", "--without-gossip"]
     app.worker_main(argv)

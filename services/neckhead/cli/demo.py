@@ -6,9 +6,11 @@ import argparse
 
 from neckhead.cli.common import check_out_dir, check_out_file
 
-DEMO_HELP = ("the whole pipeline on this machine: solve and hold a sweep of poses, generate a dataset on the embedded "
-             "farm, train a small SdA, aggregate it, evaluate it in the closed loop beside the oracle and the reflex, "
-             "then serve it and watch it live in the browser viewer (a screenshot in out/demo-viewer.png)")
+DEMO_HELP = (
+    "the whole pipeline on this machine: solve and hold a sweep of poses, generate a dataset on the embedded "
+    "farm, train a small SdA, aggregate it, evaluate it in the closed loop beside the oracle and the reflex, "
+    "then serve it and watch it live in the browser viewer (a screenshot in out/demo-viewer.png)"
+)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -18,5 +20,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     check_out_dir(args.run, "--run")
     if args.viewer_shot is not None:
         check_out_file(args.viewer_shot, "--viewer-shot")
-    return run_demo(quick=args.quick, data_dir=args.data, run_dir=args.run,
-                    viewer_shot=None if args.no_viewer else args.viewer_shot)
+    return run_demo(
+        quick=args.quick, data_dir=args.data, run_dir=args.run, viewer_shot=None if args.no_viewer else args.viewer_shot
+    )

@@ -26,8 +26,13 @@ def _loop_settings(args: argparse.Namespace, **changes: Any) -> LoopSettings:
     from neckhead.simulation.loop import LoopSettings
 
     try:
-        settings = LoopSettings(physics_dt_s=args.dt_s, control_hz=args.control_hz, kp=args.kp, kd=args.kd,
-                                look_ahead_deg=args.look_ahead_deg)
+        settings = LoopSettings(
+            physics_dt_s=args.dt_s,
+            control_hz=args.control_hz,
+            kp=args.kp,
+            kd=args.kd,
+            look_ahead_deg=args.look_ahead_deg,
+        )
         return replace(settings, **changes) if changes else settings
     except ValueError as exc:
         raise CliError(f"loop settings: {exc}") from exc
@@ -64,11 +69,16 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
         write_recording(rollout_table(rollout, model.muscle_names), args.record)
     he, ge = metrics["head_error_deg"], metrics["gaze_error_deg"]
-    print(f"{metrics['scenario']} with {metrics['controller']['name']}: head error RMS {_num(he['rms'])} / p95 "
-          f"{_num(he['p95'])} / max {_num(he['max'])} deg, gaze RMS {_num(ge['rms'])} deg, "
-          + (f"COLLAPSED at {metrics['collapse_time_s']:.2f} s ({metrics['collapse_reason']})"
-             if metrics["collapsed"] else "no collapse")
-          + f", real-time factor {metrics['realtime_factor']:.1f}; wrote {args.out} and {plot}")
+    print(
+        f"{metrics['scenario']} with {metrics['controller']['name']}: head error RMS {_num(he['rms'])} / p95 "
+        f"{_num(he['p95'])} / max {_num(he['max'])} deg, gaze RMS {_num(ge['rms'])} deg, "
+        + (
+            f"COLLAPSED at {metrics['collapse_time_s']:.2f} s ({metrics['collapse_reason']})"
+            if metrics["collapsed"]
+            else "no collapse"
+        )
+        + f", real-time factor {metrics['realtime_factor']:.1f}; wrote {args.out} and {plot}"
+    )
     return 0
 
 

@@ -15,8 +15,10 @@ def cmd_model_info(args: argparse.Namespace) -> int:
         print(json.dumps(info, indent=2))
     else:
         m = info["muscles"]
-        print(f"{info['model']}: {m['total']} muscles {m['by_layer'] or ''}, {info['n_ball_joints']} ball joints, "
-              f"{info['neck_dofs']} neck DOF ({info['independent_dofs']} independent), eyes {info['eyes']['dofs']} DOF")
+        print(
+            f"{info['model']}: {m['total']} muscles {m['by_layer'] or ''}, {info['n_ball_joints']} ball joints, "
+            f"{info['neck_dofs']} neck DOF ({info['independent_dofs']} independent), eyes {info['eyes']['dofs']} DOF"
+        )
         print(f"anatomy hash {info['anatomy_hash']}")
         for fix in info["compat_fixes"]:
             print(f"compat: {fix}")
@@ -28,6 +30,8 @@ def cmd_model_export(args: argparse.Namespace) -> int:
     _check_model_args(args)
     model = _model(args)
     _write_atomic(args.out, model.xml)
-    print(f"wrote {args.out} ({model.name}, anatomy {model.anatomy_hash[:12]}); view: python -m mujoco.viewer "
-          f"--mjcf {args.out}")
+    print(
+        f"wrote {args.out} ({model.name}, anatomy {model.anatomy_hash[:12]}); view: python -m mujoco.viewer "
+        f"--mjcf {args.out}"
+    )
     return 0

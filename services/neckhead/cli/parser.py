@@ -60,8 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def add_model_parser(sub: Sub) -> None:
-    group = sub.add_parser("model", help="inspect or export the neck-head model").add_subparsers(dest="model_cmd",
-                                                                                              required=True)
+    group = sub.add_parser("model", help="inspect or export the neck-head model").add_subparsers(
+        dest="model_cmd", required=True
+    )
     info = group.add_parser("info", help="bodies, DOFs, muscles per layer, anatomy hash")
     info.add_argument("--json", action="store_true")
     _add_model_args(info)
@@ -98,11 +99,19 @@ def add_bench_statics_parser(bench_sub: Sub) -> None:
     p.add_argument("--hold-poses", type=_count0, default=200)
     p.add_argument("--head-range-deg", type=_positive, default=50.0)
     p.add_argument("--seed", type=_count0, default=0)
-    p.add_argument("--tilt", action=argparse.BooleanOptionalAction, default=None,
-                   help="tilt the shoulders over the paper grid (default: on for neck72, off for --mjcf)")
+    p.add_argument(
+        "--tilt",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="tilt the shoulders over the paper grid (default: on for neck72, off for --mjcf)",
+    )
     p.add_argument("--vs-opensim", action="store_true", help="also run OpenSim's Static Optimization")
-    p.add_argument("--opensim-frames", type=_count, default=200,
-                   help="frames of the OpenSim comparison (its marginal cost per frame comes from a second, short run)")
+    p.add_argument(
+        "--opensim-frames",
+        type=_count,
+        default=200,
+        help="frames of the OpenSim comparison (its marginal cost per frame comes from a second, short run)",
+    )
     _add_model_args(p)
     p.set_defaults(func=bench.cmd_bench_statics)
 
@@ -112,8 +121,9 @@ def add_datagen_parser(sub: Sub) -> None:
     p.add_argument("--grid", help="tiny, small, paper, a grid .json or inline head=A:B:S,shoulders=A:B:S,shard=K")
     p.add_argument("--out", help="dataset directory or fsspec URL (e.g. s3://bucket/prefix)")
     p.add_argument("--broker", help="redis://host:port/db (default: $NECKHEAD_BROKER_URL, else 'embedded')")
-    p.add_argument("--workers", type=_count0, help="local worker processes to start (default: CPU count; 0 = "
-                   "only remote workers)")
+    p.add_argument(
+        "--workers", type=_count0, help="local worker processes to start (default: CPU count; 0 = only remote workers)"
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_model_args(p)
@@ -136,13 +146,20 @@ def add_datagen_parser(sub: Sub) -> None:
 
 def add_worker_parser(sub: Sub) -> None:
     p = sub.add_parser("worker", help="a farm worker: joins the broker's datagen or train queue (one per machine)")
-    p.add_argument("--queue", choices=["datagen", "train"], default="datagen",
-                   help="datagen: pose shards (MuJoCo, no torch); train: training runs (torch, one at a time)")
+    p.add_argument(
+        "--queue",
+        choices=["datagen", "train"],
+        default="datagen",
+        help="datagen: pose shards (MuJoCo, no torch); train: training runs (torch, one at a time)",
+    )
     p.add_argument("--broker", help="redis://host:port/db (default: $NECKHEAD_BROKER_URL, else 'embedded')")
     p.add_argument("--concurrency", type=_count, help="pool processes (default: CPU count; train: 1)")
     p.add_argument("--loglevel", default="INFO")
-    p.add_argument("--check", action="store_true", help="health check: exit 0 if this host's pool processes "
-                   "heartbeat (for container healthchecks)")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="health check: exit 0 if this host's pool processes heartbeat (for container healthchecks)",
+    )
     p.set_defaults(func=datagen.cmd_worker)
 
 
@@ -157,12 +174,19 @@ def add_bench_datagen_parser(bench_sub: Sub) -> None:
 
 
 def add_train_parser(sub: Sub) -> None:
-    p = sub.add_parser("train", help="train a controller network on a dataset and export ONNX + model card "
-                       "(in process, or --submit to the train queue; see also: follow, cancel)",
-                       epilog=train.SUBMIT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "train",
+        help="train a controller network on a dataset and export ONNX + model card "
+        "(in process, or --submit to the train queue; see also: follow, cancel)",
+        epilog=train.SUBMIT_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--data", type=str, help="dataset directory written by `neckhead datagen` (required)")
-    p.add_argument("--out", type=Path, help="run directory (checkpoint, progress, model; required); its name is the "
-                   "run id with --submit")
+    p.add_argument(
+        "--out",
+        type=Path,
+        help="run directory (checkpoint, progress, model; required); its name is the run id with --submit",
+    )
     p.add_argument("--arch", choices=["sda", "shallow", "mlp", "state"], default="sda")
     p.add_argument("--preset", choices=["paper", "fast"], default="fast")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
@@ -178,15 +202,25 @@ def add_train_parser(sub: Sub) -> None:
     p.add_argument("--register", type=Path, help="also add the model to this registry directory")
     p.add_argument("--name", help="registry name (default: ARCH-PRESET)")
     p.add_argument("--quiet", action="store_true")
-    p.add_argument("--aggregate", type=_count0, default=0, metavar="N",
-                   help="then N rounds of closed-loop aggregation (DAgger): roll out, label, fine-tune")
+    p.add_argument(
+        "--aggregate",
+        type=_count0,
+        default=0,
+        metavar="N",
+        help="then N rounds of closed-loop aggregation (DAgger): roll out, label, fine-tune",
+    )
     p.add_argument("--aggregate-scenarios", type=_count, default=8, help="random scenarios per aggregation round")
     p.add_argument("--aggregate-duration-s", type=_positive, default=12.0, help="length of each of them")
-    p.add_argument("--submit", action="store_true", help="send the run to the train queue (`neckhead worker --queue "
-                   "train`) instead of training here, then follow its events; --out must be shared storage")
+    p.add_argument(
+        "--submit",
+        action="store_true",
+        help="send the run to the train queue (`neckhead worker --queue "
+        "train`) instead of training here, then follow its events; --out must be shared storage",
+    )
     p.add_argument("--detach", action="store_true", help="with --submit: print the run id and return at once")
-    p.add_argument("--broker", help="with --submit: redis://host:port/db (default: $NECKHEAD_BROKER_URL, else "
-                   "'embedded')")
+    p.add_argument(
+        "--broker", help="with --submit: redis://host:port/db (default: $NECKHEAD_BROKER_URL, else 'embedded')"
+    )
     _add_model_args(p)
     p.set_defaults(func=train.cmd_train)
     train_sub = p.add_subparsers(dest="train_cmd", metavar="{follow,cancel}")
@@ -195,8 +229,9 @@ def add_train_parser(sub: Sub) -> None:
     follow.add_argument("--broker")
     follow.add_argument("--quiet", action="store_true", help="no progress bar: print the final record only")
     follow.set_defaults(func=train.cmd_train_follow)
-    cancel = train_sub.add_parser("cancel", help="stop a submitted run at its next checkpoint (resumable: "
-                                  "`neckhead train --submit --resume ...`)")
+    cancel = train_sub.add_parser(
+        "cancel", help="stop a submitted run at its next checkpoint (resumable: `neckhead train --submit --resume ...`)"
+    )
     cancel.add_argument("run_id", metavar="RUN_ID")
     cancel.add_argument("--broker")
     cancel.set_defaults(func=train.cmd_train_cancel)
@@ -204,15 +239,25 @@ def add_train_parser(sub: Sub) -> None:
 
 def add_eval_parser(sub: Sub) -> None:
     p = sub.add_parser("eval", help="run a controller on a scenario in the closed loop: metrics JSON + plot")
-    p.add_argument("--controller", required=True,
-                   help="oracle, reflex, a model directory or model.onnx, or http://HOST:PORT/MODEL[@vN]")
+    p.add_argument(
+        "--controller",
+        required=True,
+        help="oracle, reflex, a model directory or model.onnx, or http://HOST:PORT/MODEL[@vN]",
+    )
     p.add_argument("--scenario", required=True, help="a scenario .json or a library name")
     p.add_argument("--out", type=Path, required=True, help="metrics JSON")
     p.add_argument("--plot", type=Path, help="plot PNG (default: beside --out)")
-    p.add_argument("--setpoint", choices=["sensed", "level"],
-                   help="reflex setpoint frame (default: level for the shallow baseline, else sensed)")
-    p.add_argument("--record", type=Path, metavar="FILE.parquet|FILE.csv",
-                   help="also write the per-tick table (the simulation service's recording format)")
+    p.add_argument(
+        "--setpoint",
+        choices=["sensed", "level"],
+        help="reflex setpoint frame (default: level for the shallow baseline, else sensed)",
+    )
+    p.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE.parquet|FILE.csv",
+        help="also write the per-tick table (the simulation service's recording format)",
+    )
     eval_cmd._add_loop_args(p)
     _add_model_args(p)
     p.set_defaults(func=eval_cmd.cmd_eval)
@@ -226,8 +271,12 @@ def add_bench_sim_parser(bench_sub: Sub) -> None:
     p.add_argument("--shallow", type=Path, help="shallow-baseline run directory")
     p.add_argument("--scenario", action="append", help="only these scenarios (repeatable; default: the library)")
     p.add_argument("--workers", type=_count, default=2)
-    p.add_argument("--dt2ms", action=argparse.BooleanOptionalAction, default=True,
-                   help="also run the aggregated SdA at 2 ms physics steps")
+    p.add_argument(
+        "--dt2ms",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also run the aggregated SdA at 2 ms physics steps",
+    )
     eval_cmd._add_loop_args(p)
     p.set_defaults(func=bench.cmd_bench_sim)
 
@@ -239,8 +288,12 @@ def add_bench_train_parser(bench_sub: Sub) -> None:
     p.add_argument("--model", type=Path, help="a run or model directory (model.onnx + model.json) to check")
     p.add_argument("--pairs", type=_count, default=500, help="test pairs for the static accuracy")
     p.add_argument("--fig4", action=argparse.BooleanOptionalAction, default=True)
-    p.add_argument("--paper-timing", action=argparse.BooleanOptionalAction, default=True,
-                   help="time the paper preset per layer and project its full schedule")
+    p.add_argument(
+        "--paper-timing",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="time the paper preset per layer and project its full schedule",
+    )
     p.add_argument("--pairs-per-epoch", type=_count, default=100_000)
     p.add_argument("--epochs", type=_count, default=6, help="fine-tuning epochs per Fig. 4 network")
     p.set_defaults(func=bench.cmd_bench_train)
@@ -248,11 +301,16 @@ def add_bench_train_parser(bench_sub: Sub) -> None:
 
 def add_serve_parser(sub: Sub) -> None:
     p = sub.add_parser("serve", help="the inference API: OIP v2 + /v1/activations over FastAPI + ONNX Runtime")
-    p.add_argument("--model", action="append", metavar="PATH_OR_NAME",
-                   help="registry NAME (its promoted version, else the newest), NAME@vN, NAME:latest, or a path to "
-                   "a model directory or model.onnx; repeat to serve several side by side (default: $NECKHEAD_MODELS)")
-    p.add_argument("--registry", type=Path, help="model registry directory (default: $NECKHEAD_REGISTRY_DIR, "
-                   "else out/registry)")
+    p.add_argument(
+        "--model",
+        action="append",
+        metavar="PATH_OR_NAME",
+        help="registry NAME (its promoted version, else the newest), NAME@vN, NAME:latest, or a path to "
+        "a model directory or model.onnx; repeat to serve several side by side (default: $NECKHEAD_MODELS)",
+    )
+    p.add_argument(
+        "--registry", type=Path, help="model registry directory (default: $NECKHEAD_REGISTRY_DIR, else out/registry)"
+    )
     p.add_argument("--host", help="listen address (default: $NECKHEAD_HOST, else 127.0.0.1)")
     p.add_argument("--port", type=_port, help="listen port (default: $NECKHEAD_PORT, else 8000)")
     p.set_defaults(func=serve.cmd_serve)
@@ -266,16 +324,24 @@ def add_bench_api_parser(bench_sub: Sub) -> None:
     p.add_argument("--duration-s", type=_positive, default=5.0, help="length of each measured phase")
     p.add_argument("--requests", type=_count, default=50_000, help="cap on the requests of each phase")
     p.add_argument("--rate", type=_positive, default=500.0, help="open-loop rate of the batch-1 latency phase")
-    p.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
-                   help="server on core 0, load generator on core 1")
-    p.add_argument("--repeat", type=_count, default=1,
-                   help="run the measured phases N times: each target is judged on the median, the spread beside it")
+    p.add_argument(
+        "--pin", action=argparse.BooleanOptionalAction, default=True, help="server on core 0, load generator on core 1"
+    )
+    p.add_argument(
+        "--repeat",
+        type=_count,
+        default=1,
+        help="run the measured phases N times: each target is judged on the median, the spread beside it",
+    )
     p.set_defaults(func=bench.cmd_bench_api)
 
 
 def add_bench_console_parser(bench_sub: Sub) -> None:
-    p = bench_sub.add_parser("console", help="the console: event latency to a browser's SSE, an hour of events, the "
-                             "cost of progress events on training")
+    p = bench_sub.add_parser(
+        "console",
+        help="the console: event latency to a browser's SSE, an hour of events, the "
+        "cost of progress events on training",
+    )
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--events", type=_count, default=36_000, help="soak events (36,000: ten hours of 1 Hz events)")
     p.add_argument("--rate", type=_positive, default=100.0, help="soak events per second")
@@ -289,8 +355,12 @@ def add_bench_stream_parser(bench_sub: Sub) -> None:
     p = bench_sub.add_parser("stream", help="the simulation service: 1, 2, 4 sessions via a real inference API")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--duration-s", type=_positive, default=8.0, help="length of each measured phase")
-    p.add_argument("--model", type=Path, help="a trained SdA run directory (default: a tiny one, trained first; "
-                   "speed depends on the architecture, not the training)")
+    p.add_argument(
+        "--model",
+        type=Path,
+        help="a trained SdA run directory (default: a tiny one, trained first; "
+        "speed depends on the architecture, not the training)",
+    )
     p.set_defaults(func=bench.cmd_bench_stream)
 
 
@@ -310,58 +380,93 @@ def add_sim_parser(sub: Sub) -> None:
     p = sub.add_parser("sim", help="the simulation service: the closed loop live, streamed to the browser viewer")
     p.add_argument("--host", help="listen address (default: the service's)")
     p.add_argument("--port", type=_port, help="listen port (default: the service's)")
-    p.add_argument("--controller", help="oracle, reflex, a model directory or model.onnx, or "
-                   "http://HOST:PORT/MODEL[@vN] (default: the service's)")
+    p.add_argument(
+        "--controller",
+        help="oracle, reflex, a model directory or model.onnx, or http://HOST:PORT/MODEL[@vN] (default: the service's)",
+    )
     p.add_argument("--model", metavar="NAME", help="registered neck-head model, e.g. neck72 (default: the service's)")
-    p.add_argument("--controllers", type=_json_object, metavar="JSON",
-                   help='named controllers for the viewer\'s switch, e.g. \'{"sda": "http://127.0.0.1:8000/sda-fast", '
-                   '"shallow": "http://127.0.0.1:8000/shallow-fast"}\' (default: $NECKHEAD_SIM_CONTROLLERS)')
+    p.add_argument(
+        "--controllers",
+        type=_json_object,
+        metavar="JSON",
+        help='named controllers for the viewer\'s switch, e.g. \'{"sda": "http://127.0.0.1:8000/sda-fast", '
+        '"shallow": "http://127.0.0.1:8000/shallow-fast"}\' (default: $NECKHEAD_SIM_CONTROLLERS)',
+    )
     p.set_defaults(func=sim.cmd_sim)
 
 
 def add_console_parser(sub: Sub) -> None:
-    p = sub.add_parser("console", help="the dashboard backend: datagen jobs, training runs, models, workers, live "
-                       "events (SSE); the dashboard at /console once web/dist is built")
+    p = sub.add_parser(
+        "console",
+        help="the dashboard backend: datagen jobs, training runs, models, workers, live "
+        "events (SSE); the dashboard at /console once web/dist is built",
+    )
     p.add_argument("--host", help="listen address (default: $NECKHEAD_HOST, else 127.0.0.1)")
     p.add_argument("--port", type=_port, help="listen port (default: $NECKHEAD_CONSOLE_PORT, else 8090)")
     p.add_argument("--broker", help="redis://host:port/db or 'embedded' (default: $NECKHEAD_BROKER_URL, else embedded)")
     p.add_argument("--data-root", type=Path, help="datasets directory (default: $NECKHEAD_DATA_ROOT, else out/data)")
     p.add_argument("--runs-root", type=Path, help="run directories (default: $NECKHEAD_RUNS_ROOT, else out/runs)")
     p.add_argument("--registry", type=Path, help="model registry (default: $NECKHEAD_REGISTRY_DIR, else out/registry)")
-    p.add_argument("--inference-url", help="the inference API (default: $NECKHEAD_INFERENCE_URL, else "
-                   "http://127.0.0.1:8000)")
+    p.add_argument(
+        "--inference-url", help="the inference API (default: $NECKHEAD_INFERENCE_URL, else http://127.0.0.1:8000)"
+    )
     p.set_defaults(func=console_cmd.cmd_console)
 
 
 def add_up_parser(sub: Sub) -> None:
-    p = sub.add_parser("up", help="the whole stack as local processes behind one origin (nginx): workers, inference "
-                       "API, simulation service, console; Ctrl-C stops it all")
+    p = sub.add_parser(
+        "up",
+        help="the whole stack as local processes behind one origin (nginx): workers, inference "
+        "API, simulation service, console; Ctrl-C stops it all",
+    )
     p.add_argument("--port", type=_port, default=8080, help="the one origin's port (default 8080)")
-    p.add_argument("--host", default="127.0.0.1", help="the one origin's listen address (the services stay on "
-                   "loopback)")
-    p.add_argument("--broker", help="redis://host:port/db or 'embedded' (default: $NECKHEAD_BROKER_URL, else "
-                   "embedded); a Redis given must answer now")
-    p.add_argument("--registry", type=Path, help="model registry (default: $NECKHEAD_REGISTRY_DIR, else out/registry);"
-                   " an empty one gets a small trained model first")
+    p.add_argument(
+        "--host", default="127.0.0.1", help="the one origin's listen address (the services stay on loopback)"
+    )
+    p.add_argument(
+        "--broker",
+        help="redis://host:port/db or 'embedded' (default: $NECKHEAD_BROKER_URL, else "
+        "embedded); a Redis given must answer now",
+    )
+    p.add_argument(
+        "--registry",
+        type=Path,
+        help="model registry (default: $NECKHEAD_REGISTRY_DIR, else out/registry);"
+        " an empty one gets a small trained model first",
+    )
     p.add_argument("--data-root", type=Path, help="datasets (default: $NECKHEAD_DATA_ROOT, else out/data)")
     p.add_argument("--runs-root", type=Path, help="training runs (default: $NECKHEAD_RUNS_ROOT, else out/runs)")
-    p.add_argument("--state-dir", type=Path, default=Path("out") / "stack",
-                   help="where state.json (pids, URLs, restarts) is kept (default out/stack)")
+    p.add_argument(
+        "--state-dir",
+        type=Path,
+        default=Path("out") / "stack",
+        help="where state.json (pids, URLs, restarts) is kept (default out/stack)",
+    )
     p.add_argument("--datagen-concurrency", type=_count, default=1, help="pool processes of the datagen worker")
-    p.add_argument("--restart", action=argparse.BooleanOptionalAction, default=True,
-                   help="restart a service that crashes, with backoff (default on)")
+    p.add_argument(
+        "--restart",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="restart a service that crashes, with backoff (default on)",
+    )
     p.set_defaults(func=up.cmd_up)
 
 
 def add_bench_stack_parser(bench_sub: Sub) -> None:
-    p = bench_sub.add_parser("stack", help="the whole stack under load and faults: farm job, training run, 4 live "
-                             "sessions, 500 req/s; a worker SIGKILLed, Redis restarted, the inference API killed")
+    p = bench_sub.add_parser(
+        "stack",
+        help="the whole stack under load and faults: farm job, training run, 4 live "
+        "sessions, 500 req/s; a worker SIGKILLed, Redis restarted, the inference API killed",
+    )
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--rate", type=_positive, default=500.0, help="open-loop /v1/activations rate (req/s)")
     p.add_argument("--sessions", type=_count, default=4, help="live simulation sessions")
     p.add_argument("--phase-s", type=_positive, default=10.0, help="steady load before the faults, and after them")
-    p.add_argument("--grid", default="head=-50:50:5,shoulders=-25:25:5,shard=9",
-                   help="the farm job's grid (default: 53,361 poses in 49 shards; see `datagen --grid`)")
+    p.add_argument(
+        "--grid",
+        default="head=-50:50:5,shoulders=-25:25:5,shard=9",
+        help="the farm job's grid (default: 53,361 poses in 49 shards; see `datagen --grid`)",
+    )
     p.set_defaults(func=up.cmd_bench_stack)
 
 
@@ -370,7 +475,8 @@ def add_demo_parser(sub: Sub) -> None:
     p.add_argument("--quick", action="store_true", help="coarser sweep and the tiny grid")
     p.add_argument("--data", type=Path, default=Path("out") / "demo-data", help="where the farm writes the dataset")
     p.add_argument("--run", type=Path, default=Path("out") / "demo-run", help="where the demo model is trained")
-    p.add_argument("--viewer-shot", type=Path, default=Path("out") / "demo-viewer.png",
-                   help="the live viewer's screenshot")
+    p.add_argument(
+        "--viewer-shot", type=Path, default=Path("out") / "demo-viewer.png", help="the live viewer's screenshot"
+    )
     p.add_argument("--no-viewer", action="store_true", help="stop after the closed-loop table")
     p.set_defaults(func=demo.cmd_demo)

@@ -43,8 +43,13 @@ def cmd_sim(args: argparse.Namespace) -> int:
         if exc.name is not None and (exc.name == SERVICE_MODULE or exc.name.startswith(SERVICE_MODULE + ".")):
             raise CliError(f"the simulation service is not installed (no module {exc.name})") from exc
         raise CliError(f"the simulation service needs {exc.name}, which is not installed") from exc
-    given = {"host": args.host, "port": args.port, "controller": args.controller, "model": args.model,
-             "controllers": args.controllers}
+    given = {
+        "host": args.host,
+        "port": args.port,
+        "controller": args.controller,
+        "model": args.model,
+        "controllers": args.controllers,
+    }
     values = {k: v for k, v in given.items() if v is not None}  # the service's defaults for the rest
     with settings_checked():  # bad flags or NECKHEAD_SIM_* values: one error line before anything starts
         from neckhead.simulation.service.settings import SimSettings
@@ -57,5 +62,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
 def _check_named_controllers(named: dict[str, str]) -> None:
     for name, spec in named.items():
         if not name or not isinstance(spec, str) or not spec:
-            raise CliError(f"--controllers: {name!r} needs a controller spec (oracle, reflex, a model directory or "
-                           "http://HOST:PORT/MODEL)")
+            raise CliError(
+                f"--controllers: {name!r} needs a controller spec (oracle, reflex, a model directory or "
+                "http://HOST:PORT/MODEL)"
+            )

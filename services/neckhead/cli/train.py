@@ -78,8 +78,10 @@ def _check_resume(run_dir: Path, cfg: TrainConfig, dataset_id: object) -> None:
     if recorded.get("dataset_id") not in (None, dataset_id):
         diff.append(f"dataset (the run's is job {recorded['dataset_id']})")
     if diff:
-        raise CliError(f"--resume: {run_dir} was started with other settings (differs in: {', '.join(diff)}); "
-                       "use the same flags or another --out")
+        raise CliError(
+            f"--resume: {run_dir} was started with other settings (differs in: {', '.join(diff)}); "
+            "use the same flags or another --out"
+        )
 
 
 def _check(args: argparse.Namespace) -> TrainConfig:
@@ -134,32 +136,58 @@ def _finished_summary(args: argparse.Namespace) -> dict[str, Any]:
     from neckhead.modelcard.card import read_card
 
     card = read_card(args.out / "model.json")
-    return {"run": str(args.out), "arch": card["arch"], "preset": card["preset"],
-            "test_rmse": card["metrics"].get("test_rmse"), "trained": "earlier", "onnx_sha256": card["onnx"]["sha256"]}
+    return {
+        "run": str(args.out),
+        "arch": card["arch"],
+        "preset": card["preset"],
+        "test_rmse": card["metrics"].get("test_rmse"),
+        "trained": "earlier",
+        "onnx_sha256": card["onnx"]["sha256"],
+    }
 
 
 def _train(args: argparse.Namespace, cfg: TrainConfig) -> dict[str, Any]:
     from neckhead.trainer.run import train_run
 
-    result = train_run(str(args.data), args.out, cfg, resume=args.resume, progress=not args.quiet,
-                       verify_data=not args.no_verify)
+    result = train_run(
+        str(args.data), args.out, cfg, resume=args.resume, progress=not args.quiet, verify_data=not args.no_verify
+    )
     m = result.metrics
-    return {"run": str(result.run_dir), "arch": cfg.arch, "preset": cfg.preset, "wall_s": round(result.wall_s, 1),
-            "test_rmse": m["test_rmse"], "test_rmse_level_shoulders": m["test_rmse_level_shoulders"],
-            "test_rmse_tilted_shoulders": m["test_rmse_tilted_shoulders"], "time_capped": m["time_capped"],
-            "epochs": m["epochs"], "onnx_sha256": result.card["onnx"]["sha256"]}
+    return {
+        "run": str(result.run_dir),
+        "arch": cfg.arch,
+        "preset": cfg.preset,
+        "wall_s": round(result.wall_s, 1),
+        "test_rmse": m["test_rmse"],
+        "test_rmse_level_shoulders": m["test_rmse_level_shoulders"],
+        "test_rmse_tilted_shoulders": m["test_rmse_tilted_shoulders"],
+        "time_capped": m["time_capped"],
+        "epochs": m["epochs"],
+        "onnx_sha256": result.card["onnx"]["sha256"],
+    }
 
 
 def _aggregate(args: argparse.Namespace, model: Any, summary: dict[str, Any]) -> Path:
     from neckhead.control.aggregate import AggregateSettings, aggregate
 
-    agg = aggregate(args.out, str(args.data), model,
-                    AggregateSettings(rounds=args.aggregate, scenarios_per_round=args.aggregate_scenarios,
-                                      scenario_duration_s=args.aggregate_duration_s, seed=args.seed))
-    summary["aggregated"] = {"model": str(agg.final_dir), "rounds": len(agg.rounds), "wall_s": round(agg.wall_s, 1),
-                             "states": agg.rounds[-1]["total_states"],
-                             "rollout_head_error_rms_deg_by_round": [r["rollout_head_error_rms_deg_mean"]
-                                                                     for r in agg.rounds]}
+    agg = aggregate(
+        args.out,
+        str(args.data),
+        model,
+        AggregateSettings(
+            rounds=args.aggregate,
+            scenarios_per_round=args.aggregate_scenarios,
+            scenario_duration_s=args.aggregate_duration_s,
+            seed=args.seed,
+        ),
+    )
+    summary["aggregated"] = {
+        "model": str(agg.final_dir),
+        "rounds": len(agg.rounds),
+        "wall_s": round(agg.wall_s, 1),
+        "states": agg.rounds[-1]["total_states"],
+        "rollout_head_error_rms_deg_by_round": [r["rollout_head_error_rms_deg_mean"] for r in agg.rounds],
+    }
     return Path(agg.final_dir)
 
 
@@ -190,24 +218,31 @@ def _submit(args: argparse.Namespace) -> int:
     from neckhead.trainer_service.submit import SubmitError, submit_run
 
     if args.aggregate:
-        raise CliError("--aggregate with --submit: aggregation runs in process only for now (train with --submit, "
-                       "then `neckhead train --resume --aggregate N` on the finished run)")
+        raise CliError(
+            "--aggregate with --submit: aggregation runs in process only for now (train with --submit, "
+            "then `neckhead train --resume --aggregate N` on the finished run)"
+        )
     cfg = _check(args)
     check_run_id(args.out.name, "--out")
     settings = _service_settings(args)
     store = _store(settings)
     data = str(args.data) if "://" in str(args.data) else str(Path(args.data).resolve())
-    request = RunRequest(run_dir=str(args.out.resolve()), data=data, config=cfg.to_dict(),
-                         verify_data=not args.no_verify,
-                         register_dir=str(args.register.resolve()) if args.register is not None else None,
-                         register_name=(args.name or f"{cfg.arch}-{cfg.preset}") if args.register else None)
+    request = RunRequest(
+        run_dir=str(args.out.resolve()),
+        data=data,
+        config=cfg.to_dict(),
+        verify_data=not args.no_verify,
+        register_dir=str(args.register.resolve()) if args.register is not None else None,
+        register_name=(args.name or f"{cfg.arch}-{cfg.preset}") if args.register else None,
+    )
     try:
         record = submit_run(settings, request, store)
     except SubmitError as exc:
         raise CliError(str(exc)) from exc
     run_id = record["id"]
-    print(f"submitted run {run_id} to the train queue ({settings.describe_broker()}): {request.run_dir}",
-          file=sys.stderr)
+    print(
+        f"submitted run {run_id} to the train queue ({settings.describe_broker()}): {request.run_dir}", file=sys.stderr
+    )
     if args.detach:
         print(json.dumps({"run": run_id, "status": record["status"], "run_dir": request.run_dir}))
         return 0
@@ -243,8 +278,11 @@ def cmd_train_cancel(args: argparse.Namespace) -> int:
         record = cancel_run(settings, args.run_id, store)
     except SubmitError as exc:
         raise CliError(str(exc)) from exc
-    print(f"run {args.run_id}: {record['status']}; it stops at its next checkpoint (status cancelled); continue it "
-          "with the same `neckhead train ... --submit --resume`", file=sys.stderr)
+    print(
+        f"run {args.run_id}: {record['status']}; it stops at its next checkpoint (status cancelled); continue it "
+        "with the same `neckhead train ... --submit --resume`",
+        file=sys.stderr,
+    )
     print(json.dumps({"run": args.run_id, "status": record["status"], "cancel_requested": True}))
     return 0
 
@@ -265,8 +303,14 @@ def _follow(store: Runs, run_id: str, run_dir: Path, config: dict[str, Any], qui
     from neckhead.trainer_service.runs import FINAL
     from neckhead.trainer_service.submit import follow_events
 
-    bar = tqdm(total=_epochs_total(config), unit="epoch", desc=f"run {run_id}", disable=quiet, mininterval=0.2,
-               dynamic_ncols=True)
+    bar = tqdm(
+        total=_epochs_total(config),
+        unit="epoch",
+        desc=f"run {run_id}",
+        disable=quiet,
+        mininterval=0.2,
+        dynamic_ncols=True,
+    )
     record: dict[str, Any] | None = None
     last_poll, broker_warned, ended_by_event = 0.0, False, None
     try:
@@ -277,11 +321,13 @@ def _follow(store: Runs, run_id: str, run_dir: Path, config: dict[str, Any], qui
                 bar.set_description(f"run {run_id} ({event.get('phase')})", refresh=False)
                 val = event.get("val_mse")
                 eta = event.get("eta_s")
-                bar.set_postfix_str(f"{event.get('phase')} layer {event.get('layer', '-')} loss "
-                                    f"{float(event.get('loss', math.nan)):.5f}" +
-                                    (f" val {float(val):.5f}" if val is not None else "") +
-                                    f" {int(event.get('samples_per_s', 0)):,} samples/s" +
-                                    (f" eta<={float(eta):.0f}s" if eta is not None else ""))
+                bar.set_postfix_str(
+                    f"{event.get('phase')} layer {event.get('layer', '-')} loss "
+                    f"{float(event.get('loss', math.nan)):.5f}"
+                    + (f" val {float(val):.5f}" if val is not None else "")
+                    + f" {int(event.get('samples_per_s', 0)):,} samples/s"
+                    + (f" eta<={float(eta):.0f}s" if eta is not None else "")
+                )
             elif kind in ("exported", "cancelled"):
                 ended_by_event = kind
             now = time.monotonic()
@@ -301,8 +347,11 @@ def _follow(store: Runs, run_id: str, run_dir: Path, config: dict[str, Any], qui
                     break
     except KeyboardInterrupt:
         bar.close()
-        print(f"detached: run {run_id} goes on in the train queue. Follow it: `neckhead train follow {run_id}`; "
-              f"cancel it: `neckhead train cancel {run_id}`", file=sys.stderr)
+        print(
+            f"detached: run {run_id} goes on in the train queue. Follow it: `neckhead train follow {run_id}`; "
+            f"cancel it: `neckhead train cancel {run_id}`",
+            file=sys.stderr,
+        )
         return 0
     finally:
         bar.close()
@@ -317,8 +366,19 @@ def _run_summary(run_id: str, run_dir: Path, record: dict[str, Any] | None) -> d
     metrics_file = run_dir / "metrics.json"
     if status == "done" and metrics_file.is_file():
         m = json.loads(metrics_file.read_text())
-        out.update({k: m.get(k) for k in ("test_rmse", "test_rmse_level_shoulders", "test_rmse_tilted_shoulders",
-                                           "time_capped", "epochs", "wall_s_total")})
+        out.update(
+            {
+                k: m.get(k)
+                for k in (
+                    "test_rmse",
+                    "test_rmse_level_shoulders",
+                    "test_rmse_tilted_shoulders",
+                    "time_capped",
+                    "epochs",
+                    "wall_s_total",
+                )
+            }
+        )
     for key in ("error", "registered", "attempts"):
         if record and record.get(key) is not None:
             out[key] = record[key]
@@ -342,9 +402,19 @@ def cmd_train_worker(args: argparse.Namespace) -> int:
 
     from neckhead.trainer_service.tasks import app
 
-    argv = ["worker", "--pool", "prefork", "--concurrency", str(args.concurrency or 1), "--queues",
-            settings.train_queue, "--hostname", f"neckhead-train-{uuid.uuid4().hex[:6]}@%h", "--loglevel",
-            args.loglevel]
+    argv = [
+        "worker",
+        "--pool",
+        "prefork",
+        "--concurrency",
+        str(args.concurrency or 1),
+        "--queues",
+        settings.train_queue,
+        "--hostname",
+        f"neckhead-train-{uuid.uuid4().hex[:6]}@%h",
+        "--loglevel",
+        args.loglevel,
+    ]
     if settings.embedded:
         argv += ["--without-mingle", "--without-gossip"]
     app.worker_main(argv)

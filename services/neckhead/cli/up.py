@@ -20,12 +20,18 @@ def _config(args: argparse.Namespace) -> Any:
     from neckhead.stack.up import UpConfig
 
     env = dict(os.environ)
-    return UpConfig(port=args.port, host=args.host, broker=args.broker,
-                    registry=args.registry or Path(env.get("NECKHEAD_REGISTRY_DIR") or "out/registry"),
-                    data_root=args.data_root or Path(env.get("NECKHEAD_DATA_ROOT") or "out/data"),
-                    runs_root=args.runs_root or Path(env.get("NECKHEAD_RUNS_ROOT") or "out/runs"),
-                    state_dir=args.state_dir, datagen_concurrency=args.datagen_concurrency,
-                    restart=args.restart, env=env)
+    return UpConfig(
+        port=args.port,
+        host=args.host,
+        broker=args.broker,
+        registry=args.registry or Path(env.get("NECKHEAD_REGISTRY_DIR") or "out/registry"),
+        data_root=args.data_root or Path(env.get("NECKHEAD_DATA_ROOT") or "out/data"),
+        runs_root=args.runs_root or Path(env.get("NECKHEAD_RUNS_ROOT") or "out/runs"),
+        state_dir=args.state_dir,
+        datagen_concurrency=args.datagen_concurrency,
+        restart=args.restart,
+        env=env,
+    )
 
 
 class _Signals:
@@ -54,15 +60,21 @@ def _bootstrap(p: Any, signals: _Signals) -> int | None:
 
     boot = Supervisor([], sys.stdout)
     signals.supervisors = [boot]
-    boot.say(f"the registry {p.cfg.registry} is empty: training a small model first ("
-             + " then ".join(s.name for s in p.bootstrap) + ")")
+    boot.say(
+        f"the registry {p.cfg.registry} is empty: training a small model first ("
+        + " then ".join(s.name for s in p.bootstrap)
+        + ")"
+    )
     for step in p.bootstrap:
         code = boot.run_once(step)
         if boot.stopping:
             return 130
         if code != 0:
-            print(f"neckhead: error: up: the bootstrap step `{step.name}` failed with code {code} (its log is above); "
-                  "nothing else was started", file=sys.stderr)
+            print(
+                f"neckhead: error: up: the bootstrap step `{step.name}` failed with code {code} (its log is above); "
+                "nothing else was started",
+                file=sys.stderr,
+            )
             return 1
     signals.supervisors = []
     return None
@@ -78,8 +90,16 @@ class _State:
         self.state = "starting"
 
     def on_event(self, event: Any) -> None:
-        self.events.append({"t": event.t, "service": event.service, "kind": event.kind, "pid": event.pid,
-                            "code": event.code, "detail": event.detail})
+        self.events.append(
+            {
+                "t": event.t,
+                "service": event.service,
+                "kind": event.kind,
+                "pid": event.pid,
+                "code": event.code,
+                "detail": event.detail,
+            }
+        )
         self.save()
 
     def save(self, state: str | None = None) -> None:
@@ -88,13 +108,27 @@ class _State:
         if self.sup is None:
             return
         restarts = self.sup.restarts()
-        services = {s.name: {"pid": self.sup.pid(s.name), "url": s.url, "restarts": restarts[s.name]}
-                    for s in self.specs}
+        services = {
+            s.name: {"pid": self.sup.pid(s.name), "url": s.url, "restarts": restarts[s.name]} for s in self.specs
+        }
         m = self.models
-        write_text_atomic(self.path, json.dumps({
-            "pid": os.getpid(), "state": self.state, "url": self.p.url, "broker": self.p.broker.describe(),
-            "models": {"serve": m.serve, "controllers": m.controllers, "newest": m.newest}, "ports": self.p.ports,
-            "services": services, "events": self.events}, indent=2) + "\n")
+        write_text_atomic(
+            self.path,
+            json.dumps(
+                {
+                    "pid": os.getpid(),
+                    "state": self.state,
+                    "url": self.p.url,
+                    "broker": self.p.broker.describe(),
+                    "models": {"serve": m.serve, "controllers": m.controllers, "newest": m.newest},
+                    "ports": self.p.ports,
+                    "services": services,
+                    "events": self.events,
+                },
+                indent=2,
+            )
+            + "\n",
+        )
 
 
 def cmd_up(args: argparse.Namespace) -> int:
@@ -105,8 +139,11 @@ def cmd_up(args: argparse.Namespace) -> int:
     p = plan(cfg)  # every check: a StackError is one `neckhead: error:` line, nothing started
     cfg.state_dir.mkdir(parents=True, exist_ok=True)
     state_file = cfg.state_dir / "state.json"
-    print(f"neckhead up: broker {p.broker.describe()}, registry {cfg.registry}, data {cfg.data_root}, runs "
-          f"{cfg.runs_root}; one origin at {p.url}/ (state {state_file})", flush=True)
+    print(
+        f"neckhead up: broker {p.broker.describe()}, registry {cfg.registry}, data {cfg.data_root}, runs "
+        f"{cfg.runs_root}; one origin at {p.url}/ (state {state_file})",
+        flush=True,
+    )
     signals = _Signals()
     with tempfile.TemporaryDirectory(prefix="neckhead-up-") as work:
         if p.bootstrap and (code := _bootstrap(p, signals)) is not None:
@@ -125,8 +162,10 @@ def cmd_up(args: argparse.Namespace) -> int:
             print(f"neckhead: error: up: {exc}", file=sys.stderr)
             return 1 if signals.count == 0 else 130
         state.save("ready")
-        sup.say(f"ready in {time.monotonic() - t0:.1f} s: viewer {p.url}/ , dashboard {p.url}/console , APIs "
-                f"{p.url}/api/sim/ , {p.url}/api/console/ , {p.url}/api/inference/ (Ctrl-C stops)")
+        sup.say(
+            f"ready in {time.monotonic() - t0:.1f} s: viewer {p.url}/ , dashboard {p.url}/console , APIs "
+            f"{p.url}/api/sim/ , {p.url}/api/console/ , {p.url}/api/inference/ (Ctrl-C stops)"
+        )
         try:
             sup.watch()
         finally:
@@ -152,8 +191,9 @@ def cmd_bench_stack(args: argparse.Namespace) -> int:
         parse_grid(args.grid)
     except (ValueError, KeyError) as exc:
         raise CliError(f"--grid: {exc}") from exc
-    cfg = StackBenchConfig(rate=args.rate, sessions=args.sessions, phase_s=args.phase_s, grid=args.grid,
-                           plot=args.out.with_suffix(".png"))
+    cfg = StackBenchConfig(
+        rate=args.rate, sessions=args.sessions, phase_s=args.phase_s, grid=args.grid, plot=args.out.with_suffix(".png")
+    )
     result = run_stack_bench(cfg, work_dir=args.out.with_suffix(".work"))
     write_json(args.out, result)
     _print_checks(result["acceptance"])

@@ -37,12 +37,16 @@ class InferenceError(NeckheadError, RuntimeError):
 
 
 class InferenceClient:
-    def __init__(self, base_url: str, model: str, *, version: int | None = None, timeout_s: float = 5.0,
-                 binary: bool = True) -> None:
+    def __init__(
+        self, base_url: str, model: str, *, version: int | None = None, timeout_s: float = 5.0, binary: bool = True
+    ) -> None:
         self.base_url = base_url.rstrip("/")
         self.model, self.version, self.binary = model, version, binary
-        self._http = httpx.Client(base_url=self.base_url, timeout=timeout_s,
-                                  limits=httpx.Limits(max_keepalive_connections=4, keepalive_expiry=4.0))
+        self._http = httpx.Client(
+            base_url=self.base_url,
+            timeout=timeout_s,
+            limits=httpx.Limits(max_keepalive_connections=4, keepalive_expiry=4.0),
+        )
         path = f"/v2/models/{model}" + (f"/versions/{version}" if version is not None else "")
         self._infer_path = f"{path}/infer"
         self._ready_path = f"{path}/ready"
@@ -56,11 +60,13 @@ class InferenceClient:
         try:
             response = self._http.request(method, path, **kwargs)
         except httpx.HTTPError as exc:
-            raise InferenceError(f"cannot reach the inference API at {url}: {type(exc).__name__}: {exc}",
-                                 url=url) from exc
+            raise InferenceError(
+                f"cannot reach the inference API at {url}: {type(exc).__name__}: {exc}", url=url
+            ) from exc
         if response.status_code >= 400:
-            raise InferenceError(f"{method} {url} -> {response.status_code}: {_server_message(response)}",
-                                 response.status_code, url)
+            raise InferenceError(
+                f"{method} {url} -> {response.status_code}: {_server_message(response)}", response.status_code, url
+            )
         return response
 
     def _names(self) -> tuple[str, str]:
@@ -87,16 +93,23 @@ class InferenceClient:
         for entry in listing.get("models", []):
             if entry.get("name") == self.model:
                 if self.version is not None and self.version not in entry.get("loaded_versions", []):
-                    raise InferenceError(f"model {self.model!r} has no loaded version {self.version} (loaded: "
-                                         f"{entry.get('loaded_versions')})", 404, f"{self.base_url}/v1/models")
+                    raise InferenceError(
+                        f"model {self.model!r} has no loaded version {self.version} (loaded: "
+                        f"{entry.get('loaded_versions')})",
+                        404,
+                        f"{self.base_url}/v1/models",
+                    )
                 info: dict[str, Any] = dict(entry)
                 if self.version is not None:
                     info["version"] = self.version
                 self._info = info
                 return info
         served = ", ".join(str(m.get("name")) for m in listing.get("models", []))
-        raise InferenceError(f"model {self.model!r} is not served at {self.base_url} (served: {served})", 404,
-                             f"{self.base_url}/v1/models")
+        raise InferenceError(
+            f"model {self.model!r} is not served at {self.base_url} (served: {served})",
+            404,
+            f"{self.base_url}/v1/models",
+        )
 
     def infer(self, inputs: ArrayLike) -> np.ndarray:
         """Raw network inputs (B, n_in) or (n_in,) -> float32 outputs (B, 72) or (72,), via OIP v2 infer."""
@@ -134,8 +147,9 @@ class InferenceClient:
         body: dict[str, Any] = {"model": self.model, "gaze_error_deg": gaze.tolist(), "activations": acts.tolist()}
         if self.version is not None:
             body["version"] = self.version
-        response = self._request("POST", "/v1/activations", content=json.dumps(body).encode(),
-                                 headers={"Content-Type": "application/json"})
+        response = self._request(
+            "POST", "/v1/activations", content=json.dumps(body).encode(), headers={"Content-Type": "application/json"}
+        )
         return np.asarray(response.json()["activations"], dtype=np.float32)
 
     def close(self) -> None:
@@ -144,8 +158,9 @@ class InferenceClient:
     def __enter__(self) -> InferenceClient:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
 
@@ -169,11 +184,12 @@ def _decode_output(response: httpx.Response) -> np.ndarray:
         shape = [int(d) for d in output["shape"]]
         size = output.get("parameters", {}).get("binary_data_size")
         if size is not None:
-            raw = content[header_len:header_len + int(size)]
+            raw = content[header_len : header_len + int(size)]
             y = np.frombuffer(raw, dtype="<f4").astype(np.float32).reshape(shape)
         else:
             y = np.asarray(output["data"], dtype=np.float32).reshape(shape)
     except (ValueError, KeyError, TypeError) as exc:
-        raise InferenceError(f"unexpected inference response from {response.url}: {exc}", response.status_code,
-                             str(response.url)) from exc
+        raise InferenceError(
+            f"unexpected inference response from {response.url}: {exc}", response.status_code, str(response.url)
+        ) from exc
     return y

@@ -150,12 +150,19 @@ class Console:
                 continue
             live = self.farm.live(str(manifest["job_id"]))
             meta = live.get("meta", {})
-            out[path.name] = {"job_id": manifest["job_id"], "manifest_status": manifest.get("status"),
-                              "state": meta.get("state"), "shards_done": live["shards_done"],
-                              "shards_dead": live["shards_dead"], "running": live["running"],
-                              "queued": meta.get("queued"), "poses_done": live["poses_done"],
-                              "poses_per_s": meta.get("poses_per_s"), "eta_s": meta.get("eta_s"),
-                              "workers_alive": meta.get("workers_alive")}
+            out[path.name] = {
+                "job_id": manifest["job_id"],
+                "manifest_status": manifest.get("status"),
+                "state": meta.get("state"),
+                "shards_done": live["shards_done"],
+                "shards_dead": live["shards_dead"],
+                "running": live["running"],
+                "queued": meta.get("queued"),
+                "poses_done": live["poses_done"],
+                "poses_per_s": meta.get("poses_per_s"),
+                "eta_s": meta.get("eta_s"),
+                "workers_alive": meta.get("workers_alive"),
+            }
         return out
 
     # --- views ---
@@ -189,15 +196,23 @@ class Console:
         metrics = _read_json(run_dir / "metrics.json")
         status = (record or {}).get("status")
         if status is None:
-            status = "done" if (run_dir / "model.json").is_file() else (
-                "stopped" if (run_dir / "checkpoint.pt").is_file() else "unknown")
+            status = (
+                "done"
+                if (run_dir / "model.json").is_file()
+                else ("stopped" if (run_dir / "checkpoint.pt").is_file() else "unknown")
+            )
         last = self.hub.last_train.get(run_id)
-        return {"id": run_id, "run_dir": str(run_dir), "status": status,
-                "attempts": (record or {}).get("attempts"), "error": (record or {}).get("error"),
-                "registered": (record or {}).get("registered"),
-                "cancel_requested": (record or {}).get("cancel_requested", False),
-                "test_rmse": metrics.get("test_rmse") if isinstance(metrics, dict) else None,
-                "last_event": last}
+        return {
+            "id": run_id,
+            "run_dir": str(run_dir),
+            "status": status,
+            "attempts": (record or {}).get("attempts"),
+            "error": (record or {}).get("error"),
+            "registered": (record or {}).get("registered"),
+            "cancel_requested": (record or {}).get("cancel_requested", False),
+            "test_rmse": metrics.get("test_rmse") if isinstance(metrics, dict) else None,
+            "last_event": last,
+        }
 
 
 def _check_admin(console: Console, request: Request) -> None:
@@ -208,8 +223,11 @@ def _check_admin(console: Console, request: Request) -> None:
     challenge = {"WWW-Authenticate": "Bearer"}
     auth, key = request.headers.get("authorization"), request.headers.get("x-api-key")
     if auth is None and key is None:
-        raise ApiError(401, "this action needs the admin key: send 'Authorization: Bearer KEY' or 'X-API-Key: KEY'",
-                       headers=challenge)
+        raise ApiError(
+            401,
+            "this action needs the admin key: send 'Authorization: Bearer KEY' or 'X-API-Key: KEY'",
+            headers=challenge,
+        )
     expected = s.api_key.get_secret_value().encode()
     presented = []
     if auth is not None:
@@ -237,8 +255,12 @@ PLACEHOLDER = """<!doctype html><html><head><meta charset="utf-8"><title>neckhea
 
 def create_app(settings: ConsoleSettings) -> FastAPI:
     console = Console(settings)
-    app = FastAPI(title="neckhead console", version=__version__, lifespan=_lifespan(console),
-                  description="The data farm's and the trainer's dashboard backend.")
+    app = FastAPI(
+        title="neckhead console",
+        version=__version__,
+        lifespan=_lifespan(console),
+        description="The data farm's and the trainer's dashboard backend.",
+    )
     app.state.console = console
     install_error_handlers(app)
 
@@ -251,8 +273,12 @@ def create_app(settings: ConsoleSettings) -> FastAPI:
             wait = buckets.take(request.client.host if request.client else "-")
             if wait > 0:
                 retry = max(1, math.ceil(wait))
-                raise ApiError(429, f"too many actions from this address: at most {rate:g} a second (bursts of "
-                               f"{settings.action_burst}); retry in {retry} s", headers={"Retry-After": str(retry)})
+                raise ApiError(
+                    429,
+                    f"too many actions from this address: at most {rate:g} a second (bursts of "
+                    f"{settings.action_burst}); retry in {retry} s",
+                    headers={"Retry-After": str(retry)},
+                )
         _check_admin(console, request)
 
     guard = [Depends(admin)]
@@ -284,8 +310,13 @@ def _lifespan(console: Console) -> Callable[[FastAPI], contextlib.AbstractAsyncC
 def _add_health_route(app: FastAPI, console: Console) -> None:
     @app.get("/v1/health", tags=["ops"])
     def health() -> dict[str, Any]:
-        return {"status": "ok", "version": __version__, "env": console.settings.env,
-                "broker_url": console.train_settings.describe_broker(), **console.hub.health()}
+        return {
+            "status": "ok",
+            "version": __version__,
+            "env": console.settings.env,
+            "broker_url": console.train_settings.describe_broker(),
+            **console.hub.health(),
+        }
 
 
 # --- datagen jobs ---
@@ -297,8 +328,11 @@ def _add_job_routes(app: FastAPI, console: Console, guard: list[Any]) -> None:
     def list_jobs() -> dict[str, Any]:
         jobs = [console.job(p) for p in console.dataset_dirs()]
         known = {j["id"] for j in jobs}
-        starting = [{"id": name, "process": console.launcher.view(name), "manifest_status": None}
-                    for name in console.launcher.procs if name not in known]
+        starting = [
+            {"id": name, "process": console.launcher.view(name), "manifest_status": None}
+            for name in console.launcher.procs
+            if name not in known
+        ]
         return {"jobs": jobs + starting, "broker": console.hub.broker}
 
     @app.get("/v1/jobs/{job_id}", tags=["jobs"])
@@ -316,8 +350,14 @@ def _add_job_routes(app: FastAPI, console: Console, guard: list[Any]) -> None:
         _require_broker(console)
         settings.data_root.mkdir(parents=True, exist_ok=True)
         proc = console.launcher.start(body.name, out, body.grid, body.model.model_dump() if body.model else None)
-        return {"id": body.name, "out": str(out), "grid": grid.name, "poses": grid.n_poses,
-                "shards": len(grid.shards()), "process": proc.view()}
+        return {
+            "id": body.name,
+            "out": str(out),
+            "grid": grid.name,
+            "poses": grid.n_poses,
+            "shards": len(grid.shards()),
+            "process": proc.view(),
+        }
 
     @app.post("/v1/jobs/{job_id}/resume", tags=["jobs"], status_code=202, dependencies=guard)
     def resume_job(job_id: str) -> dict[str, Any]:
@@ -334,8 +374,12 @@ def _add_job_routes(app: FastAPI, console: Console, guard: list[Any]) -> None:
 def _check_job(console: Console, body: JobIn) -> tuple[GridSpec, Path]:
     """A new job's grid and output directory, or the ApiError that refuses it (nothing changed)."""
     if body.grid not in GRIDS and "=" not in body.grid:
-        raise ApiError(422, f"unknown grid {body.grid!r}: choose {', '.join(sorted(GRIDS))} or an inline "
-                       "head=A:B:S,shoulders=A:B:S,shard=K", field="grid")
+        raise ApiError(
+            422,
+            f"unknown grid {body.grid!r}: choose {', '.join(sorted(GRIDS))} or an inline "
+            "head=A:B:S,shoulders=A:B:S,shard=K",
+            field="grid",
+        )
     try:
         grid = parse_grid(body.grid)
     except (GridError, NeckheadError, ValueError) as exc:
@@ -344,8 +388,11 @@ def _check_job(console: Console, body: JobIn) -> tuple[GridSpec, Path]:
         raise ApiError(422, f"MJCF file not found: {body.model.mjcf}", field="model.mjcf")
     out = console.settings.data_root / body.name
     if out.exists() and any(out.iterdir()):
-        raise ApiError(409, f"{out} already holds data: resume it (POST /v1/jobs/{body.name}/resume) or choose "
-                       "another name", field="name")
+        raise ApiError(
+            409,
+            f"{out} already holds data: resume it (POST /v1/jobs/{body.name}/resume) or choose another name",
+            field="name",
+        )
     if console.launcher.running(body.name):
         raise ApiError(409, f"job {body.name} is already starting", field="name")
     return grid, out
@@ -366,8 +413,11 @@ def _add_run_routes(app: FastAPI, console: Console, guard: list[Any]) -> None:
         record = console.record(run_id)
         run_dir = console.run_dir_of(run_id, record)
         if record is None and not run_dir.is_dir():
-            raise ApiError(404, f"no run {run_id!r} (not in the queue's records, not under "
-                           f"{console.settings.runs_root})", field="id")
+            raise ApiError(
+                404,
+                f"no run {run_id!r} (not in the queue's records, not under {console.settings.runs_root})",
+                field="id",
+            )
         return _run_detail(console, run_id, run_dir, record)
 
     @app.post("/v1/runs", tags=["runs"], status_code=202, dependencies=guard)
@@ -413,11 +463,17 @@ def _run_detail(console: Console, run_id: str, run_dir: Path, record: dict[str, 
     history = [e for e in events if e.get("event") == "epoch"]
     phase = next((e.get("phase") for e in reversed(events) if e.get("phase")), None)
     config = _read_json(run_dir / "config.json")
-    return {**console.run_summary(run_id, run_dir, record), "record": record, "phase": phase,
-            "config": (config or {}).get("config") if isinstance(config, dict) else (record or {}).get("config"),
-            "dataset": (config or {}).get("dataset") if isinstance(config, dict) else (record or {}).get("data"),
-            "history": history, "events": events[-50:], "metrics": _read_json(run_dir / "metrics.json"),
-            "card": _read_json(run_dir / "model.json")}
+    return {
+        **console.run_summary(run_id, run_dir, record),
+        "record": record,
+        "phase": phase,
+        "config": (config or {}).get("config") if isinstance(config, dict) else (record or {}).get("config"),
+        "dataset": (config or {}).get("dataset") if isinstance(config, dict) else (record or {}).get("data"),
+        "history": history,
+        "events": events[-50:],
+        "metrics": _read_json(run_dir / "metrics.json"),
+        "card": _read_json(run_dir / "model.json"),
+    }
 
 
 def _run_request(console: Console, body: RunIn) -> RunRequest:
@@ -438,15 +494,18 @@ def _run_request(console: Console, body: RunIn) -> RunRequest:
     run_dir = settings.runs_root / body.id
     holds = run_dir.is_dir() and any(run_dir.iterdir())
     if holds and not body.resume:
-        raise ApiError(409, f"run {body.id} exists: pass resume: true to continue it, or choose another id",
-                       field="id")
+        raise ApiError(409, f"run {body.id} exists: pass resume: true to continue it, or choose another id", field="id")
     if body.resume and not (run_dir / "checkpoint.pt").is_file():
         raise ApiError(409, f"resume: run {body.id} has no checkpoint to continue from", field="resume")
     _require_broker(console)
-    return RunRequest(run_dir=str(run_dir.resolve()), data=str(data.resolve()), config=config,
-                      verify_data=body.verify_data,
-                      register_dir=str(settings.registry_dir.resolve()) if body.register_as else None,
-                      register_name=body.register_as.name if body.register_as else None)
+    return RunRequest(
+        run_dir=str(run_dir.resolve()),
+        data=str(data.resolve()),
+        config=config,
+        verify_data=body.verify_data,
+        register_dir=str(settings.registry_dir.resolve()) if body.register_as else None,
+        register_name=body.register_as.name if body.register_as else None,
+    )
 
 
 # --- models ---
@@ -475,11 +534,22 @@ def _model_entry(registry: Registry, name: str, served: dict[str, int | None]) -
         promoted = registry.promoted(name)
     except RegistryError as exc:
         return {"name": name, "error": str(exc)}
-    return {"name": name, "promoted": promoted, "served": served.get(name),
-            "versions": [{"version": v.version, "arch": v.card.get("arch"),
-                          "preset": v.card.get("preset"), "created_utc": v.card.get("created_utc"),
-                          "metrics": v.card.get("metrics", {}),
-                          "dataset": v.card.get("dataset", {}).get("id")} for v in versions]}
+    return {
+        "name": name,
+        "promoted": promoted,
+        "served": served.get(name),
+        "versions": [
+            {
+                "version": v.version,
+                "arch": v.card.get("arch"),
+                "preset": v.card.get("preset"),
+                "created_utc": v.card.get("created_utc"),
+                "metrics": v.card.get("metrics", {}),
+                "dataset": v.card.get("dataset", {}).get("id"),
+            }
+            for v in versions
+        ],
+    }
 
 
 def _check_promotion(console: Console, name: str, version: int | None) -> None:
@@ -492,8 +562,9 @@ def _check_promotion(console: Console, name: str, version: int | None) -> None:
     if not numbers:
         raise ApiError(404, f"no model {name!r} in the registry at {registry_dir}", field="name")
     if version is not None and version not in numbers:
-        raise ApiError(404, f"model {name!r} has no v{version} (versions: "
-                       f"{', '.join(f'v{n}' for n in numbers)})", field="version")
+        raise ApiError(
+            404, f"model {name!r} has no v{version} (versions: {', '.join(f'v{n}' for n in numbers)})", field="version"
+        )
 
 
 async def _forward_promotion(console: Console, name: str, version: int | None, forwarded: str | None) -> Any:
@@ -519,8 +590,11 @@ async def _forward_promotion(console: Console, name: str, version: int | None, f
         payload = {"detail": upstream.text[:500]}
     if upstream.status_code >= 400:
         status = upstream.status_code if upstream.status_code < 500 else 502
-        raise ApiError(status, f"the inference API refused the promotion: {payload.get('detail', payload)}",
-                       field="version" if upstream.status_code in (404, 409) else None)
+        raise ApiError(
+            status,
+            f"the inference API refused the promotion: {payload.get('detail', payload)}",
+            field="version" if upstream.status_code in (404, 409) else None,
+        )
     return payload
 
 
@@ -536,8 +610,10 @@ def _add_worker_route(app: FastAPI, console: Console) -> None:
             train = console.runs.workers()
         except (redis.RedisError, OSError) as exc:
             return {**out, "error": str(exc)}
-        out["queues"] = {"datagen": {"alive": len(datagen), "workers": datagen},
-                         "train": {"alive": len(train), "workers": train}}
+        out["queues"] = {
+            "datagen": {"alive": len(datagen), "workers": datagen},
+            "train": {"alive": len(train), "workers": train},
+        }
         return out
 
 
@@ -547,8 +623,11 @@ def _add_events_route(app: FastAPI, console: Console) -> None:
     async def events(request: Request) -> StreamingResponse:
         hub = console.hub
         sub = hub.subscribe()
-        return StreamingResponse(_event_stream(hub, sub, request), media_type="text/event-stream",
-                                 headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+        return StreamingResponse(
+            _event_stream(hub, sub, request),
+            media_type="text/event-stream",
+            headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+        )
 
 
 async def _event_stream(hub: Hub, sub: Subscriber, request: Request) -> AsyncIterator[str]:
@@ -576,8 +655,12 @@ async def _event_stream(hub: Hub, sub: Subscriber, request: Request) -> AsyncIte
 
 def _require_broker(console: Console) -> None:
     if console.hub.broker == "down":
-        raise ApiError(503, f"the broker at {console.train_settings.describe_broker()} is unreachable; nothing was "
-                       "changed: retry once GET /v1/health says broker up", headers={"Retry-After": "2"})
+        raise ApiError(
+            503,
+            f"the broker at {console.train_settings.describe_broker()} is unreachable; nothing was "
+            "changed: retry once GET /v1/health says broker up",
+            headers={"Retry-After": "2"},
+        )
 
 
 async def _served(console: Console) -> tuple[dict[str, int | None], dict[str, Any]]:
@@ -588,8 +671,9 @@ async def _served(console: Console) -> tuple[dict[str, int | None], dict[str, An
         body = response.json()
     except (httpx.HTTPError, ValueError) as exc:
         return {}, {"url": console.settings.inference_url, "status": "down", "error": str(exc)}
-    served: dict[str, int | None] = {str(m.get("name")): m.get("version") for m in body.get("models", [])
-                                     if isinstance(m, dict)}
+    served: dict[str, int | None] = {
+        str(m.get("name")): m.get("version") for m in body.get("models", []) if isinstance(m, dict)
+    }
     return served, {"url": console.settings.inference_url, "status": "up", "default": body.get("default")}
 
 

@@ -19,20 +19,33 @@ log = logging.getLogger("neckhead.console")
 class ApiError(Exception):
     """An HTTP error naming what is wrong (`field`: the request field at fault, when one is)."""
 
-    def __init__(self, status: int, detail: str, *, field: str | None = None,
-                 headers: dict[str, str] | None = None, extra: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        status: int,
+        detail: str,
+        *,
+        field: str | None = None,
+        headers: dict[str, str] | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> None:
         super().__init__(detail)
         self.status, self.detail, self.field, self.headers, self.extra = status, detail, field, headers, extra or {}
 
 
-def problem(path: str, status: int, detail: str, *, field: str | None = None,
-            headers: dict[str, str] | None = None, extra: dict[str, Any] | None = None) -> Response:
+def problem(
+    path: str,
+    status: int,
+    detail: str,
+    *,
+    field: str | None = None,
+    headers: dict[str, str] | None = None,
+    extra: dict[str, Any] | None = None,
+) -> Response:
     try:
         title = HTTPStatus(status).phrase
     except ValueError:
         title = "Error"
-    body: dict[str, Any] = {"type": "about:blank", "title": title, "status": status, "detail": detail,
-                            "instance": path}
+    body: dict[str, Any] = {"type": "about:blank", "title": title, "status": status, "detail": detail, "instance": path}
     if field is not None:
         body["field"] = field
     body.update(extra or {})

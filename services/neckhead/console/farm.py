@@ -31,8 +31,11 @@ class FarmReader:
     def __init__(self, broker_url: str | None, embedded_dir: Path) -> None:
         self.broker_url = broker_url
         self.sqlite_path = embedded_dir / "progress.sqlite"
-        self.r = redis.Redis.from_url(broker_url, socket_connect_timeout=1.0, socket_timeout=2.0,
-                                      decode_responses=True) if broker_url else None
+        self.r = (
+            redis.Redis.from_url(broker_url, socket_connect_timeout=1.0, socket_timeout=2.0, decode_responses=True)
+            if broker_url
+            else None
+        )
 
     def _db(self) -> sqlite3.Connection | None:
         if not self.sqlite_path.is_file():
@@ -51,8 +54,14 @@ class FarmReader:
             pipe.hgetall(_k(job_id, "errors"))
             pipe.hgetall(_k(job_id, "meta"))
             done, dead, running, poses, errors, meta = pipe.execute()
-            return {"shards_done": int(done), "shards_dead": int(dead), "running": int(running),
-                    "poses_done": int(poses or 0), "errors": dict(errors), "meta": dict(meta)}
+            return {
+                "shards_done": int(done),
+                "shards_dead": int(dead),
+                "running": int(running),
+                "poses_done": int(poses or 0),
+                "errors": dict(errors),
+                "meta": dict(meta),
+            }
         db = self._db()
         if db is None:
             return {"shards_done": 0, "shards_dead": 0, "running": 0, "poses_done": 0, "errors": {}, "meta": {}}
@@ -64,8 +73,14 @@ class FarmReader:
             errors = {str(s): e for s, e in q("SELECT shard, error FROM errors WHERE job = ?", (job_id,))}
             meta = {str(k): str(v) for k, v in q("SELECT key, value FROM meta WHERE job = ?", (job_id,))}
         db.close()
-        return {"shards_done": int(done), "shards_dead": int(dead), "running": int(running), "poses_done": int(poses),
-                "errors": errors, "meta": meta}
+        return {
+            "shards_done": int(done),
+            "shards_dead": int(dead),
+            "running": int(running),
+            "poses_done": int(poses),
+            "errors": errors,
+            "meta": meta,
+        }
 
     def workers(self) -> list[str]:
         """The data farm's pool processes that heartbeat (host:pid)."""
@@ -99,12 +114,21 @@ def dataset_summary(path: Path) -> dict[str, Any] | None:
     grid = manifest.get("grid", {})
     committed = mf.committed_shards(storage, job_id)
     dead = {s: d for s, d in mf.dead_letters(storage, job_id).items() if s not in committed}
-    return {"id": path.name, "job_id": job_id, "out": str(path), "grid": grid.get("name"),
-            "manifest_status": manifest.get("status"), "shards": grid.get("n_shards"),
-            "shards_committed": len(committed), "poses": grid.get("n_poses"),
-            "poses_committed": sum(int(r.get("poses", 0)) for r in committed.values()),
-            "dead_letters": [{"shard_id": s, "reason": d.get("reason"), "error": d.get("error"),
-                              "attempts": d.get("attempts")} for s, d in sorted(dead.items())]}
+    return {
+        "id": path.name,
+        "job_id": job_id,
+        "out": str(path),
+        "grid": grid.get("name"),
+        "manifest_status": manifest.get("status"),
+        "shards": grid.get("n_shards"),
+        "shards_committed": len(committed),
+        "poses": grid.get("n_poses"),
+        "poses_committed": sum(int(r.get("poses", 0)) for r in committed.values()),
+        "dead_letters": [
+            {"shard_id": s, "reason": d.get("reason"), "error": d.get("error"), "attempts": d.get("attempts")}
+            for s, d in sorted(dead.items())
+        ],
+    }
 
 
 def job_view(summary: dict[str, Any], live: dict[str, Any] | None, workers_alive: int | None) -> dict[str, Any]:
@@ -116,10 +140,15 @@ def job_view(summary: dict[str, Any], live: dict[str, Any] | None, workers_alive
     meta = live.get("meta", {})
     out["farm"] = {
         "state": meta.get("state") or ("complete" if summary.get("manifest_status") == "complete" else "idle"),
-        "shards_done": live["shards_done"], "shards_dead": live["shards_dead"], "running": live["running"],
-        "queued": int(_number(meta.get("queued")) or 0), "poses_done": live["poses_done"],
-        "poses_per_s": _number(meta.get("poses_per_s")), "eta_s": _number(meta.get("eta_s")),
-        "workers_alive": workers_alive, "updated_at": _number(meta.get("updated_at")),
+        "shards_done": live["shards_done"],
+        "shards_dead": live["shards_dead"],
+        "running": live["running"],
+        "queued": int(_number(meta.get("queued")) or 0),
+        "poses_done": live["poses_done"],
+        "poses_per_s": _number(meta.get("poses_per_s")),
+        "eta_s": _number(meta.get("eta_s")),
+        "workers_alive": workers_alive,
+        "updated_at": _number(meta.get("updated_at")),
         "errors": live.get("errors", {}),
     }
     return out

@@ -62,8 +62,13 @@ class Subscriber:
 
 
 class Hub:
-    def __init__(self, settings: ConsoleSettings, run_dirs: Callable[[], list[Path]],
-                 run_records: Callable[[], list[dict[str, Any]]], job_figures: Callable[[], dict[str, Any]]) -> None:
+    def __init__(
+        self,
+        settings: ConsoleSettings,
+        run_dirs: Callable[[], list[Path]],
+        run_records: Callable[[], list[dict[str, Any]]],
+        job_figures: Callable[[], dict[str, Any]],
+    ) -> None:
         self.settings = settings
         self.run_dirs, self.run_records, self.job_figures = run_dirs, run_records, job_figures
         self.subscribers: set[Subscriber] = set()
@@ -74,8 +79,14 @@ class Hub:
         self.offsets: dict[Path, int] = {}
         self.pending: dict[Path, bytes] = {}
         self.next_id = 0
-        self.stats = {"from_channel": 0, "from_files": 0, "duplicates": 0, "sent": 0, "reconnects": 0,
-                      "overflowed_clients": 0}
+        self.stats = {
+            "from_channel": 0,
+            "from_files": 0,
+            "duplicates": 0,
+            "sent": 0,
+            "reconnects": 0,
+            "overflowed_clients": 0,
+        }
         self.last_train: dict[str, dict[str, Any]] = {}
         self._statuses: dict[str, Any] = {}
         self._jobs: dict[str, Any] = {}
@@ -130,8 +141,12 @@ class Hub:
     # --- trainer events ---
     def deliver(self, event: dict[str, Any], source: str) -> bool:
         run, session, seq = event.get("run"), event.get("session"), event.get("seq")
-        if (isinstance(run, str) and isinstance(session, str) and isinstance(seq, int)
-                and not self.seen.setdefault((run, session), SeqSet()).add(seq)):
+        if (
+            isinstance(run, str)
+            and isinstance(session, str)
+            and isinstance(seq, int)
+            and not self.seen.setdefault((run, session), SeqSet()).add(seq)
+        ):
             self.stats["duplicates"] += 1
             return False
         self.stats["from_channel" if source == "channel" else "from_files"] += 1
@@ -245,9 +260,22 @@ class Hub:
                         state = (record.get("status"), record.get("attempts"), record.get("cancel_requested"))
                         if isinstance(key, str) and self._statuses.get(key) != state:
                             self._statuses[key] = state
-                            self.broadcast("run", {k: record.get(k) for k in (
-                                "id", "status", "attempts", "error", "registered", "cancel_requested", "worker",
-                                "updated_at")})
+                            self.broadcast(
+                                "run",
+                                {
+                                    k: record.get(k)
+                                    for k in (
+                                        "id",
+                                        "status",
+                                        "attempts",
+                                        "error",
+                                        "registered",
+                                        "cancel_requested",
+                                        "worker",
+                                        "updated_at",
+                                    )
+                                },
+                            )
                     jobs = await anyio.to_thread.run_sync(self.job_figures)
                     for job_id, figures in jobs.items():
                         if self._jobs.get(job_id) != figures:

@@ -25,8 +25,14 @@ class JobProcess:
 
     def view(self) -> dict[str, Any]:
         code = self.proc.poll()
-        return {"action": self.action, "pid": self.proc.pid, "state": "running" if code is None else "exited",
-                "exit_code": code, "log": str(self.log_path), "started_at": round(self.started_at, 3)}
+        return {
+            "action": self.action,
+            "pid": self.proc.pid,
+            "state": "running" if code is None else "exited",
+            "exit_code": code,
+            "log": str(self.log_path),
+            "started_at": round(self.started_at, 3),
+        }
 
 
 class JobLauncher:
@@ -50,8 +56,14 @@ class JobLauncher:
         logs.mkdir(parents=True, exist_ok=True)
         log_path = logs / f"{job}-{action}-{int(time.time())}.log"
         with open(log_path, "ab") as log:
-            proc = subprocess.Popen([sys.executable, "-m", "neckhead.cli", *argv], env=self._env(), stdout=log,
-                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "neckhead.cli", *argv],
+                env=self._env(),
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )
         record = JobProcess(job, action, proc, log_path, time.time())
         self.procs[job] = record
         return record

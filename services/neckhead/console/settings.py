@@ -50,11 +50,15 @@ class ConsoleSettings(BaseSettings):
         if self.env != "dev":
             key = self.api_key.get_secret_value() if self.api_key is not None else ""
             if not key.strip():
-                raise ValueError(f"NECKHEAD_API_KEY must be set when NECKHEAD_ENV={self.env} (the console's actions "
-                                 "need it); only NECKHEAD_ENV=dev may run without one")
+                raise ValueError(
+                    f"NECKHEAD_API_KEY must be set when NECKHEAD_ENV={self.env} (the console's actions "
+                    "need it); only NECKHEAD_ENV=dev may run without one"
+                )
             if len(key) < MIN_API_KEY_CHARS:
-                raise ValueError(f"NECKHEAD_API_KEY is too weak for NECKHEAD_ENV={self.env}: use at least "
-                                 f"{MIN_API_KEY_CHARS} random characters")
+                raise ValueError(
+                    f"NECKHEAD_API_KEY is too weak for NECKHEAD_ENV={self.env}: use at least "
+                    f"{MIN_API_KEY_CHARS} random characters"
+                )
         if self.broker_url is not None and urlsplit(self.broker_url).scheme not in ("redis", "rediss"):
             raise ValueError("broker_url must be redis:// or rediss://; unset it for the embedded broker")
         if urlsplit(self.inference_url).scheme not in ("http", "https"):

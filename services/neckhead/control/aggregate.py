@@ -57,8 +57,9 @@ class AggregateSettings:
         if self.rounds < 1 or self.scenarios_per_round < 1 or self.epochs < 1:
             raise ValueError("rounds, scenarios_per_round and epochs must be >= 1")
         if self.heldout_scenarios < 0 or self.scenarios_per_round + self.heldout_scenarios > _SEED_STRIDE:
-            raise ValueError(f"heldout_scenarios must be >= 0, and scenarios_per_round + heldout_scenarios at most "
-                             f"{_SEED_STRIDE}")
+            raise ValueError(
+                f"heldout_scenarios must be >= 0, and scenarios_per_round + heldout_scenarios at most {_SEED_STRIDE}"
+            )
         if not 1.0 <= self.scenario_duration_s <= 600.0:
             raise ValueError(f"scenario_duration_s must be in [1, 600], got {self.scenario_duration_s}")
         if not 0.0 < self.lr < 1.0 or not 0.0 <= self.static_fraction < 1.0:
@@ -75,9 +76,16 @@ class AggregationResult:
     wall_s: float
 
 
-def collect(model: NeckModel, model_dir: Path, seeds: list[int], settings: AggregateSettings,
-            log: Callable[[str], None] | None = None, *, what: str = "rollout",
-            require_states: bool = True) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
+def collect(
+    model: NeckModel,
+    model_dir: Path,
+    seeds: list[int],
+    settings: AggregateSettings,
+    log: Callable[[str], None] | None = None,
+    *,
+    what: str = "rollout",
+    require_states: bool = True,
+) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
     """Roll the model out on one random scenario per seed; (inputs, labels, per-rollout figures).
 
     No states at all is a ControllerError, unless `require_states` is False: then (0, 0)-shaped arrays.
@@ -95,12 +103,20 @@ def collect(model: NeckModel, model_dir: Path, seeds: list[int], settings: Aggre
             xs.append(np.concatenate([controller.network_input(o) for o in rollout.observations[:n]]))
             ys.append(np.asarray(rollout.labels[:n], dtype=np.float32))
         met = rollout_metrics(rollout, scenario)
-        runs.append({"seed": seed, "head_error_rms_deg": met["head_error_deg"]["rms"],
-                     "collapsed": rollout.collapsed, "states": len(rollout.observations)})
+        runs.append(
+            {
+                "seed": seed,
+                "head_error_rms_deg": met["head_error_deg"]["rms"],
+                "collapsed": rollout.collapsed,
+                "states": len(rollout.observations),
+            }
+        )
         if log is not None:
-            log(f"  {what} {len(runs)}/{len(seeds)} (seed {seed}): head error RMS "
+            log(
+                f"  {what} {len(runs)}/{len(seeds)} (seed {seed}): head error RMS "
                 f"{_fmt(met['head_error_deg']['rms'])} deg{', collapsed' if rollout.collapsed else ''}, "
-                f"{len(rollout.observations)} states")
+                f"{len(rollout.observations)} states"
+            )
     if not xs:
         if not require_states:
             return np.empty((0, 0), np.float32), np.empty((0, 0), np.float32), runs
@@ -108,8 +124,9 @@ def collect(model: NeckModel, model_dir: Path, seeds: list[int], settings: Aggre
     return np.concatenate(xs), np.concatenate(ys), runs
 
 
-def aggregate(run_dir: Path, data_url: str, model: NeckModel, settings: AggregateSettings,
-              log: Callable[[str], None] = print) -> AggregationResult:
+def aggregate(
+    run_dir: Path, data_url: str, model: NeckModel, settings: AggregateSettings, log: Callable[[str], None] = print
+) -> AggregationResult:
     """Run the rounds after training; returns the final model directory (RUN/aggregated)."""
     from neckhead.trainer.finetune import fine_tune_on_states
 
@@ -126,32 +143,52 @@ def aggregate(run_dir: Path, data_url: str, model: NeckModel, settings: Aggregat
         all_x.append(x)
         all_y.append(y)
         heldout_seeds = [base + settings.scenarios_per_round + j for j in range(settings.heldout_scenarios)]
-        hx, hy, heldout_runs = (collect(model, current, heldout_seeds, settings, log, what="held-out rollout",
-                                        require_states=False) if heldout_seeds
-                                else (np.empty((0, 0), np.float32), np.empty((0, 0), np.float32), []))
+        hx, hy, heldout_runs = (
+            collect(model, current, heldout_seeds, settings, log, what="held-out rollout", require_states=False)
+            if heldout_seeds
+            else (np.empty((0, 0), np.float32), np.empty((0, 0), np.float32), [])
+        )
         rollout_s = time.perf_counter() - r0
         out_dir = run_dir / "aggregate" / f"round-{k}"
         if out_dir.exists():
             shutil.rmtree(out_dir)
-        result = fine_tune_on_states(current, data_url, np.concatenate(all_x), np.concatenate(all_y), out_dir,
-                                     epochs=settings.epochs, lr=settings.lr, static_fraction=settings.static_fraction,
-                                     heldout=(hx, hy) if len(hx) else None)
+        result = fine_tune_on_states(
+            current,
+            data_url,
+            np.concatenate(all_x),
+            np.concatenate(all_y),
+            out_dir,
+            epochs=settings.epochs,
+            lr=settings.lr,
+            static_fraction=settings.static_fraction,
+            heldout=(hx, hy) if len(hx) else None,
+        )
         errors = [r["head_error_rms_deg"] for r in runs if r["head_error_rms_deg"] is not None]
         record: AggregationRound = {
-            "round": k, "parent": str(current), "new_states": len(x), "total_states": sum(map(len, all_x)),
-            "rollouts": runs, "rollout_head_error_rms_deg_mean": float(np.mean(errors)) if errors else None,
-            "rollouts_collapsed": sum(r["collapsed"] for r in runs), "states_mse": result.metrics["states_mse"],
-            "test_rmse": result.metrics["test_rmse"], "rollout_s": rollout_s,
+            "round": k,
+            "parent": str(current),
+            "new_states": len(x),
+            "total_states": sum(map(len, all_x)),
+            "rollouts": runs,
+            "rollout_head_error_rms_deg_mean": float(np.mean(errors)) if errors else None,
+            "rollouts_collapsed": sum(r["collapsed"] for r in runs),
+            "states_mse": result.metrics["states_mse"],
+            "test_rmse": result.metrics["test_rmse"],
+            "rollout_s": rollout_s,
             "finetune_s": time.perf_counter() - r0 - rollout_s,
-            "heldout_states": len(hx), "heldout_states_mse": result.metrics.get("heldout_states_mse"),
-            "heldout_rollouts": heldout_runs}
+            "heldout_states": len(hx),
+            "heldout_states_mse": result.metrics.get("heldout_states_mse"),
+            "heldout_rollouts": heldout_runs,
+        }
         rounds.append(record)
         _record_rounds(out_dir, rounds, settings)
-        log(f"aggregate round {k}/{settings.rounds}: {len(x)} new states ({record['total_states']} in all), "
+        log(
+            f"aggregate round {k}/{settings.rounds}: {len(x)} new states ({record['total_states']} in all), "
             f"rollout head error RMS {_fmt(record['rollout_head_error_rms_deg_mean'])} deg, "
             f"{record['rollouts_collapsed']} collapsed; fine-tuned: states MSE {_fmt_mse(record['states_mse'])} "
             f"train, {_fmt_mse(record['heldout_states_mse'])} held-out ({len(hx)} states), "
-            f"static test RMSE {record['test_rmse']:.4f}")
+            f"static test RMSE {record['test_rmse']:.4f}"
+        )
         current = out_dir
     final = run_dir / "aggregated"
     if final.exists():

@@ -54,19 +54,27 @@ class NetworkFacts:
 
     @classmethod
     def from_card(cls, card: ModelCard) -> NetworkFacts:
-        return cls(name=card["name"], arch=card["arch"], anatomy_hash=card["anatomy_hash"],
-                   input_columns=tuple(card["inputs"][0]["columns"]),
-                   output_columns=tuple(card["outputs"][0]["columns"]), onnx_sha256=card["onnx"]["sha256"],
-                   dataset_id=card["dataset"]["id"], aggregation_rounds=len(card["training"].get("aggregation", [])))
+        return cls(
+            name=card["name"],
+            arch=card["arch"],
+            anatomy_hash=card["anatomy_hash"],
+            input_columns=tuple(card["inputs"][0]["columns"]),
+            output_columns=tuple(card["outputs"][0]["columns"]),
+            onnx_sha256=card["onnx"]["sha256"],
+            dataset_id=card["dataset"]["id"],
+            aggregation_rounds=len(card["training"].get("aggregation", [])),
+        )
 
 
 def check_card_fits(card: ModelCard | NetworkFacts, model: NeckModel, source: str) -> None:
     """Refuse a model card whose anatomy, muscle order or input columns do not belong to `model`."""
     facts = card if isinstance(card, NetworkFacts) else NetworkFacts.from_card(card)
     if facts.anatomy_hash != model.anatomy_hash:
-        raise ControllerError(f"{source}: model card anatomy_hash {facts.anatomy_hash[:12]}... does not match "
-                              f"the simulated model {model.name!r} ({model.anatomy_hash[:12]}...): the network was "
-                              "trained on another anatomy")
+        raise ControllerError(
+            f"{source}: model card anatomy_hash {facts.anatomy_hash[:12]}... does not match "
+            f"the simulated model {model.name!r} ({model.anatomy_hash[:12]}...): the network was "
+            "trained on another anatomy"
+        )
     arch = facts.arch
     if arch not in PAIR_INPUTS:
         raise ControllerError(f"{source}: unknown arch {arch!r} in the model card")
@@ -97,8 +105,7 @@ _Infer = Callable[[np.ndarray], np.ndarray]
 class NetworkController:
     """A trained network as the voluntary controller; `infer` maps (1, n_in) float32 to (1, n_muscles)."""
 
-    def __init__(self, card: ModelCard | NetworkFacts, infer: _Infer, model: NeckModel, source: str,
-                 kind: str) -> None:
+    def __init__(self, card: ModelCard | NetworkFacts, infer: _Infer, model: NeckModel, source: str, kind: str) -> None:
         self.facts = card if isinstance(card, NetworkFacts) else NetworkFacts.from_card(card)
         check_card_fits(self.facts, model, source)
         self.arch: str = self.facts.arch
@@ -124,9 +131,15 @@ class NetworkController:
         return out
 
     def describe(self) -> dict[str, Any]:
-        return {"name": self.name, "kind": self._kind, "arch": self.arch, "source": self._source,
-                "onnx_sha256": self.facts.onnx_sha256, "dataset": self.facts.dataset_id,
-                "aggregation_rounds": self.facts.aggregation_rounds}
+        return {
+            "name": self.name,
+            "kind": self._kind,
+            "arch": self.arch,
+            "source": self._source,
+            "onnx_sha256": self.facts.onnx_sha256,
+            "dataset": self.facts.dataset_id,
+            "aggregation_rounds": self.facts.aggregation_rounds,
+        }
 
 
 def onnx_controller(ref: str | Path, model: NeckModel, *, threads: int = 1) -> NetworkController:
@@ -173,11 +186,16 @@ def api_controller(url: str, model: NeckModel, *, timeout_s: float = 5.0) -> Net
     missing = [k for k in ("arch", "anatomy_hash", "input_columns", "output_columns") if k not in info]
     if missing:
         raise ControllerError(f"{url}: the server's model listing lacks {', '.join(missing)}")
-    facts = NetworkFacts(name=str(info.get("name", name)), arch=str(info["arch"]),
-                         anatomy_hash=str(info["anatomy_hash"]), input_columns=tuple(info["input_columns"]),
-                         output_columns=tuple(info["output_columns"]), onnx_sha256=str(info.get("sha256", "")),
-                         dataset_id=str(info.get("dataset_id", "")),
-                         aggregation_rounds=int(info.get("aggregation_rounds", 0) or 0))
+    facts = NetworkFacts(
+        name=str(info.get("name", name)),
+        arch=str(info["arch"]),
+        anatomy_hash=str(info["anatomy_hash"]),
+        input_columns=tuple(info["input_columns"]),
+        output_columns=tuple(info["output_columns"]),
+        onnx_sha256=str(info.get("sha256", "")),
+        dataset_id=str(info.get("dataset_id", "")),
+        aggregation_rounds=int(info.get("aggregation_rounds", 0) or 0),
+    )
 
     def infer(x: np.ndarray) -> np.ndarray:
         try:
@@ -198,4 +216,3 @@ def build_controller(spec: str, model: NeckModel, *, api_timeout_s: float = 5.0)
     if spec.startswith(("http://", "https://")):
         return api_controller(spec, model, timeout_s=api_timeout_s)
     return onnx_controller(spec, model)
-

@@ -90,8 +90,9 @@ def _stats(values: np.ndarray) -> ErrorStats:
     return {"rms": float(np.sqrt(np.mean(v**2))), "p95": float(np.percentile(v, 95)), "max": float(v.max())}
 
 
-def settle_times(t_s: np.ndarray, error_deg: np.ndarray, steps_s: tuple[float, ...], end_s: float,
-                 settle_deg: float = SETTLE_DEG) -> list[float | None]:
+def settle_times(
+    t_s: np.ndarray, error_deg: np.ndarray, steps_s: tuple[float, ...], end_s: float, settle_deg: float = SETTLE_DEG
+) -> list[float | None]:
     """Per step: seconds until the error is below `settle_deg` for good (until the next step); None if never."""
     out: list[float | None] = []
     if not steps_s:
@@ -129,8 +130,15 @@ def rollout_metrics(rollout: Rollout, scenario: Scenario) -> EvalMetrics:
             continue
         dominant = np.asarray(EXPRESSIONS)[np.argmax(rollout.face[window], axis=1)]
         share = float(np.mean(dominant == want))
-        face.append({"t0_s": t0, "t1_s": t1, "expected": want, "share": share,
-                     "dominant": max(set(dominant.tolist()), key=dominant.tolist().count)})
+        face.append(
+            {
+                "t0_s": t0,
+                "t1_s": t1,
+                "expected": want,
+                "share": share,
+                "dominant": max(set(dominant.tolist()), key=dominant.tolist().count),
+            }
+        )
     wall = max(rollout.wall_s, 1e-9)
     return {
         "scenario": scenario.name,
@@ -140,14 +148,21 @@ def rollout_metrics(rollout: Rollout, scenario: Scenario) -> EvalMetrics:
         "gaze_error_deg": _stats(gaze[~rollout.saccade]),
         "gaze_error_all_ticks_deg": _stats(gaze),
         "hold_head_error_deg": _stats(head[~transient]),
-        "steps": {"count": len(steps), "times_s": list(steps), "settle_s": settle, "settle_deg": SETTLE_DEG,
-                  "max_settle_s": max(settled) if len(settled) == len(settle) and settled else None,
-                  "all_settled": all(s is not None for s in settle)},
+        "steps": {
+            "count": len(steps),
+            "times_s": list(steps),
+            "settle_s": settle,
+            "settle_deg": SETTLE_DEG,
+            "max_settle_s": max(settled) if len(settled) == len(settle) and settled else None,
+            "all_settled": all(s is not None for s in settle),
+        },
         "face": face,
-        "shoulders_deg": {"pitch_min": _finite_or_none(np.min(rollout.shoulder_deg[:, 0])),
-                          "pitch_max": _finite_or_none(np.max(rollout.shoulder_deg[:, 0])),
-                          "roll_min": _finite_or_none(np.min(rollout.shoulder_deg[:, 1])),
-                          "roll_max": _finite_or_none(np.max(rollout.shoulder_deg[:, 1]))},
+        "shoulders_deg": {
+            "pitch_min": _finite_or_none(np.min(rollout.shoulder_deg[:, 0])),
+            "pitch_max": _finite_or_none(np.max(rollout.shoulder_deg[:, 0])),
+            "roll_min": _finite_or_none(np.min(rollout.shoulder_deg[:, 1])),
+            "roll_max": _finite_or_none(np.max(rollout.shoulder_deg[:, 1])),
+        },
         "collapsed": rollout.collapsed,
         "collapse_time_s": rollout.collapse_time_s,
         "collapse_reason": rollout.collapse_reason or None,
@@ -162,8 +177,9 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(float(x)) else None
 
 
-def loop_settings_for(controller: VoluntaryController, settings: LoopSettings, scenario: Scenario,
-                      setpoint: str | None = None) -> LoopSettings:
+def loop_settings_for(
+    controller: VoluntaryController, settings: LoopSettings, scenario: Scenario, setpoint: str | None = None
+) -> LoopSettings:
     """The scenario's physics step if it names one, and the controller's preferred setpoint unless one is given."""
     changes: dict[str, Any] = {}
     if scenario.dt_s is not None:
@@ -176,8 +192,12 @@ def loop_settings_for(controller: VoluntaryController, settings: LoopSettings, s
     return replace(settings, **changes) if changes else settings
 
 
-def evaluate(model: NeckModel, controller: VoluntaryController, scenario: Scenario, settings: LoopSettings,
-             ) -> tuple[dict[str, Any], Rollout]:
+def evaluate(
+    model: NeckModel,
+    controller: VoluntaryController,
+    scenario: Scenario,
+    settings: LoopSettings,
+) -> tuple[dict[str, Any], Rollout]:
     """Run the scenario once and compute its metrics: an `EvalMetrics` as a plain dict, since callers extend the
     record (bench sim adds its label and series); `rollout_metrics` gives it typed."""
     loop = ClosedLoop(model, controller, settings)
@@ -204,8 +224,10 @@ def plot_rollout(rollout: Rollout, metrics: EvalMetrics | Mapping[str, Any], pat
     ax1.set_ylabel("error (deg)")
     he = metrics["head_error_deg"]
     rms = f"{he['rms']:.2f}" if he["rms"] is not None else "n/a"
-    ax1.set_title(f"{metrics['scenario']} — {metrics['controller'].get('name', '?')}: head error RMS {rms} deg"
-                  + (" (collapsed)" if rollout.collapsed else ""))
+    ax1.set_title(
+        f"{metrics['scenario']} — {metrics['controller'].get('name', '?')}: head error RMS {rms} deg"
+        + (" (collapsed)" if rollout.collapsed else "")
+    )
     ax1.legend(loc="upper right")
     ax1.grid(alpha=0.3)
     ax2.plot(t, rollout.shoulder_deg[:, 0], label="shoulder pitch")

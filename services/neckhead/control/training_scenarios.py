@@ -24,15 +24,17 @@ from neckhead.simulation.scenario import (
 )
 
 
-def _sinusoids(rng: np.random.Generator, t: np.ndarray, amplitude: float, n: int, f_lo: float,
-               f_hi: float) -> np.ndarray:
+def _sinusoids(
+    rng: np.random.Generator, t: np.ndarray, amplitude: float, n: int, f_lo: float, f_hi: float
+) -> np.ndarray:
     """A sum of n random-phase sinusoids whose amplitudes sum to `amplitude` (so |value| <= amplitude)."""
     weights = rng.uniform(0.3, 1.0, n)
     weights *= amplitude / weights.sum()
     freqs = rng.uniform(f_lo, f_hi, n)
     phases = rng.uniform(0.0, 2.0 * math.pi, n)
-    return np.asarray(np.sum(weights[:, None] * np.sin(2.0 * math.pi * freqs[:, None] * t[None, :]
-                                                      + phases[:, None]), axis=0))
+    return np.asarray(
+        np.sum(weights[:, None] * np.sin(2.0 * math.pi * freqs[:, None] * t[None, :] + phases[:, None]), axis=0)
+    )
 
 
 def _key_grid(duration_s: float, step_s: float) -> np.ndarray:
@@ -57,21 +59,30 @@ def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float 
     steps = _step_times(rng, duration_s)
     path = _doll_path(rng, _doll_times(duration_s, steps), steps)
     shoulders_at = np.radians(interp_columns(path.times, shoulder_keys))
-    eye_carried = base_to_world(np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(path.times), 3)), shoulders_at[:, 0],
-                                shoulders_at[:, 1])
+    eye_carried = base_to_world(
+        np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(path.times), 3)), shoulders_at[:, 0], shoulders_at[:, 1]
+    )
     for attempt in range(40):
         target = eye_carried + base_to_world(path.relative_target(attempt), shoulders_at[:, 0], shoulders_at[:, 1])
         keys = np.round(np.column_stack([path.times, target]), 5)
         t = sample_times(float(duration_s), keys, shoulder_keys)
-        worst = max(float(np.max(np.abs(relative_angles(keys, shoulder_keys, t, eyes))))
-                    for eyes in ("neutral", "carried"))
+        worst = max(
+            float(np.max(np.abs(relative_angles(keys, shoulder_keys, t, eyes)))) for eyes in ("neutral", "carried")
+        )
         if worst <= LIBRARY_RANGE_DEG:
             found = find_gaze_steps(keys, EYE_MIDPOINT_NEUTRAL_M, 20.0)
-            description = (f"random training scenario, seed {seed}: {mode.replace('_', ' ')} shoulders, a smooth "
-                           "doll path" + (f", gaze steps at {', '.join(f'{v:g}' for v in found)} s" if found else ""))
-            return Scenario(name=f"random-{seed}", duration_s=float(duration_s), target_keys=keys,
-                            shoulder_keys=shoulder_keys, description=description,
-                            tags=(str(mode), "gaze_steps") if found else (str(mode),))
+            description = (
+                f"random training scenario, seed {seed}: {mode.replace('_', ' ')} shoulders, a smooth "
+                "doll path" + (f", gaze steps at {', '.join(f'{v:g}' for v in found)} s" if found else "")
+            )
+            return Scenario(
+                name=f"random-{seed}",
+                duration_s=float(duration_s),
+                target_keys=keys,
+                shoulder_keys=shoulder_keys,
+                description=description,
+                tags=(str(mode), "gaze_steps") if found else (str(mode),),
+            )
     raise AssertionError(f"random_scenario({seed}) found no path within ±{LIBRARY_RANGE_DEG}°")  # pragma: no cover
 
 
@@ -151,8 +162,16 @@ def _doll_path(rng: np.random.Generator, times: np.ndarray, steps: list[float]) 
     pitch_s = _sinusoids(rng, times, 1.0, 3, 0.03, 0.3)
     distance = 0.95 + _sinusoids(rng, times, 0.25, 2, 0.02, 0.15)
     offsets = _step_offsets(rng, times, steps, (1.0 - smooth_share) * budget)
-    return _DollPath(times=times, center=center, budget=budget, smooth_share=smooth_share, offsets=offsets,
-                     yaw_s=yaw_s, pitch_s=pitch_s, distance=distance)
+    return _DollPath(
+        times=times,
+        center=center,
+        budget=budget,
+        smooth_share=smooth_share,
+        offsets=offsets,
+        yaw_s=yaw_s,
+        pitch_s=pitch_s,
+        distance=distance,
+    )
 
 
 def _step_offsets(rng: np.random.Generator, times: np.ndarray, steps: list[float], box: np.ndarray) -> np.ndarray:

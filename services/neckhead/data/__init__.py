@@ -7,5 +7,14 @@ from neckhead.data.grid import GRIDS, GridError, GridSpec, ShardPlan, parse_grid
 from neckhead.data.reader import Dataset, DatasetError
 from neckhead.data.storage import Storage, StorageError
 
-__all__ = ["GRIDS", "Dataset", "DatasetError", "GridError", "GridSpec", "ShardPlan", "Storage", "StorageError",
-           "parse_grid"]
+__all__ = [
+    "GRIDS",
+    "Dataset",
+    "DatasetError",
+    "GridError",
+    "GridSpec",
+    "ShardPlan",
+    "Storage",
+    "StorageError",
+    "parse_grid",
+]

@@ -43,8 +43,9 @@ class Axis:
             raise GridError(f"axis stop {self.stop_deg} is below its start {self.start_deg}")
         n = (self.stop_deg - self.start_deg) / self.step_deg
         if abs(n - round(n)) > 1e-9 * max(1.0, n):
-            raise GridError(f"axis {self.start_deg}:{self.stop_deg}:{self.step_deg}: (stop - start) is not a whole "
-                            "number of steps")
+            raise GridError(
+                f"axis {self.start_deg}:{self.stop_deg}:{self.step_deg}: (stop - start) is not a whole number of steps"
+            )
 
     @property
     def count(self) -> int:
@@ -86,9 +87,12 @@ class GridSpec:
     shard_head_poses: int
 
     def __post_init__(self) -> None:
-        for label, axis, bound in (("yaw", self.yaw, MAX_HEAD_DEG), ("pitch", self.pitch, MAX_HEAD_DEG),
-                                   ("shoulder_pitch", self.shoulder_pitch, MAX_SHOULDER_DEG),
-                                   ("shoulder_roll", self.shoulder_roll, MAX_SHOULDER_DEG)):
+        for label, axis, bound in (
+            ("yaw", self.yaw, MAX_HEAD_DEG),
+            ("pitch", self.pitch, MAX_HEAD_DEG),
+            ("shoulder_pitch", self.shoulder_pitch, MAX_SHOULDER_DEG),
+            ("shoulder_roll", self.shoulder_roll, MAX_SHOULDER_DEG),
+        ):
             if max(abs(axis.start_deg), abs(axis.stop_deg)) > bound:
                 raise GridError(f"{label} axis {axis.spec()} leaves ±{bound:g}°")
         if self.shard_head_poses < 1:
@@ -123,8 +127,10 @@ class GridSpec:
 
     def shards(self) -> list[ShardPlan]:
         k = self.shard_head_poses
-        return [ShardPlan(i, start, min(start + k, self.n_head), self.n_tilts)
-                for i, start in enumerate(range(0, self.n_head, k))]
+        return [
+            ShardPlan(i, start, min(start + k, self.n_head), self.n_tilts)
+            for i, start in enumerate(range(0, self.n_head, k))
+        ]
 
     def shard(self, shard_id: int) -> ShardPlan:
         plans = self.shards()
@@ -182,8 +188,10 @@ def parse_grid(text: str) -> GridSpec:
     if text.endswith(".json"):
         return _grid_file(Path(text))
     if "=" not in text:
-        raise GridError(f"unknown grid {text!r}; choose {', '.join(GRIDS)}, a .json grid file or an inline spec "
-                        "like head=-30:30:5,shoulders=-20:20:10,shard=20")
+        raise GridError(
+            f"unknown grid {text!r}; choose {', '.join(GRIDS)}, a .json grid file or an inline spec "
+            "like head=-30:30:5,shoulders=-20:20:10,shard=20"
+        )
     return _inline_grid(text)
 
 
@@ -199,8 +207,12 @@ def _grid_file(path: Path) -> GridSpec:
 def _inline_grid(text: str) -> GridSpec:
     """`key=value,...` over the `paper` grid's axes and shard size (see parse_grid)."""
     base = GRIDS["paper"]
-    axes: dict[str, Axis] = {"yaw": base.yaw, "pitch": base.pitch, "shoulder_pitch": base.shoulder_pitch,
-                             "shoulder_roll": base.shoulder_roll}
+    axes: dict[str, Axis] = {
+        "yaw": base.yaw,
+        "pitch": base.pitch,
+        "shoulder_pitch": base.shoulder_pitch,
+        "shoulder_roll": base.shoulder_roll,
+    }
     shard = base.shard_head_poses
     for item in text.split(","):
         key, sep, value = item.partition("=")

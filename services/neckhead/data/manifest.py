@@ -63,8 +63,9 @@ def write_manifest(storage: Storage, manifest: dict[str, Any]) -> None:
     storage.write_atomic(MANIFEST, dumps(manifest))
 
 
-def _records(storage: Storage, prefix: str, job_id: str,
-             known: dict[int, dict[str, Any]] | None = None) -> dict[int, dict[str, Any]]:
+def _records(
+    storage: Storage, prefix: str, job_id: str, known: dict[int, dict[str, Any]] | None = None
+) -> dict[int, dict[str, Any]]:
     out: dict[int, dict[str, Any]] = {}
     for name in storage.list(prefix):
         if not name.endswith(".json"):
@@ -89,8 +90,9 @@ def _records(storage: Storage, prefix: str, job_id: str,
     return out
 
 
-def committed_shards(storage: Storage, job_id: str,
-                     known: dict[int, dict[str, Any]] | None = None) -> dict[int, dict[str, Any]]:
+def committed_shards(
+    storage: Storage, job_id: str, known: dict[int, dict[str, Any]] | None = None
+) -> dict[int, dict[str, Any]]:
     """shard id -> commit record, for every shard of this job whose data and record are in storage.
 
     Records in `known` (from an earlier call) are not read again: commits are immutable.

@@ -38,14 +38,20 @@ INPUT_VARIANTS: tuple[str, ...] = get_args(PairInputs)
 N_MUSCLES = 72
 """Activations per pose in the built-in model (the width of a_i and of the targets)."""
 
-FIELDS = ("yaw_rad", "pitch_rad", "shoulder_pitch_rad", "shoulder_roll_rad", "tilt_index", "head_index",
-          "activations")
+FIELDS = ("yaw_rad", "pitch_rad", "shoulder_pitch_rad", "shoulder_roll_rad", "tilt_index", "head_index", "activations")
 """The dataset fields a `PoseTable` holds."""
 
 INPUT_NAMES: dict[str, list[str]] = {
     "activations": ["ego_yaw_error_rad", "ego_pitch_error_rad"],
-    "state": ["ego_yaw_error_rad", "ego_pitch_error_rad", "yaw_i_rad", "pitch_i_rad",
-              "gravity_base_x", "gravity_base_y", "gravity_base_z"],
+    "state": [
+        "ego_yaw_error_rad",
+        "ego_pitch_error_rad",
+        "yaw_i_rad",
+        "pitch_i_rad",
+        "gravity_base_x",
+        "gravity_base_y",
+        "gravity_base_z",
+    ],
     "target": ["target_forward_x", "target_forward_y", "target_forward_z"],
 }
 """The named input columns of each variant; "activations" continues with one ``act_i:<muscle>`` per muscle."""
@@ -83,8 +89,9 @@ def forward_vectors(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
     return out
 
 
-def egocentric_error(yaw_i: np.ndarray, pitch_i: np.ndarray, yaw_j: np.ndarray,
-                     pitch_j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def egocentric_error(
+    yaw_i: np.ndarray, pitch_i: np.ndarray, yaw_j: np.ndarray, pitch_j: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(θe, φe) radians: direction of head pose j in the head frame of pose i (both relative to one base)."""
     yi, pi = np.asarray(yaw_i, dtype=np.float64), np.asarray(pitch_i, dtype=np.float64)
     d = forward_vectors(yaw_j, pitch_j)
@@ -139,8 +146,9 @@ class PoseTable:
             arr = np.asarray(arrays[name])
             want_ndim = 2 if name == "activations" else 1
             if arr.ndim != want_ndim or arr.shape[0] != n:
-                raise ValueError(f"field {name!r} has shape {arr.shape}; want {n} rows"
-                                 f"{' of activations' if want_ndim == 2 else ''}")
+                raise ValueError(
+                    f"field {name!r} has shape {arr.shape}; want {n} rows{' of activations' if want_ndim == 2 else ''}"
+                )
         self.yaw_rad = np.ascontiguousarray(arrays["yaw_rad"], dtype=np.float64)
         self.pitch_rad = np.ascontiguousarray(arrays["pitch_rad"], dtype=np.float64)
         self.shoulder_pitch_rad = np.ascontiguousarray(arrays["shoulder_pitch_rad"], dtype=np.float64)
@@ -161,13 +169,14 @@ class PoseTable:
         self.order: np.ndarray = np.argsort(self.tilt_index, kind="stable")
         """Row numbers sorted by tilt; group g holds order[group_start[g]:group_start[g] + group_size[g]]."""
         sorted_tilts = self.tilt_index[self.order]
-        self.tilts, self.group_start, self.group_size = np.unique(sorted_tilts, return_index=True,
-                                                                  return_counts=True)
+        self.tilts, self.group_start, self.group_size = np.unique(sorted_tilts, return_index=True, return_counts=True)
         self.group_of: np.ndarray = np.searchsorted(self.tilts, self.tilt_index)
         """Each row's group number (position of its tilt in `tilts`)."""
         first = self.order[self.group_start[self.group_of]]
-        if not (np.array_equal(self.shoulder_pitch_rad, self.shoulder_pitch_rad[first])
-                and np.array_equal(self.shoulder_roll_rad, self.shoulder_roll_rad[first])):
+        if not (
+            np.array_equal(self.shoulder_pitch_rad, self.shoulder_pitch_rad[first])
+            and np.array_equal(self.shoulder_roll_rad, self.shoulder_roll_rad[first])
+        ):
             raise ValueError("rows with one tilt_index have different shoulder angles")
         self.forward: np.ndarray = forward_vectors(self.yaw_rad, self.pitch_rad)
         """(n, 3) head-forward vectors relative to the base."""

@@ -36,9 +36,11 @@ class Dataset:
         else:
             self.shards = [rec for _, rec in sorted(mf.committed_shards(self.storage, self.job_id).items())]
             if not allow_incomplete:
-                raise DatasetError(f"{url}: dataset is {self.manifest.get('status')} ({len(self.shards)} of "
-                                   f"{self.grid.to_dict()['n_shards']} shards); finish it with `neckhead datagen "
-                                   f"resume {url}` or pass allow_incomplete")
+                raise DatasetError(
+                    f"{url}: dataset is {self.manifest.get('status')} ({len(self.shards)} of "
+                    f"{self.grid.to_dict()['n_shards']} shards); finish it with `neckhead datagen "
+                    f"resume {url}` or pass allow_incomplete"
+                )
 
     @property
     def complete(self) -> bool:
@@ -65,8 +67,9 @@ class Dataset:
         for record in self.shards:
             yield self.read_shard(record, mmap=mmap)
 
-    def load(self, fields: Sequence[str] | None = None, split: str | None = None,
-             statuses: Sequence[str] = ("feasible",)) -> dict[str, np.ndarray]:
+    def load(
+        self, fields: Sequence[str] | None = None, split: str | None = None, statuses: Sequence[str] = ("feasible",)
+    ) -> dict[str, np.ndarray]:
         """Concatenate fields over all shards (in memory), keeping the given statuses and split."""
         if split is not None and split not in SPLITS:
             raise DatasetError(f"unknown split {split!r}; choose {', '.join(SPLITS)}")

@@ -25,22 +25,24 @@ STATUS_NAMES = {STATUS_FEASIBLE: "feasible", STATUS_INFEASIBLE: "infeasible", ST
 
 def record_dtype(n_muscles: int, nq: int) -> np.dtype[Any]:
     """One sample: grid indices, angles (radians), status, residual, activations, muscle lengths, qpos."""
-    return np.dtype([
-        ("sample", "<i8"),
-        ("head_index", "<i4"),
-        ("tilt_index", "<i4"),
-        ("yaw_rad", "<f8"),
-        ("pitch_rad", "<f8"),
-        ("shoulder_pitch_rad", "<f8"),
-        ("shoulder_roll_rad", "<f8"),
-        ("head_yaw_world_rad", "<f8"),
-        ("head_pitch_world_rad", "<f8"),
-        ("status", "i1"),
-        ("residual_nm", "<f8"),
-        ("activations", "<f8", (n_muscles,)),
-        ("muscle_lengths_m", "<f8", (n_muscles,)),
-        ("qpos", "<f8", (nq,)),
-    ])
+    return np.dtype(
+        [
+            ("sample", "<i8"),
+            ("head_index", "<i4"),
+            ("tilt_index", "<i4"),
+            ("yaw_rad", "<f8"),
+            ("pitch_rad", "<f8"),
+            ("shoulder_pitch_rad", "<f8"),
+            ("shoulder_roll_rad", "<f8"),
+            ("head_yaw_world_rad", "<f8"),
+            ("head_pitch_world_rad", "<f8"),
+            ("status", "i1"),
+            ("residual_nm", "<f8"),
+            ("activations", "<f8", (n_muscles,)),
+            ("muscle_lengths_m", "<f8", (n_muscles,)),
+            ("qpos", "<f8", (nq,)),
+        ]
+    )
 
 
 def encode(records: np.ndarray) -> bytes:

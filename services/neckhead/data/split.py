@@ -33,5 +33,10 @@ def split_codes(head_index: np.ndarray, seed: int = SEED) -> np.ndarray:
 
 
 def describe(seed: int = SEED) -> dict[str, Any]:
-    return {"by": "head_pose", "names": list(SPLITS), "fractions": list(FRACTIONS), "seed": seed,
-            "rule": "u = splitmix64(head_index + seed) / 2**64; train if u < 0.70, val if u < 0.85, else test"}
+    return {
+        "by": "head_pose",
+        "names": list(SPLITS),
+        "fractions": list(FRACTIONS),
+        "seed": seed,
+        "rule": "u = splitmix64(head_index + seed) / 2**64; train if u < 0.70, val if u < 0.85, else test",
+    }

@@ -22,7 +22,6 @@ from neckhead.errors import NeckheadError
 __all__ = ["TMP_MARK", "Storage", "StorageError"]
 
 
-
 class StorageError(NeckheadError, OSError):
     """Storage refused an operation (unwritable, full, unreachable); retrying may help."""
 
@@ -66,8 +65,11 @@ class Storage:
 
     def _denied(self, exc: BaseException) -> str:
         where = f"the S3 bucket {self.root.split('/', 1)[0]!r}" if self.is_s3 else self.url
-        hint = (": check the credentials in the environment (AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, AWS_PROFILE)"
-                if self.is_s3 else "")
+        hint = (
+            ": check the credentials in the environment (AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, AWS_PROFILE)"
+            if self.is_s3
+            else ""
+        )
         return f"{self.url}: access to {where} is denied{hint}: {exc}"
 
     def read_bytes(self, rel: str) -> bytes:
@@ -146,8 +148,9 @@ class Storage:
         try:
             self.fs.call_s3("head_bucket", Bucket=bucket)
         except FileNotFoundError as exc:
-            raise StorageError(f"{self.url}: the S3 bucket {bucket!r} does not exist; create it first (neckhead "
-                               "never creates buckets)") from exc
+            raise StorageError(
+                f"{self.url}: the S3 bucket {bucket!r} does not exist; create it first (neckhead never creates buckets)"
+            ) from exc
         except PermissionError as exc:
             raise StorageError(self._denied(exc)) from exc
         except Exception as exc:  # botocore's NoCredentialsError, EndpointConnectionError, ...: not OSErrors

@@ -24,8 +24,10 @@ def broker_options(settings: DatagenSettings) -> tuple[str, str, dict[str, Any]]
         for sub in ("queue", "control", "results"):
             (root / sub).mkdir(parents=True, exist_ok=True)
         options: dict[str, Any] = {
-            "data_folder_in": str(root / "queue"), "data_folder_out": str(root / "queue"),
-            "control_folder": str(root / "control"), "polling_interval": settings.embedded_polling_interval_s,
+            "data_folder_in": str(root / "queue"),
+            "data_folder_out": str(root / "queue"),
+            "control_folder": str(root / "control"),
+            "polling_interval": settings.embedded_polling_interval_s,
         }
         return "filesystem://", settings.result_backend_url or f"file://{root / 'results'}", options
     assert settings.broker_url is not None

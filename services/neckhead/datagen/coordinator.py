@@ -83,10 +83,26 @@ class LocalWorkers:
 
     def start(self) -> LocalWorkers:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        cmd = [sys.executable, "-m", "celery", "-A", "neckhead.datagen.app", "worker", "--pool", "prefork",
-               "--concurrency", str(self.concurrency), "--queues", self.settings.queue,
-               "--hostname", f"neckhead-local-{uuid.uuid4().hex[:8]}@%h", "--without-mingle", "--without-gossip",
-               "--loglevel", "WARNING"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "celery",
+            "-A",
+            "neckhead.datagen.app",
+            "worker",
+            "--pool",
+            "prefork",
+            "--concurrency",
+            str(self.concurrency),
+            "--queues",
+            self.settings.queue,
+            "--hostname",
+            f"neckhead-local-{uuid.uuid4().hex[:8]}@%h",
+            "--without-mingle",
+            "--without-gossip",
+            "--loglevel",
+            "WARNING",
+        ]
         env = {**os.environ, **self.settings.env(), **WORKER_ENV}
         with open(self.log_path, "ab") as log:
             self.proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
@@ -108,8 +124,9 @@ class LocalWorkers:
         host = socket.gethostname()
         while time.perf_counter() - t0 < timeout_s:
             if self.proc is not None and self.proc.poll() is not None:
-                raise core.DatagenError(f"the local worker exited with code {self.proc.returncode} while starting; "
-                                        f"see {self.log_path}")
+                raise core.DatagenError(
+                    f"the local worker exited with code {self.proc.returncode} while starting; see {self.log_path}"
+                )
             pids = self.pool_pids()
             alive = set(store.snapshot("-").workers)
             if len(pids) >= self.concurrency and all(f"{host}:{pid}" in alive for pid in pids):
@@ -178,20 +195,34 @@ def _check_storage(storage: Storage, manifest: dict[str, Any], missing: list[Sha
     need = int(sum(p.poses for p in missing) * core.record_bytes(manifest) * FREE_SPACE_MARGIN)
     free = storage.free_bytes()
     if free is not None and free < need:
-        raise core.DatagenError(f"storage {storage.url} has {free / 1e9:.2f} GB free, the missing shards need "
-                                f"{need / 1e9:.2f} GB; free space or choose another --out")
+        raise core.DatagenError(
+            f"storage {storage.url} has {free / 1e9:.2f} GB free, the missing shards need "
+            f"{need / 1e9:.2f} GB; free space or choose another --out"
+        )
 
 
-def run_job(spec: core.JobSpec, model: NeckModel, out: str, settings: DatagenSettings, workers: int,
-            show_progress: bool = True, on_started: Callable[[LocalWorkers | None], None] | None = None) -> JobReport:
+def run_job(
+    spec: core.JobSpec,
+    model: NeckModel,
+    out: str,
+    settings: DatagenSettings,
+    workers: int,
+    show_progress: bool = True,
+    on_started: Callable[[LocalWorkers | None], None] | None = None,
+) -> JobReport:
     store = check_broker(settings)
     storage = Storage(out, fsync=settings.storage_fsync)
     manifest, _new = core.prepare_output(storage, spec, model)
     return _drive(storage, manifest, settings, store, workers, show_progress, on_started)
 
 
-def resume_job(out: str, settings: DatagenSettings, workers: int, show_progress: bool = True,
-               on_started: Callable[[LocalWorkers | None], None] | None = None) -> JobReport:
+def resume_job(
+    out: str,
+    settings: DatagenSettings,
+    workers: int,
+    show_progress: bool = True,
+    on_started: Callable[[LocalWorkers | None], None] | None = None,
+) -> JobReport:
     store = check_broker(settings)
     storage = Storage(out, fsync=settings.storage_fsync)
     try:
@@ -202,8 +233,15 @@ def resume_job(out: str, settings: DatagenSettings, workers: int, show_progress:
     return _drive(storage, manifest, settings, store, workers, show_progress, on_started)
 
 
-def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings, store: Progress, workers: int,
-           show_progress: bool, on_started: Callable[[LocalWorkers | None], None] | None) -> JobReport:
+def _drive(
+    storage: Storage,
+    manifest: dict[str, Any],
+    settings: DatagenSettings,
+    store: Progress,
+    workers: int,
+    show_progress: bool,
+    on_started: Callable[[LocalWorkers | None], None] | None,
+) -> JobReport:
     """Start the run (record it, fan out what is missing), follow it to the end, finalize and record the report."""
     job_id = manifest["job_id"]
     grid = GridSpec.from_dict(manifest["grid"])
@@ -213,11 +251,16 @@ def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings
     run_id = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
     committed = mf.committed_shards(storage, job_id)
     core.clear_dead_letters(storage, missing)
-    store.start_job(job_id, {s: r["poses"] for s, r in committed.items()}, [p.shard_id for p in missing],
-                    {"out": storage.url, "run_id": run_id, "shards": len(plans), "poses": grid.n_poses})
+    store.start_job(
+        job_id,
+        {s: r["poses"] for s, r in committed.items()},
+        [p.shard_id for p in missing],
+        {"out": storage.url, "run_id": run_id, "shards": len(plans), "poses": grid.n_poses},
+    )
     broker = "embedded" if settings.embedded else redact(settings.broker_url or "")
-    report = JobReport(job_id, storage.url, "complete", 0.0, grid.n_poses, 0, len(plans), len(committed), [],
-                       workers, broker, run_id)
+    report = JobReport(
+        job_id, storage.url, "complete", 0.0, grid.n_poses, 0, len(plans), len(committed), [], workers, broker, run_id
+    )
     if not missing:
         final = core.finalize(storage, manifest)
         report.status = final["status"]
@@ -228,8 +271,16 @@ def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings
     if on_started is not None:
         on_started(local)
     poses_before = sum(r["poses"] for r in committed.values())
-    bar = tqdm(total=grid.n_poses, initial=poses_before, unit="pose", unit_scale=True, desc=f"datagen {grid.name}",
-               disable=not show_progress, mininterval=0.5, smoothing=0.1)
+    bar = tqdm(
+        total=grid.n_poses,
+        initial=poses_before,
+        unit="pose",
+        unit_scale=True,
+        desc=f"datagen {grid.name}",
+        disable=not show_progress,
+        mininterval=0.5,
+        smoothing=0.1,
+    )
     farm = _Follow(storage, job_id, grid.n_poses, plans, committed, settings, store, app, local, report, bar)
     try:
         farm.send(missing)
@@ -245,8 +296,9 @@ def _drive(storage: Storage, manifest: dict[str, Any], settings: DatagenSettings
     return report
 
 
-def _start_local_workers(settings: DatagenSettings, workers: int, run_id: str, store: Progress,
-                         report: JobReport) -> LocalWorkers | None:
+def _start_local_workers(
+    settings: DatagenSettings, workers: int, run_id: str, store: Progress, report: JobReport
+) -> LocalWorkers | None:
     """The supervised local worker when `workers > 0`, once every pool process heartbeats (its startup_s)."""
     if workers <= 0:
         return None
@@ -255,8 +307,9 @@ def _start_local_workers(settings: DatagenSettings, workers: int, run_id: str, s
     return local
 
 
-def _finish_run(storage: Storage, manifest: dict[str, Any], store: Progress, report: JobReport, poses_before: int,
-                t_start: float) -> None:
+def _finish_run(
+    storage: Storage, manifest: dict[str, Any], store: Progress, report: JobReport, poses_before: int, t_start: float
+) -> None:
     """Finalize the manifest, publish the final state, fill the report in and write it under runs/."""
     job_id, run_id = report.job_id, report.run_id
     final = core.finalize(storage, manifest)
@@ -278,9 +331,20 @@ class _Follow:
     the live progress. The clock `t0` starts when the shards are first sent.
     """
 
-    def __init__(self, storage: Storage, job_id: str, n_poses: int, plans: dict[int, ShardPlan],
-                 committed: dict[int, dict[str, Any]], settings: DatagenSettings, store: Progress, app: Any,
-                 local: LocalWorkers | None, report: JobReport, bar: Any) -> None:
+    def __init__(
+        self,
+        storage: Storage,
+        job_id: str,
+        n_poses: int,
+        plans: dict[int, ShardPlan],
+        committed: dict[int, dict[str, Any]],
+        settings: DatagenSettings,
+        store: Progress,
+        app: Any,
+        local: LocalWorkers | None,
+        report: JobReport,
+        bar: Any,
+    ) -> None:
         self.storage, self.job_id, self.n_poses, self.plans = storage, job_id, n_poses, plans
         self.settings, self.store, self.app = settings, store, app
         self.local, self.report, self.bar = local, report, bar
@@ -294,9 +358,12 @@ class _Follow:
         self.t0 = time.perf_counter()
 
     def send(self, batch: list[ShardPlan]) -> None:
-        group(self.app.signature(SHARD_TASK, args=(self.storage.url, self.job_id, p.shard_id, p.head_start,
-                                                   p.head_stop), immutable=True)
-              for p in batch).apply_async(queue=self.settings.queue)
+        group(
+            self.app.signature(
+                SHARD_TASK, args=(self.storage.url, self.job_id, p.shard_id, p.head_start, p.head_stop), immutable=True
+            )
+            for p in batch
+        ).apply_async(queue=self.settings.queue)
 
     def follow(self) -> None:
         """Until every shard is committed or dead in storage."""
@@ -309,8 +376,9 @@ class _Follow:
                     continue
                 snap, queued = polled
                 self._watch_workers(snap, now)
-                if (now - self.last_storage_check > 1.0 or snap.done + snap.dead >= len(self.plans)) \
-                        and self._count_storage(snap, queued, now):
+                if (
+                    now - self.last_storage_check > 1.0 or snap.done + snap.dead >= len(self.plans)
+                ) and self._count_storage(snap, queued, now):
                     return
                 self._watch_stall(snap, queued, now)
 
@@ -325,8 +393,10 @@ class _Follow:
         except (redis.RedisError, OSError) as exc:
             self.broker_lost_since = self.broker_lost_since or now
             if now - self.broker_lost_since > 2 * self.settings.broker_connect_timeout_s:
-                raise core.DatagenError(f"lost the broker at {self.report.broker} ({exc}); every committed shard is "
-                                        f"kept: run `neckhead datagen resume {self.storage.url}`") from exc
+                raise core.DatagenError(
+                    f"lost the broker at {self.report.broker} ({exc}); every committed shard is "
+                    f"kept: run `neckhead datagen resume {self.storage.url}`"
+                ) from exc
             return None
         return snap, queued
 
@@ -334,8 +404,10 @@ class _Follow:
         """Warn once when no worker is alive after 10 s; restart the local worker if it exited."""
         if not snap.workers and not self.warned_no_workers and now - self.t0 > 10.0:
             self.warned_no_workers = True
-            self.bar.write(f"no worker process is alive: start one with `neckhead worker --broker "
-                           f"{self.report.broker}` (same storage path), or rerun with --workers N")
+            self.bar.write(
+                f"no worker process is alive: start one with `neckhead worker --broker "
+                f"{self.report.broker}` (same storage path), or rerun with --workers N"
+            )
         if self.local is not None and self.local.supervise():
             self.bar.write(f"local worker exited; restarted it ({self.local.restarts} restart(s))")
 
@@ -349,16 +421,27 @@ class _Follow:
         poses_now = sum(r["poses"] for r in self.done_map.values())
         self.bar.update(poses_now - self.bar.n)
         self.report.timeline.append((round(now - self.t0, 3), poses_now))
-        self.bar.set_postfix_str(f"shards {done_storage}/{len(plans)}, dead {dead_storage}, "
-                                 f"running {snap.inflight}, queued {queued}, workers {len(snap.workers)}")
+        self.bar.set_postfix_str(
+            f"shards {done_storage}/{len(plans)}, dead {dead_storage}, "
+            f"running {snap.inflight}, queued {queued}, workers {len(snap.workers)}"
+        )
         elapsed = now - self.t0
         rate = (poses_now - self.poses_before) / elapsed if elapsed > 0 else 0.0
         with contextlib.suppress(redis.RedisError, OSError):
-            self.store.publish(job_id, {
-                "state": "running", "shards_done": done_storage, "shards_dead": dead_storage,
-                "poses_done": poses_now, "poses_per_s": round(rate, 1),
-                "eta_s": round((self.n_poses - poses_now) / rate, 1) if rate > 0 else "",
-                "workers_alive": len(snap.workers), "queued": queued, "running": snap.inflight})
+            self.store.publish(
+                job_id,
+                {
+                    "state": "running",
+                    "shards_done": done_storage,
+                    "shards_dead": dead_storage,
+                    "poses_done": poses_now,
+                    "poses_per_s": round(rate, 1),
+                    "eta_s": round((self.n_poses - poses_now) / rate, 1) if rate > 0 else "",
+                    "workers_alive": len(snap.workers),
+                    "queued": queued,
+                    "running": snap.inflight,
+                },
+            )
         return done_storage + dead_storage >= len(plans)
 
     def _watch_stall(self, snap: Snapshot, queued: int, now: float) -> None:
@@ -373,8 +456,10 @@ class _Follow:
         dead_ids = set(mf.dead_letters(self.storage, self.job_id))
         lost = [p for s, p in self.plans.items() if s not in self.done_map and s not in dead_ids]
         if lost:
-            self.bar.write(f"{len(lost)} shard(s) neither queued, running nor committed for "
-                           f"{self.settings.stall_timeout_s:g} s: re-enqueued")
+            self.bar.write(
+                f"{len(lost)} shard(s) neither queued, running nor committed for "
+                f"{self.settings.stall_timeout_s:g} s: re-enqueued"
+            )
             self.report.reenqueued += len(lost)
             self.send(lost)
         self.idle_since = None
@@ -392,17 +477,27 @@ def job_status(out: str, settings: DatagenSettings, verify: bool = False) -> dic
     done = mf.committed_shards(storage, job_id)
     dead = {s: d for s, d in mf.dead_letters(storage, job_id).items() if s not in done}
     out_status: dict[str, Any] = {
-        "out": storage.url, "job_id": job_id, "manifest_status": manifest.get("status"), "grid": grid.name,
-        "shards": len(grid.shards()), "shards_committed": len(done), "dead_letters": list(dead.values()),
-        "poses": grid.n_poses, "poses_committed": sum(r["poses"] for r in done.values()),
+        "out": storage.url,
+        "job_id": job_id,
+        "manifest_status": manifest.get("status"),
+        "grid": grid.name,
+        "shards": len(grid.shards()),
+        "shards_committed": len(done),
+        "dead_letters": list(dead.values()),
+        "poses": grid.n_poses,
+        "poses_committed": sum(r["poses"] for r in done.values()),
         "missing_shards": [p.shard_id for p in core.missing_shards(storage, manifest)][:50],
         "runs": storage.list(mf.RUNS),
     }
     try:
         snap = progress_store(settings).snapshot(job_id)
-        out_status["farm"] = {"broker": "embedded" if settings.embedded else redact(settings.broker_url or ""),
-                              "running": snap.inflight, "workers_alive": snap.workers,
-                              "errors": {str(k): v for k, v in snap.errors.items()}, "live": snap.meta}
+        out_status["farm"] = {
+            "broker": "embedded" if settings.embedded else redact(settings.broker_url or ""),
+            "running": snap.inflight,
+            "workers_alive": snap.workers,
+            "errors": {str(k): v for k, v in snap.errors.items()},
+            "live": snap.meta,
+        }
     except (redis.RedisError, OSError) as exc:
         out_status["farm"] = {"error": f"broker unreachable: {exc}"}
     if verify:

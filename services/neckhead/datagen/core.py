@@ -64,13 +64,20 @@ class ModelRef:
             if cache is not None:
                 cache[self.key] = model
         if model.anatomy_hash != self.anatomy_hash:
-            raise JobMismatchError(f"this worker's model {model.name!r} has anatomy hash {model.anatomy_hash[:12]}, "
-                                   f"the job's is {self.anatomy_hash[:12]}: run a worker with the job's version")
+            raise JobMismatchError(
+                f"this worker's model {model.name!r} has anatomy hash {model.anatomy_hash[:12]}, "
+                f"the job's is {self.anatomy_hash[:12]}: run a worker with the job's version"
+            )
         return model
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "anatomy_hash": self.anatomy_hash, "mjcf": self.mjcf,
-                "head_body": self.head_body, "base_body": self.base_body}
+        return {
+            "name": self.name,
+            "anatomy_hash": self.anatomy_hash,
+            "mjcf": self.mjcf,
+            "head_body": self.head_body,
+            "base_body": self.base_body,
+        }
 
 
 @dataclass(frozen=True)
@@ -82,8 +89,12 @@ class JobSpec:
     @property
     def job_id(self) -> str:
         """Depends only on what determines the data (not on the model's path or the time)."""
-        identity = {"grid": self.grid.to_dict(), "anatomy_hash": self.model.anatomy_hash,
-                    "solver": self.solver.to_dict(), "record": shard_format.FORMAT_VERSION}
+        identity = {
+            "grid": self.grid.to_dict(),
+            "anatomy_hash": self.model.anatomy_hash,
+            "solver": self.solver.to_dict(),
+            "record": shard_format.FORMAT_VERSION,
+        }
         return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
 
     @classmethod
@@ -100,12 +111,19 @@ def plan_manifest(spec: JobSpec, model: NeckModel) -> dict[str, Any]:
         "job_id": spec.job_id,
         "status": "planned",
         "grid": spec.grid.to_dict(),
-        "model": {**spec.model.to_dict(), "n_muscles": model.n_muscles, "nq": model.mj.nq,
-                  "muscle_names": list(model.muscle_names)},
+        "model": {
+            **spec.model.to_dict(),
+            "n_muscles": model.n_muscles,
+            "nq": model.mj.nq,
+            "muscle_names": list(model.muscle_names),
+        },
         "solver": spec.solver.to_dict(),
-        "record": {"format": shard_format.FORMAT_VERSION, "file": "npy structured array, one row per sample",
-                   "fields": [[name, str(dtype[name].base), list(dtype[name].shape)] for name in dtype.names or ()],
-                   "status_codes": {str(k): v for k, v in shard_format.STATUS_NAMES.items()}},
+        "record": {
+            "format": shard_format.FORMAT_VERSION,
+            "file": "npy structured array, one row per sample",
+            "fields": [[name, str(dtype[name].base), list(dtype[name].shape)] for name in dtype.names or ()],
+            "status_codes": {str(k): v for k, v in shard_format.STATUS_NAMES.items()},
+        },
         "split": split.describe(),
         "neckhead_version": __version__,
         "shards": [],
@@ -123,9 +141,11 @@ def prepare_output(storage: Storage, spec: JobSpec, model: NeckModel) -> tuple[d
             raise DatagenError(f"{storage.url} holds a broken manifest, refusing to write into it: {exc}") from exc
         if existing.get("job_id") != spec.job_id:
             g = existing.get("grid", {})
-            raise DatagenError(f"{storage.url} holds another job's data (job {existing.get('job_id')}, grid "
-                               f"{g.get('name')!r}, {g.get('n_poses')} poses, model "
-                               f"{existing.get('model', {}).get('name')!r}); choose an empty or new directory")
+            raise DatagenError(
+                f"{storage.url} holds another job's data (job {existing.get('job_id')}, grid "
+                f"{g.get('name')!r}, {g.get('n_poses')} poses, model "
+                f"{existing.get('model', {}).get('name')!r}); choose an empty or new directory"
+            )
         return existing, False
     if storage.exists("") and [n for n in storage.list("") if not n.startswith(".")]:
         raise DatagenError(f"{storage.url} is not empty and not a neckhead dataset; choose an empty or new directory")
@@ -147,7 +167,7 @@ def compute_shard(opt: StaticOptimizer, grid: GridSpec, plan: ShardPlan) -> np.n
     tilts = grid.tilts_rad()
     k = len(tilts)
     for offset, head in enumerate(range(plan.head_start, plan.head_stop)):
-        rows = records[offset * k:(offset + 1) * k]
+        rows = records[offset * k : (offset + 1) * k]
         yaw, pitch = (float(v) for v in grid.head_angles_rad(head))
         rows["sample"] = head * k + np.arange(k)
         rows["head_index"] = head
@@ -160,8 +180,14 @@ def compute_shard(opt: StaticOptimizer, grid: GridSpec, plan: ShardPlan) -> np.n
             sweep = opt.solve_tilt_sweep(yaw, pitch, tilts)
         except PoseRangeError:
             rows["status"] = shard_format.STATUS_UNREACHABLE
-            for name in ("head_yaw_world_rad", "head_pitch_world_rad", "residual_nm", "activations",
-                         "muscle_lengths_m", "qpos"):
+            for name in (
+                "head_yaw_world_rad",
+                "head_pitch_world_rad",
+                "residual_nm",
+                "activations",
+                "muscle_lengths_m",
+                "qpos",
+            ):
                 rows[name] = math.nan
             continue
         rows["head_yaw_world_rad"] = sweep.head_yaw_world_rad
@@ -177,9 +203,17 @@ def compute_shard(opt: StaticOptimizer, grid: GridSpec, plan: ShardPlan) -> np.n
 def commit_shard(storage: Storage, job_id: str, plan: ShardPlan, records: np.ndarray) -> dict[str, Any]:
     """Write the shard, then its commit record; both atomically, so a shard is all there or not at all."""
     data = shard_format.encode(records)
-    record = {"job_id": job_id, "shard_id": plan.shard_id, "name": plan.name, "head_start": plan.head_start,
-              "head_stop": plan.head_stop, "poses": plan.poses, "bytes": len(data),
-              "sha256": shard_format.sha256(data), **shard_format.status_counts(records)}
+    record = {
+        "job_id": job_id,
+        "shard_id": plan.shard_id,
+        "name": plan.name,
+        "head_start": plan.head_start,
+        "head_stop": plan.head_stop,
+        "poses": plan.poses,
+        "bytes": len(data),
+        "sha256": shard_format.sha256(data),
+        **shard_format.status_counts(records),
+    }
     storage.write_atomic(mf.shard_file(plan.name), data)
     storage.write_atomic(mf.shard_record_file(plan.name), mf.dumps(record))
     return record
@@ -214,10 +248,14 @@ def finalize(storage: Storage, manifest: dict[str, Any]) -> dict[str, Any]:
     done = mf.committed_shards(storage, job_id)
     dead = mf.dead_letters(storage, job_id)
     shards = [{k: v for k, v in done[i].items() if k != "job_id"} for i in sorted(done)]
-    totals = {"shards": len(grid.shards()), "shards_committed": len(shards), "poses": grid.n_poses,
-              "poses_committed": sum(s["poses"] for s in shards),
-              **{name: sum(s[name] for s in shards) for name in shard_format.STATUS_NAMES.values()},
-              "bytes": sum(s["bytes"] for s in shards)}
+    totals = {
+        "shards": len(grid.shards()),
+        "shards_committed": len(shards),
+        "poses": grid.n_poses,
+        "poses_committed": sum(s["poses"] for s in shards),
+        **{name: sum(s[name] for s in shards) for name in shard_format.STATUS_NAMES.values()},
+        "bytes": sum(s["bytes"] for s in shards),
+    }
     out = dict(manifest)
     out["shards"] = shards
     out["totals"] = totals
@@ -227,10 +265,17 @@ def finalize(storage: Storage, manifest: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def write_dead_letter(storage: Storage, job_id: str, plan: ShardPlan, attempts: int, reason: str,
-                      error: str) -> dict[str, Any]:
-    record = {"job_id": job_id, "shard_id": plan.shard_id, "name": plan.name, "attempts": attempts,
-              "reason": reason, "error": error}
+def write_dead_letter(
+    storage: Storage, job_id: str, plan: ShardPlan, attempts: int, reason: str, error: str
+) -> dict[str, Any]:
+    record = {
+        "job_id": job_id,
+        "shard_id": plan.shard_id,
+        "name": plan.name,
+        "attempts": attempts,
+        "reason": reason,
+        "error": error,
+    }
     storage.write_atomic(mf.dead_letter_file(plan.name), mf.dumps(record))
     return record
 
@@ -241,6 +286,7 @@ def clear_dead_letters(storage: Storage, plans: list[ShardPlan]) -> None:
 
 
 # --- the worker side ---
+
 
 class ProgressSink(Protocol):
     """Where workers report; Redis on a farm, SQLite for the embedded default (see datagen.progress)."""
@@ -263,8 +309,14 @@ class _LoadedJob:
 class ShardRunner:
     """One per worker process: caches each job's manifest and model, runs shards exactly once in effect."""
 
-    def __init__(self, max_attempts: int, attempt_ttl_s: float, worker: str, fsync: bool = True,
-                 before_compute: Callable[[int], None] | None = None) -> None:
+    def __init__(
+        self,
+        max_attempts: int,
+        attempt_ttl_s: float,
+        worker: str,
+        fsync: bool = True,
+        before_compute: Callable[[int], None] | None = None,
+    ) -> None:
         self.max_attempts = max_attempts
         self.attempt_ttl_s = attempt_ttl_s
         self.worker = worker
@@ -287,9 +339,15 @@ class ShardRunner:
             self._jobs[key] = _LoadedJob(manifest, spec, StaticOptimizer(spec.model.load(self._models), spec.solver))
         return self._jobs[key]
 
-    def run(self, progress: ProgressSink, storage_url: str, job_id: str, shard_id: int,
-            head_range: tuple[int, int] | None = None,
-            transient: tuple[type[BaseException], ...] = ()) -> dict[str, Any]:
+    def run(
+        self,
+        progress: ProgressSink,
+        storage_url: str,
+        job_id: str,
+        shard_id: int,
+        head_range: tuple[int, int] | None = None,
+        transient: tuple[type[BaseException], ...] = (),
+    ) -> dict[str, Any]:
         """Compute and commit one shard; skip it if committed; dead-letter it after too many attempts.
 
         `transient` errors (storage, time limits) propagate so the queue retries; any other error is deterministic
@@ -320,16 +378,24 @@ class ShardRunner:
                 progress.mark_dead(job_id, shard_id, "attempts exhausted")
                 return {"shard": plan.name, "status": "dead-lettered", "attempts": attempt - 1}
             if head_range is not None and tuple(head_range) != (plan.head_start, plan.head_stop):
-                raise JobMismatchError(f"{plan.name}: the task asks for head poses {tuple(head_range)}, the job's "
-                                       f"plan says {(plan.head_start, plan.head_stop)}")
+                raise JobMismatchError(
+                    f"{plan.name}: the task asks for head poses {tuple(head_range)}, the job's "
+                    f"plan says {(plan.head_start, plan.head_stop)}"
+                )
             if self.before_compute is not None:
                 self.before_compute(shard_id)
             t0 = time.perf_counter()
             records = compute_shard(job.optimizer, job.spec.grid, plan)
             record = commit_shard(storage, job_id, plan, records)
             progress.mark_done(job_id, shard_id, plan.poses)
-            return {"shard": plan.name, "status": "committed", "attempt": attempt, "poses": plan.poses,
-                    "seconds": round(time.perf_counter() - t0, 4), "feasible": record["feasible"]}
+            return {
+                "shard": plan.name,
+                "status": "committed",
+                "attempt": attempt,
+                "poses": plan.poses,
+                "seconds": round(time.perf_counter() - t0, 4),
+                "feasible": record["feasible"],
+            }
         except (*transient, StorageError) as exc:  # type: ignore[misc]  # a tuple of exception types
             progress.note_error(job_id, shard_id, f"{type(exc).__name__}: {exc}")
             raise

@@ -35,8 +35,9 @@ class Snapshot:
 class RedisProgress:
     def __init__(self, url: str, connect_timeout_s: float = 3.0) -> None:
         self.url = url
-        self.r = redis.Redis.from_url(url, socket_connect_timeout=connect_timeout_s, socket_timeout=10.0,
-                                      decode_responses=True)
+        self.r = redis.Redis.from_url(
+            url, socket_connect_timeout=connect_timeout_s, socket_timeout=10.0, decode_responses=True
+        )
 
     def _k(self, job_id: str, name: str) -> str:
         return f"neckhead:datagen:{job_id}:{name}"
@@ -103,8 +104,15 @@ class RedisProgress:
         pipe.hgetall(self._k(job_id, "errors"))
         pipe.hgetall(self._k(job_id, "meta"))
         done, dead, inflight, poses, workers, errors, meta = pipe.execute()
-        return Snapshot(int(done), int(dead), int(inflight), int(poses or 0), sorted(workers),
-                        {int(k): v for k, v in errors.items()}, dict(meta))
+        return Snapshot(
+            int(done),
+            int(dead),
+            int(inflight),
+            int(poses or 0),
+            sorted(workers),
+            {int(k): v for k, v in errors.items()},
+            dict(meta),
+        )
 
     def describe(self) -> str:
         return redact(self.url)
@@ -135,8 +143,10 @@ class SqliteProgress:
 
     def begin_attempt(self, job_id: str, shard_id: int, worker: str, ttl_s: float) -> int:
         with self.db:
-            self.db.execute("INSERT INTO attempts VALUES (?, ?, 1) ON CONFLICT (job, shard) DO UPDATE SET n = n + 1",
-                            (job_id, shard_id))
+            self.db.execute(
+                "INSERT INTO attempts VALUES (?, ?, 1) ON CONFLICT (job, shard) DO UPDATE SET n = n + 1",
+                (job_id, shard_id),
+            )
             self.db.execute("INSERT OR REPLACE INTO inflight VALUES (?, ?, ?)", (job_id, shard_id, time.time() + ttl_s))
             row = self.db.execute("SELECT n FROM attempts WHERE job = ? AND shard = ?", (job_id, shard_id)).fetchone()
         return int(row[0])
@@ -166,8 +176,7 @@ class SqliteProgress:
                 self.db.execute(f"DELETE FROM {table} WHERE job = ?", (job_id,))
             self.db.executemany("INSERT INTO done VALUES (?, ?, ?)", [(job_id, s, p) for s, p in committed.items()])
             for table in ("attempts", "errors"):
-                self.db.executemany(f"DELETE FROM {table} WHERE job = ? AND shard = ?",
-                                    [(job_id, s) for s in retry])
+                self.db.executemany(f"DELETE FROM {table} WHERE job = ? AND shard = ?", [(job_id, s) for s in retry])
         self.publish(job_id, meta)
 
     def publish(self, job_id: str, fields: dict[str, Any]) -> None:

@@ -59,15 +59,21 @@ class DatagenSettings(BaseSettings):
         if self.task_soft_time_limit_s >= self.task_time_limit_s:
             raise ValueError("task_soft_time_limit_s must be below task_time_limit_s")
         if self.visibility_timeout_s < 2 * self.task_time_limit_s:
-            raise ValueError("visibility_timeout_s must be at least twice task_time_limit_s, or Redis would "
-                             "redeliver tasks that are still running")
+            raise ValueError(
+                "visibility_timeout_s must be at least twice task_time_limit_s, or Redis would "
+                "redeliver tasks that are still running"
+            )
         if self.chaos_crash_shards.strip() and self.deployment_env not in CHAOS_ENVS:
-            raise ValueError(f"NECKHEAD_CHAOS_CRASH_SHARDS is a fault-injection knob, honoured only when "
-                             f"NECKHEAD_ENV is dev or test (got NECKHEAD_ENV={self.deployment_env}): unset it (it "
-                             "makes workers die on purpose)")
+            raise ValueError(
+                f"NECKHEAD_CHAOS_CRASH_SHARDS is a fault-injection knob, honoured only when "
+                f"NECKHEAD_ENV is dev or test (got NECKHEAD_ENV={self.deployment_env}): unset it (it "
+                "makes workers die on purpose)"
+            )
         if self.broker_url is not None and urlsplit(self.broker_url).scheme not in ("redis", "rediss"):
-            raise ValueError(f"broker_url must be redis:// or rediss:// (got {redact(self.broker_url)}); unset it "
-                             "for the embedded farm")
+            raise ValueError(
+                f"broker_url must be redis:// or rediss:// (got {redact(self.broker_url)}); unset it "
+                "for the embedded farm"
+            )
         return self
 
     @property

@@ -50,9 +50,13 @@ def _crash_if_poisoned(shard_id: int) -> None:
 def _runner() -> ShardRunner:
     if "runner" not in _state or _state.get("runner_pid") != os.getpid():
         s = _settings()
-        _state["runner"] = ShardRunner(max_attempts=s.max_attempts, attempt_ttl_s=s.task_time_limit_s + 10.0,
-                                       worker=_worker_name(), fsync=s.storage_fsync,
-                                       before_compute=_crash_if_poisoned)
+        _state["runner"] = ShardRunner(
+            max_attempts=s.max_attempts,
+            attempt_ttl_s=s.task_time_limit_s + 10.0,
+            worker=_worker_name(),
+            fsync=s.storage_fsync,
+            before_compute=_crash_if_poisoned,
+        )
         _state["runner_pid"] = os.getpid()
     runner: ShardRunner = _state["runner"]
     return runner
@@ -76,10 +80,20 @@ def _start_heartbeat(**_: Any) -> None:
     threading.Thread(target=beat, name="neckhead-heartbeat", daemon=True).start()
 
 
-@app.task(bind=True, name="neckhead.datagen.shard", acks_late=True, reject_on_worker_lost=True,
-          autoretry_for=(StorageError, redis.ConnectionError), retry_backoff=2, retry_backoff_max=60,
-          retry_jitter=True, max_retries=5)
-def generate_shard(self: Task, storage_url: str, job_id: str, shard_id: int, head_start: int,
-                   head_stop: int) -> dict[str, Any]:
-    return _runner().run(_progress(), storage_url, job_id, shard_id, (head_start, head_stop),
-                         transient=(SoftTimeLimitExceeded,))
+@app.task(
+    bind=True,
+    name="neckhead.datagen.shard",
+    acks_late=True,
+    reject_on_worker_lost=True,
+    autoretry_for=(StorageError, redis.ConnectionError),
+    retry_backoff=2,
+    retry_backoff_max=60,
+    retry_jitter=True,
+    max_retries=5,
+)
+def generate_shard(
+    self: Task, storage_url: str, job_id: str, shard_id: int, head_start: int, head_stop: int
+) -> dict[str, Any]:
+    return _runner().run(
+        _progress(), storage_url, job_id, shard_id, (head_start, head_stop), transient=(SoftTimeLimitExceeded,)
+    )

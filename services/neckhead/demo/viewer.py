@@ -20,8 +20,16 @@ from typing import Any
 from neckhead.bench.server_process import ServerProcess, ServerStartError, free_port
 
 WEB_DIST = Path(__file__).resolve().parents[3] / "web" / "dist"
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-gpu", "--enable-unsafe-swiftshader",
-                 "--use-angle=swiftshader", "--no-first-run", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-background-networking",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--use-angle=swiftshader",
+    "--no-first-run",
+    "--disable-component-update",
+    "--disable-sync",
+]
 DRAG_DEG = 30.0
 
 
@@ -47,8 +55,20 @@ def _start_sim(controller: str, log: Path) -> tuple[subprocess.Popen[bytes], str
     import httpx
 
     port = free_port()
-    cmd = [sys.executable, "-m", "neckhead.cli", "sim", "--host", "127.0.0.1", "--port", str(port),
-           "--controllers", json.dumps({"sda": controller}), "--controller", "sda"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "neckhead.cli",
+        "sim",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--controllers",
+        json.dumps({"sda": controller}),
+        "--controller",
+        "sda",
+    ]
     with log.open("ab") as fh:
         proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT)
     url = f"http://127.0.0.1:{port}"
@@ -96,8 +116,13 @@ def _drive_the_page(url: str, screenshot: Path, profile: Path) -> dict[str, floa
 
     exe = shutil.which("chromium")
     with sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(str(profile), executable_path=exe, headless=True,
-                                                   args=CHROMIUM_ARGS, viewport={"width": 1280, "height": 800})
+        ctx = p.chromium.launch_persistent_context(
+            str(profile),
+            executable_path=exe,
+            headless=True,
+            args=CHROMIUM_ARGS,
+            viewport={"width": 1280, "height": 800},
+        )
         try:
             page = ctx.new_page()
             page.goto(f"{url}/?scenario=doll_face")
@@ -114,9 +139,12 @@ def _drive_the_page(url: str, screenshot: Path, profile: Path) -> dict[str, floa
             frame = _hook(page, "lastFrame")
             screenshot.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(screenshot))
-            return {"head_yaw_before_deg": yaw0, "head_yaw_after_deg": float(frame["headYawDeg"]),
-                    "head_error_deg": float(frame["headErrorDeg"]), "frames_received": float(
-                        _hook(page, "framesReceived"))}
+            return {
+                "head_yaw_before_deg": yaw0,
+                "head_yaw_after_deg": float(frame["headYawDeg"]),
+                "head_error_deg": float(frame["headErrorDeg"]),
+                "frames_received": float(_hook(page, "framesReceived")),
+            }
         finally:
             ctx.close()
 

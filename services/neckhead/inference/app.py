@@ -68,22 +68,31 @@ def _body(schema: dict[str, Any], binary: bool = False) -> dict[str, Any]:
 def _infer_ok() -> dict[int | str, dict[str, Any]]:
     ok = _doc(200, "InferResponse")
     ok[200]["content"]["application/octet-stream"] = {"schema": schemas.BINARY_BODY}
-    ok[200]["headers"] = {"Inference-Header-Content-Length": {
-        "description": "binary outputs: the JSON header's length", "schema": {"type": "integer"}}}
+    ok[200]["headers"] = {
+        "Inference-Header-Content-Length": {
+            "description": "binary outputs: the JSON header's length",
+            "schema": {"type": "integer"},
+        }
+    }
     return ok
 
 
 def build_manager(settings: InferenceSettings) -> ModelManager:
-    return ModelManager(Registry(settings.registry_dir),
-                        OrtOptions(settings.ort_intra_op_threads, settings.ort_inter_op_threads,
-                                   settings.ort_allow_spinning),
-                        warmup_iterations=settings.warmup_iterations,
-                        warmup_batch=max(1, min(settings.max_batch, 256)),
-                        max_loaded_versions=settings.max_loaded_versions)
+    return ModelManager(
+        Registry(settings.registry_dir),
+        OrtOptions(settings.ort_intra_op_threads, settings.ort_inter_op_threads, settings.ort_allow_spinning),
+        warmup_iterations=settings.warmup_iterations,
+        warmup_batch=max(1, min(settings.max_batch, 256)),
+        max_loaded_versions=settings.max_loaded_versions,
+    )
 
 
-def create_app(settings: InferenceSettings, manager: ModelManager | None = None, *,
-               on_fatal: Callable[[BaseException], None] | None = None) -> FastAPI:
+def create_app(
+    settings: InferenceSettings,
+    manager: ModelManager | None = None,
+    *,
+    on_fatal: Callable[[BaseException], None] | None = None,
+) -> FastAPI:
     """The ASGI app. `manager` may come loaded already (tests); otherwise the lifespan loads `settings.models` in
     the background (live at once, ready once loaded and warmed up) and calls `on_fatal` if that fails."""
     manager = manager if manager is not None else build_manager(settings)
@@ -103,10 +112,19 @@ def create_app(settings: InferenceSettings, manager: ModelManager | None = None,
         if loading is not None and not loading.done():
             loading.cancel()
 
-    telemetry: TelemetryConfig | None = None if settings.otel else {
-        "tracing": False, "metrics": False, "logs": False, "operation_spans": False}
-    app = FastAPI(title="neckhead inference API", version=__version__, lifespan=lifespan, telemetry=telemetry,
-                  description=__doc__, openapi_url="/openapi.json", docs_url="/docs", redoc_url=None)
+    telemetry: TelemetryConfig | None = (
+        None if settings.otel else {"tracing": False, "metrics": False, "logs": False, "operation_spans": False}
+    )
+    app = FastAPI(
+        title="neckhead inference API",
+        version=__version__,
+        lifespan=lifespan,
+        telemetry=telemetry,
+        description=__doc__,
+        openapi_url="/openapi.json",
+        docs_url="/docs",
+        redoc_url=None,
+    )
     app.state.service = service
     app.state.metrics = metrics
     install_error_handlers(app)
@@ -119,9 +137,11 @@ def create_app(settings: InferenceSettings, manager: ModelManager | None = None,
     return app
 
 
-ADMIN_FIELDS_DOC = ("Where the model and its training data are stored (the dataset's URL, the model's reference "
-                    "when it is a path) is shown only with the admin key (`Authorization: Bearer KEY` or "
-                    "`X-API-Key: KEY`); a wrong key is 401.")
+ADMIN_FIELDS_DOC = (
+    "Where the model and its training data are stored (the dataset's URL, the model's reference "
+    "when it is a path) is shown only with the admin key (`Authorization: Bearer KEY` or "
+    "`X-API-Key: KEY`); a wrong key is 401."
+)
 
 
 def _admin(service: InferenceService, request: Request) -> bool:
@@ -159,8 +179,13 @@ def _hot_routes(app: FastAPI, service: InferenceService) -> None:
 
     async def oip_infer(request: Request) -> Response:
         params, headers = request.path_params, request.headers
-        return await service.infer(params["name"], params.get("version"), await request.body(),
-                                   headers.get(HEADER_LENGTH), headers.get("content-encoding"))
+        return await service.infer(
+            params["name"],
+            params.get("version"),
+            await request.body(),
+            headers.get(HEADER_LENGTH),
+            headers.get("content-encoding"),
+        )
 
     async def activations(request: Request) -> Response:
         return await service.activations(await request.body(), _flag(request, "muscles"))
@@ -177,23 +202,50 @@ def _path_param(name: str, description: str) -> dict[str, Any]:
 
 
 def _hot_docs() -> dict[str, dict[str, Any]]:
-    infer = {"tags": ["oip"], "requestBody": _body(schemas.INFER_REQUEST, binary=True)["requestBody"],
-             "responses": {str(k): v for k, v in {**_infer_ok(), **_oip_errors(400, 404, 413, 415, 422, 503)}.items()}}
+    infer = {
+        "tags": ["oip"],
+        "requestBody": _body(schemas.INFER_REQUEST, binary=True)["requestBody"],
+        "responses": {str(k): v for k, v in {**_infer_ok(), **_oip_errors(400, 404, 413, 415, 422, 503)}.items()},
+    }
     name = _path_param("name", "a served model")
     return {
-        "/v2/models/{name}/infer": {"post": {**infer, "summary": "OIP v2 inference (JSON or binary tensors)",
-                                             "operationId": "oip_infer", "parameters": [name]}},
-        "/v2/models/{name}/versions/{version}/infer": {"post": {
-            **infer, "summary": "OIP v2 inference, one version", "operationId": "oip_infer_version",
-            "parameters": [name, _path_param("version", "a loaded version")]}},
-        "/v1/activations": {"post": {
-            "tags": ["v1"], "summary": "Muscle activations for one state or a batch", "operationId": "activations",
-            "parameters": [{"name": "muscles", "in": "query", "required": False,
-                            "schema": {"type": "boolean", "default": False},
-                            "description": "also return the muscle name of each activation"}],
-            "requestBody": _body(schemas.ACTIVATIONS_REQUEST)["requestBody"],
-            "responses": {str(k): v for k, v in {**_doc(200, "ActivationsResponse"),
-                                                 **_problems(400, 404, 413, 422, 503)}.items()}}},
+        "/v2/models/{name}/infer": {
+            "post": {
+                **infer,
+                "summary": "OIP v2 inference (JSON or binary tensors)",
+                "operationId": "oip_infer",
+                "parameters": [name],
+            }
+        },
+        "/v2/models/{name}/versions/{version}/infer": {
+            "post": {
+                **infer,
+                "summary": "OIP v2 inference, one version",
+                "operationId": "oip_infer_version",
+                "parameters": [name, _path_param("version", "a loaded version")],
+            }
+        },
+        "/v1/activations": {
+            "post": {
+                "tags": ["v1"],
+                "summary": "Muscle activations for one state or a batch",
+                "operationId": "activations",
+                "parameters": [
+                    {
+                        "name": "muscles",
+                        "in": "query",
+                        "required": False,
+                        "schema": {"type": "boolean", "default": False},
+                        "description": "also return the muscle name of each activation",
+                    }
+                ],
+                "requestBody": _body(schemas.ACTIVATIONS_REQUEST)["requestBody"],
+                "responses": {
+                    str(k): v
+                    for k, v in {**_doc(200, "ActivationsResponse"), **_problems(400, 404, 413, 422, 503)}.items()
+                },
+            }
+        },
     }
 
 
@@ -205,42 +257,72 @@ def _routes(app: FastAPI, service: InferenceService) -> None:
 
 def _oip_routes(app: FastAPI, service: InferenceService) -> None:
     """OIP v2: server and model metadata, health (inference itself is a hot route)."""
-    @app.get("/v2", tags=["oip"], summary="Server metadata", responses=_doc(200, "ServerMetadata"),
-             response_model=None)
+
+    @app.get("/v2", tags=["oip"], summary="Server metadata", responses=_doc(200, "ServerMetadata"), response_model=None)
     async def server_metadata() -> Response:
         return json_response(service.server_metadata())
 
-    @app.get("/v2/health/live", tags=["oip"], summary="Liveness: the process serves HTTP",
-             responses=_doc(200, "Live"), response_model=None)
+    @app.get(
+        "/v2/health/live",
+        tags=["oip"],
+        summary="Liveness: the process serves HTTP",
+        responses=_doc(200, "Live"),
+        response_model=None,
+    )
     async def live() -> Response:
         return json_response({"live": True})
 
-    @app.get("/v2/health/ready", tags=["oip"], summary="Readiness: every model loaded and warmed up",
-             responses={**_doc(200, "Ready"), **_oip_errors(503)}, response_model=None)
+    @app.get(
+        "/v2/health/ready",
+        tags=["oip"],
+        summary="Readiness: every model loaded and warmed up",
+        responses={**_doc(200, "Ready"), **_oip_errors(503)},
+        response_model=None,
+    )
     async def ready() -> Response:
         reason = service.not_ready_reason()
         if reason is None:
             return json_response({"ready": True})
         return json_response({"error": f"not ready: {reason}"}, 503)
 
-    @app.get("/v2/models/{name}", tags=["oip"], summary="Model metadata (from the ONNX Runtime session)",
-             responses={**_doc(200, "ModelMetadata"), **_oip_errors(404, 503)}, response_model=None)
+    @app.get(
+        "/v2/models/{name}",
+        tags=["oip"],
+        summary="Model metadata (from the ONNX Runtime session)",
+        responses={**_doc(200, "ModelMetadata"), **_oip_errors(404, 503)},
+        response_model=None,
+    )
     async def model_metadata(name: str) -> Response:
         return json_response(service.model_metadata(name, None))
 
-    @app.get("/v2/models/{name}/versions/{version}", tags=["oip"], summary="Model metadata, one version",
-             responses={**_doc(200, "ModelMetadata"), **_oip_errors(404, 503)}, response_model=None)
+    @app.get(
+        "/v2/models/{name}/versions/{version}",
+        tags=["oip"],
+        summary="Model metadata, one version",
+        responses={**_doc(200, "ModelMetadata"), **_oip_errors(404, 503)},
+        response_model=None,
+    )
     async def model_version_metadata(name: str, version: str) -> Response:
         return json_response(service.model_metadata(name, version))
 
-    @app.get("/v2/models/{name}/ready", tags=["oip"], summary="Model readiness",
-             responses={**_doc(200, "ModelReady"), **_oip_errors(404, 503)}, response_model=None)
+    @app.get(
+        "/v2/models/{name}/ready",
+        tags=["oip"],
+        summary="Model readiness",
+        responses={**_doc(200, "ModelReady"), **_oip_errors(404, 503)},
+        response_model=None,
+    )
     async def model_ready(name: str) -> Response:
         model = service.model(name)
         return json_response({"name": model.name, "version": model.oip_version, "ready": True})
 
-    @app.get("/v2/models/{name}/versions/{version}/ready", tags=["oip"], summary="Model readiness, one version",
-             responses={**_doc(200, "ModelReady"), **_oip_errors(404, 503)}, response_model=None)
+    @app.get(
+        "/v2/models/{name}/versions/{version}/ready",
+        tags=["oip"],
+        summary="Model readiness, one version",
+        responses={**_doc(200, "ModelReady"), **_oip_errors(404, 503)},
+        response_model=None,
+    )
     async def model_version_ready(name: str, version: str) -> Response:
         model = service.model(name, version)
         return json_response({"name": model.name, "version": model.oip_version, "ready": True})
@@ -248,22 +330,43 @@ def _oip_routes(app: FastAPI, service: InferenceService) -> None:
 
 def _v1_routes(app: FastAPI, service: InferenceService) -> None:
     """v1: the served models and promotion (admin)."""
-    @app.get("/v1/models", tags=["v1"], summary="Served models: cards, columns (muscle order), versions",
-             description=ADMIN_FIELDS_DOC, responses={**_doc(200, "ModelsResponse"), **_problems(401)},
-             response_model=None)
+
+    @app.get(
+        "/v1/models",
+        tags=["v1"],
+        summary="Served models: cards, columns (muscle order), versions",
+        description=ADMIN_FIELDS_DOC,
+        responses={**_doc(200, "ModelsResponse"), **_problems(401)},
+        response_model=None,
+    )
     async def list_models(request: Request) -> Response:
         return json_response(service.models_info(admin=_admin(service, request)))
 
-    @app.get("/v1/models/{name}", tags=["v1"], summary="One served model", description=ADMIN_FIELDS_DOC,
-             responses={**_doc(200, "ModelInfo"), **_problems(401, 404, 503)}, response_model=None)
+    @app.get(
+        "/v1/models/{name}",
+        tags=["v1"],
+        summary="One served model",
+        description=ADMIN_FIELDS_DOC,
+        responses={**_doc(200, "ModelInfo"), **_problems(401, 404, 503)},
+        response_model=None,
+    )
     async def get_model(name: str, request: Request) -> Response:
         return json_response(service.model_info(name, admin=_admin(service, request)))
 
-    @app.post("/v1/models/{name}/promote", tags=["admin"], summary="Serve another registry version (hot swap)",
-              responses={**_doc(200, "PromoteResponse"), **_problems(400, 401, 403, 404, 409, 413, 422, 503)},
-              response_model=None, dependencies=[Depends(_bearer), Depends(_key_header)], openapi_extra={
-                  "requestBody": {"required": False, "content": {"application/json": {
-                      "schema": {"$ref": _REF + "PromoteRequest"}}}}})
+    @app.post(
+        "/v1/models/{name}/promote",
+        tags=["admin"],
+        summary="Serve another registry version (hot swap)",
+        responses={**_doc(200, "PromoteResponse"), **_problems(400, 401, 403, 404, 409, 413, 422, 503)},
+        response_model=None,
+        dependencies=[Depends(_bearer), Depends(_key_header)],
+        openapi_extra={
+            "requestBody": {
+                "required": False,
+                "content": {"application/json": {"schema": {"$ref": _REF + "PromoteRequest"}}},
+            }
+        },
+    )
     async def promote(name: str, request: Request) -> Response:
         service.check_admin(request.headers.get("authorization"), request.headers.get("x-api-key"))
         version = service.promote_version(await request.body())
@@ -271,8 +374,13 @@ def _v1_routes(app: FastAPI, service: InferenceService) -> None:
 
 
 def _metrics_route(app: FastAPI, service: InferenceService) -> None:
-    @app.get("/metrics", tags=["ops"], summary="Prometheus metrics", response_model=None, responses={
-        200: {"description": "OK", "content": {"text/plain": {"schema": {"type": "string"}}}}})
+    @app.get(
+        "/metrics",
+        tags=["ops"],
+        summary="Prometheus metrics",
+        response_model=None,
+        responses={200: {"description": "OK", "content": {"text/plain": {"schema": {"type": "string"}}}}},
+    )
     async def prometheus() -> Response:
         return Response(service.metrics.render(), media_type=service.metrics.content_type)
 

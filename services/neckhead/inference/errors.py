@@ -26,8 +26,9 @@ log = logging.getLogger("neckhead.inference.errors")
 class ApiError(Exception):
     """An error with its HTTP status and a message that says exactly what is wrong."""
 
-    def __init__(self, status: int, detail: str, *, extra: dict[str, Any] | None = None,
-                 headers: dict[str, str] | None = None) -> None:
+    def __init__(
+        self, status: int, detail: str, *, extra: dict[str, Any] | None = None, headers: dict[str, str] | None = None
+    ) -> None:
         super().__init__(detail)
         self.status, self.detail, self.extra, self.headers = status, detail, extra or {}, headers
 
@@ -36,17 +37,18 @@ def is_oip_path(path: str) -> bool:
     return path == "/v2" or path.startswith("/v2/")
 
 
-def error_response(path: str, status: int, detail: str, *, extra: dict[str, Any] | None = None,
-                   headers: dict[str, str] | None = None) -> Response:
+def error_response(
+    path: str, status: int, detail: str, *, extra: dict[str, Any] | None = None, headers: dict[str, str] | None = None
+) -> Response:
     if is_oip_path(path):
-        return Response(orjson.dumps({"error": detail}), status_code=status, media_type="application/json",
-                        headers=headers)
+        return Response(
+            orjson.dumps({"error": detail}), status_code=status, media_type="application/json", headers=headers
+        )
     try:
         title = HTTPStatus(status).phrase
     except ValueError:
         title = "Error"
-    body: dict[str, Any] = {"type": "about:blank", "title": title, "status": status, "detail": detail,
-                            "instance": path}
+    body: dict[str, Any] = {"type": "about:blank", "title": title, "status": status, "detail": detail, "instance": path}
     rid = request_id()
     if rid:
         body["request_id"] = rid
@@ -95,8 +97,11 @@ async def _client_gone(request: Request, exc: Exception) -> Response:
 
 async def _unexpected(request: Request, exc: Exception) -> Response:
     log.error("unhandled error", exc_info=exc, extra={"path": request.url.path})
-    return error_response(request.url.path, 500, f"internal error ({type(exc).__name__}); see the server log for "
-                          f"request {request_id() or '?'}")
+    return error_response(
+        request.url.path,
+        500,
+        f"internal error ({type(exc).__name__}); see the server log for request {request_id() or '?'}",
+    )
 
 
 def install_error_handlers(app: FastAPI) -> None:

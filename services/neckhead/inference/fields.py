@@ -57,18 +57,50 @@ class FieldSpec:
 
 DEG = math.pi / 180.0
 KNOWN_FIELDS: tuple[FieldSpec, ...] = (
-    FieldSpec("gaze_error_deg", ("ego_yaw_error_rad", "ego_pitch_error_rad"), "degrees", (-180.0, -90.0),
-              (180.0, 90.0), DEG, description="egocentric error (yaw, pitch) of the target seen from the head frame"),
-    FieldSpec("activations", (), "activation 0..1", (0.0,), (1.0,),
-              description="the current activation of every muscle, in the model's output (muscle) order"),
-    FieldSpec("head_direction_deg", ("yaw_i_rad", "pitch_i_rad"), "degrees", (-180.0, -90.0), (180.0, 90.0), DEG,
-              description="the head's direction (yaw, pitch) relative to the shoulder base"),
-    FieldSpec("gravity_base", ("gravity_base_x", "gravity_base_y", "gravity_base_z"), "unit vector",
-              (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0), unit_norm=True,
-              description="the direction of gravity in the shoulder-base frame"),
-    FieldSpec("target_forward", ("target_forward_x", "target_forward_y", "target_forward_z"), "unit vector",
-              (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0), unit_norm=True,
-              description="the target head's forward vector relative to the shoulder base"),
+    FieldSpec(
+        "gaze_error_deg",
+        ("ego_yaw_error_rad", "ego_pitch_error_rad"),
+        "degrees",
+        (-180.0, -90.0),
+        (180.0, 90.0),
+        DEG,
+        description="egocentric error (yaw, pitch) of the target seen from the head frame",
+    ),
+    FieldSpec(
+        "activations",
+        (),
+        "activation 0..1",
+        (0.0,),
+        (1.0,),
+        description="the current activation of every muscle, in the model's output (muscle) order",
+    ),
+    FieldSpec(
+        "head_direction_deg",
+        ("yaw_i_rad", "pitch_i_rad"),
+        "degrees",
+        (-180.0, -90.0),
+        (180.0, 90.0),
+        DEG,
+        description="the head's direction (yaw, pitch) relative to the shoulder base",
+    ),
+    FieldSpec(
+        "gravity_base",
+        ("gravity_base_x", "gravity_base_y", "gravity_base_z"),
+        "unit vector",
+        (-1.0, -1.0, -1.0),
+        (1.0, 1.0, 1.0),
+        unit_norm=True,
+        description="the direction of gravity in the shoulder-base frame",
+    ),
+    FieldSpec(
+        "target_forward",
+        ("target_forward_x", "target_forward_y", "target_forward_z"),
+        "unit vector",
+        (-1.0, -1.0, -1.0),
+        (1.0, 1.0, 1.0),
+        unit_norm=True,
+        description="the target head's forward vector relative to the shoulder base",
+    ),
 )
 _BY_NAME = {spec.name: spec for spec in KNOWN_FIELDS}
 CONTROL_KEYS = frozenset({"model", "version"})
@@ -103,7 +135,7 @@ class InputPlan:
     def __post_init__(self) -> None:
         lo, hi, scale = np.empty(self.n_in), np.empty(self.n_in), np.empty(self.n_in)
         for f in self.fields:
-            lo[f.start:f.stop], hi[f.start:f.stop], scale[f.start:f.stop] = f.spec.lo, f.spec.hi, f.spec.scale
+            lo[f.start : f.stop], hi[f.start : f.stop], scale[f.start : f.stop] = f.spec.lo, f.spec.hi, f.spec.scale
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
         object.__setattr__(self, "scale", scale)
@@ -117,8 +149,16 @@ class InputPlan:
         return ", ".join(f.describe() for f in self.fields)
 
     def to_dict(self) -> list[dict[str, Any]]:
-        return [{"name": f.spec.name, "width": f.width, "units": f.spec.units, "columns": [f.start, f.stop],
-                 "description": f.spec.description} for f in self.fields]
+        return [
+            {
+                "name": f.spec.name,
+                "width": f.width,
+                "units": f.spec.units,
+                "columns": [f.start, f.stop],
+                "description": f.spec.description,
+            }
+            for f in self.fields
+        ]
 
 
 def plan_inputs(input_columns: Sequence[str], output_columns: Sequence[str]) -> InputPlan:
@@ -129,12 +169,14 @@ def plan_inputs(input_columns: Sequence[str], output_columns: Sequence[str]) -> 
         column = columns[i]
         if column.startswith(ACT_PREFIX):
             expected = [f"{ACT_PREFIX}{m}" for m in output_columns]
-            if columns[i:i + len(expected)] != expected:
-                raise FieldError(f"input columns {i}.. are activations but not one per output muscle in output order; "
-                                 "use /v2 with raw input tensors")
+            if columns[i : i + len(expected)] != expected:
+                raise FieldError(
+                    f"input columns {i}.. are activations but not one per output muscle in output order; "
+                    "use /v2 with raw input tensors"
+                )
             spec, width = _BY_NAME["activations"], len(expected)
         else:
-            match = [s for s in KNOWN_FIELDS if s.columns and tuple(columns[i:i + len(s.columns)]) == s.columns]
+            match = [s for s in KNOWN_FIELDS if s.columns and tuple(columns[i : i + len(s.columns)]) == s.columns]
             if not match:
                 raise FieldError(f"input column {i} {column!r} has no /v1 field; use /v2 with raw input tensors")
             spec, width = match[0], len(match[0].columns)
@@ -149,11 +191,13 @@ def plan_inputs(input_columns: Sequence[str], output_columns: Sequence[str]) -> 
 def _numbers(value: Any, name: str, width: int, max_batch: int) -> np.ndarray:
     """A [width] or [B, width] JSON array of numbers as float64, or FieldError naming what is wrong."""
     if not isinstance(value, list):
-        raise FieldError(f"{name} must be an array of {width} numbers or an array of such arrays, not "
-                         f"{_json_type(value)}")
+        raise FieldError(
+            f"{name} must be an array of {width} numbers or an array of such arrays, not {_json_type(value)}"
+        )
     if not value:
-        raise FieldError(f"{name} is empty: send [{width}] numbers for one state or [[{width}], ...] for a batch "
-                         "of at least one")
+        raise FieldError(
+            f"{name} is empty: send [{width}] numbers for one state or [[{width}], ...] for a batch of at least one"
+        )
     if isinstance(value[0], list):
         if len(value) > max_batch:
             raise BatchTooLargeError(f"a batch of {len(value)} exceeds the limit of {max_batch} states per request")
@@ -204,13 +248,14 @@ def _diagnose(x: np.ndarray, plan: InputPlan, batched: bool) -> FieldError:
 
 
 def _check_unit_norm(x: np.ndarray, bound: BoundField, batched: bool) -> None:
-    norms = np.linalg.norm(x[:, bound.start:bound.stop], axis=1)
+    norms = np.linalg.norm(x[:, bound.start : bound.stop], axis=1)
     off = np.abs(norms - 1.0) > UNIT_NORM_TOLERANCE
     if off.any():
         r = int(np.argmax(off))
         where = f"{bound.spec.name}[{r}]" if batched else bound.spec.name
-        raise FieldError(f"{where} must be a unit vector (norm 1 ± {UNIT_NORM_TOLERANCE:g}), its norm is "
-                         f"{float(norms[r]):.4g}")
+        raise FieldError(
+            f"{where} must be a unit vector (norm 1 ± {UNIT_NORM_TOLERANCE:g}), its norm is {float(norms[r]):.4g}"
+        )
 
 
 def assemble(plan: InputPlan, body: dict[str, Any], model_label: str, max_batch: int) -> tuple[np.ndarray, bool]:
@@ -269,12 +314,14 @@ def _rows(plan: InputPlan, body: dict[str, Any], max_batch: int) -> tuple[np.nda
         if i == 0:
             batched, batch = is_batch, rows
         elif is_batch != batched:
-            raise FieldError(f"{name} is {'a batch' if is_batch else 'one state'} but {arrays[0][0].spec.name} is "
-                             f"{'a batch' if batched else 'one state'}: send every field the same way")
+            raise FieldError(
+                f"{name} is {'a batch' if is_batch else 'one state'} but {arrays[0][0].spec.name} is "
+                f"{'a batch' if batched else 'one state'}: send every field the same way"
+            )
         elif rows != batch:
             raise FieldError(f"{name} has {rows} rows but {arrays[0][0].spec.name} has {batch}")
         arrays.append((bound, arr))
     x = np.empty((batch, plan.n_in))
     for bound, arr in arrays:
-        x[:, bound.start:bound.stop] = arr
+        x[:, bound.start : bound.stop] = arr
     return x, batched

@@ -6,8 +6,27 @@ from typing import Any
 
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Gauge, Histogram, generate_latest
 
-_LATENCY_BUCKETS = (0.0001, 0.00025, 0.0005, 0.00075, 0.001, 0.0015, 0.002, 0.003, 0.005, 0.0075, 0.01, 0.025, 0.05,
-                    0.1, 0.25, 0.5, 1.0, 2.5, 5.0)
+_LATENCY_BUCKETS = (
+    0.0001,
+    0.00025,
+    0.0005,
+    0.00075,
+    0.001,
+    0.0015,
+    0.002,
+    0.003,
+    0.005,
+    0.0075,
+    0.01,
+    0.025,
+    0.05,
+    0.1,
+    0.25,
+    0.5,
+    1.0,
+    2.5,
+    5.0,
+)
 _BATCH_BUCKETS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384)
 
 
@@ -17,22 +36,42 @@ class Metrics:
     def __init__(self) -> None:
         self.registry = CollectorRegistry(auto_describe=True)
         r = self.registry
-        self.requests = Counter("neckhead_http_requests", "HTTP requests by route template, method and status",
-                                ["route", "method", "status"], registry=r)
-        self.latency = Histogram("neckhead_http_request_duration_seconds", "HTTP request latency by route",
-                                 ["route"], buckets=_LATENCY_BUCKETS, registry=r)
+        self.requests = Counter(
+            "neckhead_http_requests",
+            "HTTP requests by route template, method and status",
+            ["route", "method", "status"],
+            registry=r,
+        )
+        self.latency = Histogram(
+            "neckhead_http_request_duration_seconds",
+            "HTTP request latency by route",
+            ["route"],
+            buckets=_LATENCY_BUCKETS,
+            registry=r,
+        )
         self.in_flight_count = 0
         """Requests being handled; read by the gauge at scrape time (no lock per request)."""
         self.in_flight = Gauge("neckhead_http_requests_in_flight", "HTTP requests being handled", registry=r)
         self.in_flight.set_function(lambda: self.in_flight_count)
-        self.inference = Histogram("neckhead_inference_duration_seconds", "ONNX Runtime time per request",
-                                   ["model"], buckets=_LATENCY_BUCKETS, registry=r)
-        self.batch = Histogram("neckhead_inference_batch_size", "rows per inference", ["model"],
-                               buckets=_BATCH_BUCKETS, registry=r)
-        self.serving_version = Gauge("neckhead_model_serving_version", "the version each model name serves",
-                                     ["model"], registry=r)
-        self.loaded = Gauge("neckhead_model_loaded", "1 for every loaded model version",
-                            ["model", "version", "arch", "sha256"], registry=r)
+        self.inference = Histogram(
+            "neckhead_inference_duration_seconds",
+            "ONNX Runtime time per request",
+            ["model"],
+            buckets=_LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.batch = Histogram(
+            "neckhead_inference_batch_size", "rows per inference", ["model"], buckets=_BATCH_BUCKETS, registry=r
+        )
+        self.serving_version = Gauge(
+            "neckhead_model_serving_version", "the version each model name serves", ["model"], registry=r
+        )
+        self.loaded = Gauge(
+            "neckhead_model_loaded",
+            "1 for every loaded model version",
+            ["model", "version", "arch", "sha256"],
+            registry=r,
+        )
         self.swaps = Counter("neckhead_model_swaps", "hot swaps (promotions) applied", ["model"], registry=r)
         self.ready = Gauge("neckhead_ready", "1 when every model is loaded and warmed up", registry=r)
         self._request_children: dict[tuple[str, str, int], Any] = {}

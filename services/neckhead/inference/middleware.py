@@ -67,11 +67,26 @@ class RequestContextMiddleware:
                 client = scope.get("client")
                 # makeRecord + handle, not .info(): .info() walks the (deep) stack to find its caller, which cost
                 # more than the rest of the request's logging together
-                access_log.handle(access_log.makeRecord(access_log.name, logging.INFO, "access", 0, "request", (), None,
-                                                        extra={"request_id": rid, "method": method,
-                                                               "path": scope["path"], "route": template,
-                                                               "status": status, "duration_ms": round(seconds * 1e3, 3),
-                                                               "client": client[0] if client else None}))
+                access_log.handle(
+                    access_log.makeRecord(
+                        access_log.name,
+                        logging.INFO,
+                        "access",
+                        0,
+                        "request",
+                        (),
+                        None,
+                        extra={
+                            "request_id": rid,
+                            "method": method,
+                            "path": scope["path"],
+                            "route": template,
+                            "status": status,
+                            "duration_ms": round(seconds * 1e3, 3),
+                            "client": client[0] if client else None,
+                        },
+                    )
+                )
             reset_request_id(token)
 
 
@@ -91,11 +106,13 @@ class BodyLimitMiddleware:
         if length is not None:
             if not length.isdigit():
                 await error_response(scope["path"], 400, f"invalid Content-Length {length.decode('latin-1')!r}")(
-                    scope, receive, send)
+                    scope, receive, send
+                )
                 return
             if int(length) > self.max_bytes:
-                await error_response(scope["path"], 413, f"the body is {int(length)} bytes; the limit is "
-                                     f"{self.max_bytes} bytes")(scope, receive, send)
+                await error_response(
+                    scope["path"], 413, f"the body is {int(length)} bytes; the limit is {self.max_bytes} bytes"
+                )(scope, receive, send)
                 return
             await self.app(scope, receive, send)
             return

@@ -30,9 +30,18 @@ from neckhead.modelcard.registry import ModelVersion, Registry, RegistryError
 log = logging.getLogger("neckhead.inference.models")
 
 PLATFORM = "onnx_onnxv1"
-ORT_TO_OIP = {"tensor(float)": "FP32", "tensor(double)": "FP64", "tensor(float16)": "FP16", "tensor(int64)": "INT64",
-              "tensor(int32)": "INT32", "tensor(int8)": "INT8", "tensor(uint8)": "UINT8", "tensor(bool)": "BOOL",
-              "tensor(string)": "BYTES", "tensor(bfloat16)": "BF16"}
+ORT_TO_OIP = {
+    "tensor(float)": "FP32",
+    "tensor(double)": "FP64",
+    "tensor(float16)": "FP16",
+    "tensor(int64)": "INT64",
+    "tensor(int32)": "INT32",
+    "tensor(int8)": "INT8",
+    "tensor(uint8)": "UINT8",
+    "tensor(bool)": "BOOL",
+    "tensor(string)": "BYTES",
+    "tensor(bfloat16)": "BF16",
+}
 
 
 class ModelLoadError(NeckheadError, RuntimeError):
@@ -92,10 +101,12 @@ class LoadedModel:
         self.n_in, self.n_out = _features(self.card["inputs"][0]), _features(self.card["outputs"][0])
         self.input_columns: tuple[str, ...] = tuple(self.card["inputs"][0]["columns"])
         self.output_columns: tuple[str, ...] = tuple(self.card["outputs"][0]["columns"])
-        self.oip_inputs = [{"name": inp.name, "datatype": ORT_TO_OIP.get(inp.type, inp.type),
-                            "shape": _oip_shape(inp.shape)}]
-        self.oip_outputs = [{"name": out.name, "datatype": ORT_TO_OIP.get(out.type, out.type),
-                             "shape": _oip_shape(out.shape)}]
+        self.oip_inputs = [
+            {"name": inp.name, "datatype": ORT_TO_OIP.get(inp.type, inp.type), "shape": _oip_shape(inp.shape)}
+        ]
+        self.oip_outputs = [
+            {"name": out.name, "datatype": ORT_TO_OIP.get(out.type, out.type), "shape": _oip_shape(out.shape)}
+        ]
         try:
             self.plan: InputPlan | None = plan_inputs(self.input_columns, self.output_columns)
             self.plan_error = ""
@@ -126,13 +137,24 @@ class LoadedModel:
         """What `GET /v1/models` says about this version."""
         card = self.card
         return {
-            "name": self.name, "version": self.version, "ref": self.ref, "arch": self.arch,
-            "preset": card["preset"], "anatomy_hash": card["anatomy_hash"], "dataset": card["dataset"],
-            "platform": PLATFORM, "sha256": self.sha256, "created_utc": card["created_utc"],
-            "loaded_utc": self.loaded_utc, "warmup_s": round(self.warmup_s, 4),
-            "input_name": self.input_name, "output_name": self.output_name,
-            "input_units": card["inputs"][0]["units"], "output_units": card["outputs"][0]["units"],
-            "input_columns": list(self.input_columns), "output_columns": list(self.output_columns),
+            "name": self.name,
+            "version": self.version,
+            "ref": self.ref,
+            "arch": self.arch,
+            "preset": card["preset"],
+            "anatomy_hash": card["anatomy_hash"],
+            "dataset": card["dataset"],
+            "platform": PLATFORM,
+            "sha256": self.sha256,
+            "created_utc": card["created_utc"],
+            "loaded_utc": self.loaded_utc,
+            "warmup_s": round(self.warmup_s, 4),
+            "input_name": self.input_name,
+            "output_name": self.output_name,
+            "input_units": card["inputs"][0]["units"],
+            "output_units": card["outputs"][0]["units"],
+            "input_columns": list(self.input_columns),
+            "output_columns": list(self.output_columns),
             "v1_fields": self.plan.to_dict() if self.plan is not None else None,
             "v1_unavailable": self.plan_error or None,
             "metrics": card["metrics"],
@@ -150,8 +172,15 @@ class _Slot:
 class ModelManager:
     """Models served side by side, by name; thread-safe promotion with an atomic swap."""
 
-    def __init__(self, registry: Registry, ort_options: OrtOptions | None = None, *, warmup_iterations: int = 10,
-                 warmup_batch: int = 64, max_loaded_versions: int = 2) -> None:
+    def __init__(
+        self,
+        registry: Registry,
+        ort_options: OrtOptions | None = None,
+        *,
+        warmup_iterations: int = 10,
+        warmup_batch: int = 64,
+        max_loaded_versions: int = 2,
+    ) -> None:
         self.registry = registry
         self.ort_options = ort_options or OrtOptions()
         self.warmup_iterations = warmup_iterations
@@ -179,8 +208,10 @@ class ModelManager:
         names = [mv.name for _, mv in resolved]
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
-            raise ModelLoadError(f"model name{'s' if len(twice) > 1 else ''} {', '.join(twice)} given twice: serve "
-                                 "each name once (a promotion switches its version)")
+            raise ModelLoadError(
+                f"model name{'s' if len(twice) > 1 else ''} {', '.join(twice)} given twice: serve "
+                "each name once (a promotion switches its version)"
+            )
         return resolved
 
     def load(self, mv: ModelVersion, ref: str) -> LoadedModel:
@@ -193,19 +224,21 @@ class ModelManager:
         digest = hashlib.sha256(data).hexdigest()
         expected = mv.card["onnx"]["sha256"]
         if digest != expected:
-            raise ModelLoadError(f"{mv.onnx_path}: sha256 {digest} does not match its model card's {expected}; "
-                                 "refusing to serve it")
+            raise ModelLoadError(
+                f"{mv.onnx_path}: sha256 {digest} does not match its model card's {expected}; refusing to serve it"
+            )
         try:
-            session = ort.InferenceSession(data, self.ort_options.session_options(),
-                                           providers=["CPUExecutionProvider"])
+            session = ort.InferenceSession(data, self.ort_options.session_options(), providers=["CPUExecutionProvider"])
         except Exception as exc:  # ONNX Runtime raises its own exception types
             raise ModelLoadError(f"ONNX Runtime cannot load {mv.onnx_path}: {exc}") from exc
         _check_interface(session, mv)
         model = LoadedModel(mv.name, mv.version, ref, mv.card, session, digest, mv.onnx_path, utc_now())
         self._warm_up(model)
         model.warmup_s = time.perf_counter() - t0
-        log.info("loaded model", extra={"model": mv.name, "version": mv.version, "sha256": digest,
-                                        "seconds": round(model.warmup_s, 3)})
+        log.info(
+            "loaded model",
+            extra={"model": mv.name, "version": mv.version, "sha256": digest, "seconds": round(model.warmup_s, 3)},
+        )
         return model
 
     def _warm_up(self, model: LoadedModel) -> None:
@@ -218,9 +251,11 @@ class ModelManager:
                 except Exception as exc:  # ONNX Runtime raises its own exception types
                     raise ModelLoadError(f"warm-up of {model.label} failed: {exc}") from exc
                 if y.shape != (batch, model.n_out) or y.dtype != np.float32 or not np.isfinite(y).all():
-                    raise ModelLoadError(f"warm-up of {model.label}: batch {batch} gave {y.dtype} {y.shape} "
-                                         f"(finite: {bool(np.isfinite(y).all())}), expected finite float32 "
-                                         f"({batch}, {model.n_out})")
+                    raise ModelLoadError(
+                        f"warm-up of {model.label}: batch {batch} gave {y.dtype} {y.shape} "
+                        f"(finite: {bool(np.isfinite(y).all())}), expected finite float32 "
+                        f"({batch}, {model.n_out})"
+                    )
 
     def load_all(self, refs: Sequence[str]) -> None:
         """Resolve, load and install every model; then the manager is ready."""
@@ -270,8 +305,10 @@ class ModelManager:
         model = None if key is False else slot.loaded.get(key)
         if model is None:
             loaded = ", ".join(m.oip_version for m in slot.loaded.values())
-            raise UnknownModelError(f"model {name!r} has no loaded version {version!r} (loaded: {loaded}; serving "
-                               f"{slot.serving.oip_version})")
+            raise UnknownModelError(
+                f"model {name!r} has no loaded version {version!r} (loaded: {loaded}; serving "
+                f"{slot.serving.oip_version})"
+            )
         return model
 
     def loaded_versions(self, name: str) -> list[LoadedModel]:
@@ -288,13 +325,17 @@ class ModelManager:
         with self._promote_lock:
             current = self.get(name)
             if current.version is None:
-                raise ModelLoadError(f"model {name!r} was loaded from a path ({current.onnx_path}), not from the "
-                                     "registry: it has no versions to promote")
+                raise ModelLoadError(
+                    f"model {name!r} was loaded from a path ({current.onnx_path}), not from the "
+                    "registry: it has no versions to promote"
+                )
             known = self.registry.list().get(name, [])
             if not known or (version is not None and version not in known):
                 listing = ", ".join(f"v{n}" for n in known) or "none"
-                raise UnknownModelError(f"model {name!r} has no {'v' + str(version) if version else 'version'} in the "
-                                        f"registry at {self.registry.root} (versions: {listing})")
+                raise UnknownModelError(
+                    f"model {name!r} has no {'v' + str(version) if version else 'version'} in the "
+                    f"registry at {self.registry.root} (versions: {listing})"
+                )
             try:
                 mv = self.registry.latest(name) if version is None else self.registry.version(name, version)
             except RegistryError as exc:  # the version exists but its files do not agree with its card
@@ -306,12 +347,20 @@ class ModelManager:
             try:
                 self.registry.promote(name, mv.version)
             except (RegistryError, OSError) as exc:
-                raise ModelLoadError(f"cannot record the promotion of {name!r} v{mv.version} in the registry at "
-                                     f"{self.registry.root}: {exc}") from exc
+                raise ModelLoadError(
+                    f"cannot record the promotion of {name!r} v{mv.version} in the registry at "
+                    f"{self.registry.root}: {exc}"
+                ) from exc
             previous = self.install(model)
             self.swaps += 1
-            log.info("promoted model", extra={"model": name, "version": mv.version,
-                                              "previous_version": previous.version if previous else None})
+            log.info(
+                "promoted model",
+                extra={
+                    "model": name,
+                    "version": mv.version,
+                    "previous_version": previous.version if previous else None,
+                },
+            )
             return model, previous
 
 
@@ -331,8 +380,10 @@ def _check_interface(session: ort.InferenceSession, mv: ModelVersion) -> None:
     ins, outs = session.get_inputs(), session.get_outputs()
     where = f"{mv.onnx_path}"
     if len(ins) != 1 or len(outs) != 1:
-        raise ModelLoadError(f"{where}: the graph has {len(ins)} inputs and {len(outs)} outputs; the server runs "
-                             "models with one input and one output")
+        raise ModelLoadError(
+            f"{where}: the graph has {len(ins)} inputs and {len(outs)} outputs; the server runs "
+            "models with one input and one output"
+        )
     for side, arg, spec in (("input", ins[0], mv.card["inputs"][0]), ("output", outs[0], mv.card["outputs"][0])):
         if arg.name != spec["name"]:
             raise ModelLoadError(f"{where}: the graph's {side} is {arg.name!r}, the card says {spec['name']!r}")
@@ -340,9 +391,18 @@ def _check_interface(session: ort.InferenceSession, mv: ModelVersion) -> None:
             raise ModelLoadError(f"{where}: the graph's {side} {arg.name!r} is {arg.type}, the card says float32")
         shape = list(arg.shape)
         if len(shape) != 2 or isinstance(shape[0], int) or shape[1] != spec["shape"][-1]:
-            raise ModelLoadError(f"{where}: the graph's {side} {arg.name!r} has shape {shape}; the card says "
-                                 f"[batch, {spec['shape'][-1]}] with a dynamic batch")
+            raise ModelLoadError(
+                f"{where}: the graph's {side} {arg.name!r} has shape {shape}; the card says "
+                f"[batch, {spec['shape'][-1]}] with a dynamic batch"
+            )
 
 
-__all__ = ["PLATFORM", "LoadedModel", "ModelLoadError", "ModelManager", "OrtOptions", "RegistryError",
-           "UnknownModelError"]
+__all__ = [
+    "PLATFORM",
+    "LoadedModel",
+    "ModelLoadError",
+    "ModelManager",
+    "OrtOptions",
+    "RegistryError",
+    "UnknownModelError",
+]

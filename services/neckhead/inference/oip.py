@@ -125,9 +125,14 @@ def parse_infer(body: bytes, header_length: str | None, model: LoadedModel, max_
     try:
         request = orjson.loads(body[:json_len])
     except orjson.JSONDecodeError as exc:
-        raise OipError(f"the request is not valid JSON: {exc}" + (
-            " (binary tensor data needs the Inference-Header-Content-Length header)" if header_length is None and
-            json_len and b"binary_data_size" in body else "")) from exc
+        raise OipError(
+            f"the request is not valid JSON: {exc}"
+            + (
+                " (binary tensor data needs the Inference-Header-Content-Length header)"
+                if header_length is None and json_len and b"binary_data_size" in body
+                else ""
+            )
+        ) from exc
     if not isinstance(request, dict):
         raise OipError(f"the request must be a JSON object, not {_json_type(request)}")
     request_id = _expect(request, "id", str, "request", required=False)
@@ -146,14 +151,17 @@ def parse_infer(body: bytes, header_length: str | None, model: LoadedModel, max_
         raise OipError(f"model {model.label} takes exactly one input, {takes}; the request has {len(inputs)}")
     x, binary_used = _parse_input(inputs[0], body, json_len, model, max_batch)
     if json_len + binary_used != len(body):
-        raise OipError(f"the body has {len(body) - json_len} bytes after the JSON header but the inputs' "
-                       f"binary_data_size add up to {binary_used}")
+        raise OipError(
+            f"the body has {len(body) - json_len} bytes after the JSON header but the inputs' "
+            f"binary_data_size add up to {binary_used}"
+        )
     binary_output = _parse_outputs(request, model, binary_default)
     return InferRequest(x, request_id, binary_output)
 
 
-def _parse_input(tensor: dict[str, Any], body: bytes, offset: int, model: LoadedModel,
-                 max_batch: int) -> tuple[np.ndarray, int]:
+def _parse_input(
+    tensor: dict[str, Any], body: bytes, offset: int, model: LoadedModel, max_batch: int
+) -> tuple[np.ndarray, int]:
     """The one input tensor -> its (rows, n_in) float32 array and how many binary bytes after the header it took."""
     where = f"input {model.input_name!r}"
     shape = _input_shape(tensor, where, model, max_batch)
@@ -185,8 +193,9 @@ def _input_shape(tensor: dict[str, Any], where: str, model: LoadedModel, max_bat
     return shape
 
 
-def _binary_input(tensor: dict[str, Any], size: Any, shape: list[int], body: bytes, offset: int,
-                  where: str) -> np.ndarray:
+def _binary_input(
+    tensor: dict[str, Any], size: Any, shape: list[int], body: bytes, offset: int, where: str
+) -> np.ndarray:
     """A binary input: `size` little-endian FP32 bytes of `body` from `offset` (aligned, native)."""
     rows, cols = shape
     count = rows * cols
@@ -197,8 +206,9 @@ def _binary_input(tensor: dict[str, Any], size: Any, shape: list[int], body: byt
     if size != 4 * count:
         raise OipError(f"{where}: binary_data_size is {size} bytes but shape {shape} of {FP32} needs {4 * count}")
     if offset + size > len(body):
-        raise OipError(f"{where}: binary_data_size is {size} bytes but only {len(body) - offset} follow the JSON "
-                       "header")
+        raise OipError(
+            f"{where}: binary_data_size is {size} bytes but only {len(body) - offset} follow the JSON header"
+        )
     x = np.frombuffer(body, dtype="<f4", count=count, offset=offset).reshape(rows, cols)
     if not (_LITTLE and x.flags.aligned):
         x = x.astype(np.float32)  # an aligned, native copy
@@ -243,8 +253,9 @@ def _parse_outputs(request: dict[str, Any], model: LoadedModel, binary_default: 
             raise OipError(f"{where} must be an object, not {_json_type(out)}")
         name = _expect(out, "name", str, where)
         if name != model.output_name:
-            raise OipError(f"{where}: unknown output {name!r}; model {model.label} has one output, "
-                           f"{model.output_name!r}")
+            raise OipError(
+                f"{where}: unknown output {name!r}; model {model.label} has one output, {model.output_name!r}"
+            )
         if name in seen:
             raise OipError(f"{where}: output {name!r} requested twice")
         seen.add(name)
@@ -276,5 +287,10 @@ def encode_infer(model: LoadedModel, request: InferRequest, y: np.ndarray) -> tu
 
 def model_metadata(models: list[LoadedModel], model: LoadedModel) -> dict[str, Any]:
     """OIP model metadata, built from the ONNX Runtime session's inputs and outputs."""
-    return {"name": model.name, "versions": [m.oip_version for m in models], "platform": "onnx_onnxv1",
-            "inputs": model.oip_inputs, "outputs": model.oip_outputs}
+    return {
+        "name": model.name,
+        "versions": [m.oip_version for m in models],
+        "platform": "onnx_onnxv1",
+        "inputs": model.oip_inputs,
+        "outputs": model.oip_outputs,
+    }

@@ -40,7 +40,11 @@ class RateLimitMiddleware:
             return
         retry = max(1, math.ceil(wait))
         b = self.buckets
-        response = error_response(path, 429, f"too many requests from this client address: at most {b.rate:g} "
-                                  f"a second (bursts of {b.burst:g}); retry in {retry} s",
-                                  headers={"Retry-After": str(retry)})
+        response = error_response(
+            path,
+            429,
+            f"too many requests from this client address: at most {b.rate:g} "
+            f"a second (bursts of {b.burst:g}); retry in {retry} s",
+            headers={"Retry-After": str(retry)},
+        )
         await response(scope, receive, send)

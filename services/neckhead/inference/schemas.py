@@ -14,23 +14,33 @@ def _field_schema(name: str) -> dict[str, Any]:
     spec = next(s for s in KNOWN_FIELDS if s.name == name)
     if spec.columns:
         width = len(spec.columns)
-        items: dict[str, Any] = {"type": "array", "minItems": width, "maxItems": width,
-                                 "prefixItems": [{"type": "number", "minimum": lo, "maximum": hi}
-                                                 for lo, hi in zip(spec.lo, spec.hi, strict=True)],
-                                 "items": False}
+        items: dict[str, Any] = {
+            "type": "array",
+            "minItems": width,
+            "maxItems": width,
+            "prefixItems": [
+                {"type": "number", "minimum": lo, "maximum": hi} for lo, hi in zip(spec.lo, spec.hi, strict=True)
+            ],
+            "items": False,
+        }
     else:
-        items = {"type": "array", "minItems": 1, "items": {"type": "number", "minimum": spec.lo[0],
-                                                           "maximum": spec.hi[0]}}
-    return {"description": f"{spec.description} ({spec.units}{', norm 1' if spec.unit_norm else ''}); one state, or "
-                           "a batch of them",
-            "anyOf": [items, {"type": "array", "minItems": 1, "items": items}]}
+        items = {
+            "type": "array",
+            "minItems": 1,
+            "items": {"type": "number", "minimum": spec.lo[0], "maximum": spec.hi[0]},
+        }
+    return {
+        "description": f"{spec.description} ({spec.units}{', norm 1' if spec.unit_norm else ''}); one state, or "
+        "a batch of them",
+        "anyOf": [items, {"type": "array", "minItems": 1, "items": items}],
+    }
 
 
 ACTIVATIONS_REQUEST: dict[str, Any] = {
     "title": "ActivationsRequest",
     "description": "One state or a batch. The fields a model takes follow from its input columns (GET /v1/models: "
-                   "v1_fields): the SdA and mlp take gaze_error_deg + activations (72, in output muscle order), "
-                   "state takes gaze_error_deg + head_direction_deg + gravity_base, shallow takes target_forward.",
+    "v1_fields): the SdA and mlp take gaze_error_deg + activations (72, in output muscle order), "
+    "state takes gaze_error_deg + head_direction_deg + gravity_base, shallow takes target_forward.",
     "type": "object",
     "properties": {
         "model": {"type": "string", "description": "a served model name (default: the first one)"},
@@ -43,41 +53,69 @@ ACTIVATIONS_REQUEST: dict[str, Any] = {
 
 _TENSOR_PARAMETERS: dict[str, Any] = {
     "type": "object",
-    "properties": {"binary_data_size": {"type": "integer", "minimum": 0,
-                                        "description": "binary extension: this input's bytes follow the JSON header"}},
+    "properties": {
+        "binary_data_size": {
+            "type": "integer",
+            "minimum": 0,
+            "description": "binary extension: this input's bytes follow the JSON header",
+        }
+    },
 }
 
 INFER_REQUEST: dict[str, Any] = {
     "title": "InferRequest",
     "description": "Open Inference Protocol v2 inference request. With the binary tensor data extension the body is "
-                   "this JSON header (its length in the Inference-Header-Content-Length header) followed by each "
-                   "binary input's little-endian bytes.",
+    "this JSON header (its length in the Inference-Header-Content-Length header) followed by each "
+    "binary input's little-endian bytes.",
     "type": "object",
     "required": ["inputs"],
     "properties": {
         "id": {"type": "string", "description": "echoed in the response"},
         "parameters": {"type": "object", "properties": {"binary_data_output": {"type": "boolean"}}},
-        "inputs": {"type": "array", "minItems": 1, "items": {
-            "type": "object", "required": ["name", "shape", "datatype"],
-            "properties": {
-                "name": {"type": "string", "description": "the model's input name (GET /v2/models/{name})"},
-                "shape": {"type": "array", "minItems": 2, "maxItems": 2, "description": "[batch, n_in]",
-                          "items": {"type": "integer", "minimum": 1}},
-                "datatype": {"type": "string", "enum": ["FP32"], "description": "every model here takes FP32"},
-                "parameters": _TENSOR_PARAMETERS,
-                "data": {"type": "array", "description": "row-major values, flat or nested by row"},
-            }}},
-        "outputs": {"type": "array", "items": {
-            "type": "object", "required": ["name"],
-            "properties": {"name": {"type": "string"},
-                           "parameters": {"type": "object", "properties": {"binary_data": {"type": "boolean"}}}}}},
+        "inputs": {
+            "type": "array",
+            "minItems": 1,
+            "items": {
+                "type": "object",
+                "required": ["name", "shape", "datatype"],
+                "properties": {
+                    "name": {"type": "string", "description": "the model's input name (GET /v2/models/{name})"},
+                    "shape": {
+                        "type": "array",
+                        "minItems": 2,
+                        "maxItems": 2,
+                        "description": "[batch, n_in]",
+                        "items": {"type": "integer", "minimum": 1},
+                    },
+                    "datatype": {"type": "string", "enum": ["FP32"], "description": "every model here takes FP32"},
+                    "parameters": _TENSOR_PARAMETERS,
+                    "data": {"type": "array", "description": "row-major values, flat or nested by row"},
+                },
+            },
+        },
+        "outputs": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "required": ["name"],
+                "properties": {
+                    "name": {"type": "string"},
+                    "parameters": {"type": "object", "properties": {"binary_data": {"type": "boolean"}}},
+                },
+            },
+        },
     },
-    "example": {"id": "42", "inputs": [{"name": "input", "datatype": "FP32", "shape": [1, 74],
-                                        "data": [0.1, -0.05] + [0.05] * 72}]},
+    "example": {
+        "id": "42",
+        "inputs": [{"name": "input", "datatype": "FP32", "shape": [1, 74], "data": [0.1, -0.05] + [0.05] * 72}],
+    },
 }
 
-BINARY_BODY: dict[str, Any] = {"type": "string", "format": "binary",
-                               "description": "JSON header + raw tensor bytes (binary tensor data extension)"}
+BINARY_BODY: dict[str, Any] = {
+    "type": "string",
+    "format": "binary",
+    "description": "JSON header + raw tensor bytes (binary tensor data extension)",
+}
 
 
 class Problem(BaseModel):
@@ -200,6 +238,18 @@ class InferResponse(BaseModel):
     outputs: list[InferOutput]
 
 
-DOC_MODELS: tuple[type[BaseModel], ...] = (Problem, OipErrorBody, ActivationsResponse, ModelsResponse, ModelInfo,
-                                           PromoteRequest, PromoteResponse, ServerMetadata, Live, Ready, ModelReady,
-                                           ModelMetadata, InferResponse)
+DOC_MODELS: tuple[type[BaseModel], ...] = (
+    Problem,
+    OipErrorBody,
+    ActivationsResponse,
+    ModelsResponse,
+    ModelInfo,
+    PromoteRequest,
+    PromoteResponse,
+    ServerMetadata,
+    Live,
+    Ready,
+    ModelReady,
+    ModelMetadata,
+    InferResponse,
+)

@@ -64,15 +64,34 @@ def run(settings: InferenceSettings) -> int:
     manager.resolve_all(settings.models)  # fail fast on a bad reference or a file that disagrees with its card
     holder: list[DrainingServer] = []
     app = create_app(settings, manager, on_fatal=lambda exc: holder[0].stop_fatal(exc))
-    config = uvicorn.Config(app, host=settings.host, port=settings.port, loop="uvloop", http="httptools",
-                            lifespan="on", access_log=False, log_config=None, workers=1,
-                            timeout_graceful_shutdown=int(max(1, round(settings.drain_timeout_s))),
-                            timeout_keep_alive=int(max(1, round(settings.keep_alive_s))), server_header=False,
-                            proxy_headers=settings.proxy_headers, forwarded_allow_ips=settings.forwarded_allow_ips)
+    config = uvicorn.Config(
+        app,
+        host=settings.host,
+        port=settings.port,
+        loop="uvloop",
+        http="httptools",
+        lifespan="on",
+        access_log=False,
+        log_config=None,
+        workers=1,
+        timeout_graceful_shutdown=int(max(1, round(settings.drain_timeout_s))),
+        timeout_keep_alive=int(max(1, round(settings.keep_alive_s))),
+        server_header=False,
+        proxy_headers=settings.proxy_headers,
+        forwarded_allow_ips=settings.forwarded_allow_ips,
+    )
     server = DrainingServer(config, manager)
     holder.append(server)
-    log.info("starting", extra={"host": settings.host, "port": settings.port, "models": list(settings.models),
-                                "env": settings.env, "admin": settings.admin_enabled})
+    log.info(
+        "starting",
+        extra={
+            "host": settings.host,
+            "port": settings.port,
+            "models": list(settings.models),
+            "env": settings.env,
+            "admin": settings.admin_enabled,
+        },
+    )
     server.run()
     if server.fatal is not None:
         log.error("stopped: the models could not be loaded", extra={"error": str(server.fatal)})

@@ -48,8 +48,13 @@ def json_response(obj: Any, status: int = 200) -> Response:
 
 
 class InferenceService:
-    def __init__(self, settings: InferenceSettings, manager: ModelManager, metrics: Metrics,
-                 on_fatal: Callable[[BaseException], None] | None = None) -> None:
+    def __init__(
+        self,
+        settings: InferenceSettings,
+        manager: ModelManager,
+        metrics: Metrics,
+        on_fatal: Callable[[BaseException], None] | None = None,
+    ) -> None:
         self.settings, self.manager, self.metrics, self.on_fatal = settings, manager, metrics, on_fatal
         self.max_batch, self.inline_max_batch = settings.max_batch, settings.inline_max_batch
         self.limiter = anyio.CapacityLimiter(settings.large_batch_workers)
@@ -108,8 +113,11 @@ class InferenceService:
             y = await anyio.to_thread.run_sync(model.run, x, limiter=self.limiter)
         self.metrics.observe_inference(model.name, rows, time.perf_counter() - start)
         if not np.isfinite(y).all():
-            raise ApiError(422, f"model {model.label} gives non-finite activations for these inputs (values far "
-                           "outside what it was trained on?)")
+            raise ApiError(
+                422,
+                f"model {model.label} gives non-finite activations for these inputs (values far "
+                "outside what it was trained on?)",
+            )
         return y
 
     # ---- /v1 -----------------------------------------------------------------------------------------------
@@ -142,8 +150,11 @@ class InferenceService:
 
     def models_info(self, admin: bool = False) -> dict[str, Any]:
         registry = self.manager.registry.list() if self.manager.registry.root.is_dir() else {}
-        return {"default": self.manager.default_name, "ready": self.not_ready_reason() is None,
-                "models": [self._info(m, registry, admin) for m in self.manager.serving()]}
+        return {
+            "default": self.manager.default_name,
+            "ready": self.not_ready_reason() is None,
+            "models": [self._info(m, registry, admin) for m in self.manager.serving()],
+        }
 
     def model_info(self, name: str, admin: bool = False) -> dict[str, Any]:
         model = self.model(name)
@@ -152,8 +163,11 @@ class InferenceService:
 
     def _info(self, model: LoadedModel, registry: dict[str, list[int]], admin: bool) -> dict[str, Any]:
         loaded = self.manager.loaded_versions(model.name)
-        info = {**model.info(), "loaded_versions": [m.version for m in loaded],
-                "registry_versions": registry.get(model.name, []) if model.version is not None else []}
+        info = {
+            **model.info(),
+            "loaded_versions": [m.version for m in loaded],
+            "registry_versions": registry.get(model.name, []) if model.version is not None else [],
+        }
         return info if admin else public_info(info)
 
     def is_admin(self, authorization: str | None, api_key: str | None) -> bool:
@@ -171,8 +185,11 @@ class InferenceService:
             raise ApiError(403, "the admin routes are disabled: no NECKHEAD_API_KEY is set")
         challenge = {"WWW-Authenticate": "Bearer"}
         if authorization is None and api_key is None:
-            raise ApiError(401, "this route needs the admin API key: send 'Authorization: Bearer KEY' or "
-                           "'X-API-Key: KEY'", headers=challenge)
+            raise ApiError(
+                401,
+                "this route needs the admin API key: send 'Authorization: Bearer KEY' or 'X-API-Key: KEY'",
+                headers=challenge,
+            )
         expected = key.get_secret_value().encode()
         presented = []
         if authorization is not None:
@@ -209,8 +226,13 @@ class InferenceService:
                 raise ApiError(409, str(exc)) from exc
         self.metrics.swaps.labels(name).inc()
         self.publish_models()
-        return {"model": new.name, "version": new.version, "previous_version": previous.version if previous else None,
-                "sha256": new.sha256, "loaded_utc": new.loaded_utc}
+        return {
+            "model": new.name,
+            "version": new.version,
+            "previous_version": previous.version if previous else None,
+            "sha256": new.sha256,
+            "loaded_utc": new.loaded_utc,
+        }
 
     # ---- /v2 (Open Inference Protocol) ---------------------------------------------------------------------
     def server_metadata(self) -> dict[str, Any]:
@@ -220,8 +242,9 @@ class InferenceService:
         model = self.model(name, version)
         return oip.model_metadata(self.manager.loaded_versions(name), model)
 
-    async def infer(self, name: str, version: str | None, body: bytes, header_length: str | None,
-                    content_encoding: str | None) -> Response:
+    async def infer(
+        self, name: str, version: str | None, body: bytes, header_length: str | None, content_encoding: str | None
+    ) -> Response:
         model = self.model(name, version)
         try:
             body = oip.decode_body(body, content_encoding, self.settings.max_body_bytes)

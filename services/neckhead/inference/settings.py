@@ -87,11 +87,15 @@ class InferenceSettings(BaseSettings):
         if self.env != "dev":
             key = self.api_key.get_secret_value() if self.api_key is not None else ""
             if not key.strip():
-                raise ValueError(f"NECKHEAD_API_KEY must be set when NECKHEAD_ENV={self.env} (the admin routes need "
-                                 "it); only NECKHEAD_ENV=dev may run without one")
+                raise ValueError(
+                    f"NECKHEAD_API_KEY must be set when NECKHEAD_ENV={self.env} (the admin routes need "
+                    "it); only NECKHEAD_ENV=dev may run without one"
+                )
             if len(key) < MIN_API_KEY_CHARS:
-                raise ValueError(f"NECKHEAD_API_KEY is too weak for NECKHEAD_ENV={self.env}: use at least "
-                                 f"{MIN_API_KEY_CHARS} random characters (e.g. `openssl rand -hex 24`)")
+                raise ValueError(
+                    f"NECKHEAD_API_KEY is too weak for NECKHEAD_ENV={self.env}: use at least "
+                    f"{MIN_API_KEY_CHARS} random characters (e.g. `openssl rand -hex 24`)"
+                )
         if self.inline_max_batch > self.max_batch:
             raise ValueError(f"inline_max_batch ({self.inline_max_batch}) cannot exceed max_batch ({self.max_batch})")
         return self

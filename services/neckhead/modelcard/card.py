@@ -40,8 +40,21 @@ MODEL_CARD_SCHEMA: dict[str, Any] = {
     "$id": "https://neckhead.invalid/schemas/model-card-1.json",
     "title": "neckhead model card (model.json)",
     "type": "object",
-    "required": ["format", "neckhead_version", "name", "arch", "preset", "anatomy_hash", "dataset", "inputs",
-                 "outputs", "metrics", "training", "onnx", "created_utc"],
+    "required": [
+        "format",
+        "neckhead_version",
+        "name",
+        "arch",
+        "preset",
+        "anatomy_hash",
+        "dataset",
+        "inputs",
+        "outputs",
+        "metrics",
+        "training",
+        "onnx",
+        "created_utc",
+    ],
     "properties": {
         "format": {"const": FORMAT},
         "neckhead_version": _TEXT,
@@ -120,9 +133,19 @@ MODEL_CARD_SCHEMA: dict[str, Any] = {
         },
         "aggregation_round": {
             "type": "object",
-            "required": ["round", "parent", "new_states", "total_states", "rollouts",
-                         "rollout_head_error_rms_deg_mean", "rollouts_collapsed", "states_mse", "test_rmse",
-                         "rollout_s", "finetune_s"],
+            "required": [
+                "round",
+                "parent",
+                "new_states",
+                "total_states",
+                "rollouts",
+                "rollout_head_error_rms_deg_mean",
+                "rollouts_collapsed",
+                "states_mse",
+                "test_rmse",
+                "rollout_s",
+                "finetune_s",
+            ],
             "properties": {
                 "round": {"type": "integer", "minimum": 1},
                 "parent": _TEXT,
@@ -301,8 +324,10 @@ def _check_strict_json(obj: Any, path: tuple[str | int, ...] = ()) -> None:
         for i, value in enumerate(obj):
             _check_strict_json(value, (*path, i))
         return
-    raise ModelCardError(f"model card invalid at {_path_str(path)}: {type(obj).__name__} is not a JSON value "
-                         "(build the card with build_card, which converts numpy values)")
+    raise ModelCardError(
+        f"model card invalid at {_path_str(path)}: {type(obj).__name__} is not a JSON value "
+        "(build the card with build_card, which converts numpy values)"
+    )
 
 
 def _check_tensors(card: dict[str, Any]) -> None:
@@ -314,8 +339,10 @@ def _check_tensors(card: dict[str, Any]) -> None:
                 raise ModelCardError(f"model card invalid at {where}.name: {tensor['name']!r} is used twice")
             seen.add(tensor["name"])
             if len(tensor["columns"]) != tensor["shape"][-1]:
-                raise ModelCardError(f"model card invalid at {where}.columns: {len(tensor['columns'])} names for "
-                                     f"a last dimension of {tensor['shape'][-1]}")
+                raise ModelCardError(
+                    f"model card invalid at {where}.columns: {len(tensor['columns'])} names for "
+                    f"a last dimension of {tensor['shape'][-1]}"
+                )
     onnx = card["onnx"]
     for side, name_key, n_key in (("inputs", "input_name", "n_inputs"), ("outputs", "output_name", "n_outputs")):
         if name_key not in onnx:
@@ -323,11 +350,15 @@ def _check_tensors(card: dict[str, Any]) -> None:
         match = [t for t in card[side] if t["name"] == onnx[name_key]]
         if not match:
             names = [t["name"] for t in card[side]]
-            raise ModelCardError(f"model card invalid at $.onnx.{name_key}: the ONNX graph's {onnx[name_key]!r} "
-                                 f"is not among the card's {side} {names}")
+            raise ModelCardError(
+                f"model card invalid at $.onnx.{name_key}: the ONNX graph's {onnx[name_key]!r} "
+                f"is not among the card's {side} {names}"
+            )
         if n_key in onnx and match[0]["shape"][-1] != onnx[n_key]:
-            raise ModelCardError(f"model card invalid at $.onnx.{n_key}: the ONNX graph has {onnx[n_key]} features, "
-                                 f"the card's {side} {onnx[name_key]!r} has shape {match[0]['shape']}")
+            raise ModelCardError(
+                f"model card invalid at $.onnx.{n_key}: the ONNX graph has {onnx[n_key]} features, "
+                f"the card's {side} {onnx[name_key]!r} has shape {match[0]['shape']}"
+            )
 
 
 def validate_card(card: Any) -> None:
@@ -345,30 +376,42 @@ def utc_now() -> str:
     return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def build_card(*, name: str, arch: str, preset: str, anatomy_hash: str, dataset: Mapping[str, Any],
-               inputs: Sequence[Mapping[str, Any]], outputs: Sequence[Mapping[str, Any]],
-               metrics: Mapping[str, Any], training: Mapping[str, Any], onnx: Mapping[str, Any],
-               created_utc: str | None = None) -> ModelCard:
+def build_card(
+    *,
+    name: str,
+    arch: str,
+    preset: str,
+    anatomy_hash: str,
+    dataset: Mapping[str, Any],
+    inputs: Sequence[Mapping[str, Any]],
+    outputs: Sequence[Mapping[str, Any]],
+    metrics: Mapping[str, Any],
+    training: Mapping[str, Any],
+    onnx: Mapping[str, Any],
+    created_utc: str | None = None,
+) -> ModelCard:
     """A validated model card. numpy scalars/arrays, tuples and paths are converted to plain JSON values.
 
     `onnx` is what `neckhead.trainer.export.export_onnx` returned (sha256, bytes, opset, names, sizes, ...): all of
     it is kept, and its input/output names and sizes must agree with `inputs`/`outputs`.
     """
-    card: dict[str, Any] = _plain({
-        "format": FORMAT,
-        "neckhead_version": __version__,
-        "name": name,
-        "arch": arch,
-        "preset": preset,
-        "anatomy_hash": anatomy_hash,
-        "dataset": dict(dataset),
-        "inputs": [dict(t) for t in inputs],
-        "outputs": [dict(t) for t in outputs],
-        "metrics": dict(metrics),
-        "training": dict(training),
-        "onnx": dict(onnx),
-        "created_utc": created_utc if created_utc is not None else utc_now(),
-    })
+    card: dict[str, Any] = _plain(
+        {
+            "format": FORMAT,
+            "neckhead_version": __version__,
+            "name": name,
+            "arch": arch,
+            "preset": preset,
+            "anatomy_hash": anatomy_hash,
+            "dataset": dict(dataset),
+            "inputs": [dict(t) for t in inputs],
+            "outputs": [dict(t) for t in outputs],
+            "metrics": dict(metrics),
+            "training": dict(training),
+            "onnx": dict(onnx),
+            "created_utc": created_utc if created_utc is not None else utc_now(),
+        }
+    )
     return as_card(card)
 
 
@@ -440,5 +483,7 @@ def verify_onnx(card: Mapping[str, Any], onnx_path: Path) -> None:
     except FileNotFoundError as exc:
         raise ModelCardError(f"no ONNX file at {onnx_path}") from exc
     if actual != expected:
-        raise ModelCardError(f"{onnx_path}: sha256 {actual} does not match the model card's {expected} "
-                             "(the file was modified, or the card belongs to another export)")
+        raise ModelCardError(
+            f"{onnx_path}: sha256 {actual} does not match the model card's {expected} "
+            "(the file was modified, or the card belongs to another export)"
+        )

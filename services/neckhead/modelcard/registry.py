@@ -75,8 +75,9 @@ class ModelVersion:
 
 def check_name(name: str) -> str:
     if not isinstance(name, str) or NAME_RE.fullmatch(name) is None:
-        raise RegistryError(f"invalid model name {name!r}: use 1 to 64 of a-z 0-9 . _ -, starting with a letter "
-                            "or digit")
+        raise RegistryError(
+            f"invalid model name {name!r}: use 1 to 64 of a-z 0-9 . _ -, starting with a letter or digit"
+        )
     return name
 
 
@@ -143,8 +144,9 @@ class Registry:
             try:  # the copy is what gets registered: check it too (the source may change while it is copied)
                 verify_onnx(read_card(incoming / CARD_FILE), incoming / ONNX_FILE)
             except ModelCardError as exc:
-                raise RegistryError(f"cannot register {model_dir} as {name!r}: its files changed while they were "
-                                    f"copied: {exc}") from exc
+                raise RegistryError(
+                    f"cannot register {model_dir} as {name!r}: its files changed while they were copied: {exc}"
+                ) from exc
             for _ in range(_MAX_TRIES):
                 numbers = self._numbers(name)
                 version = (numbers[-1] if numbers else 0) + 1
@@ -228,8 +230,10 @@ class Registry:
             return self._resolve_path(Path(ref).expanduser())
         match = _REF_RE.fullmatch(ref)
         if match is None:
-            raise RegistryError(f"invalid model reference {ref!r}: use NAME, NAME:latest, NAME@vN, or a path to a "
-                                f"directory with {ONNX_FILE} + {CARD_FILE} or to a {ONNX_FILE}")
+            raise RegistryError(
+                f"invalid model reference {ref!r}: use NAME, NAME:latest, NAME@vN, or a path to a "
+                f"directory with {ONNX_FILE} + {CARD_FILE} or to a {ONNX_FILE}"
+            )
         name = check_name(match.group("name"))
         if match.group("version") is not None:
             return self.version(name, int(match.group("version")))
@@ -293,5 +297,9 @@ class Registry:
 
 
 def _looks_like_path(ref: str) -> bool:
-    return (os.sep in ref or (os.altsep is not None and os.altsep in ref) or ref.startswith((".", "~"))
-            or ref.endswith(".onnx"))
+    return (
+        os.sep in ref
+        or (os.altsep is not None and os.altsep in ref)
+        or ref.startswith((".", "~"))
+        or ref.endswith(".onnx")
+    )

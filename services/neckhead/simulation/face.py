@@ -77,13 +77,17 @@ class FaceSettings:
             elif value <= 0:
                 raise ValueError(f"FaceSettings.{f.name} must be > 0, got {value}")
         if not self.awe_onset_deg < self.awe_elevation_deg <= 90.0:
-            raise ValueError(f"FaceSettings: need awe_onset_deg < awe_elevation_deg <= 90, got "
-                             f"{self.awe_onset_deg} and {self.awe_elevation_deg}")
+            raise ValueError(
+                f"FaceSettings: need awe_onset_deg < awe_elevation_deg <= 90, got "
+                f"{self.awe_onset_deg} and {self.awe_elevation_deg}"
+            )
         if 2.0 * self.eye_level_band_deg > 90.0:
             raise ValueError(f"FaceSettings.eye_level_band_deg must be <= 45, got {self.eye_level_band_deg}")
         if self.resample_s * 2.0 > self.shake_window_s:
-            raise ValueError(f"FaceSettings.resample_s ({self.resample_s}) must be at most half of shake_window_s "
-                             f"({self.shake_window_s}) to take an acceleration")
+            raise ValueError(
+                f"FaceSettings.resample_s ({self.resample_s}) must be at most half of shake_window_s "
+                f"({self.shake_window_s}) to take an acceleration"
+            )
 
 
 def _ramp(x: float, lo: float, hi: float) -> float:
@@ -152,8 +156,11 @@ class FaceExpression:
         w = self._weights + alpha * (raw - self._weights)
         self._weights = w / w.sum()
         self._last_t = t
-        self._features = {"elevation_deg": elevation_deg, "speed_rms_m_per_s": speed_rms,
-                          "accel_rms_m_per_s2": accel_rms}
+        self._features = {
+            "elevation_deg": elevation_deg,
+            "speed_rms_m_per_s": speed_rms,
+            "accel_rms_m_per_s2": accel_rms,
+        }
         return self.weights
 
     def _motion(self, t: float) -> tuple[float, float]:

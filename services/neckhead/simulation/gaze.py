@@ -62,10 +62,14 @@ def find_eyes(model: NeckModel) -> tuple[Eye, ...]:
         name = m.joint(j).name
         kind = "yaw" if name.endswith("_yaw") else "pitch"
         lo, hi = (float(v) for v in m.jnt_range[j])
-        joints.setdefault(int(m.jnt_bodyid[j]), {})[kind] = EyeJoint(int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j]),
-                                                                     lo, hi)
-    return tuple(Eye(body, parts["yaw"], parts["pitch"]) for body, parts in sorted(joints.items())
-                 if set(parts) == {"yaw", "pitch"})
+        joints.setdefault(int(m.jnt_bodyid[j]), {})[kind] = EyeJoint(
+            int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j]), lo, hi
+        )
+    return tuple(
+        Eye(body, parts["yaw"], parts["pitch"])
+        for body, parts in sorted(joints.items())
+        if set(parts) == {"yaw", "pitch"}
+    )
 
 
 class Eyes:
@@ -81,7 +85,7 @@ class Eyes:
         # eye centre offsets in the skull frame (the eyes sit on the skull)
         head_pos, head_rot = d.xpos[model.head_body_id], d.xmat[model.head_body_id].reshape(3, 3)
         self._eye_offsets = [head_rot.T @ (d.xpos[e.body_id] - head_pos) for e in self.eyes]
-        self._eye_offset_mid = (np.mean(self._eye_offsets, axis=0) if self.eyes else np.zeros(3))
+        self._eye_offset_mid = np.mean(self._eye_offsets, axis=0) if self.eyes else np.zeros(3)
 
     @property
     def has_eyes(self) -> bool:

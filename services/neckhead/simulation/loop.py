@@ -283,8 +283,11 @@ class ClosedLoop:
         mujoco.mj_kinematics(self.mj, d)
         self._base_rot0 = d.xmat[model.base_body_id].reshape(3, 3).copy()
         m = self.mj
-        self._limit_joints = [(int(m.jnt_qposadr[j]), float(m.jnt_range[j, 1])) for j in model.chain_joint_ids
-                              if m.jnt_limited[j] and m.jnt_type[j] == JNT_BALL]
+        self._limit_joints = [
+            (int(m.jnt_qposadr[j]), float(m.jnt_range[j, 1]))
+            for j in model.chain_joint_ids
+            if m.jnt_limited[j] and m.jnt_type[j] == JNT_BALL
+        ]
         self._margin_rad = math.radians(self.settings.joint_limit_margin_deg)
         self._act_adr = m.actuator_actadr[model.muscle_ids]
         self.t_s = 0.0
@@ -371,11 +374,21 @@ class ClosedLoop:
                 cache.append(self.optimizer.solve_problem(prob)[0])
             return cache[0]
 
-        obs = Observation(t_s=t, ego_error_rad=np.array([theta, phi]), activations=d.act[self._act_adr].copy(),
-                          head_yaw_rad=head_yaw, head_pitch_rad=head_pitch, gravity_base=base.T @ _GRAVITY_WORLD,
-                          desired_yaw_rad=yaw_d, desired_pitch_rad=pitch_d, desired_forward_world=desired_world,
-                          shoulder_pitch_rad=tilt[0], shoulder_roll_rad=tilt[1], desired_lengths=prob.muscle_lengths,
-                          _optimum=optimum)
+        obs = Observation(
+            t_s=t,
+            ego_error_rad=np.array([theta, phi]),
+            activations=d.act[self._act_adr].copy(),
+            head_yaw_rad=head_yaw,
+            head_pitch_rad=head_pitch,
+            gravity_base=base.T @ _GRAVITY_WORLD,
+            desired_yaw_rad=yaw_d,
+            desired_pitch_rad=pitch_d,
+            desired_forward_world=desired_world,
+            shoulder_pitch_rad=tilt[0],
+            shoulder_roll_rad=tilt[1],
+            desired_lengths=prob.muscle_lengths,
+            _optimum=optimum,
+        )
         return obs
 
     def _advance_level_desired(self, target: np.ndarray) -> tuple[float, float]:
@@ -419,29 +432,48 @@ class ClosedLoop:
         dt_tick = s.steps_per_tick * s.physics_dt_s
         target = self.world.target_m(self.t_s)
         tilt = self.world.shoulders_rad(self.t_s)
-        state = self._state(target, tilt, (math.degrees(obs.ego_error_rad[0]), math.degrees(obs.ego_error_rad[1])),
-                            saccade)
+        state = self._state(
+            target, tilt, (math.degrees(obs.ego_error_rad[0]), math.degrees(obs.ego_error_rad[1])), saccade
+        )
         self._over_error_s = self._over_error_s + dt_tick if state.head_error_deg > s.collapse_head_error_deg else 0.0
         self._at_limit_s = self._at_limit_s + dt_tick if self._joint_at_limit() else 0.0
         if self._over_error_s > s.collapse_head_error_s:
-            state.collapsed, state.collapse_reason = True, (f"head error over {s.collapse_head_error_deg:g} deg for "
-                                                            f"over {s.collapse_head_error_s:g} s")
+            state.collapsed, state.collapse_reason = (
+                True,
+                (f"head error over {s.collapse_head_error_deg:g} deg for over {s.collapse_head_error_s:g} s"),
+            )
         elif self._at_limit_s > s.collapse_joint_limit_s:
-            state.collapsed, state.collapse_reason = True, (f"a neck joint at its limit for over "
-                                                            f"{s.collapse_joint_limit_s:g} s")
+            state.collapsed, state.collapse_reason = (
+                True,
+                (f"a neck joint at its limit for over {s.collapse_joint_limit_s:g} s"),
+            )
         return state
 
     def _joint_at_limit(self) -> bool:
         q = self.data.qpos
-        return any(rotation_angle(q[adr:adr + 4]) >= limit - self._margin_rad for adr, limit in self._limit_joints)
+        return any(rotation_angle(q[adr : adr + 4]) >= limit - self._margin_rad for adr, limit in self._limit_joints)
 
     def _collapse(self, reason: str) -> TickState:
         nan = float("nan")
-        return TickState(self.t_s, nan, nan, False, (nan, nan), nan, nan, nan, nan, np.full(3, nan),
-                         dict.fromkeys(EXPRESSIONS, nan), collapsed=True, collapse_reason=reason)
+        return TickState(
+            self.t_s,
+            nan,
+            nan,
+            False,
+            (nan, nan),
+            nan,
+            nan,
+            nan,
+            nan,
+            np.full(3, nan),
+            dict.fromkeys(EXPRESSIONS, nan),
+            collapsed=True,
+            collapse_reason=reason,
+        )
 
-    def _state(self, target: np.ndarray, tilt: tuple[float, float], ego_deg: tuple[float, float],
-               saccade: bool) -> TickState:
+    def _state(
+        self, target: np.ndarray, tilt: tuple[float, float], ego_deg: tuple[float, float], saccade: bool
+    ) -> TickState:
         d = self.data
         head = self.eyes.head_frame(d)
         eye = self.eyes.eye_point(d)
@@ -450,15 +482,30 @@ class ClosedLoop:
         yaw_w, pitch_w = direction_angles(head[:, 0])
         yaw_t, pitch_t = direction_angles(self.base_frame().T @ (target - eye))
         face = self.face.update(self.t_s, target, eye)
-        return TickState(t_s=self.t_s, head_error_deg=head_err, gaze_error_deg=gaze_err, saccade=saccade,
-                         ego_error_deg=ego_deg, head_yaw_world_deg=math.degrees(yaw_w),
-                         head_pitch_world_deg=math.degrees(pitch_w), shoulder_pitch_deg=math.degrees(tilt[0]),
-                         shoulder_roll_deg=math.degrees(tilt[1]), target_m=np.array(target, dtype=np.float64),
-                         face=face, activations=d.act[self._act_adr].copy(),
-                         target_base_deg=(math.degrees(yaw_t), math.degrees(pitch_t)))
+        return TickState(
+            t_s=self.t_s,
+            head_error_deg=head_err,
+            gaze_error_deg=gaze_err,
+            saccade=saccade,
+            ego_error_deg=ego_deg,
+            head_yaw_world_deg=math.degrees(yaw_w),
+            head_pitch_world_deg=math.degrees(pitch_w),
+            shoulder_pitch_deg=math.degrees(tilt[0]),
+            shoulder_roll_deg=math.degrees(tilt[1]),
+            target_m=np.array(target, dtype=np.float64),
+            face=face,
+            activations=d.act[self._act_adr].copy(),
+            target_base_deg=(math.degrees(yaw_t), math.degrees(pitch_t)),
+        )
 
-    def run(self, scenario: Scenario, *, label: bool = False, until_s: float | None = None,
-            progress: Callable[[float], None] | None = None) -> Rollout:
+    def run(
+        self,
+        scenario: Scenario,
+        *,
+        label: bool = False,
+        until_s: float | None = None,
+        progress: Callable[[float], None] | None = None,
+    ) -> Rollout:
         """Run a scenario (to its end or `until_s`); with `label`, record each tick's observation and its static
         optimum (DAgger)."""
         states: list[TickState] = [self.reset(World(scenario))]
@@ -483,15 +530,38 @@ class ClosedLoop:
             if progress is not None and k % 100 == 0:
                 progress(self.t_s)
         wall = time.perf_counter() - t0
-        return _rollout(scenario.name, self.settings, self.controller.describe(), states, collapsed, collapse_time,
-                        reason, wall, self.t_s, observations, labels)
+        return _rollout(
+            scenario.name,
+            self.settings,
+            self.controller.describe(),
+            states,
+            collapsed,
+            collapse_time,
+            reason,
+            wall,
+            self.t_s,
+            observations,
+            labels,
+        )
 
 
-def _rollout(name: str, settings: LoopSettings, controller: dict[str, Any], states: list[TickState], collapsed: bool,
-             collapse_time: float | None, reason: str, wall: float, sim: float, observations: list[Observation],
-             labels: list[np.ndarray]) -> Rollout:
+def _rollout(
+    name: str,
+    settings: LoopSettings,
+    controller: dict[str, Any],
+    states: list[TickState],
+    collapsed: bool,
+    collapse_time: float | None,
+    reason: str,
+    wall: float,
+    sim: float,
+    observations: list[Observation],
+    labels: list[np.ndarray],
+) -> Rollout:
     return Rollout(
-        scenario=name, settings=settings, controller=controller,
+        scenario=name,
+        settings=settings,
+        controller=controller,
         t_s=np.array([s.t_s for s in states]),
         head_error_deg=np.array([s.head_error_deg for s in states]),
         gaze_error_deg=np.array([s.gaze_error_deg for s in states]),
@@ -502,5 +572,11 @@ def _rollout(name: str, settings: LoopSettings, controller: dict[str, Any], stat
         face=np.array([[s.face[e] for e in EXPRESSIONS] for s in states]).reshape(-1, len(EXPRESSIONS)),
         activations=np.array([s.activations for s in states]).reshape(len(states), -1),
         target_base_deg=np.array([s.target_base_deg for s in states]).reshape(-1, 2),
-        collapsed=collapsed, collapse_time_s=collapse_time, collapse_reason=reason, wall_s=wall, sim_s=sim,
-        observations=observations, labels=np.array(labels) if labels else None)
+        collapsed=collapsed,
+        collapse_time_s=collapse_time,
+        collapse_reason=reason,
+        wall_s=wall,
+        sim_s=sim,
+        observations=observations,
+        labels=np.array(labels) if labels else None,
+    )

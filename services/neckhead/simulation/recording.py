@@ -30,8 +30,17 @@ from neckhead.simulation.loop import Rollout
 
 Format = Literal["parquet", "csv"]
 FORMATS: tuple[Format, ...] = ("parquet", "csv")
-LEADING_COLUMNS: tuple[str, ...] = ("t_s", "head_yaw_deg", "head_pitch_deg", "target_yaw_deg", "target_pitch_deg",
-                                    "shoulder_pitch_deg", "shoulder_roll_deg", "head_error_deg", "gaze_error_deg")
+LEADING_COLUMNS: tuple[str, ...] = (
+    "t_s",
+    "head_yaw_deg",
+    "head_pitch_deg",
+    "target_yaw_deg",
+    "target_pitch_deg",
+    "shoulder_pitch_deg",
+    "shoulder_roll_deg",
+    "head_error_deg",
+    "gaze_error_deg",
+)
 
 
 def recording_columns(muscles: Sequence[str]) -> tuple[str, ...]:
@@ -89,18 +98,43 @@ class RecordingRing:
         if self._count < self.capacity:
             data = self._buf[: self._count].copy()
         else:
-            data = np.concatenate([self._buf[self._next:], self._buf[: self._next]])
+            data = np.concatenate([self._buf[self._next :], self._buf[: self._next]])
         return RecordingTable(self.columns, data)
 
 
-def tick_row(*, t_s: float, head_yaw_deg: float, head_pitch_deg: float, target_yaw_deg: float,
-             target_pitch_deg: float, shoulder_pitch_deg: float, shoulder_roll_deg: float, head_error_deg: float,
-             gaze_error_deg: float, activations: np.ndarray, face: dict[str, float]) -> np.ndarray:
+def tick_row(
+    *,
+    t_s: float,
+    head_yaw_deg: float,
+    head_pitch_deg: float,
+    target_yaw_deg: float,
+    target_pitch_deg: float,
+    shoulder_pitch_deg: float,
+    shoulder_roll_deg: float,
+    head_error_deg: float,
+    gaze_error_deg: float,
+    activations: np.ndarray,
+    face: dict[str, float],
+) -> np.ndarray:
     """One row in the column order of `recording_columns`."""
-    lead = [t_s, head_yaw_deg, head_pitch_deg, target_yaw_deg, target_pitch_deg, shoulder_pitch_deg,
-            shoulder_roll_deg, head_error_deg, gaze_error_deg]
-    return np.concatenate([np.asarray(lead, dtype=np.float64), np.asarray(activations, dtype=np.float64),
-                           np.asarray([face.get(e, math.nan) for e in EXPRESSIONS], dtype=np.float64)])
+    lead = [
+        t_s,
+        head_yaw_deg,
+        head_pitch_deg,
+        target_yaw_deg,
+        target_pitch_deg,
+        shoulder_pitch_deg,
+        shoulder_roll_deg,
+        head_error_deg,
+        gaze_error_deg,
+    ]
+    return np.concatenate(
+        [
+            np.asarray(lead, dtype=np.float64),
+            np.asarray(activations, dtype=np.float64),
+            np.asarray([face.get(e, math.nan) for e in EXPRESSIONS], dtype=np.float64),
+        ]
+    )
 
 
 def rollout_table(rollout: Rollout, muscles: Sequence[str] | None = None) -> RecordingTable:
@@ -119,9 +153,9 @@ def rollout_table(rollout: Rollout, muscles: Sequence[str] | None = None) -> Rec
     data[:, 8] = rollout.gaze_error_deg
     act0 = len(LEADING_COLUMNS)
     if rollout.activations.shape == (n, len(names)):
-        data[:, act0:act0 + len(names)] = rollout.activations
+        data[:, act0 : act0 + len(names)] = rollout.activations
     face0 = len(LEADING_COLUMNS) + len(names)
-    data[:, face0:face0 + len(EXPRESSIONS)] = rollout.face
+    data[:, face0 : face0 + len(EXPRESSIONS)] = rollout.face
     return RecordingTable(columns, data)
 
 

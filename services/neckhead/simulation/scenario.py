@@ -88,16 +88,21 @@ def interp_columns(t_s: np.ndarray, keys: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(t_s, keys[:, 0], keys[:, k]) for k in range(1, keys.shape[1])])
 
 
-def sample_times(duration_s: float, target_keys: np.ndarray, shoulder_keys: np.ndarray,
-                  rate_hz: float = CHECK_RATE_HZ) -> np.ndarray:
+def sample_times(
+    duration_s: float, target_keys: np.ndarray, shoulder_keys: np.ndarray, rate_hz: float = CHECK_RATE_HZ
+) -> np.ndarray:
     grid = np.arange(0.0, duration_s + _TIME_EPS_S, 1.0 / rate_hz)
     keys = np.concatenate([target_keys[:, 0], shoulder_keys[:, 0]])
     return np.union1d(np.minimum(grid, duration_s), keys[keys <= duration_s])
 
 
-def relative_angles(target_keys: np.ndarray, shoulder_keys: np.ndarray, t: np.ndarray,
-                     eyes: Literal["neutral", "carried"] = "neutral",
-                     eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M) -> np.ndarray:
+def relative_angles(
+    target_keys: np.ndarray,
+    shoulder_keys: np.ndarray,
+    t: np.ndarray,
+    eyes: Literal["neutral", "carried"] = "neutral",
+    eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M,
+) -> np.ndarray:
     """(n, 2) yaw, pitch (deg) of the doll relative to the base at times t, seen from the neutral eye midpoint
     `eye_m` (a model's own: `NeckModel.eye_midpoint_neutral_m`) or from it carried by the tilted base."""
     sh = np.radians(interp_columns(t, shoulder_keys))
@@ -126,7 +131,7 @@ def find_gaze_steps(keys: np.ndarray, eye_m: np.ndarray, threshold_deg: float) -
         j = i  # the ramp: intervals i..j, keys i..j+1
         while j + 1 < len(fast) and fast[j + 1]:
             j += 1
-        if float(np.degrees(angles_between(dirs[i:i + 1], dirs[j + 1:j + 2]))[0]) >= threshold_deg:
+        if float(np.degrees(angles_between(dirs[i : i + 1], dirs[j + 1 : j + 2]))[0]) >= threshold_deg:
             steps.append(float(keys[i, 0]))
         i = j + 1
     return tuple(steps)
@@ -163,8 +168,9 @@ class Scenario:
         if self.dt_s is not None:
             object.__setattr__(self, "dt_s", float(self.dt_s))
         object.__setattr__(self, "tags", tuple(self.tags))
-        object.__setattr__(self, "expect_expressions",
-                           tuple((float(a), float(b), str(e)) for a, b, e in self.expect_expressions))
+        object.__setattr__(
+            self, "expect_expressions", tuple((float(a), float(b), str(e)) for a, b, e in self.expect_expressions)
+        )
         try:
             _validate(self)
         except ScenarioError as exc:
@@ -173,18 +179,32 @@ class Scenario:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
             return NotImplemented
-        return (self.name, self.duration_s, self.dt_s, self.description, self.tags, self.expect_expressions) == (
-            other.name, other.duration_s, other.dt_s, other.description, other.tags, other.expect_expressions
-        ) and np.array_equal(self.target_keys, other.target_keys) and np.array_equal(
-            self.shoulder_keys, other.shoulder_keys)
+        return (
+            (self.name, self.duration_s, self.dt_s, self.description, self.tags, self.expect_expressions)
+            == (other.name, other.duration_s, other.dt_s, other.description, other.tags, other.expect_expressions)
+            and np.array_equal(self.target_keys, other.target_keys)
+            and np.array_equal(self.shoulder_keys, other.shoulder_keys)
+        )
 
     def __hash__(self) -> int:
-        return hash((self.name, self.duration_s, self.dt_s, self.description, self.tags, self.expect_expressions,
-                     self.target_keys.tobytes(), self.shoulder_keys.tobytes()))
+        return hash(
+            (
+                self.name,
+                self.duration_s,
+                self.dt_s,
+                self.description,
+                self.tags,
+                self.expect_expressions,
+                self.target_keys.tobytes(),
+                self.shoulder_keys.tobytes(),
+            )
+        )
 
     def __repr__(self) -> str:
-        return (f"Scenario(name={self.name!r}, duration_s={self.duration_s:g}, target_keys={len(self.target_keys)}, "
-                f"shoulder_keys={len(self.shoulder_keys)}, dt_s={self.dt_s}, tags={self.tags})")
+        return (
+            f"Scenario(name={self.name!r}, duration_s={self.duration_s:g}, target_keys={len(self.target_keys)}, "
+            f"shoulder_keys={len(self.shoulder_keys)}, dt_s={self.dt_s}, tags={self.tags})"
+        )
 
     def target_m(self, t_s: float) -> np.ndarray:
         """The doll's position (3,) at t_s: linear between keys, held before the first and after the last."""
@@ -207,18 +227,22 @@ class Scenario:
         """Times 0, 1/rate, ... up to duration_s, plus every key time (where a linear path turns)."""
         return sample_times(self.duration_s, self.target_keys, self.shoulder_keys, rate_hz)
 
-    def relative_angles_deg(self, t_s: np.ndarray, eyes: Literal["neutral", "carried"] = "neutral",
-                            eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M) -> np.ndarray:
+    def relative_angles_deg(
+        self,
+        t_s: np.ndarray,
+        eyes: Literal["neutral", "carried"] = "neutral",
+        eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M,
+    ) -> np.ndarray:
         """(n, 2) yaw, pitch (deg) of the doll relative to the shoulder base, seen from the eye midpoint.
 
         "neutral": from eye_m, the neutral eye midpoint (EYE_MIDPOINT_NEUTRAL_M: the validation rule); "carried":
         from it carried by the tilted base (where the eyes are when the neck is straight on a tilted base).
         """
-        return relative_angles(self.target_keys, self.shoulder_keys, np.asarray(t_s, dtype=np.float64), eyes,
-                               eye_m)
+        return relative_angles(self.target_keys, self.shoulder_keys, np.asarray(t_s, dtype=np.float64), eyes, eye_m)
 
-    def gaze_steps_s(self, eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M,
-                     threshold_deg: float = 20.0) -> tuple[float, ...]:
+    def gaze_steps_s(
+        self, eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M, threshold_deg: float = 20.0
+    ) -> tuple[float, ...]:
         """Start times of the gaze steps: the events whose settle time the evaluation measures.
 
         A step is a ramp of consecutive target keys, each at most STEP_RAMP_MAX_S after the previous, that turn
@@ -279,8 +303,10 @@ def _validate(s: Scenario) -> None:
     over = np.argwhere(np.abs(s.shoulder_keys[:, 1:]) > MAX_SHOULDER_DEG)
     if over.size:
         i, col = int(over[0][0]), int(over[0][1]) + 1
-        raise _fail(f"shoulders.keys[{i}][{col}]", f"shoulder {('pitch', 'roll')[col - 1]} "
-                    f"{s.shoulder_keys[i, col]:g}° is beyond ±{MAX_SHOULDER_DEG:g}°")
+        raise _fail(
+            f"shoulders.keys[{i}][{col}]",
+            f"shoulder {('pitch', 'roll')[col - 1]} {s.shoulder_keys[i, col]:g}° is beyond ±{MAX_SHOULDER_DEG:g}°",
+        )
     _validate_head_clearance(s.target_keys)
     _validate_expect(s)
     _validate_relative_range(s)
@@ -313,8 +339,11 @@ def _validate_head_clearance(keys: np.ndarray) -> None:
     close = np.flatnonzero(dist < MIN_EYE_DISTANCE_M)
     if close.size:
         i = int(close[0])
-        raise _fail(f"target.keys[{i}]", f"the target ({', '.join(f'{v:g}' for v in p[i])}) m is {dist[i]:.3f} m "
-                    f"from the eye midpoint, inside the head (targets must stay >= {MIN_EYE_DISTANCE_M:g} m away)")
+        raise _fail(
+            f"target.keys[{i}]",
+            f"the target ({', '.join(f'{v:g}' for v in p[i])}) m is {dist[i]:.3f} m "
+            f"from the eye midpoint, inside the head (targets must stay >= {MIN_EYE_DISTANCE_M:g} m away)",
+        )
     if len(p) < 2:
         return
     a, b = p[:-1], p[1:]
@@ -326,8 +355,11 @@ def _validate_head_clearance(keys: np.ndarray) -> None:
     if close.size:
         i = int(close[0])
         t = keys[i, 0] + u[i] * (keys[i + 1, 0] - keys[i, 0])
-        raise _fail(f"target.keys[{i}..{i + 1}]", f"the path between these keys passes {seg[i]:.3f} m from the eye "
-                    f"midpoint at t={t:.3f} s, inside the head (targets must stay >= {MIN_EYE_DISTANCE_M:g} m away)")
+        raise _fail(
+            f"target.keys[{i}..{i + 1}]",
+            f"the path between these keys passes {seg[i]:.3f} m from the eye "
+            f"midpoint at t={t:.3f} s, inside the head (targets must stay >= {MIN_EYE_DISTANCE_M:g} m away)",
+        )
 
 
 def _validate_expect(s: Scenario) -> None:
@@ -369,11 +401,14 @@ def _validate_relative_range(s: Scenario) -> None:
         path = f"target.keys[{k}]"
     else:
         path = f"target.keys[{k}..{k + 1}]"
-    pitch_deg, roll_deg = np.degrees(s.shoulders_path_rad(t[i:i + 1])[0])
-    raise _fail(path, f"at t={t[i]:.2f} s the target is at {label[axis]} {angles[i, axis]:.1f}° relative to the "
-                f"shoulder base (pitch {pitch_deg:.1f}°, roll {roll_deg:.1f}°), seen from the eyes: "
-                f"{excess[i, axis]:.1f}° beyond the neck's ±{RELATIVE_RANGE_DEG:g}° "
-                f"(worst: {label[waxis]} {angles[worst, waxis]:.1f}° at t={t[worst]:.2f} s)")
+    pitch_deg, roll_deg = np.degrees(s.shoulders_path_rad(t[i : i + 1])[0])
+    raise _fail(
+        path,
+        f"at t={t[i]:.2f} s the target is at {label[axis]} {angles[i, axis]:.1f}° relative to the "
+        f"shoulder base (pitch {pitch_deg:.1f}°, roll {roll_deg:.1f}°), seen from the eyes: "
+        f"{excess[i, axis]:.1f}° beyond the neck's ±{RELATIVE_RANGE_DEG:g}° "
+        f"(worst: {label[waxis]} {angles[worst, waxis]:.1f}° at t={t[worst]:.2f} s)",
+    )
 
 
 # --- parsing --------------------------------------------------------------------------------------------------
@@ -490,19 +525,30 @@ def parse_scenario(obj: Any, source: str = "<scenario>") -> Scenario:
         tags = tuple(_string(v, f"tags[{i}]") for i, v in enumerate(_list(top.get("tags", []), "tags")))
         expect: list[tuple[float, float, str]] = []
         if "expect" in top:
-            windows = _list(_object(top["expect"], "expect", ("expressions",), ("expressions",))["expressions"],
-                            "expect.expressions")
+            windows = _list(
+                _object(top["expect"], "expect", ("expressions",), ("expressions",))["expressions"],
+                "expect.expressions",
+            )
             for i, w in enumerate(windows):
                 wpath = f"expect.expressions[{i}]"
                 if not isinstance(w, list) or len(w) != 3:
                     got = f"{len(w)} values" if isinstance(w, list) else _describe(w)
                     raise _fail(wpath, f"must be [t0_s, t1_s, expression], got {got}")
-                expect.append((_number(w[0], f"{wpath}[0]"), _number(w[1], f"{wpath}[1]"),
-                               _string(w[2], f"{wpath}[2]")))
+                expect.append(
+                    (_number(w[0], f"{wpath}[0]"), _number(w[1], f"{wpath}[1]"), _string(w[2], f"{wpath}[2]"))
+                )
         target = _keys(top["target"], "target", 4, "t_s, x_m, y_m, z_m")
         shoulders = _keys(top["shoulders"], "shoulders", 3, "t_s, pitch_deg, roll_deg")
-        return Scenario(name=name, duration_s=duration_s, target_keys=target, shoulder_keys=shoulders, dt_s=dt_s,
-                        description=description, tags=tags, expect_expressions=tuple(expect))
+        return Scenario(
+            name=name,
+            duration_s=duration_s,
+            target_keys=target,
+            shoulder_keys=shoulders,
+            dt_s=dt_s,
+            description=description,
+            tags=tags,
+            expect_expressions=tuple(expect),
+        )
     except ScenarioError as exc:
         raise exc.with_source(source) from None
 
@@ -516,8 +562,9 @@ def loads_scenario(text: str, source: str = "<scenario>") -> Scenario:
     try:
         obj = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_object_pairs)
     except json.JSONDecodeError as exc:
-        raise ScenarioError(f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}",
-                            source=source) from None
+        raise ScenarioError(
+            f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}", source=source
+        ) from None
     return parse_scenario(obj, source)
 
 
@@ -544,8 +591,10 @@ def _library() -> dict[str, Scenario]:
     out: dict[str, Scenario] = {}
     entries = [e for e in folder.iterdir() if e.name.endswith(".json")] if folder.is_dir() else []
     if not entries:
-        raise ScenarioError("no scenario files: the package data simulation/scenarios/*.json is missing from this "
-                            "installation", source=str(folder))
+        raise ScenarioError(
+            "no scenario files: the package data simulation/scenarios/*.json is missing from this installation",
+            source=str(folder),
+        )
     for entry in entries:
         stem = entry.name[: -len(".json")]
         try:
@@ -577,6 +626,7 @@ def load_scenario(ref: str | Path) -> Scenario:
         if text in library:
             return library[text]
         if not (text.endswith(".json") or "/" in text or "\\" in text or Path(text).is_file()):
-            raise ScenarioError(f"unknown scenario {text!r}: not a file, nor one of the library's "
-                                f"({', '.join(library)})")
+            raise ScenarioError(
+                f"unknown scenario {text!r}: not a file, nor one of the library's ({', '.join(library)})"
+            )
     return _read(Path(text), text)

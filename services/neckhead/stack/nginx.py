@@ -44,8 +44,9 @@ class Upstreams:
     host: str = "127.0.0.1"
 
 
-def render_config(*, listen_host: str, port: int, web_dir: Path, prefix: Path, up: Upstreams,
-                  user: str | None = None) -> str:
+def render_config(
+    *, listen_host: str, port: int, web_dir: Path, prefix: Path, up: Upstreams, user: str | None = None
+) -> str:
     """nginx.conf for `nginx -p PREFIX -c PREFIX/nginx.conf`: foreground, logs to stderr, temp files in PREFIX."""
     temp = {k: prefix / f"{k}_temp" for k in ("client_body", "proxy", "fastcgi", "uwsgi", "scgi")}
     user_line = f"user {user};\n" if user else ""

@@ -38,8 +38,17 @@ from typing import IO, Any
 
 Probe = Callable[[], bool]
 
-__all__ = ["Backoff", "Event", "ServiceSpec", "StartError", "Supervisor", "free_port", "http_probe", "port_free",
-           "tcp_probe"]
+__all__ = [
+    "Backoff",
+    "Event",
+    "ServiceSpec",
+    "StartError",
+    "Supervisor",
+    "free_port",
+    "http_probe",
+    "port_free",
+    "tcp_probe",
+]
 
 
 class StartError(RuntimeError):
@@ -220,12 +229,19 @@ class _Service:
         self.ready = False
         env = dict(self.spec.env) if self.spec.env is not None else dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
-        self.proc = subprocess.Popen(list(self.spec.argv), env=env, cwd=self.spec.cwd, stdin=subprocess.DEVNULL,
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
-                                     preexec_fn=_in_child, bufsize=0)
+        self.proc = subprocess.Popen(
+            list(self.spec.argv),
+            env=env,
+            cwd=self.spec.cwd,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            preexec_fn=_in_child,
+            bufsize=0,
+        )
         self.started_at = time.monotonic()
-        self.reader = threading.Thread(target=self._read, args=(self.proc,), name=f"log-{self.spec.name}",
-                                       daemon=True)
+        self.reader = threading.Thread(target=self._read, args=(self.proc,), name=f"log-{self.spec.name}", daemon=True)
         self.reader.start()
 
     def _emit(self, text: str) -> None:
@@ -233,7 +249,7 @@ class _Service:
         if not text:
             return
         self.tail.append(text)
-        del self.tail[:-self.tail_lines]
+        del self.tail[: -self.tail_lines]
         if self.pattern is not None and self.pattern.search(text):
             self.line_seen.set()
         self.out.line(self.spec.name, text)
@@ -255,7 +271,7 @@ class _Service:
                 cut = min((i for i in (buffer.find(b"\n"), buffer.find(b"\r")) if i >= 0), default=-1)
                 if cut < 0:
                     break
-                piece, sep, buffer = buffer[:cut], buffer[cut:cut + 1], buffer[cut + 1:]
+                piece, sep, buffer = buffer[:cut], buffer[cut : cut + 1], buffer[cut + 1 :]
                 text = piece.decode(errors="replace")
                 if sep == b"\r":  # a progress bar redrawn in place: at most one line a second
                     pending = text
@@ -393,8 +409,10 @@ class Supervisor:
                 self.stop()
                 raise
             extra = "  ".join(x for x in (spec.url, spec.detail) if x)
-            self.say(f"{spec.name:<{self.out.width}} ready in {time.monotonic() - service.started_at:5.1f} s  "
-                     f"pid {service.pid}" + (f"  {extra}" if extra else ""))
+            self.say(
+                f"{spec.name:<{self.out.width}} ready in {time.monotonic() - service.started_at:5.1f} s  "
+                f"pid {service.pid}" + (f"  {extra}" if extra else "")
+            )
 
     def _wait_ready(self, service: _Service) -> None:
         assert service.proc is not None
@@ -405,8 +423,10 @@ class Supervisor:
                 if service.reader is not None:
                     service.reader.join(2.0)
                 self._event(service, "exited", service.proc.returncode, "before ready")
-                raise StartError(f"{service.spec.name} exited with code {service.proc.returncode} before it was ready"
-                                 + _quote(service.tail))
+                raise StartError(
+                    f"{service.spec.name} exited with code {service.proc.returncode} before it was ready"
+                    + _quote(service.tail)
+                )
             if self._stopping.is_set():
                 raise StartError(f"stopped while {service.spec.name} was starting")
             if service.is_ready():
@@ -414,8 +434,10 @@ class Supervisor:
                 self._event(service, "ready")
                 return
             if time.monotonic() > deadline:
-                raise StartError(f"{service.spec.name} was not ready within {service.spec.ready_timeout_s:g} s"
-                                 + _quote(service.tail))
+                raise StartError(
+                    f"{service.spec.name} was not ready within {service.spec.ready_timeout_s:g} s"
+                    + _quote(service.tail)
+                )
             time.sleep(self.poll_s)
 
     # - watch
@@ -447,8 +469,10 @@ class Supervisor:
                     self._event(service, "ready", detail=f"restart {service.restarts}")
                     self.say(f"{service.spec.name} ready again after restart {service.restarts} (pid {service.pid})")
                 elif not service.ready and now - service.started_at > service.spec.ready_timeout_s:
-                    self.say(f"{service.spec.name} not ready {service.spec.ready_timeout_s:g} s after its restart; "
-                             "killing it")
+                    self.say(
+                        f"{service.spec.name} not ready {service.spec.ready_timeout_s:g} s after its restart; "
+                        "killing it"
+                    )
                     service.stop(kill_after_s=1.0)
                 continue
             code = service.proc.returncode
@@ -463,8 +487,10 @@ class Supervisor:
             service.crashes += 1
             delay = self.backoff.delay(service.crashes)
             service.restart_at = now + delay
-            self.say(f"{service.spec.name} exited with code {code}; restarting in {delay:.1f} s "
-                     f"(restart {service.restarts + 1})")
+            self.say(
+                f"{service.spec.name} exited with code {code}; restarting in {delay:.1f} s "
+                f"(restart {service.restarts + 1})"
+            )
 
     def _restart(self, service: _Service) -> None:
         service.restart_at = None
@@ -484,8 +510,9 @@ class Supervisor:
             was_alive = service.alive()
             if was_alive:
                 how = signal.Signals(service.spec.stop_signal).name
-                self.say(f"stopping {service.spec.name} (pid {service.pid}, {how}, up to "
-                         f"{service.spec.stop_timeout_s:g} s)")
+                self.say(
+                    f"stopping {service.spec.name} (pid {service.pid}, {how}, up to {service.spec.stop_timeout_s:g} s)"
+                )
             t = time.monotonic()
             codes[service.spec.name] = code = service.stop()
             if was_alive:

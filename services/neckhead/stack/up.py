@@ -31,8 +31,22 @@ WEB_DIST = REPO_ROOT / "web" / "dist"
 CELERY_READY = r"\S+@\S+ ready\.$"
 ARCH_CONTROLLERS = ("sda", "shallow", "state")
 """Named controllers of the viewer's switch, each the newest registered model of that architecture."""
-BOOTSTRAP_TRAIN_FLAGS = ("--arch", "sda", "--preset", "fast", "--pairs-per-epoch", "8192", "--batch-size", "256",
-                         "--pretrain-epochs-per-layer", "1", "--finetune-max-epochs", "4", "--time-cap-min", "3")
+BOOTSTRAP_TRAIN_FLAGS = (
+    "--arch",
+    "sda",
+    "--preset",
+    "fast",
+    "--pairs-per-epoch",
+    "8192",
+    "--batch-size",
+    "256",
+    "--pretrain-epochs-per-layer",
+    "1",
+    "--finetune-max-epochs",
+    "4",
+    "--time-cap-min",
+    "3",
+)
 """The bootstrap model: the fast preset's SdA on a one-minute schedule (a demo model, not an accurate one)."""
 
 
@@ -112,8 +126,9 @@ def resolve_broker(cfg: UpConfig) -> Broker:
     try:
         redis.Redis.from_url(given, socket_connect_timeout=2.0, socket_timeout=2.0).ping()
     except (redis.RedisError, OSError, ValueError) as exc:
-        raise StackError(f"{flag}: no Redis answers at {redact(given)} ({exc}); start it, or use --broker embedded"
-                         ) from exc
+        raise StackError(
+            f"{flag}: no Redis answers at {redact(given)} ({exc}); start it, or use --broker embedded"
+        ) from exc
     return Broker(given, explicit=True)
 
 
@@ -153,14 +168,27 @@ def choose_models(registry: Path) -> Models | None:
 
 def child_env(cfg: UpConfig, broker: Broker) -> dict[str, str]:
     env = dict(cfg.env)
-    for key in ("NECKHEAD_BROKER_URL", "NECKHEAD_RESULT_BACKEND_URL", "NECKHEAD_PORT", "NECKHEAD_HOST",
-                "NECKHEAD_MODELS", "NECKHEAD_SIM_PORT", "NECKHEAD_SIM_HOST", "NECKHEAD_CONSOLE_PORT"):
+    for key in (
+        "NECKHEAD_BROKER_URL",
+        "NECKHEAD_RESULT_BACKEND_URL",
+        "NECKHEAD_PORT",
+        "NECKHEAD_HOST",
+        "NECKHEAD_MODELS",
+        "NECKHEAD_SIM_PORT",
+        "NECKHEAD_SIM_HOST",
+        "NECKHEAD_CONSOLE_PORT",
+    ):
         env.pop(key, None)
     if broker.url is not None:
         env["NECKHEAD_BROKER_URL"] = broker.url
-    env.update({"NECKHEAD_REGISTRY_DIR": str(cfg.registry.resolve()),
-                "NECKHEAD_DATA_ROOT": str(cfg.data_root.resolve()),
-                "NECKHEAD_RUNS_ROOT": str(cfg.runs_root.resolve()), "PYTHONUNBUFFERED": "1"})
+    env.update(
+        {
+            "NECKHEAD_REGISTRY_DIR": str(cfg.registry.resolve()),
+            "NECKHEAD_DATA_ROOT": str(cfg.data_root.resolve()),
+            "NECKHEAD_RUNS_ROOT": str(cfg.runs_root.resolve()),
+            "PYTHONUNBUFFERED": "1",
+        }
+    )
     return env
 
 
@@ -170,12 +198,17 @@ def plan(cfg: UpConfig) -> Plan:
         raise StackError(f"--port: {cfg.host}:{cfg.port} is in use; choose another port (--port P)")
     nginx = find_nginx(cfg.env)
     if nginx is None:
-        where = f"NECKHEAD_NGINX={cfg.env['NECKHEAD_NGINX']} is not an executable" if cfg.env.get("NECKHEAD_NGINX") \
+        where = (
+            f"NECKHEAD_NGINX={cfg.env['NECKHEAD_NGINX']} is not an executable"
+            if cfg.env.get("NECKHEAD_NGINX")
             else "no nginx found"
+        )
         raise StackError(f"{where} (the stack's one origin is a real reverse proxy): {INSTALL_HINT}")
     if not (cfg.web_dir / "index.html").is_file() or not (cfg.web_dir / "console" / "index.html").is_file():
-        raise StackError(f"the web app is not built ({cfg.web_dir} lacks index.html or console/index.html): "
-                         "npm ci --prefix web && npm run --prefix web build (`make setup`)")
+        raise StackError(
+            f"the web app is not built ({cfg.web_dir} lacks index.html or console/index.html): "
+            "npm ci --prefix web && npm run --prefix web build (`make setup`)"
+        )
     if cfg.registry.exists() and not cfg.registry.is_dir():
         raise StackError(f"--registry: {cfg.registry} is not a directory")
     broker = resolve_broker(cfg)
@@ -198,8 +231,9 @@ def _settings_checked() -> Iterator[None]:
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first.get("loc", ()))
-        raise StackError(f"settings: {where + ': ' if where else ''}"
-                         f"{str(first['msg']).removeprefix('Value error, ')}") from exc
+        raise StackError(
+            f"settings: {where + ': ' if where else ''}{str(first['msg']).removeprefix('Value error, ')}"
+        ) from exc
 
 
 def _check_settings(cfg: UpConfig, broker: Broker) -> None:
@@ -234,13 +268,36 @@ def bootstrap_steps(cfg: UpConfig, env: dict[str, str]) -> list[ServiceSpec]:
         data = cfg.demo_data
     else:
         data = cfg.data_root / "stack-tiny"
-        steps.append(ServiceSpec("datagen", _neckhead("datagen", "--grid", "tiny", "--out", str(data), "--workers",
-                                                      str(max(1, os.cpu_count() or 1))), env=env,
-                                 stop_timeout_s=30.0))
+        steps.append(
+            ServiceSpec(
+                "datagen",
+                _neckhead(
+                    "datagen", "--grid", "tiny", "--out", str(data), "--workers", str(max(1, os.cpu_count() or 1))
+                ),
+                env=env,
+                stop_timeout_s=30.0,
+            )
+        )
     run = cfg.runs_root / time.strftime("stack-sda-%Y%m%d-%H%M%S")
-    steps.append(ServiceSpec("train", _neckhead("train", "--data", str(data), "--out", str(run),
-                                                *BOOTSTRAP_TRAIN_FLAGS, "--register", str(cfg.registry), "--name",
-                                                "sda-fast"), env=env, stop_timeout_s=15.0))
+    steps.append(
+        ServiceSpec(
+            "train",
+            _neckhead(
+                "train",
+                "--data",
+                str(data),
+                "--out",
+                str(run),
+                *BOOTSTRAP_TRAIN_FLAGS,
+                "--register",
+                str(cfg.registry),
+                "--name",
+                "sda-fast",
+            ),
+            env=env,
+            stop_timeout_s=15.0,
+        )
+    )
     return steps
 
 
@@ -273,42 +330,131 @@ def service_specs(p: Plan, work: Path) -> tuple[list[ServiceSpec], Models]:
         controllers = {models.newest: f"{inference_url}/{models.newest}"}
         default_controller = models.newest
     prefix = work / "nginx"
-    conf = write_prefix(prefix, render_config(
-        listen_host=cfg.host, port=cfg.port, web_dir=cfg.web_dir.resolve(), prefix=prefix,
-        up=Upstreams(sim=ports["sim"], console=ports["console"], inference=ports["inference"]),
-        user="root" if os.geteuid() == 0 else None))
+    conf = write_prefix(
+        prefix,
+        render_config(
+            listen_host=cfg.host,
+            port=cfg.port,
+            web_dir=cfg.web_dir.resolve(),
+            prefix=prefix,
+            up=Upstreams(sim=ports["sim"], console=ports["console"], inference=ports["inference"]),
+            user="root" if os.geteuid() == 0 else None,
+        ),
+    )
     specs = [
-        ServiceSpec("datagen", _neckhead("worker", "--queue", "datagen", "--concurrency", str(cfg.datagen_concurrency),
-                                         "--broker", broker_flag, "--loglevel", "INFO"), env=env,
-                    ready_line=CELERY_READY, ready_timeout_s=90.0, stop_timeout_s=datagen.soft_shutdown_timeout_s + 15,
-                    restart=cfg.restart, detail=f"queue {datagen.queue}, {cfg.datagen_concurrency} pool process(es)"),
-        ServiceSpec("train", _neckhead("worker", "--queue", "train", "--broker", broker_flag, "--loglevel", "INFO"),
-                    env=env, ready_line=CELERY_READY, ready_timeout_s=120.0,
-                    stop_timeout_s=train.train_soft_shutdown_timeout_s + 15, restart=cfg.restart,
-                    detail=f"queue {train.train_queue}, one run at a time"),
-        ServiceSpec("inference", _neckhead("serve", "--host", loop, "--port", str(ports["inference"]), "--registry",
-                                           str(cfg.registry.resolve()), *serve_args),
-                    env={"NECKHEAD_ACCESS_LOG": "false", **env},  # one line per request floods the log: opt in
-                    probe=http_probe(f"{inference_url}/v2/health/ready"), ready_timeout_s=90.0, stop_timeout_s=40.0,
-                    restart=cfg.restart, url=inference_url, detail="models " + ", ".join(models.serve)),
-        ServiceSpec("sim", _neckhead("sim", "--host", loop, "--port", str(ports["sim"]), "--controllers",
-                                     json.dumps(controllers), "--controller", default_controller),
-                    env={**env, "NECKHEAD_SIM_WEB_DIR": str(cfg.web_dir.resolve())},
-                    probe=http_probe(f"http://{loop}:{ports['sim']}/v1/health/ready"), ready_timeout_s=90.0,
-                    stop_timeout_s=20.0, restart=cfg.restart, url=f"http://{loop}:{ports['sim']}",
-                    detail="controllers " + ", ".join(f"{k}={v.rsplit('/', 1)[-1]}" for k, v in controllers.items())),
-        ServiceSpec("console", _neckhead("console", "--host", loop, "--port", str(ports["console"]), "--broker",
-                                         broker_flag, "--data-root", str(cfg.data_root.resolve()), "--runs-root",
-                                         str(cfg.runs_root.resolve()), "--registry", str(cfg.registry.resolve()),
-                                         "--inference-url", inference_url),
-                    env={**env, "NECKHEAD_WEB_DIR": str(cfg.web_dir.resolve()),
-                         "NECKHEAD_STATE_DIR": str((cfg.state_dir / "console").resolve())},
-                    probe=http_probe(f"http://{loop}:{ports['console']}/v1/health"), ready_timeout_s=60.0,
-                    stop_timeout_s=20.0, restart=cfg.restart, url=f"http://{loop}:{ports['console']}"),
-        ServiceSpec("web", nginx_argv(p.nginx, prefix, conf), env=env,
-                    probe=http_probe(f"http://{_connect_host(cfg.host)}:{cfg.port}/healthz"), ready_timeout_s=20.0,
-                    stop_signal=signal.SIGQUIT, stop_timeout_s=10.0, restart=cfg.restart, url=p.url + "/",
-                    detail=f"nginx: / viewer, /console, /api/sim/, /api/console/, /api/inference/ ({conf})"),
+        ServiceSpec(
+            "datagen",
+            _neckhead(
+                "worker",
+                "--queue",
+                "datagen",
+                "--concurrency",
+                str(cfg.datagen_concurrency),
+                "--broker",
+                broker_flag,
+                "--loglevel",
+                "INFO",
+            ),
+            env=env,
+            ready_line=CELERY_READY,
+            ready_timeout_s=90.0,
+            stop_timeout_s=datagen.soft_shutdown_timeout_s + 15,
+            restart=cfg.restart,
+            detail=f"queue {datagen.queue}, {cfg.datagen_concurrency} pool process(es)",
+        ),
+        ServiceSpec(
+            "train",
+            _neckhead("worker", "--queue", "train", "--broker", broker_flag, "--loglevel", "INFO"),
+            env=env,
+            ready_line=CELERY_READY,
+            ready_timeout_s=120.0,
+            stop_timeout_s=train.train_soft_shutdown_timeout_s + 15,
+            restart=cfg.restart,
+            detail=f"queue {train.train_queue}, one run at a time",
+        ),
+        ServiceSpec(
+            "inference",
+            _neckhead(
+                "serve",
+                "--host",
+                loop,
+                "--port",
+                str(ports["inference"]),
+                "--registry",
+                str(cfg.registry.resolve()),
+                *serve_args,
+            ),
+            env={"NECKHEAD_ACCESS_LOG": "false", **env},  # one line per request floods the log: opt in
+            probe=http_probe(f"{inference_url}/v2/health/ready"),
+            ready_timeout_s=90.0,
+            stop_timeout_s=40.0,
+            restart=cfg.restart,
+            url=inference_url,
+            detail="models " + ", ".join(models.serve),
+        ),
+        ServiceSpec(
+            "sim",
+            _neckhead(
+                "sim",
+                "--host",
+                loop,
+                "--port",
+                str(ports["sim"]),
+                "--controllers",
+                json.dumps(controllers),
+                "--controller",
+                default_controller,
+            ),
+            env={**env, "NECKHEAD_SIM_WEB_DIR": str(cfg.web_dir.resolve())},
+            probe=http_probe(f"http://{loop}:{ports['sim']}/v1/health/ready"),
+            ready_timeout_s=90.0,
+            stop_timeout_s=20.0,
+            restart=cfg.restart,
+            url=f"http://{loop}:{ports['sim']}",
+            detail="controllers " + ", ".join(f"{k}={v.rsplit('/', 1)[-1]}" for k, v in controllers.items()),
+        ),
+        ServiceSpec(
+            "console",
+            _neckhead(
+                "console",
+                "--host",
+                loop,
+                "--port",
+                str(ports["console"]),
+                "--broker",
+                broker_flag,
+                "--data-root",
+                str(cfg.data_root.resolve()),
+                "--runs-root",
+                str(cfg.runs_root.resolve()),
+                "--registry",
+                str(cfg.registry.resolve()),
+                "--inference-url",
+                inference_url,
+            ),
+            env={
+                **env,
+                "NECKHEAD_WEB_DIR": str(cfg.web_dir.resolve()),
+                "NECKHEAD_STATE_DIR": str((cfg.state_dir / "console").resolve()),
+            },
+            probe=http_probe(f"http://{loop}:{ports['console']}/v1/health"),
+            ready_timeout_s=60.0,
+            stop_timeout_s=20.0,
+            restart=cfg.restart,
+            url=f"http://{loop}:{ports['console']}",
+        ),
+        ServiceSpec(
+            "web",
+            nginx_argv(p.nginx, prefix, conf),
+            env=env,
+            probe=http_probe(f"http://{_connect_host(cfg.host)}:{cfg.port}/healthz"),
+            ready_timeout_s=20.0,
+            stop_signal=signal.SIGQUIT,
+            stop_timeout_s=10.0,
+            restart=cfg.restart,
+            url=p.url + "/",
+            detail=f"nginx: / viewer, /console, /api/sim/, /api/console/, /api/inference/ ({conf})",
+        ),
     ]
     return specs, models
 

@@ -105,16 +105,32 @@ def preset_config(arch: Arch, preset: Preset, **overrides: Any) -> TrainConfig:
         # Adam, large batches (a 2-core CPU runs 1024-pair batches ~2x faster per sample than 256), one epoch of
         # pretraining per layer, plateau LR decay, and a 17-minute cap on the training phases so the whole run
         # (load, verify, train, evaluate, export) stays within 20 minutes on the paper dataset.
-        base.update(optimizer="adam", batch_size=1024, pretrain_lr=1e-3, finetune_lr=2e-3,
-                    pretrain_epochs_per_layer=1, finetune_max_epochs=30, early_stop_patience=3,
-                    lr_decay_on_plateau=0.3, time_cap_s=17 * 60.0)
+        base.update(
+            optimizer="adam",
+            batch_size=1024,
+            pretrain_lr=1e-3,
+            finetune_lr=2e-3,
+            pretrain_epochs_per_layer=1,
+            finetune_max_epochs=30,
+            early_stop_patience=3,
+            lr_decay_on_plateau=0.3,
+            time_cap_s=17 * 60.0,
+        )
         if arch in ("mlp", "state"):
             # Unpretrained 5-layer SiLU networks diverge at 2e-3 with Adam (the loss stalls at the mean-output
             # error, 0.115 RMSE, and training slows 20x); 3e-4 learns.
             base.update(finetune_lr=3e-4)
     if preset == "paper":
         # Paper §3: 300 epochs per layer, SGD, learning rate 0.1, batch 32, then fine-tuning to early stop.
-        base.update(optimizer="sgd", pretrain_lr=0.1, finetune_lr=0.1, batch_size=32, pretrain_epochs_per_layer=300,
-                    finetune_max_epochs=1000, early_stop_patience=1, lr_decay_on_plateau=1.0)
+        base.update(
+            optimizer="sgd",
+            pretrain_lr=0.1,
+            finetune_lr=0.1,
+            batch_size=32,
+            pretrain_epochs_per_layer=300,
+            finetune_max_epochs=1000,
+            early_stop_patience=1,
+            lr_decay_on_plateau=1.0,
+        )
     base.update(overrides)
     return TrainConfig(**base)

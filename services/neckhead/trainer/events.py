@@ -40,8 +40,9 @@ class ProgressLog:
     and `seq` (0, 1, ... within the session), so a reader that gets the same event from the file and the channel
     (or sees a run resumed by another process) keeps each event once."""
 
-    def __init__(self, run_dir: Path, run_id: str, redis_url: str | None = None,
-                 settings: TrainerSettings | None = None) -> None:
+    def __init__(
+        self, run_dir: Path, run_id: str, redis_url: str | None = None, settings: TrainerSettings | None = None
+    ) -> None:
         self.path = run_dir / "progress.jsonl"
         self.run_id = run_id
         self.session = uuid.uuid4().hex[:12]
@@ -70,8 +71,14 @@ class ProgressLog:
             self._backoff_s = min(RECONNECT_MAX_S, 2 * self._backoff_s)
 
     def emit(self, event: str, **fields: Any) -> dict[str, Any]:
-        record = {"time": round(time.time(), 3), "run": self.run_id, "event": event, "session": self.session,
-                  "seq": self.seq, **fields}
+        record = {
+            "time": round(time.time(), 3),
+            "run": self.run_id,
+            "event": event,
+            "session": self.session,
+            "seq": self.seq,
+            **fields,
+        }
         self.seq += 1
         line = json.dumps(record)
         with open(self.path, "a") as fh:

@@ -77,8 +77,10 @@ def _forward(module: torch.nn.Module, x: np.ndarray) -> np.ndarray:
     if not isinstance(out, torch.Tensor):
         raise ExportError(f"the module returns {type(out).__name__}; export_onnx needs one (B, n_out) tensor")
     if out.dtype != torch.float32 or out.ndim != 2 or out.shape[0] != x.shape[0]:
-        raise ExportError(f"the module maps {tuple(x.shape)} float32 to {tuple(out.shape)} {out.dtype}; "
-                          f"expected ({x.shape[0]}, n_out) float32")
+        raise ExportError(
+            f"the module maps {tuple(x.shape)} float32 to {tuple(out.shape)} {out.dtype}; "
+            f"expected ({x.shape[0]}, n_out) float32"
+        )
     result: np.ndarray = out.detach().cpu().numpy()
     return result
 
@@ -107,9 +109,19 @@ def _export_bytes(module: torch.nn.Module, x: np.ndarray, input_name: str, outpu
     try:
         with _quiet_exporter():
             program = torch.onnx.export(
-                module, (torch.from_numpy(trace.copy()),), None, dynamo=True, opset_version=OPSET,
-                input_names=[input_name], output_names=[output_name], dynamic_shapes=({0: batch},),
-                optimize=True, verify=False, report=False, verbose=False, external_data=False,
+                module,
+                (torch.from_numpy(trace.copy()),),
+                None,
+                dynamo=True,
+                opset_version=OPSET,
+                input_names=[input_name],
+                output_names=[output_name],
+                dynamic_shapes=({0: batch},),
+                optimize=True,
+                verify=False,
+                report=False,
+                verbose=False,
+                external_data=False,
             )
     except Exception as exc:
         raise ExportError(f"torch.onnx.export failed: {type(exc).__name__}: {exc}") from exc
@@ -127,8 +139,9 @@ def _opset(data: bytes) -> int:
     raise ExportError("the exported model imports no default-domain ONNX opset")
 
 
-def check_onnx_bytes(data: bytes, cases: list[tuple[np.ndarray, np.ndarray]], input_name: str, output_name: str,
-                     atol: float) -> float:
+def check_onnx_bytes(
+    data: bytes, cases: list[tuple[np.ndarray, np.ndarray]], input_name: str, output_name: str, atol: float
+) -> float:
     """Run `data` in ONNX Runtime (CPU) on each (input, expected output); the max abs difference, or ExportError.
 
     Also checks the graph's interface: one input `input_name` and one output `output_name`, batch dimension dynamic.
@@ -141,8 +154,10 @@ def check_onnx_bytes(data: bytes, cases: list[tuple[np.ndarray, np.ndarray]], in
         raise ExportError(f"ONNX Runtime cannot load the exported model: {exc}") from exc
     ins, outs = session.get_inputs(), session.get_outputs()
     if [i.name for i in ins] != [input_name] or [o.name for o in outs] != [output_name]:
-        raise ExportError(f"the ONNX graph maps {[i.name for i in ins]} -> {[o.name for o in outs]}, expected "
-                          f"[{input_name!r}] -> [{output_name!r}]")
+        raise ExportError(
+            f"the ONNX graph maps {[i.name for i in ins]} -> {[o.name for o in outs]}, expected "
+            f"[{input_name!r}] -> [{output_name!r}]"
+        )
     if isinstance(ins[0].shape[0], int) or isinstance(outs[0].shape[0], int):
         raise ExportError(f"the ONNX graph's batch dimension is fixed: {ins[0].shape} -> {outs[0].shape}")
     worst = 0.0
@@ -156,14 +171,22 @@ def check_onnx_bytes(data: bytes, cases: list[tuple[np.ndarray, np.ndarray]], in
             raise ExportError(f"ONNX Runtime gives {got.shape} on a batch of {x.shape[0]}, PyTorch {expected.shape}")
         diff = float(np.max(np.abs(got.astype(np.float64) - expected.astype(np.float64))))
         if not diff <= atol:  # also catches NaN
-            raise ExportError(f"ONNX Runtime and PyTorch disagree on a batch of {x.shape[0]}: max abs difference "
-                              f"{diff:.3g} > atol {atol:g}")
+            raise ExportError(
+                f"ONNX Runtime and PyTorch disagree on a batch of {x.shape[0]}: max abs difference "
+                f"{diff:.3g} > atol {atol:g}"
+            )
         worst = max(worst, diff)
     return worst
 
 
-def export_onnx(module: torch.nn.Module, example_inputs: np.ndarray, path: Path, input_name: str = "input",
-                output_name: str = "activations", atol: float = 1e-5) -> dict[str, Any]:
+def export_onnx(
+    module: torch.nn.Module,
+    example_inputs: np.ndarray,
+    path: Path,
+    input_name: str = "input",
+    output_name: str = "activations",
+    atol: float = 1e-5,
+) -> dict[str, Any]:
     """Export `module` ((B, n_in) float32 -> (B, n_out) float32) to ONNX at `path`, checked; a summary.
 
     `example_inputs` are real inputs (e.g. validation samples): they are traced, and ONNX Runtime's outputs on

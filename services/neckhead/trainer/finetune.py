@@ -24,10 +24,18 @@ from neckhead.trainer.loop import Data, Trainer, TrainingError, _descend, load_d
 from neckhead.trainer.run import RunResult, export_run, prepare_run_dir
 
 
-def fine_tune_on_states(parent_run: Path, data_url: str, inputs: np.ndarray, targets: np.ndarray, out_dir: Path,
-                        epochs: int = 5, lr: float = 5e-4, static_fraction: float = 0.5,
-                        progress: bool = False,
-                        heldout: tuple[np.ndarray, np.ndarray] | None = None) -> RunResult:
+def fine_tune_on_states(
+    parent_run: Path,
+    data_url: str,
+    inputs: np.ndarray,
+    targets: np.ndarray,
+    out_dir: Path,
+    epochs: int = 5,
+    lr: float = 5e-4,
+    static_fraction: float = 0.5,
+    progress: bool = False,
+    heldout: tuple[np.ndarray, np.ndarray] | None = None,
+) -> RunResult:
     """Continue training `parent_run`'s model on (inputs, targets) mixed with static pairs; export to `out_dir`.
 
     The result's metrics hold `states_mse` (on the states it was trained on) and, when `heldout` (inputs, targets)
@@ -49,9 +57,16 @@ def fine_tune_on_states(parent_run: Path, data_url: str, inputs: np.ndarray, tar
     trainer = Trainer(data, tune_cfg, out_dir, data_url, progress=progress)
     trainer.model.load_state_dict(blob["best"] or blob["model"])
     history = _tune(trainer, cfg, inputs, targets, epochs=epochs, lr=lr, static_fraction=static_fraction)
-    trainer.state.history = [*blob["state"]["history"],
-                             {"phase": "aggregate", "step": 0, "parent_model_sha256": parent_card["onnx"]["sha256"],
-                              "extra_states": len(inputs)}, *history]
+    trainer.state.history = [
+        *blob["state"]["history"],
+        {
+            "phase": "aggregate",
+            "step": 0,
+            "parent_model_sha256": parent_card["onnx"]["sha256"],
+            "extra_states": len(inputs),
+        },
+        *history,
+    ]
     trainer.state.phase = "done"
     trainer.save()
     metrics = trainer.evaluate()
@@ -66,22 +81,30 @@ def _extra_states(inputs: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, 
     inputs = np.ascontiguousarray(inputs, dtype=np.float32)
     targets = np.ascontiguousarray(targets, dtype=np.float32)
     if inputs.ndim != 2 or targets.ndim != 2 or len(inputs) != len(targets) or len(inputs) == 0:
-        raise TrainingError(f"extra states need matching (n, n_in) inputs and (n, n_out) targets, got "
-                            f"{inputs.shape} and {targets.shape}")
+        raise TrainingError(
+            f"extra states need matching (n, n_in) inputs and (n, n_out) targets, got "
+            f"{inputs.shape} and {targets.shape}"
+        )
     if not (np.isfinite(inputs).all() and np.isfinite(targets).all()):
         raise TrainingError("extra states hold non-finite values")
     return inputs, targets
 
 
-def _heldout_states(heldout: tuple[np.ndarray, np.ndarray], inputs: np.ndarray,
-                    targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _heldout_states(
+    heldout: tuple[np.ndarray, np.ndarray], inputs: np.ndarray, targets: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The held-out (inputs, targets) as float32, as wide as the extra states, n > 0, all finite."""
-    heldout = (np.ascontiguousarray(heldout[0], dtype=np.float32),
-               np.ascontiguousarray(heldout[1], dtype=np.float32))
-    if heldout[0].shape[1:] != inputs.shape[1:] or heldout[1].shape[1:] != targets.shape[1:] \
-            or len(heldout[0]) != len(heldout[1]) or len(heldout[0]) == 0:
-        raise TrainingError(f"held-out states need (n, {inputs.shape[1]}) inputs and (n, {targets.shape[1]}) "
-                            f"targets, got {heldout[0].shape} and {heldout[1].shape}")
+    heldout = (np.ascontiguousarray(heldout[0], dtype=np.float32), np.ascontiguousarray(heldout[1], dtype=np.float32))
+    if (
+        heldout[0].shape[1:] != inputs.shape[1:]
+        or heldout[1].shape[1:] != targets.shape[1:]
+        or len(heldout[0]) != len(heldout[1])
+        or len(heldout[0]) == 0
+    ):
+        raise TrainingError(
+            f"held-out states need (n, {inputs.shape[1]}) inputs and (n, {targets.shape[1]}) "
+            f"targets, got {heldout[0].shape} and {heldout[1].shape}"
+        )
     if not (np.isfinite(heldout[0]).all() and np.isfinite(heldout[1]).all()):
         raise TrainingError("held-out states hold non-finite values")
     return heldout
@@ -90,16 +113,28 @@ def _heldout_states(heldout: tuple[np.ndarray, np.ndarray], inputs: np.ndarray,
 def _check_fits_parent(data: Data, parent_card: ModelCard, inputs: np.ndarray, targets: np.ndarray) -> None:
     """The dataset was made with the parent's anatomy, and the extra states are as wide as the model's I/O."""
     if data.dataset.manifest["model"]["anatomy_hash"] != parent_card["anatomy_hash"]:
-        raise TrainingError("anatomy hash mismatch between the dataset and the parent model: "
-                            f"{data.dataset.manifest['model']['anatomy_hash'][:12]} vs "
-                            f"{parent_card['anatomy_hash'][:12]}")
+        raise TrainingError(
+            "anatomy hash mismatch between the dataset and the parent model: "
+            f"{data.dataset.manifest['model']['anatomy_hash'][:12]} vs "
+            f"{parent_card['anatomy_hash'][:12]}"
+        )
     if inputs.shape[1] != data.n_in or targets.shape[1] != data.n_out:
-        raise TrainingError(f"extra states have {inputs.shape[1]} inputs / {targets.shape[1]} outputs, the model "
-                            f"takes {data.n_in} / {data.n_out}")
+        raise TrainingError(
+            f"extra states have {inputs.shape[1]} inputs / {targets.shape[1]} outputs, the model "
+            f"takes {data.n_in} / {data.n_out}"
+        )
 
 
-def _tune(trainer: Trainer, cfg: TrainConfig, inputs: np.ndarray, targets: np.ndarray, *, epochs: int, lr: float,
-          static_fraction: float) -> list[dict[str, Any]]:
+def _tune(
+    trainer: Trainer,
+    cfg: TrainConfig,
+    inputs: np.ndarray,
+    targets: np.ndarray,
+    *,
+    epochs: int,
+    lr: float,
+    static_fraction: float,
+) -> list[dict[str, Any]]:
     """Adam steps on batches of extra states plus `static_fraction` static pairs; the history rows, once per epoch."""
     data, model, device = trainer.data, trainer.model, trainer.device
     opt = torch.optim.Adam(model.parameters(), lr=lr)
@@ -123,7 +158,13 @@ def _tune(trainer: Trainer, cfg: TrainConfig, inputs: np.ndarray, targets: np.nd
             raise TrainingError(f"loss became {float(loss)} while fine-tuning; nothing was written")
         _descend(opt, loss)
         if (step + 1) % max(1, steps // epochs) == 0:
-            history.append({"phase": "aggregate", "step": step + 1, "loss": float(loss.detach()),
-                            "states_mse": mse(model, inputs, targets, device),
-                            "val_mse": mse(model, *data.val, device)})
+            history.append(
+                {
+                    "phase": "aggregate",
+                    "step": step + 1,
+                    "loss": float(loss.detach()),
+                    "states_mse": mse(model, inputs, targets, device),
+                    "val_mse": mse(model, *data.val, device),
+                }
+            )
     return history

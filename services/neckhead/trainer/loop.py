@@ -116,9 +116,14 @@ def load_data(data_url: str, cfg: TrainConfig, verify: bool = True) -> Data:
     tx, ty = test.make_inputs(i, j)
     t = tables["test"]
     tilted = (np.abs(t.shoulder_pitch_rad[i]) > 1e-9) | (np.abs(t.shoulder_roll_rad[i]) > 1e-9)
-    return Data(dataset, PairSampler(tables["train"], spec),
-                PairSampler(tables["val"], spec).fixed(cfg.val_pairs, cfg.seed + 1), (tx, ty), tilted,
-                input_columns(spec.inputs, dataset.muscle_names))
+    return Data(
+        dataset,
+        PairSampler(tables["train"], spec),
+        PairSampler(tables["val"], spec).fixed(cfg.val_pairs, cfg.seed + 1),
+        (tx, ty),
+        tilted,
+        input_columns(spec.inputs, dataset.muscle_names),
+    )
 
 
 def _optimizer(cfg: TrainConfig, params: Any, lr: float) -> torch.optim.Optimizer:
@@ -135,7 +140,7 @@ def _batches(sampler: PairSampler, cfg: TrainConfig, rng: np.random.Generator, d
         x, y = sampler.sample(n, rng)
         xt, yt = torch.from_numpy(x).to(device), torch.from_numpy(y).to(device)
         for start in range(0, n, cfg.batch_size):
-            yield xt[start:start + cfg.batch_size], yt[start:start + cfg.batch_size]
+            yield xt[start : start + cfg.batch_size], yt[start : start + cfg.batch_size]
         remaining -= n
 
 
@@ -152,8 +157,8 @@ def mse(model: nn.Module, x: np.ndarray, y: np.ndarray, device: torch.device) ->
     model.eval()
     total = 0.0
     for start in range(0, len(x), 16384):
-        xb = torch.from_numpy(x[start:start + 16384]).to(device)
-        yb = torch.from_numpy(y[start:start + 16384]).to(device)
+        xb = torch.from_numpy(x[start : start + 16384]).to(device)
+        yb = torch.from_numpy(y[start : start + 16384]).to(device)
         total += float(((model(xb) - yb) ** 2).sum())
     return float(total / (len(x) * y.shape[1]))
 
@@ -161,8 +166,15 @@ def mse(model: nn.Module, x: np.ndarray, y: np.ndarray, device: torch.device) ->
 class Trainer:
     """One run directory: phases, checkpoints, progress."""
 
-    def __init__(self, data: Data, cfg: TrainConfig, run_dir: Path, dataset_url: str, progress: bool = True,
-                 should_stop: Callable[[], bool] | None = None) -> None:
+    def __init__(
+        self,
+        data: Data,
+        cfg: TrainConfig,
+        run_dir: Path,
+        dataset_url: str,
+        progress: bool = True,
+        should_stop: Callable[[], bool] | None = None,
+    ) -> None:
         self.data, self.cfg, self.run_dir, self.progress = data, cfg, run_dir, progress
         self.should_stop = should_stop
         """Asked after every checkpoint: True stops the run there (RunCancelledError), resumable."""
@@ -191,10 +203,15 @@ class Trainer:
 
     def save(self) -> None:
         blob: dict[str, Any] = {
-            "identity": self._identity(), "config": self.cfg.to_dict(), "state": self.state.__dict__,
-            "model": self.model.state_dict(), "rng": self.rng.bit_generator.state,
-            "torch_rng": torch.get_rng_state(), "stage": self.stage.state_dict() if self.stage is not None else None,
-            "opt": self.opt.state_dict() if self.opt is not None else None, "best": self.best_weights,
+            "identity": self._identity(),
+            "config": self.cfg.to_dict(),
+            "state": self.state.__dict__,
+            "model": self.model.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "stage": self.stage.state_dict() if self.stage is not None else None,
+            "opt": self.opt.state_dict() if self.opt is not None else None,
+            "best": self.best_weights,
         }
         _save_atomic(blob, self.checkpoint)
 
@@ -208,8 +225,10 @@ class Trainer:
             diff = [k for k in ours["config"] if theirs.get("config", {}).get(k) != ours["config"][k]]
             if theirs.get("dataset_id") != ours["dataset_id"]:
                 diff.append("dataset")
-            raise TrainingError(f"checkpoint {self.checkpoint} is from an incompatible run (differs in: "
-                                f"{', '.join(diff) or 'format'}); use another --out or the same settings")
+            raise TrainingError(
+                f"checkpoint {self.checkpoint} is from an incompatible run (differs in: "
+                f"{', '.join(diff) or 'format'}); use another --out or the same settings"
+            )
         self.model.load_state_dict(blob["model"])
         self.state = RunState(**blob["state"])
         self.rng.bit_generator.state = blob["rng"]
@@ -247,8 +266,10 @@ class Trainer:
             loss = step(x, y)
             if not math.isfinite(loss):
                 bar.close()
-                raise TrainingError(f"loss became {loss} in {desc}; the last checkpoint is kept — lower the "
-                                    "learning rate or check the dataset")
+                raise TrainingError(
+                    f"loss became {loss} in {desc}; the last checkpoint is kept — lower the "
+                    "learning rate or check the dataset"
+                )
             total += loss
             count += 1
             bar.update(1)
@@ -295,7 +316,8 @@ class Trainer:
         val = mse(model, *self.data.val, self.device)
         improved = self.state.best_val - val
         if improved > self.cfg.early_stop_rel_improvement * self.state.best_val or not math.isfinite(
-                self.state.best_val):
+            self.state.best_val
+        ):
             self.state.best_val = val
             self.state.bad_epochs = 0
             self.best_weights = {k: v.detach().clone() for k, v in model.state_dict().items()}
@@ -313,8 +335,13 @@ class Trainer:
     def _record(self, phase: str, **fields: Any) -> None:
         elapsed = time.perf_counter() - self.t_start
         self.state.elapsed_s = elapsed
-        entry = {"phase": phase, "epoch": self.state.epoch + 1, "elapsed_s": round(elapsed, 2),
-                 "samples_per_s": round(self.samples_per_s), **fields}
+        entry = {
+            "phase": phase,
+            "epoch": self.state.epoch + 1,
+            "elapsed_s": round(elapsed, 2),
+            "samples_per_s": round(self.samples_per_s),
+            **fields,
+        }
         self.state.history.append(entry)
         self.log.emit("epoch", **entry, eta_s=self._eta_s(elapsed))
         if self.progress:
@@ -355,10 +382,17 @@ class Trainer:
             self.state.elapsed_s = time.perf_counter() - self.t_start
             self.save()
             if self.should_stop is not None and self.state.phase in ("pretrain", "finetune") and self.should_stop():
-                self.log.emit("cancelled", phase=self.state.phase, layer=self.state.layer, epoch=self.state.epoch,
-                              elapsed_s=round(self.state.elapsed_s, 2))
-                raise RunCancelledError(f"run {self.run_dir.name} cancelled at its checkpoint ({self.state.phase}, "
-                                   f"{len(self.state.history)} epoch(s) done); --resume continues it")
+                self.log.emit(
+                    "cancelled",
+                    phase=self.state.phase,
+                    layer=self.state.layer,
+                    epoch=self.state.epoch,
+                    elapsed_s=round(self.state.elapsed_s, 2),
+                )
+                raise RunCancelledError(
+                    f"run {self.run_dir.name} cancelled at its checkpoint ({self.state.phase}, "
+                    f"{len(self.state.history)} epoch(s) done); --resume continues it"
+                )
         if self.best_weights is not None:
             self.model.load_state_dict(self.best_weights)
         return self.evaluate()
@@ -369,16 +403,22 @@ class Trainer:
         tilted = self.data.test_tilted
         test = mse(self.model, tx, ty, self.device)
         metrics: dict[str, Any] = {
-            "test_mse": test, "test_rmse": math.sqrt(test),
+            "test_mse": test,
+            "test_rmse": math.sqrt(test),
             "test_rmse_level_shoulders": math.sqrt(mse(self.model, tx[~tilted], ty[~tilted], self.device))
-            if (~tilted).any() else None,
+            if (~tilted).any()
+            else None,
             "test_rmse_tilted_shoulders": math.sqrt(mse(self.model, tx[tilted], ty[tilted], self.device))
-            if tilted.any() else None,
+            if tilted.any()
+            else None,
             "val_mse": mse(self.model, *self.data.val, self.device),
-            "test_pairs": len(tx), "wall_s": time.perf_counter() - self.t_start,
+            "test_pairs": len(tx),
+            "wall_s": time.perf_counter() - self.t_start,
             "time_capped": self.state.time_capped,
-            "epochs": {"pretrain": sum(1 for h in self.state.history if h["phase"] == "pretrain"),
-                       "finetune": sum(1 for h in self.state.history if h["phase"] == "finetune")},
+            "epochs": {
+                "pretrain": sum(1 for h in self.state.history if h["phase"] == "pretrain"),
+                "finetune": sum(1 for h in self.state.history if h["phase"] == "finetune"),
+            },
         }
         self.log.emit("evaluate", **metrics)
         return metrics

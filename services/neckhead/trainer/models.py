@@ -91,5 +91,9 @@ def build_model(cfg: TrainConfig, n_in: int, n_out: int) -> ActivationNet:
 
 
 def dae_stage(model: ActivationNet, layer: int, noise: float) -> TiedDAE:
-    return TiedDAE(model.layers[layer], model.activation, sigmoid_decoder=layer > 0 and isinstance(
-        model.activation, nn.Sigmoid), noise=noise)
+    return TiedDAE(
+        model.layers[layer],
+        model.activation,
+        sigmoid_decoder=layer > 0 and isinstance(model.activation, nn.Sigmoid),
+        noise=noise,
+    )

@@ -47,8 +47,15 @@ def prepare_run_dir(run_dir: Path, resume: bool) -> None:
     run_dir.mkdir(parents=True, exist_ok=True)
 
 
-def train_run(data_url: str, run_dir: Path, cfg: TrainConfig, resume: bool = False, progress: bool = True,
-              verify_data: bool = True, should_stop: Callable[[], bool] | None = None) -> RunResult:
+def train_run(
+    data_url: str,
+    run_dir: Path,
+    cfg: TrainConfig,
+    resume: bool = False,
+    progress: bool = True,
+    verify_data: bool = True,
+    should_stop: Callable[[], bool] | None = None,
+) -> RunResult:
     """Train, evaluate and export; everything lands in `run_dir`.
 
     `should_stop` is asked after every checkpoint; True stops the run there with RunCancelledError (resumable)."""
@@ -59,8 +66,9 @@ def train_run(data_url: str, run_dir: Path, cfg: TrainConfig, resume: bool = Fal
     if resume:
         trainer.load()
     else:
-        _write_json(run_dir / "config.json", {"config": cfg.to_dict(), "dataset": data_url,
-                                               "dataset_id": data.dataset.job_id})
+        _write_json(
+            run_dir / "config.json", {"config": cfg.to_dict(), "dataset": data_url, "dataset_id": data.dataset.job_id}
+        )
     metrics = trainer.run()
     return export_run(trainer, metrics, data_url, time.perf_counter() - t0)
 
@@ -73,20 +81,48 @@ def export_run(trainer: Trainer, metrics: dict[str, Any], data_url: str, wall_s:
     onnx_info = export_onnx(model, example, run_dir / "model.onnx", input_name=INPUT_NAME, output_name=OUTPUT_NAME)
     manifest = data.dataset.manifest
     card = build_card(
-        name=run_dir.name, arch=cfg.arch, preset=cfg.preset, anatomy_hash=manifest["model"]["anatomy_hash"],
-        dataset={"id": data.dataset.job_id, "url": data_url, "grid": manifest["grid"]["name"],
-                 "n_samples": data.dataset.n_samples},
-        inputs=[{"name": INPUT_NAME, "shape": [None, data.n_in], "dtype": "float32",
-                 "units": "radians (angles), activation 0..1 (activations), unit vector (directions)",
-                 "columns": data.columns}],
-        outputs=[{"name": OUTPUT_NAME, "shape": [None, data.n_out], "dtype": "float32",
-                  "units": "activation (0..1)", "columns": data.dataset.muscle_names}],
+        name=run_dir.name,
+        arch=cfg.arch,
+        preset=cfg.preset,
+        anatomy_hash=manifest["model"]["anatomy_hash"],
+        dataset={
+            "id": data.dataset.job_id,
+            "url": data_url,
+            "grid": manifest["grid"]["name"],
+            "n_samples": data.dataset.n_samples,
+        },
+        inputs=[
+            {
+                "name": INPUT_NAME,
+                "shape": [None, data.n_in],
+                "dtype": "float32",
+                "units": "radians (angles), activation 0..1 (activations), unit vector (directions)",
+                "columns": data.columns,
+            }
+        ],
+        outputs=[
+            {
+                "name": OUTPUT_NAME,
+                "shape": [None, data.n_out],
+                "dtype": "float32",
+                "units": "activation (0..1)",
+                "columns": data.dataset.muscle_names,
+            }
+        ],
         metrics={k: v for k, v in metrics.items() if isinstance(v, int | float) and not isinstance(v, bool)},
-        training={"config": cfg.to_dict(), "wall_s": wall_s, "device": str(trainer.device),
-                  "torch": torch.__version__, "epochs": sum(metrics["epochs"].values()),
-                  "epochs_by_phase": metrics["epochs"], "time_capped": metrics["time_capped"],
-                  "history": trainer.state.history},
-        onnx=onnx_info, created_utc=datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"))
+        training={
+            "config": cfg.to_dict(),
+            "wall_s": wall_s,
+            "device": str(trainer.device),
+            "torch": torch.__version__,
+            "epochs": sum(metrics["epochs"].values()),
+            "epochs_by_phase": metrics["epochs"],
+            "time_capped": metrics["time_capped"],
+            "history": trainer.state.history,
+        },
+        onnx=onnx_info,
+        created_utc=datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+    )
     write_card(card, run_dir / "model.json")
     _write_json(run_dir / "metrics.json", {**metrics, "wall_s_total": wall_s})
     trainer.log.emit("exported", onnx=onnx_info, wall_s=wall_s)

@@ -74,8 +74,12 @@ def execute_run(request: RunRequest, store: Runs, worker: str, max_attempts: int
         return {"status": "failed", "error": reason}
     if (run_dir / "model.json").is_file() and (run_dir / "metrics.json").is_file():
         registered = _register(request, run_dir)
-        again: dict[str, Any] = {"status": "done", "metrics": _summary(run_dir), "model": str(run_dir),
-                                 "registered": registered}
+        again: dict[str, Any] = {
+            "status": "done",
+            "metrics": _summary(run_dir),
+            "model": str(run_dir),
+            "registered": registered,
+        }
         store.update(run_id, **again, worker=worker)
         return again
     if _cancel_asked(store, run_id):
@@ -93,11 +97,19 @@ def execute_run(request: RunRequest, store: Runs, worker: str, max_attempts: int
     resume = (run_dir / "checkpoint.pt").is_file()
     if not resume:
         _clear_unstarted(run_dir)
-    store.update(run_id, status="running", worker=worker, attempt_started_at=time.time(), resumed=resume,
-                 config=cfg.to_dict())
+    store.update(
+        run_id, status="running", worker=worker, attempt_started_at=time.time(), resumed=resume, config=cfg.to_dict()
+    )
     try:
-        result = train_run(request.data, run_dir, cfg, resume=resume, progress=False,
-                           verify_data=request.verify_data, should_stop=lambda: _cancel_asked(store, run_id))
+        result = train_run(
+            request.data,
+            run_dir,
+            cfg,
+            resume=resume,
+            progress=False,
+            verify_data=request.verify_data,
+            should_stop=lambda: _cancel_asked(store, run_id),
+        )
     except RunCancelledError as exc:
         store.update(run_id, status="cancelled", error=None, note=str(exc))
         return {"status": "cancelled"}
@@ -110,7 +122,12 @@ def execute_run(request: RunRequest, store: Runs, worker: str, max_attempts: int
     except Exception as exc:  # the model is trained and kept: say why it is not in the registry
         with contextlib.suppress(Exception):
             store.update(run_id, register_error=str(exc))
-    out: dict[str, Any] = {"status": "done", "metrics": _summary(run_dir), "model": str(result.run_dir),
-                           "registered": registered, "wall_s": round(result.wall_s, 2)}
+    out: dict[str, Any] = {
+        "status": "done",
+        "metrics": _summary(run_dir),
+        "model": str(result.run_dir),
+        "registered": registered,
+        "wall_s": round(result.wall_s, 2),
+    }
     store.update(run_id, **out, error=None)
     return out

@@ -45,8 +45,9 @@ def _decode(raw: dict[Any, Any]) -> dict[str, Any]:
 class RedisRuns:
     def __init__(self, url: str, connect_timeout_s: float = 3.0) -> None:
         self.url = url
-        self.r = redis.Redis.from_url(url, socket_connect_timeout=connect_timeout_s, socket_timeout=10.0,
-                                      decode_responses=True)
+        self.r = redis.Redis.from_url(
+            url, socket_connect_timeout=connect_timeout_s, socket_timeout=10.0, decode_responses=True
+        )
 
     def _k(self, run_id: str) -> str:
         return f"{_PREFIX}run:{run_id}"
@@ -171,8 +172,9 @@ class SqliteRuns:
         self.db.execute("INSERT OR REPLACE INTO workers VALUES (?, ?)", (worker, time.time() + ttl_s))
 
     def workers(self) -> list[str]:
-        return [r[0] for r in self.db.execute("SELECT name FROM workers WHERE expires > ? ORDER BY name",
-                                              (time.time(),))]
+        return [
+            r[0] for r in self.db.execute("SELECT name FROM workers WHERE expires > ? ORDER BY name", (time.time(),))
+        ]
 
 
 Runs = RedisRuns | SqliteRuns

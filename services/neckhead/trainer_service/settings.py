@@ -53,11 +53,15 @@ class TrainServiceSettings(BaseSettings):
         if self.train_soft_time_limit_s >= self.train_time_limit_s:
             raise ValueError("train_soft_time_limit_s must be below train_time_limit_s")
         if self.train_visibility_timeout_s <= self.train_time_limit_s:
-            raise ValueError("train_visibility_timeout_s must exceed train_time_limit_s, or Redis would redeliver "
-                             "runs that are still training")
+            raise ValueError(
+                "train_visibility_timeout_s must exceed train_time_limit_s, or Redis would redeliver "
+                "runs that are still training"
+            )
         if self.broker_url is not None and urlsplit(self.broker_url).scheme not in ("redis", "rediss"):
-            raise ValueError(f"broker_url must be redis:// or rediss:// (got {redact(self.broker_url)}); unset it "
-                             "for the embedded broker")
+            raise ValueError(
+                f"broker_url must be redis:// or rediss:// (got {redact(self.broker_url)}); unset it "
+                "for the embedded broker"
+            )
         return self
 
     @property
@@ -83,14 +87,17 @@ class TrainServiceSettings(BaseSettings):
             for sub in ("queue", "control", "results"):
                 (root / sub).mkdir(parents=True, exist_ok=True)
             options: dict[str, Any] = {
-                "data_folder_in": str(root / "queue"), "data_folder_out": str(root / "queue"),
-                "control_folder": str(root / "control"), "polling_interval": self.embedded_polling_interval_s,
+                "data_folder_in": str(root / "queue"),
+                "data_folder_out": str(root / "queue"),
+                "control_folder": str(root / "control"),
+                "polling_interval": self.embedded_polling_interval_s,
             }
             return "filesystem://", f"file://{root / 'results'}", options
         options = {
             # Its own unacked bookkeeping: the data farm's workers restore their unacked shards after their (shorter)
             # visibility timeout, and must never redeliver a run still training here (kombu shares these keys).
-            "unacked_key": "neckhead:train:unacked", "unacked_index_key": "neckhead:train:unacked_index",
+            "unacked_key": "neckhead:train:unacked",
+            "unacked_index_key": "neckhead:train:unacked_index",
             "unacked_mutex_key": "neckhead:train:unacked_mutex",
             "visibility_timeout": self.train_visibility_timeout_s,
             "unacked_restore_interval": self.unacked_restore_interval_s,

@@ -86,8 +86,9 @@ def check_config(config: Any) -> dict[str, Any]:
 
 def check_run_id(run_id: str, field: str = "id") -> str:
     if not isinstance(run_id, str) or RUN_ID_RE.fullmatch(run_id) is None:
-        raise RunSpecError(field, f"invalid run id {run_id!r}: 1 to 64 of A-Z a-z 0-9 . _ -, starting with a letter "
-                           "or digit")
+        raise RunSpecError(
+            field, f"invalid run id {run_id!r}: 1 to 64 of A-Z a-z 0-9 . _ -, starting with a letter or digit"
+        )
     return run_id
 
 

@@ -45,14 +45,26 @@ def submit_run(settings: TrainServiceSettings, request: RunRequest, store: Runs 
     existing = store.get(run_id)
     if existing is not None and existing.get("status") not in FINAL:
         if existing.get("run_dir") not in (None, request.run_dir):
-            raise RunConflictError(f"run id {run_id!r} is taken by {existing.get('run_dir')} "
-                                   f"({existing.get('status')}); choose another run directory name")
-        raise RunConflictError(f"run {run_id} is already {existing.get('status')}; follow it with `neckhead train "
-                               f"follow {run_id}` or cancel it with `neckhead train cancel {run_id}`")
+            raise RunConflictError(
+                f"run id {run_id!r} is taken by {existing.get('run_dir')} "
+                f"({existing.get('status')}); choose another run directory name"
+            )
+        raise RunConflictError(
+            f"run {run_id} is already {existing.get('status')}; follow it with `neckhead train "
+            f"follow {run_id}` or cancel it with `neckhead train cancel {run_id}`"
+        )
     task_id = f"{run_id}-{uuid.uuid4().hex[:8]}"
-    fields = {"run_dir": request.run_dir, "data": request.data, "status": "queued", "config": request.config,
-              "submitted_at": time.time(), "attempts": 0, "task_id": task_id, "error": None,
-              "register": f"{request.register_dir}:{request.register_name}" if request.register_dir else None}
+    fields = {
+        "run_dir": request.run_dir,
+        "data": request.data,
+        "status": "queued",
+        "config": request.config,
+        "submitted_at": time.time(),
+        "attempts": 0,
+        "task_id": task_id,
+        "error": None,
+        "register": f"{request.register_dir}:{request.register_name}" if request.register_dir else None,
+    }
     store.create(run_id, fields)
     app = create_app(settings)
     try:

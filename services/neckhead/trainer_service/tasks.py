@@ -56,9 +56,17 @@ def _start_heartbeat(**_: Any) -> None:
     threading.Thread(target=beat, name="neckhead-train-heartbeat", daemon=True).start()
 
 
-@app.task(bind=True, name=RUN_TASK, acks_late=True, reject_on_worker_lost=True,
-          autoretry_for=(redis.ConnectionError,), retry_backoff=2, retry_backoff_max=60, retry_jitter=True,
-          max_retries=10)
+@app.task(
+    bind=True,
+    name=RUN_TASK,
+    acks_late=True,
+    reject_on_worker_lost=True,
+    autoretry_for=(redis.ConnectionError,),
+    retry_backoff=2,
+    retry_backoff_max=60,
+    retry_jitter=True,
+    max_retries=10,
+)
 def run_training(self: Task, request: dict[str, Any]) -> dict[str, Any]:
     spec = RunRequest.from_dict(request)
     try:

@@ -23,9 +23,20 @@ import redis
 
 from neckhead.bench.server_process import free_port
 
-TINY_TRAIN = {"hidden": (32, 32), "pairs_per_epoch": 16384, "batch_size": 256, "pretrain_epochs_per_layer": 1,
-              "finetune_max_epochs": 12, "early_stop_patience": 50, "finetune_lr": 1e-2, "val_pairs": 2000,
-              "test_pairs": 2000, "threads": 1, "time_cap_s": 0.0, "device": "cpu"}
+TINY_TRAIN = {
+    "hidden": (32, 32),
+    "pairs_per_epoch": 16384,
+    "batch_size": 256,
+    "pretrain_epochs_per_layer": 1,
+    "finetune_max_epochs": 12,
+    "early_stop_patience": 50,
+    "finetune_lr": 1e-2,
+    "val_pairs": 2000,
+    "test_pairs": 2000,
+    "threads": 1,
+    "time_cap_s": 0.0,
+    "device": "cpu",
+}
 """14 epochs of ~0.3 s: long enough to interrupt after a checkpoint, short enough for a test."""
 
 
@@ -42,11 +53,26 @@ class RedisServer:
     def start(self) -> None:
         exe = shutil.which("redis-server")
         if exe is None:
-            pytest.fail("redis-server not found: install Debian's redis-server (the tests start a private one)",
-                        pytrace=False)
-        self.proc = subprocess.Popen([exe, "--port", str(self.port), "--bind", "127.0.0.1", "--save", "",
-                                      "--appendonly", "no", "--dir", str(self.workdir)],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            pytest.fail(
+                "redis-server not found: install Debian's redis-server (the tests start a private one)", pytrace=False
+            )
+        self.proc = subprocess.Popen(
+            [
+                exe,
+                "--port",
+                str(self.port),
+                "--bind",
+                "127.0.0.1",
+                "--save",
+                "",
+                "--appendonly",
+                "no",
+                "--dir",
+                str(self.workdir),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         client = redis.Redis(port=self.port, socket_connect_timeout=0.2)
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline:
@@ -73,8 +99,9 @@ def tiny_dataset(root: Path) -> Path:
 
     model = builtin_model()
     storage = Storage(str(root))
-    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
-                                                  StaticsSettings()), model)
+    manifest, _ = prepare_output(
+        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
+    )
     serial_run(storage, manifest, model)
     return root
 
@@ -91,8 +118,14 @@ class Proc:
     def __init__(self, args: list[str], env: dict[str, str], log: Path) -> None:
         self.args, self.log = args, log
         with open(log, "ab") as fh:
-            self.proc = subprocess.Popen([sys.executable, "-m", "neckhead.cli", *args], env=env, stdout=fh,
-                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "neckhead.cli", *args],
+                env=env,
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )
 
     def kill(self) -> None:
         with contextlib.suppress(ProcessLookupError):
@@ -168,5 +201,14 @@ class SseReader:
         return [d for k, d in list(self.events) if k == kind and all(d.get(a) == b for a, b in match.items())]
 
 
-__all__ = ["TINY_TRAIN", "Proc", "RedisServer", "SseReader", "clean_env", "epochs_logged", "free_port",
-           "tiny_dataset", "wait_for"]
+__all__ = [
+    "TINY_TRAIN",
+    "Proc",
+    "RedisServer",
+    "SseReader",
+    "clean_env",
+    "epochs_logged",
+    "free_port",
+    "tiny_dataset",
+    "wait_for",
+]

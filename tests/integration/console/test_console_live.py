@@ -20,43 +20,80 @@ from neckhead.trainer.config import preset_config
 from neckhead.trainer.run import train_run
 
 KEY = "console-test-key-0123456789"
-SHALLOW = {"arch": "shallow", "pairs_per_epoch": 32768, "batch_size": 512, "finetune_max_epochs": 16,
-           "early_stop_patience": 50, "val_pairs": 2000, "test_pairs": 2000, "threads": 1, "time_cap_s": 0,
-           "device": "cpu"}
+SHALLOW = {
+    "arch": "shallow",
+    "pairs_per_epoch": 32768,
+    "batch_size": 512,
+    "finetune_max_epochs": 16,
+    "early_stop_patience": 50,
+    "val_pairs": 2000,
+    "test_pairs": 2000,
+    "threads": 1,
+    "time_cap_s": 0,
+    "device": "cpu",
+}
 
 
 @pytest.fixture
 def stack(tmp_path: Path, private_redis: RedisServer, tiny: Path) -> Iterator[dict[str, Any]]:
     roots = {"data": tmp_path / "data", "runs": tmp_path / "runs", "registry": tmp_path / "registry"}
-    env = clean_env(NECKHEAD_BROKER_URL=private_redis.url, NECKHEAD_EMBEDDED_DIR=str(tmp_path / "emb"),
-                    NECKHEAD_HEARTBEAT_S="0.5")
-    procs = [Proc(["worker", "--queue", "datagen", "--concurrency", "1", "--loglevel", "WARNING"], env,
-                  tmp_path / "datagen-worker.log"),
-             Proc(["worker", "--queue", "train", "--loglevel", "WARNING"], env, tmp_path / "train-worker.log")]
+    env = clean_env(
+        NECKHEAD_BROKER_URL=private_redis.url, NECKHEAD_EMBEDDED_DIR=str(tmp_path / "emb"), NECKHEAD_HEARTBEAT_S="0.5"
+    )
+    procs = [
+        Proc(
+            ["worker", "--queue", "datagen", "--concurrency", "1", "--loglevel", "WARNING"],
+            env,
+            tmp_path / "datagen-worker.log",
+        ),
+        Proc(["worker", "--queue", "train", "--loglevel", "WARNING"], env, tmp_path / "train-worker.log"),
+    ]
     serve: ServerProcess | None = None
     try:
         # v1 of the model the inference API serves, trained here while the workers start
         fields = {k: v for k, v in SHALLOW.items() if k != "arch"}
-        v1 = train_run(str(tiny), tmp_path / "v1", preset_config("shallow", "fast", **{
-            **fields, "finetune_max_epochs": 2}), progress=False, verify_data=False)
+        v1 = train_run(
+            str(tiny),
+            tmp_path / "v1",
+            preset_config("shallow", "fast", **{**fields, "finetune_max_epochs": 2}),
+            progress=False,
+            verify_data=False,
+        )
         Registry(roots["registry"]).register(v1.run_dir, "tiny-shallow")
-        serve = ServerProcess("tiny-shallow", roots["registry"], env={"NECKHEAD_API_KEY": KEY},
-                              log_path=tmp_path / "serve.log")
+        serve = ServerProcess(
+            "tiny-shallow", roots["registry"], env={"NECKHEAD_API_KEY": KEY}, log_path=tmp_path / "serve.log"
+        )
         port = free_port()
-        console_env = {**env, "NECKHEAD_DATA_ROOT": str(roots["data"]), "NECKHEAD_RUNS_ROOT": str(roots["runs"]),
-                       "NECKHEAD_REGISTRY_DIR": str(roots["registry"]), "NECKHEAD_INFERENCE_URL": serve.url,
-                       "NECKHEAD_API_KEY": KEY, "NECKHEAD_STATE_DIR": str(tmp_path / "state"),
-                       "NECKHEAD_POLL_S": "0.2"}
+        console_env = {
+            **env,
+            "NECKHEAD_DATA_ROOT": str(roots["data"]),
+            "NECKHEAD_RUNS_ROOT": str(roots["runs"]),
+            "NECKHEAD_REGISTRY_DIR": str(roots["registry"]),
+            "NECKHEAD_INFERENCE_URL": serve.url,
+            "NECKHEAD_API_KEY": KEY,
+            "NECKHEAD_STATE_DIR": str(tmp_path / "state"),
+            "NECKHEAD_POLL_S": "0.2",
+        }
         console = Proc(["console", "--port", str(port)], console_env, tmp_path / "console.log")
         procs.append(console)
         url = f"http://127.0.0.1:{port}"
         serve.wait_ready()
         wait_for(lambda: httpx.get(f"{url}/v1/health").json()["broker"] == "up", 30, "the console")
-        wait_for(lambda: all(q["alive"] for q in httpx.get(f"{url}/v1/workers").json()["queues"].values()), 60,
-                 "a worker on each queue")
+        wait_for(
+            lambda: all(q["alive"] for q in httpx.get(f"{url}/v1/workers").json()["queues"].values()),
+            60,
+            "a worker on each queue",
+        )
         sse = SseReader(f"{url}/v1/events").start()
-        yield {"url": url, "serve": serve, "sse": sse, "redis": private_redis, "roots": roots, "console": console,
-               "procs": procs}
+        yield {
+            "url": url,
+            "serve": serve,
+            "sse": sse,
+            "redis": private_redis,
+            "roots": roots,
+            "console": console,
+            "procs": procs,
+        }
         sse.stop()
     finally:
         for p in procs:
@@ -83,8 +120,9 @@ def test_console_drives_the_farm_the_trainer_and_the_inference_api(stack: dict[s
     assert job["manifest_status"] == "complete" and job["poses_committed"] == 1089
 
     # 2. a training run through the API; Redis restarted while it trains
-    run = _post(f"{url}/v1/runs", {"id": "run-a", "data": "farm-tiny", "config": SHALLOW,
-                                   "register": {"name": "tiny-shallow"}})
+    run = _post(
+        f"{url}/v1/runs", {"id": "run-a", "data": "farm-tiny", "config": SHALLOW, "register": {"name": "tiny-shallow"}}
+    )
     assert run.status_code == 202, run.text
     wait_for(lambda: sse.of("train", run="run-a", event="epoch"), 90, "run-a's first epoch event")
     stack["redis"].stop()
@@ -95,10 +133,14 @@ def test_console_drives_the_farm_the_trainer_and_the_inference_api(stack: dict[s
     wait_for(lambda: httpx.get(f"{url}/v1/health").json()["broker"] == "up", 30, "health: broker up again")
     assert sse.of("health", broker="up")
     run_dir = roots["runs"] / "run-a"
-    wait_for(lambda: (run_dir / "model.json").is_file() and (run_dir / "registered.json").is_file(), 120,
-             "run-a's model")
-    wait_for(lambda: len(sse.of("train", run="run-a", event="epoch")) == epochs_logged(run_dir), 10,
-             "every epoch event of run-a on the stream (the outage's from the run's file)")
+    wait_for(
+        lambda: (run_dir / "model.json").is_file() and (run_dir / "registered.json").is_file(), 120, "run-a's model"
+    )
+    wait_for(
+        lambda: len(sse.of("train", run="run-a", event="epoch")) == epochs_logged(run_dir),
+        10,
+        "every epoch event of run-a on the stream (the outage's from the run's file)",
+    )
     seqs = [(e["session"], e["seq"]) for e in sse.of("train", run="run-a")]
     assert len(seqs) == len(set(seqs)), "an event arrived twice"
     detail = httpx.get(f"{url}/v1/runs/run-a").json()

@@ -32,15 +32,15 @@ def model72() -> NeckModel:
     return builtin_model()
 
 
-def test_api_controller_gives_the_same_run_as_in_process_onnx(served: tuple[Server, ModelSet],
-                                                              model72: NeckModel) -> None:
+def test_api_controller_gives_the_same_run_as_in_process_onnx(
+    served: tuple[Server, ModelSet], model72: NeckModel
+) -> None:
     server, models = served
     latest = Registry(models.registry).latest(DEEP)
     scenario = load_scenario("tilt_left_25")
     settings = LoopSettings(physics_dt_s=0.002)
     remote = ClosedLoop(model72, api_controller(f"{server.url}/{DEEP}", model72), settings).run(scenario, until_s=1.0)
-    local = ClosedLoop(model72, onnx_controller(latest.onnx_path.parent, model72), settings).run(scenario,
-                                                                                                until_s=1.0)
+    local = ClosedLoop(model72, onnx_controller(latest.onnx_path.parent, model72), settings).run(scenario, until_s=1.0)
     assert remote.controller["kind"] == "api" and local.controller["kind"] == "onnx"
     np.testing.assert_array_equal(remote.head_error_deg, local.head_error_deg)
 
@@ -51,8 +51,9 @@ def test_api_controller_pinned_to_a_version(served: tuple[Server, ModelSet], mod
     assert controller.arch == "sda"
 
 
-def test_api_controller_for_an_unknown_model_is_a_clear_error(served: tuple[Server, ModelSet],
-                                                             model72: NeckModel) -> None:
+def test_api_controller_for_an_unknown_model_is_a_clear_error(
+    served: tuple[Server, ModelSet], model72: NeckModel
+) -> None:
     server, _ = served
     with pytest.raises(ControllerError, match="not served"):
         api_controller(f"{server.url}/no-such-model", model72)

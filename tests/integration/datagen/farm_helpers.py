@@ -40,11 +40,26 @@ class RedisServer:
     def start(self) -> None:
         exe = shutil.which("redis-server")
         if exe is None:
-            pytest.fail("redis-server not found: install Debian's redis-server (the tests start a private one)",
-                        pytrace=False)
-        self.proc = subprocess.Popen([exe, "--port", str(self.port), "--bind", "127.0.0.1", "--save", "",
-                                      "--appendonly", "no", "--dir", str(self.workdir)],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            pytest.fail(
+                "redis-server not found: install Debian's redis-server (the tests start a private one)", pytrace=False
+            )
+        self.proc = subprocess.Popen(
+            [
+                exe,
+                "--port",
+                str(self.port),
+                "--bind",
+                "127.0.0.1",
+                "--save",
+                "",
+                "--appendonly",
+                "no",
+                "--dir",
+                str(self.workdir),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         client = redis.Redis(port=self.port, socket_connect_timeout=0.2)
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline:
@@ -65,10 +80,17 @@ class RedisServer:
 def farm_settings(tmp_path: Path, broker_url: str | None, **overrides: object) -> DatagenSettings:
     """Short limits so failures show within seconds; a queue of its own per test."""
     values: dict[str, object] = {
-        "broker_url": broker_url, "embedded_dir": tmp_path / "embedded", "queue": f"test-{uuid.uuid4().hex[:8]}",
-        "task_soft_time_limit_s": 20.0, "task_time_limit_s": 25.0, "visibility_timeout_s": 60.0,
-        "unacked_restore_interval_s": 1.0, "broker_connect_timeout_s": 1.0, "stall_timeout_s": 5.0,
-        "soft_shutdown_timeout_s": 10.0, "heartbeat_s": 0.5,
+        "broker_url": broker_url,
+        "embedded_dir": tmp_path / "embedded",
+        "queue": f"test-{uuid.uuid4().hex[:8]}",
+        "task_soft_time_limit_s": 20.0,
+        "task_time_limit_s": 25.0,
+        "visibility_timeout_s": 60.0,
+        "unacked_restore_interval_s": 1.0,
+        "broker_connect_timeout_s": 1.0,
+        "stall_timeout_s": 5.0,
+        "soft_shutdown_timeout_s": 10.0,
+        "heartbeat_s": 0.5,
     }
     values.update(overrides)
     return DatagenSettings(**values)  # type: ignore[arg-type]

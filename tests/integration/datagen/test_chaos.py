@@ -44,7 +44,8 @@ def _when_committed(out: Path, n: int, action: Callable[[], object], timeout_s: 
 
 
 def test_sigkill_of_a_pool_process_mid_job_still_gives_the_serial_bytes(
-        tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_chaos: dict[str, bytes]) -> None:
+    tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_chaos: dict[str, bytes]
+) -> None:
     out = tmp_path / "ds"
     killed: list[int] = []
 
@@ -59,15 +60,17 @@ def test_sigkill_of_a_pool_process_mid_job_still_gives_the_serial_bytes(
         _when_committed(out, 5, act)
 
     settings = farm_settings(tmp_path, private_redis.url)
-    report = run_job(job_spec(model, CHAOS_GRID), model, str(out), settings, workers=2, show_progress=False,
-                     on_started=kill_one)
+    report = run_job(
+        job_spec(model, CHAOS_GRID), model, str(out), settings, workers=2, show_progress=False, on_started=kill_one
+    )
     assert killed, "the chaos action never ran"
     assert report.status == "complete"
     assert dataset_files(out) == serial_chaos
 
 
 def test_sigkill_of_the_whole_worker_mid_job_still_completes(
-        tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_chaos: dict[str, bytes]) -> None:
+    tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_chaos: dict[str, bytes]
+) -> None:
     """The worker's main process dies too: Redis redelivers its unacked shards after the visibility timeout,
     or the coordinator re-enqueues them when nothing is queued or running; the supervisor restarts the worker."""
     out = tmp_path / "ds"
@@ -84,15 +87,17 @@ def test_sigkill_of_the_whole_worker_mid_job_still_completes(
         _when_committed(out, 5, act)
 
     settings = farm_settings(tmp_path, private_redis.url, visibility_timeout_s=60.0, stall_timeout_s=3.0)
-    report = run_job(job_spec(model, CHAOS_GRID), model, str(out), settings, workers=2, show_progress=False,
-                     on_started=kill_all)
+    report = run_job(
+        job_spec(model, CHAOS_GRID), model, str(out), settings, workers=2, show_progress=False, on_started=kill_all
+    )
     assert killed
     assert report.status == "complete"
     assert dataset_files(out) == serial_chaos
 
 
 def test_redis_restart_mid_job_then_resume_completes(
-        tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_chaos: dict[str, bytes]) -> None:
+    tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_chaos: dict[str, bytes]
+) -> None:
     out = tmp_path / "ds"
     settings = farm_settings(tmp_path, private_redis.url)
     stopped = threading.Event()
@@ -105,8 +110,15 @@ def test_redis_restart_mid_job_then_resume_completes(
         _when_committed(out, 5, act)
 
     with pytest.raises(DatagenError, match="resume"):
-        run_job(job_spec(model, CHAOS_GRID), model, str(out), settings, workers=2, show_progress=False,
-                on_started=stop_redis)
+        run_job(
+            job_spec(model, CHAOS_GRID),
+            model,
+            str(out),
+            settings,
+            workers=2,
+            show_progress=False,
+            on_started=stop_redis,
+        )
     assert stopped.is_set()
     partial = _committed(out)
     assert 5 <= partial < 49
@@ -118,7 +130,8 @@ def test_redis_restart_mid_job_then_resume_completes(
 
 
 def test_poison_shard_is_dead_lettered_and_every_other_shard_commits(
-        tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_tiny: dict[str, bytes]) -> None:
+    tmp_path: Path, private_redis: RedisServer, model: NeckModel, serial_tiny: dict[str, bytes]
+) -> None:
     out = tmp_path / "ds"
     settings = farm_settings(tmp_path, private_redis.url, chaos_crash_shards="3", max_attempts=2)
     report = run_job(job_spec(model, "tiny"), model, str(out), settings, workers=2, show_progress=False)
@@ -129,13 +142,16 @@ def test_poison_shard_is_dead_lettered_and_every_other_shard_commits(
     assert manifest["totals"]["shards_committed"] == 10
     committed = {name for name in dataset_files(out) if name.startswith("shards/")}
     assert committed == {name for name in serial_tiny if name.startswith("shards/")} - {
-        "shards/shard-000003.npy", "shards/shard-000003.json"}
+        "shards/shard-000003.npy",
+        "shards/shard-000003.json",
+    }
     for name in committed:
         assert dataset_files(out)[name] == serial_tiny[name]
 
 
 def test_sigterm_lets_the_running_shard_finish_before_the_worker_exits(
-        tmp_path: Path, private_redis: RedisServer, model: NeckModel) -> None:
+    tmp_path: Path, private_redis: RedisServer, model: NeckModel
+) -> None:
     grid = "head=-50:50:5,shoulders=-25:25:5,shard=121"  # one shard of 14,641 poses: about a second of work
     spec = job_spec(model, grid)
     out = tmp_path / "ds"
@@ -146,15 +162,17 @@ def test_sigterm_lets_the_running_shard_finish_before_the_worker_exits(
     try:
         local.wait_ready(store)
         plan = spec.grid.shard(0)
-        create_app(settings).signature("neckhead.datagen.shard", args=(str(out), spec.job_id, 0, plan.head_start,
-                                                                       plan.head_stop)).apply_async()
+        create_app(settings).signature(
+            "neckhead.datagen.shard", args=(str(out), spec.job_id, 0, plan.head_start, plan.head_stop)
+        ).apply_async()
         deadline = time.monotonic() + 30
         while store.snapshot(spec.job_id).inflight == 0 and time.monotonic() < deadline:
             time.sleep(0.01)
         # The test means something only if the signal lands while the shard runs: in flight, not yet committed.
         assert store.snapshot(spec.job_id).inflight == 1, "the shard was never seen in flight"
-        assert read_commit(Storage(str(out)), str(manifest["job_id"]), plan) is None, \
+        assert read_commit(Storage(str(out)), str(manifest["job_id"]), plan) is None, (
             "the shard was committed before SIGTERM was sent"
+        )
         assert local.proc is not None
         signalled_at = time.time()
         os.kill(local.proc.pid, signal.SIGTERM)

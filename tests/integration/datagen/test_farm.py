@@ -25,23 +25,32 @@ from neckhead.datagen.progress import progress_store
 def _cli(args: list[str], settings_env: dict[str, str], timeout_s: float = 120) -> subprocess.CompletedProcess[str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
     env.update(settings_env)
-    return subprocess.run([sys.executable, "-m", "neckhead.cli", *args], env=env, capture_output=True, text=True,
-                          timeout=timeout_s, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "neckhead.cli", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )
 
 
-def test_redis_farm_writes_the_serial_runs_bytes(tmp_path: Path, session_redis: RedisServer, model: NeckModel,
-                                                 serial_tiny: dict[str, bytes]) -> None:
+def test_redis_farm_writes_the_serial_runs_bytes(
+    tmp_path: Path, session_redis: RedisServer, model: NeckModel, serial_tiny: dict[str, bytes]
+) -> None:
     settings = farm_settings(tmp_path, session_redis.url)
     report = run_job(job_spec(model, "tiny"), model, str(tmp_path / "ds"), settings, workers=2, show_progress=False)
     assert report.status == "complete"
     assert dataset_files(tmp_path / "ds") == serial_tiny
 
 
-def test_embedded_farm_needs_no_server_and_writes_the_same_bytes(tmp_path: Path, model: NeckModel,
-                                                                 serial_tiny: dict[str, bytes]) -> None:
+def test_embedded_farm_needs_no_server_and_writes_the_same_bytes(
+    tmp_path: Path, model: NeckModel, serial_tiny: dict[str, bytes]
+) -> None:
     settings = farm_settings(tmp_path, None)
-    result = _cli(["datagen", "--grid", "tiny", "--out", str(tmp_path / "ds"), "--workers", "2", "--json"],
-                  settings.env())
+    result = _cli(
+        ["datagen", "--grid", "tiny", "--out", str(tmp_path / "ds"), "--workers", "2", "--json"], settings.env()
+    )
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["broker"] == "embedded"
@@ -57,13 +66,16 @@ def test_datagen_shows_a_progress_bar(tmp_path: Path, session_redis: RedisServer
     assert "complete: 11/11 shards" in result.stdout
 
 
-@pytest.mark.parametrize(("grid", "message"), [
-    ("huge", "unknown grid 'huge'"),
-    ("head=-50:50:0", "step must be positive"),
-    ("head=-50:50:3", "whole number of steps"),
-    ("shoulders=-60:60:5", "leaves ±45°"),
-    ("elbow=-5:5:1", "bad grid item"),
-])
+@pytest.mark.parametrize(
+    ("grid", "message"),
+    [
+        ("huge", "unknown grid 'huge'"),
+        ("head=-50:50:0", "step must be positive"),
+        ("head=-50:50:3", "whole number of steps"),
+        ("shoulders=-60:60:5", "leaves ±45°"),
+        ("elbow=-5:5:1", "bad grid item"),
+    ],
+)
 def test_bad_grid_fails_before_anything_is_written(tmp_path: Path, grid: str, message: str) -> None:
     result = _cli(["datagen", "--grid", grid, "--out", str(tmp_path / "ds")], farm_settings(tmp_path, None).env())
     assert result.returncode == 2
@@ -74,16 +86,20 @@ def test_bad_grid_fails_before_anything_is_written(tmp_path: Path, grid: str, me
 def test_unreachable_broker_fails_within_seconds_naming_the_url(tmp_path: Path) -> None:
     url = "redis://127.0.0.1:9/0"  # discard port: nothing listens
     t0 = time.monotonic()
-    result = _cli(["datagen", "--grid", "tiny", "--out", str(tmp_path / "ds"), "--broker", url],
-                  farm_settings(tmp_path, None).env(), timeout_s=30)
+    result = _cli(
+        ["datagen", "--grid", "tiny", "--out", str(tmp_path / "ds"), "--broker", url],
+        farm_settings(tmp_path, None).env(),
+        timeout_s=30,
+    )
     assert time.monotonic() - t0 < 15
     assert result.returncode == 2
     assert "cannot reach the broker at redis://127.0.0.1:9/0" in result.stderr
     assert not (tmp_path / "ds").exists()
 
 
-def test_directory_of_another_job_is_refused_and_left_intact(tmp_path: Path, session_redis: RedisServer,
-                                                             model: NeckModel) -> None:
+def test_directory_of_another_job_is_refused_and_left_intact(
+    tmp_path: Path, session_redis: RedisServer, model: NeckModel
+) -> None:
     settings = farm_settings(tmp_path, session_redis.url)
     out = tmp_path / "ds"
     run_job(job_spec(model, "tiny"), model, str(out), settings, workers=1, show_progress=False)
@@ -112,15 +128,22 @@ def test_unwritable_storage_fails_before_queueing(tmp_path: Path) -> None:
     assert "neckhead: error:" in result.stderr and str(blocker) in result.stderr
 
 
-def test_grid_larger_than_the_free_space_is_refused(tmp_path: Path, session_redis: RedisServer,
-                                                    model: NeckModel) -> None:
+def test_grid_larger_than_the_free_space_is_refused(
+    tmp_path: Path, session_redis: RedisServer, model: NeckModel
+) -> None:
     grid = parse_grid("head=-50:50:0.25,shoulders=-25:25:2.5,shard=400")
     need = grid.n_poses * 1479
     if shutil.disk_usage(tmp_path).free > need:
         pytest.skip(f"this disk has more than {need / 1e9:.0f} GB free")
     with pytest.raises(DatagenError, match="GB free"):
-        run_job(job_spec(model, grid), model, str(tmp_path / "ds"), farm_settings(tmp_path, session_redis.url),
-                workers=0, show_progress=False)
+        run_job(
+            job_spec(model, grid),
+            model,
+            str(tmp_path / "ds"),
+            farm_settings(tmp_path, session_redis.url),
+            workers=0,
+            show_progress=False,
+        )
 
 
 def _partial_dataset(root: Path, model: NeckModel, grid: str, shard_ids: list[int]) -> None:
@@ -135,8 +158,9 @@ def _partial_dataset(root: Path, model: NeckModel, grid: str, shard_ids: list[in
 
 def test_status_reports_what_storage_holds(tmp_path: Path, session_redis: RedisServer, model: NeckModel) -> None:
     _partial_dataset(tmp_path / "ds", model, "tiny", [0, 4, 7])
-    result = _cli(["datagen", "status", str(tmp_path / "ds"), "--json"],
-                  farm_settings(tmp_path, session_redis.url).env())
+    result = _cli(
+        ["datagen", "status", str(tmp_path / "ds"), "--json"], farm_settings(tmp_path, session_redis.url).env()
+    )
     assert result.returncode == 0, result.stderr
     status = json.loads(result.stdout)
     assert status["shards_committed"] == 3
@@ -145,8 +169,9 @@ def test_status_reports_what_storage_holds(tmp_path: Path, session_redis: RedisS
     assert "running" in status["farm"]
 
 
-def test_resume_computes_exactly_the_missing_shards(tmp_path: Path, session_redis: RedisServer, model: NeckModel,
-                                                    serial_tiny: dict[str, bytes]) -> None:
+def test_resume_computes_exactly_the_missing_shards(
+    tmp_path: Path, session_redis: RedisServer, model: NeckModel, serial_tiny: dict[str, bytes]
+) -> None:
     out = tmp_path / "ds"
     _partial_dataset(out, model, "tiny", [0, 4, 7])
     kept = {name: (out / "shards" / name).stat().st_mtime_ns for name in ("shard-000000.npy", "shard-000004.npy")}
@@ -157,8 +182,9 @@ def test_resume_computes_exactly_the_missing_shards(tmp_path: Path, session_redi
     assert dataset_files(out) == serial_tiny
 
 
-def test_datagen_again_on_a_finished_job_computes_nothing(tmp_path: Path, session_redis: RedisServer,
-                                                          model: NeckModel) -> None:
+def test_datagen_again_on_a_finished_job_computes_nothing(
+    tmp_path: Path, session_redis: RedisServer, model: NeckModel
+) -> None:
     settings = farm_settings(tmp_path, session_redis.url)
     spec = job_spec(model, "tiny")
     run_job(spec, model, str(tmp_path / "ds"), settings, workers=1, show_progress=False)

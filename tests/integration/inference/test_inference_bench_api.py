@@ -12,8 +12,24 @@ from neckhead.cli import main
 
 def test_bench_api_writes_figures_targets_and_a_plot(models: ModelSet, tmp_path: Path) -> None:
     out = tmp_path / "api.json"
-    rc = main(["bench", "api", "--out", str(out), "--model", f"{DEEP}@v1", "--registry", str(models.registry),
-               "--duration-s", "0.3", "--requests", "400", "--rate", "200"])
+    rc = main(
+        [
+            "bench",
+            "api",
+            "--out",
+            str(out),
+            "--model",
+            f"{DEEP}@v1",
+            "--registry",
+            str(models.registry),
+            "--duration-s",
+            "0.3",
+            "--requests",
+            "400",
+            "--rate",
+            "200",
+        ]
+    )
     assert rc == 0
     result = json.loads(out.read_text())
     assert result["pass"]["answers_equal_raw_ort"]["pass"] is True

@@ -19,8 +19,9 @@ def direct(models: ModelSet, name: str, version: int, x: np.ndarray) -> np.ndarr
 
 @pytest.mark.parametrize("binary", [True, False], ids=["binary", "json"])
 @pytest.mark.parametrize(("name", "n_in", "version"), [(DEEP, 74, 2), (SHALLOW, 3, 1)])
-def test_infer_equals_a_direct_onnx_runtime_run_bit_for_bit(server: Server, models: ModelSet, binary: bool,
-                                                            name: str, n_in: int, version: int) -> None:
+def test_infer_equals_a_direct_onnx_runtime_run_bit_for_bit(
+    server: Server, models: ModelSet, binary: bool, name: str, n_in: int, version: int
+) -> None:
     x = raw_inputs(n_in, 9, seed=n_in)
     with InferenceClient(server.url, name, binary=binary) as client:
         batch = client.infer(x)

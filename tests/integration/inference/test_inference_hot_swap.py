@@ -52,19 +52,39 @@ def test_promotion_under_load_drops_nothing_and_switches_atomically(models: Mode
                 sent = time.monotonic()
                 try:
                     if route == "oip":
-                        raw = xs[j:j + 1].tobytes()
-                        header = orjson.dumps({"inputs": [{"name": "input", "shape": [1, 74], "datatype": "FP32",
-                                                           "parameters": {"binary_data_size": len(raw)}}],
-                                               "parameters": {"binary_data_output": True}})
-                        r = http.post(f"/v2/models/{DEEP}/infer", content=header + raw,
-                                      headers={"Inference-Header-Content-Length": str(len(header))})
+                        raw = xs[j : j + 1].tobytes()
+                        header = orjson.dumps(
+                            {
+                                "inputs": [
+                                    {
+                                        "name": "input",
+                                        "shape": [1, 74],
+                                        "datatype": "FP32",
+                                        "parameters": {"binary_data_size": len(raw)},
+                                    }
+                                ],
+                                "parameters": {"binary_data_output": True},
+                            }
+                        )
+                        r = http.post(
+                            f"/v2/models/{DEEP}/infer",
+                            content=header + raw,
+                            headers={"Inference-Header-Content-Length": str(len(header))},
+                        )
                         n = int(r.headers.get("inference-header-content-length", 0))
                         version = int(orjson.loads(r.content[:n])["model_version"]) if r.status_code == 200 else None
                         y = np.frombuffer(r.content[n:], dtype="<f4") if r.status_code == 200 else None
                         table = expected
                     else:
-                        r = http.post("/v1/activations", content=orjson.dumps(
-                            {"gaze_error_deg": gaze[j].tolist(), "activations": xs[j, 2:].astype(np.float64).tolist()}))
+                        r = http.post(
+                            "/v1/activations",
+                            content=orjson.dumps(
+                                {
+                                    "gaze_error_deg": gaze[j].tolist(),
+                                    "activations": xs[j, 2:].astype(np.float64).tolist(),
+                                }
+                            ),
+                        )
                         body = r.json()
                         version = body.get("version")
                         y = np.asarray(body["activations"], dtype=np.float32) if r.status_code == 200 else None
@@ -84,8 +104,12 @@ def test_promotion_under_load_drops_nothing_and_switches_atomically(models: Mode
             t.start()
         time.sleep(1.0)
         promote_started = time.monotonic()
-        r = httpx.post(f"{server.url}/v1/models/{DEEP}/promote", json={"version": 2},
-                       headers={"Authorization": f"Bearer {API_KEY}"}, timeout=30)
+        r = httpx.post(
+            f"{server.url}/v1/models/{DEEP}/promote",
+            json={"version": 2},
+            headers={"Authorization": f"Bearer {API_KEY}"},
+            timeout=30,
+        )
         promote_done = time.monotonic()
         time.sleep(1.0)
         stop.set()

@@ -32,8 +32,9 @@ from inference_fixtures import (
 def _serve(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:
     full = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
     full.update(env)
-    return subprocess.run([sys.executable, "-m", "neckhead.cli", "serve", *args], capture_output=True, text=True,
-                          env=full, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "neckhead.cli", "serve", *args], capture_output=True, text=True, env=full, timeout=60
+    )
 
 
 def _listening(port: int) -> bool:
@@ -45,8 +46,9 @@ def _listening(port: int) -> bool:
 def test_prod_without_an_api_key_refuses_to_start(models: ModelSet) -> None:
     port = free_port()
     t0 = time.monotonic()
-    proc = _serve(["--model", "sda-tiny", "--registry", str(models.registry), "--port", str(port)],
-                  {"NECKHEAD_ENV": "prod"})
+    proc = _serve(
+        ["--model", "sda-tiny", "--registry", str(models.registry), "--port", str(port)], {"NECKHEAD_ENV": "prod"}
+    )
     assert proc.returncode == 2
     assert "NECKHEAD_API_KEY must be set when NECKHEAD_ENV=prod" in proc.stderr
     assert time.monotonic() - t0 < 30 and not _listening(port)
@@ -71,10 +73,12 @@ def slow_model(models: ModelSet, tmp_path: Path) -> Path:
     return make_slow_model(tmp_path / "slow", models.runs["sda-v1"])
 
 
-def test_live_answers_before_ready_and_ready_follows_the_warm_up(slow_model: Path, models: ModelSet,
-                                                                 tmp_path: Path) -> None:
-    server = start_server([str(slow_model)], models.registry, tmp_path / "server.log",
-                          {"NECKHEAD_WARMUP_ITERATIONS": "40"})
+def test_live_answers_before_ready_and_ready_follows_the_warm_up(
+    slow_model: Path, models: ModelSet, tmp_path: Path
+) -> None:
+    server = start_server(
+        [str(slow_model)], models.registry, tmp_path / "server.log", {"NECKHEAD_WARMUP_ITERATIONS": "40"}
+    )
     try:
         seen_live_not_ready = False
         deadline = time.monotonic() + 60
@@ -103,10 +107,15 @@ def _in_flight(server: Server) -> float:
     return float(match.group(1)) if match else 0.0
 
 
-def test_sigterm_drains_in_flight_requests_then_exits_cleanly(slow_model: Path, models: ModelSet,
-                                                              tmp_path: Path) -> None:
-    server = start_server([str(slow_model)], models.registry, tmp_path / "server.log",
-                          {"NECKHEAD_DRAIN_TIMEOUT_S": "60", "NECKHEAD_WARMUP_ITERATIONS": "1"})
+def test_sigterm_drains_in_flight_requests_then_exits_cleanly(
+    slow_model: Path, models: ModelSet, tmp_path: Path
+) -> None:
+    server = start_server(
+        [str(slow_model)],
+        models.registry,
+        tmp_path / "server.log",
+        {"NECKHEAD_DRAIN_TIMEOUT_S": "60", "NECKHEAD_WARMUP_ITERATIONS": "1"},
+    )
     wait_ready(server)
     rows, n = 2048, 4
     xs = [raw_inputs(74, rows, seed=k) for k in range(n)]
@@ -116,12 +125,26 @@ def test_sigterm_drains_in_flight_requests_then_exits_cleanly(slow_model: Path, 
 
     def send(k: int) -> None:
         raw = xs[k].tobytes()
-        header = orjson.dumps({"inputs": [{"name": "input", "shape": [rows, 74], "datatype": "FP32",
-                                           "parameters": {"binary_data_size": len(raw)}}],
-                               "parameters": {"binary_data_output": True}})
+        header = orjson.dumps(
+            {
+                "inputs": [
+                    {
+                        "name": "input",
+                        "shape": [rows, 74],
+                        "datatype": "FP32",
+                        "parameters": {"binary_data_size": len(raw)},
+                    }
+                ],
+                "parameters": {"binary_data_output": True},
+            }
+        )
         try:
-            r = httpx.post(f"{server.url}/v2/models/slow/infer", content=header + raw, timeout=120,
-                           headers={"Inference-Header-Content-Length": str(len(header))})
+            r = httpx.post(
+                f"{server.url}/v2/models/slow/infer",
+                content=header + raw,
+                timeout=120,
+                headers={"Inference-Header-Content-Length": str(len(header))},
+            )
         except httpx.HTTPError as exc:
             results[k] = f"{type(exc).__name__}: {exc}"
             return

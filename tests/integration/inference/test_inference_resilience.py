@@ -37,8 +37,9 @@ def test_bad_input_never_disturbs_the_other_clients(server: Server, models: Mode
     stop = threading.Event()
 
     def good_client() -> None:
-        body = orjson.dumps({"inputs": [{"name": "input", "shape": [4, 74], "datatype": "FP32",
-                                         "data": x.ravel().tolist()}]})
+        body = orjson.dumps(
+            {"inputs": [{"name": "input", "shape": [4, 74], "datatype": "FP32", "data": x.ravel().tolist()}]}
+        )
         with httpx.Client(base_url=server.url, timeout=10) as http:
             while not stop.is_set():
                 try:
@@ -61,8 +62,9 @@ def test_bad_input_never_disturbs_the_other_clients(server: Server, models: Mode
                     statuses.append(http.post(path, content=body, headers=headers).status_code)
         # broken HTTP: garbage, a lying Content-Length, a client that hangs up mid-body, a half-sent request line
         assert b"400" in _raw(server.port, b"NOT HTTP AT ALL\r\n\r\n").split(b"\r\n")[0]
-        _raw(server.port, b"POST /v1/activations HTTP/1.1\r\nHost: x\r\nContent-Length: 100000\r\n\r\n{\"gaze",
-             read=False)
+        _raw(
+            server.port, b'POST /v1/activations HTTP/1.1\r\nHost: x\r\nContent-Length: 100000\r\n\r\n{"gaze', read=False
+        )
         _raw(server.port, b"POST /v2/models/sda-tiny/infer HTTP/1.1\r\nHost: x\r\nContent-Le", read=False)
         huge = _raw(server.port, b"POST /v1/activations HTTP/1.1\r\nHost: x\r\nContent-Length: 999999999\r\n\r\n")
         assert huge.startswith(b"HTTP/1.1 413")

@@ -17,8 +17,7 @@ SERVED = {DEEP: 2, SHALLOW: 1}
 
 @pytest.fixture
 def triton(server: Server) -> httpclient.InferenceServerClient:
-    client = httpclient.InferenceServerClient(url=f"127.0.0.1:{server.port}", connection_timeout=10,
-                                              network_timeout=30)
+    client = httpclient.InferenceServerClient(url=f"127.0.0.1:{server.port}", connection_timeout=10, network_timeout=30)
     yield client
     client.close()
 
@@ -49,9 +48,9 @@ def test_model_metadata_and_readiness(triton: httpclient.InferenceServerClient, 
 @pytest.mark.parametrize("binary_out", [True, False], ids=["binary-out", "json-out"])
 @pytest.mark.parametrize("name", [DEEP, SHALLOW])
 @pytest.mark.parametrize("rows", [1, 7, 256])
-def test_triton_client_results_equal_a_direct_onnx_runtime_call(triton: httpclient.InferenceServerClient,
-                                                                models: ModelSet, name: str, rows: int,
-                                                                binary_in: bool, binary_out: bool) -> None:
+def test_triton_client_results_equal_a_direct_onnx_runtime_call(
+    triton: httpclient.InferenceServerClient, models: ModelSet, name: str, rows: int, binary_in: bool, binary_out: bool
+) -> None:
     x = raw_inputs(N_IN[name], rows, seed=rows)
     inp = httpclient.InferInput("input", list(x.shape), "FP32")
     inp.set_data_from_numpy(x, binary_data=binary_in)
@@ -65,8 +64,7 @@ def test_triton_client_results_equal_a_direct_onnx_runtime_call(triton: httpclie
     assert response["model_version"] == str(SERVED[name])
 
 
-def test_default_outputs_come_back_binary_and_equal(triton: httpclient.InferenceServerClient,
-                                                    models: ModelSet) -> None:
+def test_default_outputs_come_back_binary_and_equal(triton: httpclient.InferenceServerClient, models: ModelSet) -> None:
     x = raw_inputs(74, 3, seed=1)
     inp = httpclient.InferInput("input", list(x.shape), "FP32")
     inp.set_data_from_numpy(x)

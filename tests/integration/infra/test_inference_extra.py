@@ -30,6 +30,7 @@ PROBE = textwrap.dedent("""
     print(json.dumps({"app": type(app).__name__, "command": args.command, "absent": absent}))
 """)
 
+
 @pytest.mark.slow
 def test_the_inference_extra_alone_creates_the_app_without_torch_mujoco_or_scipy(tmp_path: Path) -> None:
     venv = tmp_path / "venv"
@@ -41,11 +42,22 @@ def test_the_inference_extra_alone_creates_the_app_without_torch_mujoco_or_scipy
     for name in ("pyproject.toml", "README.md"):
         shutil.copy2(ROOT / name, src / name)
     env = {**os.environ, "PIP_DISABLE_PIP_VERSION_CHECK": "1"}
-    install = subprocess.run([str(python), "-m", "pip", "install", "--quiet", f"{src}[inference]"], env=env,
-                             capture_output=True, text=True, timeout=600)
+    install = subprocess.run(
+        [str(python), "-m", "pip", "install", "--quiet", f"{src}[inference]"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert install.returncode == 0, install.stderr[-4000:]
-    probe = subprocess.run([str(python), "-c", PROBE], capture_output=True, text=True, timeout=120,
-                           env={**env, "NECKHEAD_ENV": "dev"}, cwd=tmp_path)
+    probe = subprocess.run(
+        [str(python), "-c", PROBE],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**env, "NECKHEAD_ENV": "dev"},
+        cwd=tmp_path,
+    )
     assert probe.returncode == 0, probe.stderr[-4000:]
 
     result = json.loads(probe.stdout.strip().splitlines()[-1])

@@ -28,10 +28,18 @@ def _start(tmp: Path, password: str) -> tuple[subprocess.Popen[bytes], int]:
     conf = tmp / "redis.conf"
     conf.write_text((ROOT / "infra/redis.conf").read_text().replace("dir /data", f"dir {tmp}"))
     port = free_port()
-    env = {**os.environ, "NECKHEAD_REDIS_PASSWORD": password, "NECKHEAD_REDIS_ACL_DIR": str(tmp / "acl"),
-           "NECKHEAD_REDIS_CONF": str(conf)}
-    proc = subprocess.Popen(["sh", str(ROOT / "infra/redis-entrypoint.sh"), "--port", str(port), "--bind",
-                             "127.0.0.1"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    env = {
+        **os.environ,
+        "NECKHEAD_REDIS_PASSWORD": password,
+        "NECKHEAD_REDIS_ACL_DIR": str(tmp / "acl"),
+        "NECKHEAD_REDIS_CONF": str(conf),
+    }
+    proc = subprocess.Popen(
+        ["sh", str(ROOT / "infra/redis-entrypoint.sh"), "--port", str(port), "--bind", "127.0.0.1"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     return proc, port
 
 
@@ -77,9 +85,26 @@ def test_a_weak_or_missing_password_is_refused_at_start(tmp_path: Path) -> None:
 def test_the_farm_runs_as_the_acl_user(server: int, tmp_path: Path) -> None:
     url = f"redis://neckhead:{PASSWORD}@127.0.0.1:{server}/0"
     env = {**os.environ, "NECKHEAD_ENV": "test"}
-    proc = subprocess.run([str(NECKHEAD), "datagen", "--grid", "tiny", "--out", str(tmp_path / "ds"), "--broker",
-                           url, "--workers", "1", "--quiet"], capture_output=True, text=True, timeout=300, env=env,
-                          check=False)
+    proc = subprocess.run(
+        [
+            str(NECKHEAD),
+            "datagen",
+            "--grid",
+            "tiny",
+            "--out",
+            str(tmp_path / "ds"),
+            "--broker",
+            url,
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.startswith("complete: 11/11 shards")
     assert PASSWORD not in proc.stdout  # the summary redacts it

@@ -109,8 +109,20 @@ def start_sim(log: Path, *args: str, env: dict[str, str] | None = None) -> Proc:
 
 def start_inference(registry: Path, log: Path, port: int | None = None) -> Proc:
     port = port or free_port()
-    cmd = [sys.executable, "-m", "neckhead.cli", "serve", "--registry", str(registry), "--port", str(port),
-           "--host", "127.0.0.1", "--model", DEEP]
+    cmd = [
+        sys.executable,
+        "-m",
+        "neckhead.cli",
+        "serve",
+        "--registry",
+        str(registry),
+        "--port",
+        str(port),
+        "--host",
+        "127.0.0.1",
+        "--model",
+        DEEP,
+    ]
     with log.open("ab") as fh:
         proc = subprocess.Popen(cmd, env=_env({"NECKHEAD_API_KEY": API_KEY}), stdout=fh, stderr=fh)
     p = Proc(proc, port, log)

@@ -178,8 +178,9 @@ def test_the_recording_round_trips_as_parquet_and_csv(sim: Proc) -> None:
     httpx.delete(f"{sim.url}/v1/sessions/{s['id']}")
 
 
-def test_losing_the_inference_api_falls_back_with_a_notice_and_recovers(sim: Proc, inference: Proc,
-                                                                       models: ModelSet, tmp_path: Path) -> None:
+def test_losing_the_inference_api_falls_back_with_a_notice_and_recovers(
+    sim: Proc, inference: Proc, models: ModelSet, tmp_path: Path
+) -> None:
     s = create(sim.url, controller="sda")
     with open_stream(sim.ws, s) as ws:
         next_of(ws, "scene")
@@ -209,8 +210,9 @@ def test_losing_the_inference_api_falls_back_with_a_notice_and_recovers(sim: Pro
 
 def test_prod_requires_the_token(tmp_path: Path) -> None:
     token = "t" * 24
-    p = start_sim(tmp_path / "prod.log", "--runner", "thread",
-                  env={"NECKHEAD_ENV": "prod", "NECKHEAD_SIM_TOKEN": token})
+    p = start_sim(
+        tmp_path / "prod.log", "--runner", "thread", env={"NECKHEAD_ENV": "prod", "NECKHEAD_SIM_TOKEN": token}
+    )
     try:
         assert httpx.get(f"{p.url}/v1/health/live").status_code == 200
         assert httpx.post(f"{p.url}/v1/sessions", json={}).status_code == 401
@@ -224,13 +226,21 @@ def test_prod_requires_the_token(tmp_path: Path) -> None:
             assert next_of(ws, "scene").session_id == s["id"]
     finally:
         p.stop()
-    bad = subprocess.run([sys.executable, "-m", "neckhead.simulation.service", "--port", "1"],
-                         env={"NECKHEAD_ENV": "prod", "PATH": "/usr/bin"}, capture_output=True, text=True)
+    bad = subprocess.run(
+        [sys.executable, "-m", "neckhead.simulation.service", "--port", "1"],
+        env={"NECKHEAD_ENV": "prod", "PATH": "/usr/bin"},
+        capture_output=True,
+        text=True,
+    )
     assert bad.returncode == 2 and "NECKHEAD_SIM_TOKEN" in bad.stdout
 
 
 def test_the_python_client_example_runs(sim: Proc) -> None:
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "sim_client_example.py"), "--url", sim.url],
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "sim_client_example.py"), "--url", sim.url],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     assert "scene: neck72" in out.stdout and "10 frames" in out.stdout and "target moved" in out.stdout

@@ -13,8 +13,17 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[3]
-TINY = {"hidden": (48, 48), "pairs_per_epoch": 8192, "batch_size": 256, "pretrain_epochs_per_layer": 1,
-        "finetune_max_epochs": 4, "finetune_lr": 1e-2, "val_pairs": 2000, "test_pairs": 2000, "threads": 1}
+TINY = {
+    "hidden": (48, 48),
+    "pairs_per_epoch": 8192,
+    "batch_size": 256,
+    "pretrain_epochs_per_layer": 1,
+    "finetune_max_epochs": 4,
+    "finetune_lr": 1e-2,
+    "val_pairs": 2000,
+    "test_pairs": 2000,
+    "threads": 1,
+}
 
 
 def tiny_registry(base: Path, name: str = "sda-tiny") -> Path:
@@ -31,10 +40,11 @@ def tiny_registry(base: Path, name: str = "sda-tiny") -> Path:
     data = base / "data"
     model = builtin_model()
     storage = Storage(str(data))
-    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
-                                                  StaticsSettings()), model)
+    manifest, _ = prepare_output(
+        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
+    )
     serial_run(storage, manifest, model)
-    cfg = preset_config("sda", "fast", **TINY)  # type: ignore[arg-type]
+    cfg = preset_config("sda", "fast", **TINY)
     run = train_run(str(data), base / "runs" / "sda", cfg, progress=False, verify_data=False)
     Registry(base / "registry").register(run.run_dir, name)
     return base / "registry"
@@ -77,8 +87,15 @@ class Up:
     """`neckhead up ...` in a subprocess; its output collected by a thread (and kept in `lines`)."""
 
     def __init__(self, args: list[str], env: dict[str, str], cwd: Path) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", "neckhead.cli", "up", *args], env=env, cwd=cwd,
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "neckhead.cli", "up", *args],
+            env=env,
+            cwd=cwd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+        )
         self.lines: list[str] = []
         self._q: queue.Queue[str | None] = queue.Queue()
         threading.Thread(target=self._read, daemon=True).start()

@@ -26,22 +26,29 @@ PY = sys.executable
 
 def _server(port: int, extra: str = "") -> list[str]:
     """A tiny HTTP server answering 200 on any GET."""
-    code = ("import http.server, sys\n" + extra + "\n"
-            "class H(http.server.BaseHTTPRequestHandler):\n"
-            "    def do_GET(self):\n"
-            "        self.send_response(200); self.end_headers(); self.wfile.write(b'ok')\n"
-            "    def log_message(self, *a): pass\n"
-            f"print('listening', flush=True)\nhttp.server.HTTPServer(('127.0.0.1', {port}), H).serve_forever()\n")
+    code = (
+        "import http.server, sys\n" + extra + "\n"
+        "class H(http.server.BaseHTTPRequestHandler):\n"
+        "    def do_GET(self):\n"
+        "        self.send_response(200); self.end_headers(); self.wfile.write(b'ok')\n"
+        "    def log_message(self, *a): pass\n"
+        f"print('listening', flush=True)\nhttp.server.HTTPServer(('127.0.0.1', {port}), H).serve_forever()\n"
+    )
     return [PY, "-c", code]
 
 
 def test_start_in_order_prefix_logs_and_stop_in_reverse(tmp_path: Path) -> None:
     out = io.StringIO()
     p1, p2 = free_port(), free_port()
-    specs = [ServiceSpec("first", _server(p1), probe=http_probe(f"http://127.0.0.1:{p1}/"), url=f"http://:{p1}"),
-             ServiceSpec("second", [PY, "-c", "import time\nprint('a\\rb\\rc', flush=True)\nprint('ready now', "
-                                   "flush=True)\ntime.sleep(60)"], ready_line=r"^ready now$"),
-             ServiceSpec("third", _server(p2), probe=tcp_probe("127.0.0.1", p2))]
+    specs = [
+        ServiceSpec("first", _server(p1), probe=http_probe(f"http://127.0.0.1:{p1}/"), url=f"http://:{p1}"),
+        ServiceSpec(
+            "second",
+            [PY, "-c", "import time\nprint('a\\rb\\rc', flush=True)\nprint('ready now', flush=True)\ntime.sleep(60)"],
+            ready_line=r"^ready now$",
+        ),
+        ServiceSpec("third", _server(p2), probe=tcp_probe("127.0.0.1", p2)),
+    ]
     sup = Supervisor(specs, out, poll_s=0.05)
     sup.start()
     pids = [sup.pid(s.name) for s in specs]
@@ -59,27 +66,37 @@ def test_start_in_order_prefix_logs_and_stop_in_reverse(tmp_path: Path) -> None:
 def test_a_failed_start_stops_what_started(tmp_path: Path) -> None:
     out = io.StringIO()
     port = free_port()
-    specs = [ServiceSpec("ok", _server(port), probe=tcp_probe("127.0.0.1", port)),
-             ServiceSpec("broken", [PY, "-c", "import sys; print('bad config'); sys.exit(3)"], ready_line="never")]
+    specs = [
+        ServiceSpec("ok", _server(port), probe=tcp_probe("127.0.0.1", port)),
+        ServiceSpec("broken", [PY, "-c", "import sys; print('bad config'); sys.exit(3)"], ready_line="never"),
+    ]
     sup = Supervisor(specs, out, poll_s=0.05)
     with pytest.raises(StartError, match=r"broken exited with code 3 before it was ready: bad config"):
         sup.start()
     first = next(e.pid for e in sup.events if e.service == "ok" and e.pid is not None)
     assert not alive(first)
     with pytest.raises(StartError, match=r"not ready within 0\.5 s"):
-        Supervisor([ServiceSpec("slow", [PY, "-c", "import time; time.sleep(30)"], ready_line="x",
-                                ready_timeout_s=0.5)], out, poll_s=0.05).start()
+        Supervisor(
+            [ServiceSpec("slow", [PY, "-c", "import time; time.sleep(30)"], ready_line="x", ready_timeout_s=0.5)],
+            out,
+            poll_s=0.05,
+        ).start()
 
 
 def test_stop_kills_the_whole_group_and_a_child_that_ignores_sigterm() -> None:
-    grandchild = ("import subprocess, sys, time, signal\n"
-                  "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
-                  "p = subprocess.Popen([sys.executable, '-c', 'import time, signal; "
-                  "signal.signal(signal.SIGTERM, signal.SIG_IGN); time.sleep(60)'])\n"
-                  "print('child', p.pid, flush=True)\ntime.sleep(60)\n")
+    grandchild = (
+        "import subprocess, sys, time, signal\n"
+        "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
+        "p = subprocess.Popen([sys.executable, '-c', 'import time, signal; "
+        "signal.signal(signal.SIGTERM, signal.SIG_IGN); time.sleep(60)'])\n"
+        "print('child', p.pid, flush=True)\ntime.sleep(60)\n"
+    )
     out = io.StringIO()
-    sup = Supervisor([ServiceSpec("stubborn", [PY, "-c", grandchild], ready_line=r"^child \d+$",
-                                  stop_timeout_s=0.5)], out, poll_s=0.05)
+    sup = Supervisor(
+        [ServiceSpec("stubborn", [PY, "-c", grandchild], ready_line=r"^child \d+$", stop_timeout_s=0.5)],
+        out,
+        poll_s=0.05,
+    )
     sup.start()
     leader = sup.pid("stubborn")
     assert leader is not None
@@ -93,8 +110,12 @@ def test_stop_kills_the_whole_group_and_a_child_that_ignores_sigterm() -> None:
 def test_a_crash_is_restarted_with_backoff() -> None:
     out = io.StringIO()
     port = free_port()
-    sup = Supervisor([ServiceSpec("api", _server(port), probe=http_probe(f"http://127.0.0.1:{port}/"))], out,
-                     backoff=Backoff(initial_s=0.3, factor=2.0, max_s=1.0, stable_s=60.0), poll_s=0.05)
+    sup = Supervisor(
+        [ServiceSpec("api", _server(port), probe=http_probe(f"http://127.0.0.1:{port}/"))],
+        out,
+        backoff=Backoff(initial_s=0.3, factor=2.0, max_s=1.0, stable_s=60.0),
+        poll_s=0.05,
+    )
     sup.start()
     for n in (1, 2):
         pid = sup.pid("api")
@@ -134,13 +155,26 @@ def test_the_generated_nginx_config_is_valid(tmp_path: Path) -> None:
     prefix = tmp_path / "nginx"
     web = tmp_path / "web"
     (web / "console").mkdir(parents=True)
-    conf = nginx_conf.write_prefix(prefix, nginx_conf.render_config(
-        listen_host="127.0.0.1", port=free_port(), web_dir=web, prefix=prefix,
-        up=nginx_conf.Upstreams(sim=free_port(), console=free_port(), inference=free_port()),
-        user="root" if os.geteuid() == 0 else None))
+    conf = nginx_conf.write_prefix(
+        prefix,
+        nginx_conf.render_config(
+            listen_host="127.0.0.1",
+            port=free_port(),
+            web_dir=web,
+            prefix=prefix,
+            up=nginx_conf.Upstreams(sim=free_port(), console=free_port(), inference=free_port()),
+            user="root" if os.geteuid() == 0 else None,
+        ),
+    )
     r = subprocess.run([*nginx_conf.nginx_argv(exe, prefix, conf), "-t"], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0, r.stderr
     text = conf.read_text()
-    for route in ("location /api/sim/", "location /api/console/", "location /api/inference/", "proxy_buffering off",
-                  "proxy_set_header Upgrade $http_upgrade", "return 302 /?api=/api/sim"):
+    for route in (
+        "location /api/sim/",
+        "location /api/console/",
+        "location /api/inference/",
+        "proxy_buffering off",
+        "proxy_set_header Upgrade $http_upgrade",
+        "return 302 /?api=/api/sim",
+    ):
         assert route in text

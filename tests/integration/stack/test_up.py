@@ -24,12 +24,23 @@ SERVICES = ("datagen", "train", "inference", "sim", "console", "web")
 
 
 def _up_args(tmp_path: Path, registry: Path, port: int) -> list[str]:
-    return ["--port", str(port), "--registry", str(registry), "--data-root", str(tmp_path / "data"), "--runs-root",
-            str(tmp_path / "runs"), "--state-dir", str(tmp_path / "state")]
+    return [
+        "--port",
+        str(port),
+        "--registry",
+        str(registry),
+        "--data-root",
+        str(tmp_path / "data"),
+        "--runs-root",
+        str(tmp_path / "runs"),
+        "--state-dir",
+        str(tmp_path / "state"),
+    ]
 
 
-def test_up_serves_the_stack_behind_one_origin_and_stops_clean(tmp_path: Path, registry: Path,
-                                                               private_redis: RedisServer) -> None:
+def test_up_serves_the_stack_behind_one_origin_and_stops_clean(
+    tmp_path: Path, registry: Path, private_redis: RedisServer
+) -> None:
     from websockets.sync.client import connect
 
     from neckhead.simulation.wire import sim_pb2 as pb
@@ -62,13 +73,12 @@ def test_up_serves_the_stack_behind_one_origin_and_stops_clean(tmp_path: Path, r
             session = http.post("/api/sim/v1/sessions", json={"controller": "sda"})
             assert session.status_code == 201, session.text
             sid = session.json()["id"]
-        with connect(f"ws://127.0.0.1:{port}/api/sim/v1/sessions/{sid}/stream", max_size=None,
-                     open_timeout=10) as ws:
-            first = pb.ServerMessage.FromString(ws.recv(timeout=10))
+        with connect(f"ws://127.0.0.1:{port}/api/sim/v1/sessions/{sid}/stream", max_size=None, open_timeout=10) as ws:
+            first = pb.ServerMessage.FromString(ws.recv(timeout=10, decode=False))
             assert first.WhichOneof("kind") == "scene" and len(first.scene.bodies) > 0
             frames: list[pb.Frame] = []
             while len(frames) < 30:
-                msg = pb.ServerMessage.FromString(ws.recv(timeout=10))
+                msg = pb.ServerMessage.FromString(ws.recv(timeout=10, decode=False))
                 if msg.WhichOneof("kind") == "frame":
                     frames.append(msg.frame)
         assert frames[-1].sim_time_s > frames[0].sim_time_s
@@ -89,8 +99,14 @@ def test_up_serves_the_stack_behind_one_origin_and_stops_clean(tmp_path: Path, r
 
 
 def _run_up(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "neckhead.cli", "up", *args], env=env, cwd=ROOT, text=True,
-                          capture_output=True, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "neckhead.cli", "up", *args],
+        env=env,
+        cwd=ROOT,
+        text=True,
+        capture_output=True,
+        timeout=60,
+    )
 
 
 def test_bad_input_is_one_error_line_before_anything_starts(tmp_path: Path, registry: Path) -> None:
@@ -100,12 +116,21 @@ def test_bad_input_is_one_error_line_before_anything_starts(tmp_path: Path, regi
         taken = busy.getsockname()[1]
         cases = {
             "port in use": (_up_args(tmp_path, registry, taken), clean_env(), f"127.0.0.1:{taken} is in use"),
-            "broker down": (_up_args(tmp_path, registry, free_port()),
-                            clean_env(NECKHEAD_BROKER_URL=f"redis://127.0.0.1:{free_port()}/0"), "no Redis answers"),
-            "--broker down": ([*_up_args(tmp_path, registry, free_port()), "--broker",
-                               f"redis://127.0.0.1:{free_port()}/0"], clean_env(), "--broker: no Redis answers"),
-            "no nginx": (_up_args(tmp_path, registry, free_port()), clean_env(NECKHEAD_NGINX=str(tmp_path / "nope")),
-                         "nginx-light"),
+            "broker down": (
+                _up_args(tmp_path, registry, free_port()),
+                clean_env(NECKHEAD_BROKER_URL=f"redis://127.0.0.1:{free_port()}/0"),
+                "no Redis answers",
+            ),
+            "--broker down": (
+                [*_up_args(tmp_path, registry, free_port()), "--broker", f"redis://127.0.0.1:{free_port()}/0"],
+                clean_env(),
+                "--broker: no Redis answers",
+            ),
+            "no nginx": (
+                _up_args(tmp_path, registry, free_port()),
+                clean_env(NECKHEAD_NGINX=str(tmp_path / "nope")),
+                "nginx-light",
+            ),
         }
         for label, (args, env, expected) in cases.items():
             t = time.monotonic()

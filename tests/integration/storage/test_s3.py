@@ -34,8 +34,9 @@ class MotoServer:
         if authenticate:
             env["INITIAL_NO_AUTH_ACTION_COUNT"] = "0"  # every request checked against moto's IAM (no users: denied)
         self.log = (workdir / f"moto-{self.port}.log").open("wb")
-        self.proc = subprocess.Popen([str(MOTO), "-H", "127.0.0.1", "-p", str(self.port)], env=env,
-                                     stdout=self.log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen(
+            [str(MOTO), "-H", "127.0.0.1", "-p", str(self.port)], env=env, stdout=self.log, stderr=subprocess.STDOUT
+        )
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
             with socket.socket() as s:
@@ -58,8 +59,13 @@ class MotoServer:
 
 
 def _aws_env(url: str, key: str = "testing") -> dict[str, str]:
-    return {"AWS_ACCESS_KEY_ID": key, "AWS_SECRET_ACCESS_KEY": key, "AWS_DEFAULT_REGION": "us-east-1",
-            "AWS_ENDPOINT_URL_S3": url, "AWS_EC2_METADATA_DISABLED": "true"}
+    return {
+        "AWS_ACCESS_KEY_ID": key,
+        "AWS_SECRET_ACCESS_KEY": key,
+        "AWS_DEFAULT_REGION": "us-east-1",
+        "AWS_ENDPOINT_URL_S3": url,
+        "AWS_EC2_METADATA_DISABLED": "true",
+    }
 
 
 @pytest.fixture(scope="module")
@@ -70,8 +76,13 @@ def s3(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, str]]:
     env = _aws_env(server.url)
     import boto3
 
-    boto3.client("s3", endpoint_url=server.url, region_name="us-east-1", aws_access_key_id="testing",
-                 aws_secret_access_key="testing").create_bucket(Bucket=BUCKET)
+    boto3.client(
+        "s3",
+        endpoint_url=server.url,
+        region_name="us-east-1",
+        aws_access_key_id="testing",
+        aws_secret_access_key="testing",
+    ).create_bucket(Bucket=BUCKET)
     yield env
     server.stop()
 
@@ -88,17 +99,19 @@ def aws(s3: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[st
     s3fs.S3FileSystem.clear_instance_cache()
 
 
-def _neckhead(args: list[str], env: dict[str, str], cwd: Path,
-              timeout: float = 300) -> subprocess.CompletedProcess[str]:
+def _neckhead(
+    args: list[str], env: dict[str, str], cwd: Path, timeout: float = 300
+) -> subprocess.CompletedProcess[str]:
     full = {**os.environ, "NECKHEAD_ENV": "test", "NECKHEAD_EMBEDDED_DIR": str(cwd / "embedded"), **env}
     full.pop("NECKHEAD_BROKER_URL", None)
-    return subprocess.run([str(NECKHEAD), *args], capture_output=True, text=True, timeout=timeout, cwd=cwd,
-                          env=full, check=False)
+    return subprocess.run(
+        [str(NECKHEAD), *args], capture_output=True, text=True, timeout=timeout, cwd=cwd, env=full, check=False
+    )
 
 
 def _files(fs: object, root: str) -> dict[str, bytes]:
     paths = fs.find(root)  # type: ignore[attr-defined]
-    return {p[len(root.rstrip("/")) + 1:]: fs.cat_file(p) for p in paths}  # type: ignore[attr-defined]
+    return {p[len(root.rstrip("/")) + 1 :]: fs.cat_file(p) for p in paths}  # type: ignore[attr-defined]
 
 
 @pytest.fixture(scope="module")
@@ -107,14 +120,14 @@ def datasets(s3: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> di
     work = tmp_path_factory.mktemp("s3-datagen")
     local = work / "tiny"
     for out in (str(local), f"s3://{BUCKET}/datasets/tiny"):
-        proc = _neckhead(["datagen", "--grid", "tiny", "--out", out, "--broker", "embedded", "--workers", "1",
-                          "--quiet"], s3, work)
+        proc = _neckhead(
+            ["datagen", "--grid", "tiny", "--out", out, "--broker", "embedded", "--workers", "1", "--quiet"], s3, work
+        )
         assert proc.returncode == 0, proc.stderr[-3000:]
     return {"local": str(local), "s3": f"s3://{BUCKET}/datasets/tiny"}
 
 
-def test_a_tiny_dataset_on_s3_is_byte_identical_to_the_local_one(datasets: dict[str, str],
-                                                                  aws: dict[str, str]) -> None:
+def test_a_tiny_dataset_on_s3_is_byte_identical_to_the_local_one(datasets: dict[str, str], aws: dict[str, str]) -> None:
     import fsspec
 
     local_fs, local_root = fsspec.core.url_to_fs(datasets["local"])
@@ -134,10 +147,8 @@ def test_a_tiny_dataset_on_s3_is_byte_identical_to_the_local_one(datasets: dict[
     assert remote["manifest.json"] == local["manifest.json"]
 
 
-def test_status_and_verify_read_the_dataset_on_s3(datasets: dict[str, str], s3: dict[str, str],
-                                                  tmp_path: Path) -> None:
-    proc = _neckhead(["datagen", "status", datasets["s3"], "--verify", "--json", "--broker", "embedded"], s3,
-                     tmp_path)
+def test_status_and_verify_read_the_dataset_on_s3(datasets: dict[str, str], s3: dict[str, str], tmp_path: Path) -> None:
+    proc = _neckhead(["datagen", "status", datasets["s3"], "--verify", "--json", "--broker", "embedded"], s3, tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     status = json.loads(proc.stdout)
     assert status["shards_committed"] == status["shards"] == 11 and not status.get("verify_problems")
@@ -148,8 +159,7 @@ def test_training_reads_its_dataset_from_s3(datasets: dict[str, str], aws: dict[
     from neckhead.trainer.config import preset_config
     from neckhead.trainer.run import train_run
 
-    cfg = preset_config("shallow", "fast", hidden=(16, 16), pairs_per_epoch=2048, batch_size=256,
-                        finetune_max_epochs=2)
+    cfg = preset_config("shallow", "fast", hidden=(16, 16), pairs_per_epoch=2048, batch_size=256, finetune_max_epochs=2)
     run = tmp_path / "run"
     train_run(datasets["s3"], run, cfg, progress=False)
     card = read_card(run / "model.json")
@@ -161,12 +171,17 @@ def test_training_reads_its_dataset_from_s3(datasets: dict[str, str], aws: dict[
     assert (run / "model.onnx").read_bytes() == (local_run / "model.onnx").read_bytes()
 
 
-def test_a_missing_bucket_is_one_clear_error_before_any_work_is_queued(s3: dict[str, str], aws: dict[str, str],
-                                                                       tmp_path: Path) -> None:
+def test_a_missing_bucket_is_one_clear_error_before_any_work_is_queued(
+    s3: dict[str, str], aws: dict[str, str], tmp_path: Path
+) -> None:
     import s3fs
 
-    proc = _neckhead(["datagen", "--grid", "tiny", "--out", "s3://no-such-bucket/tiny", "--broker", "embedded",
-                      "--workers", "0"], s3, tmp_path, timeout=60)
+    proc = _neckhead(
+        ["datagen", "--grid", "tiny", "--out", "s3://no-such-bucket/tiny", "--broker", "embedded", "--workers", "0"],
+        s3,
+        tmp_path,
+        timeout=60,
+    )
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert lines[-1].startswith("neckhead: error: ") and "'no-such-bucket' does not exist" in lines[-1]
@@ -179,8 +194,12 @@ def test_a_missing_bucket_is_one_clear_error_before_any_work_is_queued(s3: dict[
 def test_bad_credentials_are_one_clear_error(tmp_path: Path) -> None:
     server = MotoServer(tmp_path, authenticate=True)
     try:
-        proc = _neckhead(["datagen", "--grid", "tiny", "--out", f"s3://{BUCKET}/tiny", "--broker", "embedded",
-                          "--workers", "0"], _aws_env(server.url, key="AKIAWRONGWRONGWRONG1"), tmp_path, timeout=60)
+        proc = _neckhead(
+            ["datagen", "--grid", "tiny", "--out", f"s3://{BUCKET}/tiny", "--broker", "embedded", "--workers", "0"],
+            _aws_env(server.url, key="AKIAWRONGWRONGWRONG1"),
+            tmp_path,
+            timeout=60,
+        )
     finally:
         server.stop()
     assert proc.returncode == 2, proc.stderr

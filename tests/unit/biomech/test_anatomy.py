@@ -43,10 +43,23 @@ def test_left_twin_mirrors_right_muscle(anatomy: Anatomy) -> None:
         assert right.name.endswith("_r") and left.name == right.name[:-2] + "_l"
         assert [p.body for p in left.path] == [p.body for p in right.path]
         assert [p.pos_m for p in left.path] == [(x, -y, z) for x, y, z in (p.pos_m for p in right.path)]
-        assert (left.label, left.layer, left.max_force_n, left.optimal_fiber_length_m,
-                left.tendon_slack_length_m, left.source, left.level) == (
-            right.label, right.layer, right.max_force_n, right.optimal_fiber_length_m,
-            right.tendon_slack_length_m, right.source, right.level)
+        assert (
+            left.label,
+            left.layer,
+            left.max_force_n,
+            left.optimal_fiber_length_m,
+            left.tendon_slack_length_m,
+            left.source,
+            left.level,
+        ) == (
+            right.label,
+            right.layer,
+            right.max_force_n,
+            right.optimal_fiber_length_m,
+            right.tendon_slack_length_m,
+            right.source,
+            right.level,
+        )
 
 
 def test_right_muscles_lie_on_the_right_side(anatomy: Anatomy) -> None:
@@ -96,9 +109,11 @@ def _replace_muscle_source(a: Anatomy) -> Anatomy:
     return dataclasses.replace(a, muscles=(*a.muscles[:-1], last))
 
 
-@pytest.mark.parametrize("change", [_replace_muscle_force, _replace_joint_stiffness, _replace_body_mass,
-                                    _replace_head_range, _replace_muscle_source],
-                         ids=lambda f: f.__name__.removeprefix("_replace_"))
+@pytest.mark.parametrize(
+    "change",
+    [_replace_muscle_force, _replace_joint_stiffness, _replace_body_mass, _replace_head_range, _replace_muscle_source],
+    ids=lambda f: f.__name__.removeprefix("_replace_"),
+)
 def test_digest_changes_when_a_value_changes(anatomy: Anatomy, change: Callable[[Anatomy], Anatomy]) -> None:
     assert change(anatomy).digest() != anatomy.digest()
 
@@ -159,23 +174,28 @@ def _swapped_muscle_rows(t: dict[str, Any]) -> None:
     t["muscle"][0], t["muscle"][1] = t["muscle"][1], t["muscle"][0]
 
 
-@pytest.mark.parametrize(("corrupt", "named"), [
-    (_drop_muscle_field, "max_force_n"),
-    (_drop_body_field, "mass_kg"),
-    (_bad_layer, "layer"),
-    (_left_side_point, "y > 0"),
-    (_short_insertion_vector, "insertion"),
-    (_text_com_vector, "com_m"),
-    (_nan_coordinate, "origin"),
-    (_text_stiffness, "stiffness_nm_per_rad"),
-    (_text_ik_fraction, "ik_fraction"),
-    (_zero_force, "max_force_n"),
-    (_fractions_off, "ik_fraction.yaw"),
-    (_unknown_muscle_body, "c9"),
-    (_swapped_muscle_rows, "names.MUSCLES"),
-], ids=lambda v: v.__name__.lstrip("_") if callable(v) else None)
+@pytest.mark.parametrize(
+    ("corrupt", "named"),
+    [
+        (_drop_muscle_field, "max_force_n"),
+        (_drop_body_field, "mass_kg"),
+        (_bad_layer, "layer"),
+        (_left_side_point, "y > 0"),
+        (_short_insertion_vector, "insertion"),
+        (_text_com_vector, "com_m"),
+        (_nan_coordinate, "origin"),
+        (_text_stiffness, "stiffness_nm_per_rad"),
+        (_text_ik_fraction, "ik_fraction"),
+        (_zero_force, "max_force_n"),
+        (_fractions_off, "ik_fraction.yaw"),
+        (_unknown_muscle_body, "c9"),
+        (_swapped_muscle_rows, "names.MUSCLES"),
+    ],
+    ids=lambda v: v.__name__.lstrip("_") if callable(v) else None,
+)
 def test_malformed_table_raises_anatomy_error_naming_the_field(
-        raw_table: dict[str, Any], corrupt: Callable[[dict[str, Any]], None], named: str) -> None:
+    raw_table: dict[str, Any], corrupt: Callable[[dict[str, Any]], None], named: str
+) -> None:
     corrupt(raw_table)
     with pytest.raises(AnatomyError, match=re.escape(named)):
         parse_anatomy(raw_table)

@@ -109,7 +109,8 @@ def test_angle_between_a_direction_and_itself_is_zero(v: np.ndarray, scale: floa
 def test_angle_between_two_level_directions_is_their_yaw_difference(yaw_a: float, yaw_b: float) -> None:
     expected = abs(math.remainder(yaw_a - yaw_b, 2 * math.pi))
     assert frames.angle_between(frames.direction(yaw_a, 0.0), frames.direction(yaw_b, 0.0)) == pytest.approx(
-        expected, abs=1e-9)
+        expected, abs=1e-9
+    )
 
 
 @PROPERTY
@@ -164,14 +165,12 @@ def test_positive_base_pitch_tips_the_top_forward_and_positive_roll_raises_the_l
 @PROPERTY
 @given(VECTORS, arrays(np.float64, 5, elements=TILT), arrays(np.float64, 5, elements=TILT))
 def test_world_to_base_then_base_to_world_is_the_identity(v: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> None:
-    np.testing.assert_allclose(frames.base_to_world(frames.world_to_base(v, pitch, roll), pitch, roll), v,
-                               atol=1e-12)
+    np.testing.assert_allclose(frames.base_to_world(frames.world_to_base(v, pitch, roll), pitch, roll), v, atol=1e-12)
 
 
 @PROPERTY
 @given(VECTORS, arrays(np.float64, 5, elements=TILT), arrays(np.float64, 5, elements=TILT))
-def test_world_to_base_applies_the_transposed_base_rotation(v: np.ndarray, pitch: np.ndarray,
-                                                            roll: np.ndarray) -> None:
+def test_world_to_base_applies_the_transposed_base_rotation(v: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> None:
     expected = np.einsum("kji,kj->ki", frames.base_rotations(pitch, roll), v)
     np.testing.assert_allclose(frames.world_to_base(v, pitch, roll), expected, atol=1e-12)
 

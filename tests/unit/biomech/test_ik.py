@@ -49,8 +49,9 @@ def split_ik(anatomy: Anatomy) -> SplitIK:
 def test_head_quat_yaw_turns_forward_axis_left_and_pitch_turns_it_up() -> None:
     for yaw_deg, pitch_deg in ((30.0, 0.0), (0.0, 30.0), (-40.0, -20.0)):
         forward = np.zeros(3)
-        mujoco.mju_rotVecQuat(forward, np.array([1.0, 0.0, 0.0]), head_quat(math.radians(yaw_deg),
-                                                                            math.radians(pitch_deg)))
+        mujoco.mju_rotVecQuat(
+            forward, np.array([1.0, 0.0, 0.0]), head_quat(math.radians(yaw_deg), math.radians(pitch_deg))
+        )
         yaw, pitch = direction_angles(forward)
         assert (math.degrees(yaw), math.degrees(pitch)) == pytest.approx((yaw_deg, pitch_deg), abs=1e-9)
 
@@ -68,7 +69,7 @@ def test_split_ik_reproduces_head_orientation_over_the_range(split_ik: SplitIK, 
         for pitch_deg in GRID_PITCH_DEG:
             yaw, pitch = math.radians(yaw_deg), math.radians(pitch_deg)
             for adr, quat in zip(level_qadr, split_ik.solve(yaw, pitch), strict=True):
-                data.qpos[adr:adr + 4] = quat
+                data.qpos[adr : adr + 4] = quat
             mujoco.mj_kinematics(mj, data)
             error = _rotation_angle(_relative_to_base(neck72, data), head_quat(yaw, pitch))
             worst = max(worst, error)
@@ -84,8 +85,9 @@ def test_split_ik_poses_stay_inside_the_joint_cones(split_ik: SplitIK) -> None:
 
 
 @pytest.mark.parametrize(("yaw_deg", "pitch_deg"), [(60.0, 0.0), (0.0, 50.0), (0.0, -50.0), (-50.0, 50.0)])
-def test_split_ik_distributes_the_rotation_over_every_level(split_ik: SplitIK, yaw_deg: float,
-                                                            pitch_deg: float) -> None:
+def test_split_ik_distributes_the_rotation_over_every_level(
+    split_ik: SplitIK, yaw_deg: float, pitch_deg: float
+) -> None:
     yaw, pitch = math.radians(yaw_deg), math.radians(pitch_deg)
     total = _rotation_angle(np.array([1.0, 0.0, 0.0, 0.0]), head_quat(yaw, pitch))
     shares = _level_angles(split_ik.solve(yaw, pitch)) / total
@@ -98,11 +100,21 @@ def test_c1_c2_takes_the_largest_share_of_yaw(split_ik: SplitIK) -> None:
     assert names.LEVELS[int(np.argmax(angles))] == "c1_c2"
 
 
-@pytest.mark.parametrize(("yaw_deg", "pitch_deg"), [
-    (71.0, 0.0), (-71.0, 0.0), (0.0, 61.0), (0.0, -61.0), (math.nan, 0.0), (0.0, math.nan), (math.inf, 0.0),
-])
-def test_split_ik_rejects_out_of_range_or_non_finite_angles(split_ik: SplitIK, yaw_deg: float,
-                                                            pitch_deg: float) -> None:
+@pytest.mark.parametrize(
+    ("yaw_deg", "pitch_deg"),
+    [
+        (71.0, 0.0),
+        (-71.0, 0.0),
+        (0.0, 61.0),
+        (0.0, -61.0),
+        (math.nan, 0.0),
+        (0.0, math.nan),
+        (math.inf, 0.0),
+    ],
+)
+def test_split_ik_rejects_out_of_range_or_non_finite_angles(
+    split_ik: SplitIK, yaw_deg: float, pitch_deg: float
+) -> None:
     with pytest.raises(PoseRangeError):
         split_ik.solve(math.radians(yaw_deg), math.radians(pitch_deg))
 
@@ -155,8 +167,9 @@ def test_numeric_ik_reaches_a_small_target_on_every_registered_model(registered_
 
 
 @pytest.mark.parametrize(("yaw_deg", "pitch_deg"), [(8.0, 0.0), (0.0, 8.0)])
-def test_numeric_ik_yaw_and_pitch_are_the_world_angles_at_level_shoulders(registered_model: NeckModel,
-                                                                         yaw_deg: float, pitch_deg: float) -> None:
+def test_numeric_ik_yaw_and_pitch_are_the_world_angles_at_level_shoulders(
+    registered_model: NeckModel, yaw_deg: float, pitch_deg: float
+) -> None:
     """Positive yaw turns the head's forward axis left about the vertical, positive pitch raises it."""
     data = mujoco.MjData(registered_model.mj)
     data.qpos[:] = NumericIK(registered_model).solve(math.radians(yaw_deg), math.radians(pitch_deg))
@@ -168,7 +181,8 @@ def test_numeric_ik_yaw_and_pitch_are_the_world_angles_at_level_shoulders(regist
 
 
 @pytest.mark.parametrize(("yaw_deg", "pitch_deg"), [(math.nan, 0.0), (0.0, math.inf), (80.0, 0.0)])
-def test_numeric_ik_rejects_unreachable_or_non_finite_targets(neck6d: NeckModel, yaw_deg: float,
-                                                              pitch_deg: float) -> None:
+def test_numeric_ik_rejects_unreachable_or_non_finite_targets(
+    neck6d: NeckModel, yaw_deg: float, pitch_deg: float
+) -> None:
     with pytest.raises(PoseRangeError):
         NumericIK(neck6d).solve(math.radians(yaw_deg), math.radians(pitch_deg))

@@ -71,7 +71,7 @@ def test_length_ranges_contain_neutral_and_extreme_head_poses(anatomy: Anatomy, 
         for pitch_deg in (-hr.pitch_down_deg, 0.0, hr.pitch_up_deg):
             quats = split_head_rotation(anatomy, math.radians(yaw_deg), math.radians(pitch_deg))
             for adr, quat in zip(level_qadr, quats, strict=True):
-                data.qpos[adr:adr + 4] = quat
+                data.qpos[adr : adr + 4] = quat
             mujoco.mj_kinematics(mj, data)
             mujoco.mj_tendon(mj, data)
             lengths = data.ten_length[tendons]

@@ -83,18 +83,17 @@ def test_coupling_matrix_maps_independent_to_all_neck_dofs(neck6d: NeckModel) ->
     assert np.linalg.matrix_rank(mat) == 6
 
 
-@pytest.mark.parametrize(("head", "base", "missing"), [("cranium", "thorax", "cranium"),
-                                                       ("skull", "pelvis", "pelvis")])
-def test_unknown_body_in_exported_neck72_raises_listing_bodies(neck72_file: Path, head: str, base: str,
-                                                               missing: str) -> None:
+@pytest.mark.parametrize(("head", "base", "missing"), [("cranium", "thorax", "cranium"), ("skull", "pelvis", "pelvis")])
+def test_unknown_body_in_exported_neck72_raises_listing_bodies(
+    neck72_file: Path, head: str, base: str, missing: str
+) -> None:
     with pytest.raises(ModelError, match=missing) as err:
         load_mjcf(neck72_file, head, base)
     assert "c7" in str(err.value) and "skull" in str(err.value)
 
 
 @pytest.mark.parametrize(("head", "base", "missing"), [("head", "spine", "head"), ("skull", "torso", "torso")])
-def test_unknown_body_in_neck6d_raises_listing_bodies(neck6d: NeckModel, head: str, base: str,
-                                                      missing: str) -> None:
+def test_unknown_body_in_neck6d_raises_listing_bodies(neck6d: NeckModel, head: str, base: str, missing: str) -> None:
     with pytest.raises(ModelError, match=missing) as err:
         load_mjcf(neck6d_path(), head, base)
     assert "cerv7" in str(err.value) and "skull" in str(err.value)

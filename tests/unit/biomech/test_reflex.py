@@ -34,14 +34,19 @@ def solved(neck72: NeckModel) -> dict[tuple[float, float], StaticsResult]:
 
 
 @pytest.fixture(scope="module")
-def reflex_holds(neck72: NeckModel, solved: dict[tuple[float, float], StaticsResult],
-                 ) -> dict[tuple[float, float], HoldResult]:
-    return {p: hold_pose(neck72, res.qpos, res.activations, duration_s=HOLD_S, kick_qvel=_kick(neck72),
-                         reflex=StretchReflex(neck72)) for p, res in solved.items()}
+def reflex_holds(
+    neck72: NeckModel,
+    solved: dict[tuple[float, float], StaticsResult],
+) -> dict[tuple[float, float], HoldResult]:
+    return {
+        p: hold_pose(
+            neck72, res.qpos, res.activations, duration_s=HOLD_S, kick_qvel=_kick(neck72), reflex=StretchReflex(neck72)
+        )
+        for p, res in solved.items()
+    }
 
 
-@pytest.mark.parametrize(("kp", "kd"), [(-1.0, 2.0), (50.0, -0.1), (math.nan, 2.0), (50.0, math.nan),
-                                        (math.inf, 2.0)])
+@pytest.mark.parametrize(("kp", "kd"), [(-1.0, 2.0), (50.0, -0.1), (math.nan, 2.0), (50.0, math.nan), (math.inf, 2.0)])
 def test_gains_reject_negative_or_non_finite_values(kp: float, kd: float) -> None:
     with pytest.raises(ValueError, match="gains"):
         ReflexGains(kp=kp, kd=kd)
@@ -63,7 +68,8 @@ def _data_at(model: NeckModel, res: StaticsResult, qvel: np.ndarray | None = Non
 
 
 def test_control_at_the_setpoint_at_rest_is_the_voluntary_activation(
-        neck72: NeckModel, solved: dict[tuple[float, float], StaticsResult]) -> None:
+    neck72: NeckModel, solved: dict[tuple[float, float], StaticsResult]
+) -> None:
     res = solved[(30.0, 20.0)]
     data = _data_at(neck72, res)
     reflex = StretchReflex(neck72)
@@ -71,8 +77,9 @@ def test_control_at_the_setpoint_at_rest_is_the_voluntary_activation(
     np.testing.assert_allclose(reflex.control(data), res.activations, atol=1e-12)
 
 
-def test_control_is_clipped_to_zero_and_one(neck72: NeckModel,
-                                            solved: dict[tuple[float, float], StaticsResult]) -> None:
+def test_control_is_clipped_to_zero_and_one(
+    neck72: NeckModel, solved: dict[tuple[float, float], StaticsResult]
+) -> None:
     res = solved[(0.0, 0.0)]
     data = _data_at(neck72, res, qvel=10.0 * _kick(neck72))
     lengths = data.actuator_length[neck72.muscle_ids]
@@ -85,8 +92,9 @@ def test_control_is_clipped_to_zero_and_one(neck72: NeckModel,
     assert np.all(u[1::2] == 0.0)
 
 
-def test_apply_writes_the_control_into_the_muscle_ctrl(neck72: NeckModel,
-                                                      solved: dict[tuple[float, float], StaticsResult]) -> None:
+def test_apply_writes_the_control_into_the_muscle_ctrl(
+    neck72: NeckModel, solved: dict[tuple[float, float], StaticsResult]
+) -> None:
     res = solved[(-40.0, -30.0)]
     data = _data_at(neck72, res, qvel=_kick(neck72))
     reflex = StretchReflex(neck72)
@@ -96,19 +104,21 @@ def test_apply_writes_the_control_into_the_muscle_ctrl(neck72: NeckModel,
 
 
 @pytest.mark.parametrize("pose_deg", HELD_POSES_DEG, ids=str)
-def test_reflex_holds_a_kicked_pose_within_one_degree(reflex_holds: dict[tuple[float, float], HoldResult],
-                                                      pose_deg: tuple[float, float]) -> None:
+def test_reflex_holds_a_kicked_pose_within_one_degree(
+    reflex_holds: dict[tuple[float, float], HoldResult], pose_deg: tuple[float, float]
+) -> None:
     held = reflex_holds[pose_deg]
     assert not held.diverged
     assert held.final_drift_deg < 1.0
 
 
 def test_open_loop_kicked_pose_drifts_more_than_with_the_reflex(
-        neck72: NeckModel, solved: dict[tuple[float, float], StaticsResult],
-        reflex_holds: dict[tuple[float, float], HoldResult]) -> None:
+    neck72: NeckModel,
+    solved: dict[tuple[float, float], StaticsResult],
+    reflex_holds: dict[tuple[float, float], HoldResult],
+) -> None:
     pose = (30.0, 20.0)
     res = solved[pose]
-    open_loop = hold_pose(neck72, res.qpos, res.activations, duration_s=HOLD_S, kick_qvel=_kick(neck72),
-                          reflex=None)
+    open_loop = hold_pose(neck72, res.qpos, res.activations, duration_s=HOLD_S, kick_qvel=_kick(neck72), reflex=None)
     assert open_loop.final_drift_deg > 1.0
     assert open_loop.final_drift_deg > 10.0 * reflex_holds[pose].final_drift_deg

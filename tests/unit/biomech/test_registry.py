@@ -46,8 +46,9 @@ def test_unknown_registered_name_raises_listing_the_registry() -> None:
     assert all(name in str(err.value) for name in REGISTRY)
 
 
-def test_core_settings_read_the_neck6d_path_from_the_environment(tmp_path: Path,
-                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+def test_core_settings_read_the_neck6d_path_from_the_environment(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     assert CoreSettings.from_env({"NECKHEAD_NECK6D_MJCF": str(tmp_path / "n.xml")}).neck6d_mjcf == tmp_path / "n.xml"
     assert CoreSettings.from_env({}).neck6d_mjcf is None
     assert CoreSettings.from_env({"NECKHEAD_NECK6D_MJCF": ""}).neck6d_mjcf is None

@@ -43,8 +43,9 @@ def _lp_feasible(prob: StaticProblem) -> bool:
     return bool(res.status == 0)
 
 
-def _solve_all(model: NeckModel, poses: list[tuple[float, ...]],
-               settings: StaticsSettings | None = None) -> list[StaticsResult]:
+def _solve_all(
+    model: NeckModel, poses: list[tuple[float, ...]], settings: StaticsSettings | None = None
+) -> list[StaticsResult]:
     opt = StaticOptimizer(model, settings)
     return [opt.solve_pose(*pose) for pose in poses]
 
@@ -71,15 +72,17 @@ def test_settings_reject_non_positive_tolerances(field: str) -> None:
         StaticsSettings(**bad)
 
 
-def test_problem_has_one_row_per_neck_dof_and_one_column_per_muscle(optimizer: StaticOptimizer,
-                                                                   neck72: NeckModel) -> None:
+def test_problem_has_one_row_per_neck_dof_and_one_column_per_muscle(
+    optimizer: StaticOptimizer, neck72: NeckModel
+) -> None:
     prob = optimizer.problem(neck72.mj.qpos0)
     assert prob.E.shape == (24, 72)
     assert prob.r.shape == (24,)
 
 
-def test_lp_feasible_random_poses_balance_within_tolerance(optimizer: StaticOptimizer,
-                                                           random_results: list[StaticsResult]) -> None:
+def test_lp_feasible_random_poses_balance_within_tolerance(
+    optimizer: StaticOptimizer, random_results: list[StaticsResult]
+) -> None:
     lp_feasible = 0
     for pose, res in zip(RANDOM_POSES, random_results, strict=True):
         if _lp_feasible(optimizer.problem(res.qpos, pose[2], pose[3])):
@@ -100,8 +103,9 @@ def test_neutral_pose_needs_muscle_activity(optimizer: StaticOptimizer) -> None:
 
 
 @pytest.mark.parametrize(("yaw_deg", "pitch_deg"), [(8.0, 0.0), (0.0, 8.0), (-6.0, 4.0)])
-def test_world_head_angles_equal_requested_angles_at_level_shoulders(registered_model: NeckModel, yaw_deg: float,
-                                                                     pitch_deg: float) -> None:
+def test_world_head_angles_equal_requested_angles_at_level_shoulders(
+    registered_model: NeckModel, yaw_deg: float, pitch_deg: float
+) -> None:
     """Yaw turns the head left about the vertical, pitch raises it: at level shoulders in the world too."""
     res = StaticOptimizer(registered_model).solve_pose(math.radians(yaw_deg), math.radians(pitch_deg))
     world = (math.degrees(res.head_yaw_world_rad), math.degrees(res.head_pitch_world_rad))
@@ -119,8 +123,9 @@ def test_pose_beyond_muscle_capacity_is_flagged_infeasible(neck72: NeckModel) ->
     assert np.all((res.activations >= 0.0) & (res.activations <= 1.0))
 
 
-def test_fresh_optimizers_give_bitwise_identical_activations(neck72: NeckModel,
-                                                             random_results: list[StaticsResult]) -> None:
+def test_fresh_optimizers_give_bitwise_identical_activations(
+    neck72: NeckModel, random_results: list[StaticsResult]
+) -> None:
     again = _solve_all(neck72, RANDOM_POSES)
     for first, second in zip(random_results, again, strict=True):
         assert np.array_equal(first.activations, second.activations)
@@ -137,8 +142,9 @@ def test_solvers_agree_with_daqp(neck72: NeckModel, solver: Solver) -> None:
 
 
 @pytest.mark.parametrize(("yaw_deg", "pitch_deg"), SMALL_POSES_DEG)
-def test_neck6d_small_poses_are_feasible_at_level_shoulders(neck6d: NeckModel, yaw_deg: float,
-                                                            pitch_deg: float) -> None:
+def test_neck6d_small_poses_are_feasible_at_level_shoulders(
+    neck6d: NeckModel, yaw_deg: float, pitch_deg: float
+) -> None:
     res = StaticOptimizer(neck6d).solve_pose(math.radians(yaw_deg), math.radians(pitch_deg))
     assert res.feasible
     assert res.residual_nm <= TOL_NM
@@ -150,11 +156,19 @@ def test_neutral_pose_is_feasible_on_every_registered_model(registered_model: Ne
     assert res.activations.shape == (registered_model.n_muscles,)
 
 
-@pytest.mark.parametrize(("shoulder_pitch", "shoulder_roll"), [
-    (math.nan, 0.0), (0.0, math.nan), (math.inf, 0.0), (math.radians(46.0), 0.0), (0.0, math.radians(-46.0)),
-])
-def test_bad_shoulder_angles_raise_pose_range_error(optimizer: StaticOptimizer, shoulder_pitch: float,
-                                                    shoulder_roll: float) -> None:
+@pytest.mark.parametrize(
+    ("shoulder_pitch", "shoulder_roll"),
+    [
+        (math.nan, 0.0),
+        (0.0, math.nan),
+        (math.inf, 0.0),
+        (math.radians(46.0), 0.0),
+        (0.0, math.radians(-46.0)),
+    ],
+)
+def test_bad_shoulder_angles_raise_pose_range_error(
+    optimizer: StaticOptimizer, shoulder_pitch: float, shoulder_roll: float
+) -> None:
     with pytest.raises(PoseRangeError):
         optimizer.solve_pose(0.0, 0.0, shoulder_pitch, shoulder_roll)
 
@@ -164,8 +178,10 @@ def test_out_of_range_head_angle_raises_pose_range_error(optimizer: StaticOptimi
         optimizer.solve_pose(math.radians(75.0), 0.0)
 
 
-def _forward_at_solution(model: NeckModel, pose_deg: tuple[float, float, float, float],
-                         ) -> tuple[mujoco.MjData, StaticProblem, StaticsResult]:
+def _forward_at_solution(
+    model: NeckModel,
+    pose_deg: tuple[float, float, float, float],
+) -> tuple[mujoco.MjData, StaticProblem, StaticsResult]:
     opt = StaticOptimizer(model)
     yaw, pitch, sp, sr = (math.radians(v) for v in pose_deg)
     res = opt.solve_pose(yaw, pitch, sp, sr)
@@ -195,24 +211,30 @@ def test_solved_pose_has_no_neck_acceleration(neck72: NeckModel, pose_deg: tuple
     assert np.max(np.abs(data.qacc[neck72.neck_dofs])) < 1e-6
 
 
-def _max_pure_torque(E: np.ndarray, level_idx: int, axis: int, sign: float, columns: list[int],
-                     zero_rows: list[int]) -> float:
+def _max_pure_torque(
+    E: np.ndarray, level_idx: int, axis: int, sign: float, columns: list[int], zero_rows: list[int]
+) -> float:
     """Largest sign*torque about (level, axis) with 0 <= a <= 1 on `columns`, zero torque on `zero_rows`."""
     row = 3 * level_idx + axis
     sub = E[:, columns]
-    res = linprog(-sign * sub[row], A_eq=sub[zero_rows] if zero_rows else None,
-                  b_eq=np.zeros(len(zero_rows)) if zero_rows else None, bounds=(0.0, 1.0), method="highs")
+    res = linprog(
+        -sign * sub[row],
+        A_eq=sub[zero_rows] if zero_rows else None,
+        b_eq=np.zeros(len(zero_rows)) if zero_rows else None,
+        bounds=(0.0, 1.0),
+        method="highs",
+    )
     return float(-res.fun) if res.status == 0 else 0.0
 
 
 def _signed_axes() -> list[tuple[int, str, int, float]]:
-    return [(k, level, axis, sign) for k, level in enumerate(names.LEVELS) for axis in range(3)
-            for sign in (1.0, -1.0)]
+    return [(k, level, axis, sign) for k, level in enumerate(names.LEVELS) for axis in range(3) for sign in (1.0, -1.0)]
 
 
 @pytest.mark.parametrize(("yaw_deg", "pitch_deg"), ANTAGONIST_POSES_DEG)
 def test_every_level_can_be_driven_about_each_axis_without_moving_the_levels_below(
-        optimizer: StaticOptimizer, yaw_deg: float, pitch_deg: float) -> None:
+    optimizer: StaticOptimizer, yaw_deg: float, pitch_deg: float
+) -> None:
     """Block-triangular controllability: for each level and signed axis, some 0 <= a <= 1 gives a pure
     torque > MIN_PURE_TORQUE_NM about that axis (the level's two other axes at zero) and zero torque at
     every level below; the levels above are free (their own muscles balance them).
@@ -229,7 +251,8 @@ def test_every_level_can_be_driven_about_each_axis_without_moving_the_levels_bel
 
 
 def test_every_level_has_its_own_antagonists_about_all_three_axes_at_neutral(
-        optimizer: StaticOptimizer, neck72: NeckModel) -> None:
+    optimizer: StaticOptimizer, neck72: NeckModel
+) -> None:
     """The table's design: the muscles that cross a level and no level below (its deep muscles, plus any
     that run on to the skull) can alone produce a pure torque about each signed axis of that level.
     """
@@ -249,8 +272,9 @@ TILTS_RAD = np.radians(np.array([(sp, sr) for sp in (-25.0, 0.0, 25.0) for sr in
 
 
 @pytest.mark.parametrize(("yaw_deg", "pitch_deg"), [(0.0, 0.0), (12.0, -8.0), (-15.0, 10.0)])
-def test_tilt_sweep_matches_solving_each_tilt_alone(registered_model: NeckModel, yaw_deg: float,
-                                                    pitch_deg: float) -> None:
+def test_tilt_sweep_matches_solving_each_tilt_alone(
+    registered_model: NeckModel, yaw_deg: float, pitch_deg: float
+) -> None:
     opt = StaticOptimizer(registered_model)
     sweep = opt.solve_tilt_sweep(math.radians(yaw_deg), math.radians(pitch_deg), TILTS_RAD)
     for i, (sp, sr) in enumerate(TILTS_RAD):

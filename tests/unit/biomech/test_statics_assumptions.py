@@ -13,8 +13,12 @@ EQUAL = StaticsSettings(passive_fibre_force=False, min_activation=0.01)
 
 
 def test_default_settings_keep_their_saved_form() -> None:
-    assert StaticsSettings().to_dict() == {"solver": "daqp", "feasibility_tol_nm": 1e-6, "infeasible_penalty": 1e6,
-                                           "warm_start": True}
+    assert StaticsSettings().to_dict() == {
+        "solver": "daqp",
+        "feasibility_tol_nm": 1e-6,
+        "infeasible_penalty": 1e6,
+        "warm_start": True,
+    }
     assert StaticsSettings(**StaticsSettings().to_dict()) == StaticsSettings()
     assert StaticsSettings(**EQUAL.to_dict()) == EQUAL
     assert EQUAL.to_dict()["min_activation"] == 0.01 and EQUAL.to_dict()["passive_fibre_force"] is False

@@ -39,15 +39,19 @@ def test_solve_json_gives_a_feasible_pose_with_72_activations(capsys: pytest.Cap
     assert len(out["activations"]) == 72
 
 
-@pytest.mark.parametrize("args, message", [
-    (["solve", "--yaw-deg", "95", "--pitch-deg", "0"], "outside the model's range"),
-    (["solve", "--yaw-deg", "0", "--pitch-deg", "-75"], "outside the model's range"),
-    (["solve", "--yaw-deg", "0", "--pitch-deg", "0", "--shoulder-roll-deg", "60"], "outside ±45"),
-    (["model", "info", "--mjcf", "/nonexistent/model.xml", "--head-body", "a", "--base-body", "b"], "not found"),
-    (["model", "info", "--mjcf", "/nonexistent/model.xml"], "needs --head-body and --base-body"),
-])
-def test_bad_input_exits_nonzero_with_a_clear_message(args: list[str], message: str,
-                                                      capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["solve", "--yaw-deg", "95", "--pitch-deg", "0"], "outside the model's range"),
+        (["solve", "--yaw-deg", "0", "--pitch-deg", "-75"], "outside the model's range"),
+        (["solve", "--yaw-deg", "0", "--pitch-deg", "0", "--shoulder-roll-deg", "60"], "outside ±45"),
+        (["model", "info", "--mjcf", "/nonexistent/model.xml", "--head-body", "a", "--base-body", "b"], "not found"),
+        (["model", "info", "--mjcf", "/nonexistent/model.xml"], "needs --head-body and --base-body"),
+    ],
+)
+def test_bad_input_exits_nonzero_with_a_clear_message(
+    args: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(args) == 2
     assert message in capsys.readouterr().err
 
@@ -60,8 +64,9 @@ def test_nan_angle_is_rejected_by_the_parser_in_one_line(capsys: pytest.CaptureF
 
 def test_export_with_unknown_body_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "byom.xml"
-    rc = main(["model", "export", str(out), "--mjcf", str(neck6d_path()), "--head-body", "nohead",
-               "--base-body", "spine"])
+    rc = main(
+        ["model", "export", str(out), "--mjcf", str(neck6d_path()), "--head-body", "nohead", "--base-body", "spine"]
+    )
     assert rc == 2
     assert "head body 'nohead' not found" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []

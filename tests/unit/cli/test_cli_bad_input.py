@@ -32,15 +32,42 @@ CASES = [
     # datagen
     case("datagen-without-grid", "datagen", "--out", "{tmp}/ds", needle="needs --grid and --out"),
     case("datagen-unknown-grid", "datagen", "--grid", "huge", "--out", "{tmp}/ds", needle="huge"),
-    case("datagen-negative-workers", "datagen", "--grid", "tiny", "--out", "{tmp}/ds", "--workers", "-1",
-         needle="--workers: must be at least 0"),
-    case("datagen-non-redis-broker", "datagen", "--grid", "tiny", "--out", "{tmp}/ds", "--broker", "amqp://h/0",
-         needle="redis://"),
+    case(
+        "datagen-negative-workers",
+        "datagen",
+        "--grid",
+        "tiny",
+        "--out",
+        "{tmp}/ds",
+        "--workers",
+        "-1",
+        needle="--workers: must be at least 0",
+    ),
+    case(
+        "datagen-non-redis-broker",
+        "datagen",
+        "--grid",
+        "tiny",
+        "--out",
+        "{tmp}/ds",
+        "--broker",
+        "amqp://h/0",
+        needle="redis://",
+    ),
     case("datagen-out-is-a-file", "datagen", "--grid", "tiny", "--out", "{file}", needle="not a directory"),
     case("datagen-out-holds-another-job", "datagen", "--grid", "tiny", "--out", D, needle="another job's data"),
     case("datagen-out-not-empty", "datagen", "--grid", "tiny", "--out", "{run}", needle="not empty"),
-    case("datagen-mjcf-without-bodies", "datagen", "--grid", "tiny", "--out", "{tmp}/ds", "--mjcf", "{file}",
-         needle="needs --head-body and --base-body"),
+    case(
+        "datagen-mjcf-without-bodies",
+        "datagen",
+        "--grid",
+        "tiny",
+        "--out",
+        "{tmp}/ds",
+        "--mjcf",
+        "{file}",
+        needle="needs --head-body and --base-body",
+    ),
     # datagen status / resume
     case("status-missing-dir", "datagen", "status", "{tmp}/nope", needle="not a neckhead dataset"),
     case("status-not-a-dataset", "datagen", "status", "{notdata}", needle="not a neckhead dataset"),
@@ -55,98 +82,411 @@ CASES = [
     case("worker-non-redis-broker", "worker", "--broker", "amqp://h/0", needle="redis://"),
     case("worker-check-non-redis-broker", "worker", "--check", "--broker", "http://h", needle="redis://"),
     # train
-    case("train-register-bad-name", "train", "--data", D, "--out", "{tmp}/r1", "--register", "{tmp}/reg",
-         "--name", "Bad!", needle="invalid model name 'Bad!'"),
-    case("train-default-name-checked-too", "train", "--data", D, "--out", "{tmp}/r1", "--register", "{file}",
-         needle="--register"),
-    case("train-name-without-register", "train", "--data", D, "--out", "{tmp}/r1", "--name", "sda1",
-         needle="needs --register"),
+    case(
+        "train-register-bad-name",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{tmp}/r1",
+        "--register",
+        "{tmp}/reg",
+        "--name",
+        "Bad!",
+        needle="invalid model name 'Bad!'",
+    ),
+    case(
+        "train-default-name-checked-too",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{tmp}/r1",
+        "--register",
+        "{file}",
+        needle="--register",
+    ),
+    case(
+        "train-name-without-register",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{tmp}/r1",
+        "--name",
+        "sda1",
+        needle="needs --register",
+    ),
     case("train-out-holds-a-run", "train", "--data", D, "--out", "{run}", needle="already holds a run"),
-    case("train-resume-of-nothing", "train", "--data", D, "--out", "{tmp}/r1", "--resume",
-         needle="does not exist or is empty"),
-    case("train-resume-without-checkpoint", "train", "--data", D, "--out", "{run}", "--resume",
-         needle="no checkpoint.pt"),
-    case("train-resume-with-another-batch-size", "train", "--data", D, "--out", "{oldrun}", "--resume",
-         "--batch-size", "128", needle="differs in: batch_size"),
-    case("train-resume-with-another-arch", "train", "--data", D, "--out", "{oldrun}", "--resume", "--arch", "mlp",
-         needle="differs in: arch"),
-    case("train-resume-on-another-dataset", "train", "--data", "{data2}", "--out", "{oldrun}", "--resume",
-         needle="differs in: dataset"),
-    case("train-data-not-a-dataset", "train", "--data", "{notdata}", "--out", "{tmp}/r1",
-         needle="--data: no manifest.json"),
+    case(
+        "train-resume-of-nothing",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{tmp}/r1",
+        "--resume",
+        needle="does not exist or is empty",
+    ),
+    case(
+        "train-resume-without-checkpoint", "train", "--data", D, "--out", "{run}", "--resume", needle="no checkpoint.pt"
+    ),
+    case(
+        "train-resume-with-another-batch-size",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{oldrun}",
+        "--resume",
+        "--batch-size",
+        "128",
+        needle="differs in: batch_size",
+    ),
+    case(
+        "train-resume-with-another-arch",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{oldrun}",
+        "--resume",
+        "--arch",
+        "mlp",
+        needle="differs in: arch",
+    ),
+    case(
+        "train-resume-on-another-dataset",
+        "train",
+        "--data",
+        "{data2}",
+        "--out",
+        "{oldrun}",
+        "--resume",
+        needle="differs in: dataset",
+    ),
+    case(
+        "train-data-not-a-dataset",
+        "train",
+        "--data",
+        "{notdata}",
+        "--out",
+        "{tmp}/r1",
+        needle="--data: no manifest.json",
+    ),
     case("train-data-missing", "train", "--data", "{tmp}/nope", "--out", "{tmp}/r1", needle="not a neckhead dataset"),
-    case("train-zero-batch", "train", "--data", D, "--out", "{tmp}/r1", "--batch-size", "0",
-         needle="--batch-size: must be at least 1"),
-    case("train-negative-time-cap", "train", "--data", D, "--out", "{tmp}/r1", "--time-cap-min", "-5",
-         needle="must be positive"),
+    case(
+        "train-zero-batch",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{tmp}/r1",
+        "--batch-size",
+        "0",
+        needle="--batch-size: must be at least 1",
+    ),
+    case(
+        "train-negative-time-cap",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{tmp}/r1",
+        "--time-cap-min",
+        "-5",
+        needle="must be positive",
+    ),
     case("train-out-is-a-file", "train", "--data", D, "--out", "{file}", needle="not a directory"),
-    case("train-aggregate-missing-mjcf", "train", "--data", D, "--out", "{tmp}/r1", "--aggregate", "1", "--mjcf",
-         "{tmp}/nope.xml", "--head-body", "a", "--base-body", "b", needle="MJCF file not found"),
+    case(
+        "train-aggregate-missing-mjcf",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{tmp}/r1",
+        "--aggregate",
+        "1",
+        "--mjcf",
+        "{tmp}/nope.xml",
+        "--head-body",
+        "a",
+        "--base-body",
+        "b",
+        needle="MJCF file not found",
+    ),
     case("train-unknown-arch", "train", "--data", D, "--out", "{tmp}/r1", "--arch", "cnn", needle="invalid choice"),
     # eval
-    case("eval-unknown-scenario", "eval", "--controller", "oracle", "--scenario", "no_such", "--out", "{tmp}/m.json",
-         needle="unknown scenario 'no_such'"),
-    case("eval-missing-model", "eval", "--controller", "{tmp}/nope", "--scenario", "tilt_back_25",
-         "--out", "{tmp}/m.json", needle="no ONNX model"),
-    case("eval-out-is-a-directory", "eval", "--controller", "oracle", "--scenario", "tilt_back_25",
-         "--out", "{outdir}", needle="is a directory"),
-    case("eval-out-in-a-missing-directory", "eval", "--controller", "oracle", "--scenario", "tilt_back_25",
-         "--out", "{tmp}/no/m.json", needle="output directory does not exist"),
-    case("eval-physics-step-too-long", "eval", "--controller", "oracle", "--scenario", "tilt_back_25",
-         "--out", "{tmp}/m.json", "--dt-s", "0.5", needle="physics_dt_s"),
-    case("eval-plot-is-out", "eval", "--controller", "oracle", "--scenario", "tilt_back_25",
-         "--out", "{tmp}/m.json", "--plot", "{tmp}/m.json", needle="same file"),
+    case(
+        "eval-unknown-scenario",
+        "eval",
+        "--controller",
+        "oracle",
+        "--scenario",
+        "no_such",
+        "--out",
+        "{tmp}/m.json",
+        needle="unknown scenario 'no_such'",
+    ),
+    case(
+        "eval-missing-model",
+        "eval",
+        "--controller",
+        "{tmp}/nope",
+        "--scenario",
+        "tilt_back_25",
+        "--out",
+        "{tmp}/m.json",
+        needle="no ONNX model",
+    ),
+    case(
+        "eval-out-is-a-directory",
+        "eval",
+        "--controller",
+        "oracle",
+        "--scenario",
+        "tilt_back_25",
+        "--out",
+        "{outdir}",
+        needle="is a directory",
+    ),
+    case(
+        "eval-out-in-a-missing-directory",
+        "eval",
+        "--controller",
+        "oracle",
+        "--scenario",
+        "tilt_back_25",
+        "--out",
+        "{tmp}/no/m.json",
+        needle="output directory does not exist",
+    ),
+    case(
+        "eval-physics-step-too-long",
+        "eval",
+        "--controller",
+        "oracle",
+        "--scenario",
+        "tilt_back_25",
+        "--out",
+        "{tmp}/m.json",
+        "--dt-s",
+        "0.5",
+        needle="physics_dt_s",
+    ),
+    case(
+        "eval-plot-is-out",
+        "eval",
+        "--controller",
+        "oracle",
+        "--scenario",
+        "tilt_back_25",
+        "--out",
+        "{tmp}/m.json",
+        "--plot",
+        "{tmp}/m.json",
+        needle="same file",
+    ),
     # bench statics
-    case("bench-statics-missing-out-dir", "bench", "statics", "--out", "{tmp}/no/s.json",
-         needle="output directory does not exist"),
-    case("bench-statics-zero-samples", "bench", "statics", "--out", "{tmp}/s.json", "--samples", "0",
-         needle="--samples: must be at least 1"),
-    case("bench-statics-head-range-too-wide", "bench", "statics", "--out", "{tmp}/s.json", "--head-range-deg", "120",
-         needle="--head-range-deg must be in (0, 90]"),
-    case("bench-statics-missing-mjcf", "bench", "statics", "--out", "{tmp}/s.json", "--mjcf", "{tmp}/nope.xml",
-         "--head-body", "a", "--base-body", "b", needle="MJCF file not found"),
+    case(
+        "bench-statics-missing-out-dir",
+        "bench",
+        "statics",
+        "--out",
+        "{tmp}/no/s.json",
+        needle="output directory does not exist",
+    ),
+    case(
+        "bench-statics-zero-samples",
+        "bench",
+        "statics",
+        "--out",
+        "{tmp}/s.json",
+        "--samples",
+        "0",
+        needle="--samples: must be at least 1",
+    ),
+    case(
+        "bench-statics-head-range-too-wide",
+        "bench",
+        "statics",
+        "--out",
+        "{tmp}/s.json",
+        "--head-range-deg",
+        "120",
+        needle="--head-range-deg must be in (0, 90]",
+    ),
+    case(
+        "bench-statics-missing-mjcf",
+        "bench",
+        "statics",
+        "--out",
+        "{tmp}/s.json",
+        "--mjcf",
+        "{tmp}/nope.xml",
+        "--head-body",
+        "a",
+        "--base-body",
+        "b",
+        needle="MJCF file not found",
+    ),
     # bench datagen
-    case("bench-datagen-zero-workers", "bench", "datagen", "--out", "{tmp}/d.json", "--workers", "0",
-         needle="must be at least 1"),
-    case("bench-datagen-non-redis-broker", "bench", "datagen", "--out", "{tmp}/d.json", "--broker", "embedded",
-         needle="redis://"),
-    case("bench-datagen-keep-would-delete", "bench", "datagen", "--out", "{tmp}/d.json", "--keep", "{run}",
-         needle="the bench would delete it"),
-    case("bench-datagen-unknown-grid", "bench", "datagen", "--out", "{tmp}/d.json", "--grid", "huge",
-         needle="invalid choice"),
+    case(
+        "bench-datagen-zero-workers",
+        "bench",
+        "datagen",
+        "--out",
+        "{tmp}/d.json",
+        "--workers",
+        "0",
+        needle="must be at least 1",
+    ),
+    case(
+        "bench-datagen-non-redis-broker",
+        "bench",
+        "datagen",
+        "--out",
+        "{tmp}/d.json",
+        "--broker",
+        "embedded",
+        needle="redis://",
+    ),
+    case(
+        "bench-datagen-keep-would-delete",
+        "bench",
+        "datagen",
+        "--out",
+        "{tmp}/d.json",
+        "--keep",
+        "{run}",
+        needle="the bench would delete it",
+    ),
+    case(
+        "bench-datagen-unknown-grid",
+        "bench",
+        "datagen",
+        "--out",
+        "{tmp}/d.json",
+        "--grid",
+        "huge",
+        needle="invalid choice",
+    ),
     case("bench-datagen-out-is-a-directory", "bench", "datagen", "--out", "{outdir}", needle="is a directory"),
     # bench train
-    case("bench-train-not-a-dataset", "bench", "train", "--data", "{notdata}", "--out", "{tmp}/t.json",
-         needle="not a neckhead dataset"),
-    case("bench-train-missing-model", "bench", "train", "--data", D, "--out", "{tmp}/t.json", "--model",
-         "{tmp}/nope", needle="--model: no ONNX model"),
-    case("bench-train-nothing-to-measure", "bench", "train", "--data", D, "--out", "{tmp}/t.json", "--no-fig4",
-         "--no-paper-timing", needle="nothing to measure"),
-    case("bench-train-zero-pairs", "bench", "train", "--data", D, "--out", "{tmp}/t.json", "--pairs", "0",
-         needle="--pairs: must be at least 1"),
+    case(
+        "bench-train-not-a-dataset",
+        "bench",
+        "train",
+        "--data",
+        "{notdata}",
+        "--out",
+        "{tmp}/t.json",
+        needle="not a neckhead dataset",
+    ),
+    case(
+        "bench-train-missing-model",
+        "bench",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{tmp}/t.json",
+        "--model",
+        "{tmp}/nope",
+        needle="--model: no ONNX model",
+    ),
+    case(
+        "bench-train-nothing-to-measure",
+        "bench",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{tmp}/t.json",
+        "--no-fig4",
+        "--no-paper-timing",
+        needle="nothing to measure",
+    ),
+    case(
+        "bench-train-zero-pairs",
+        "bench",
+        "train",
+        "--data",
+        D,
+        "--out",
+        "{tmp}/t.json",
+        "--pairs",
+        "0",
+        needle="--pairs: must be at least 1",
+    ),
     # bench sim
-    case("bench-sim-unknown-scenario", "bench", "sim", "--out", "{tmp}/b.json", "--scenario", "no_such",
-         needle="unknown scenario 'no_such'"),
-    case("bench-sim-missing-run", "bench", "sim", "--out", "{tmp}/b.json", "--sda", "{tmp}/nope",
-         needle="--sda: no ONNX model"),
-    case("bench-sim-zero-workers", "bench", "sim", "--out", "{tmp}/b.json", "--workers", "0",
-         needle="must be at least 1"),
-    case("bench-sim-bad-control-rate", "bench", "sim", "--out", "{tmp}/b.json", "--control-hz", "5000",
-         needle="control_hz"),
+    case(
+        "bench-sim-unknown-scenario",
+        "bench",
+        "sim",
+        "--out",
+        "{tmp}/b.json",
+        "--scenario",
+        "no_such",
+        needle="unknown scenario 'no_such'",
+    ),
+    case(
+        "bench-sim-missing-run",
+        "bench",
+        "sim",
+        "--out",
+        "{tmp}/b.json",
+        "--sda",
+        "{tmp}/nope",
+        needle="--sda: no ONNX model",
+    ),
+    case(
+        "bench-sim-zero-workers", "bench", "sim", "--out", "{tmp}/b.json", "--workers", "0", needle="must be at least 1"
+    ),
+    case(
+        "bench-sim-bad-control-rate",
+        "bench",
+        "sim",
+        "--out",
+        "{tmp}/b.json",
+        "--control-hz",
+        "5000",
+        needle="control_hz",
+    ),
     case("bench-sim-out-is-a-directory", "bench", "sim", "--out", "{outdir}", needle="is a directory"),
     # bench api
     case("bench-api-unknown-model", "bench", "api", "--out", "{tmp}/a.json", "--model", "nosuch", needle="nosuch"),
-    case("bench-api-missing-registry", "bench", "api", "--out", "{tmp}/a.json", "--model", "sda", "--registry",
-         "{tmp}/nope", needle="no model named 'sda'"),
-    case("bench-api-zero-duration", "bench", "api", "--out", "{tmp}/a.json", "--model", "sda", "--duration-s", "0",
-         needle="--duration-s: must be positive"),
-    case("bench-api-missing-model-path", "bench", "api", "--out", "{tmp}/a.json", "--model", "./nope",
-         needle="nope"),
+    case(
+        "bench-api-missing-registry",
+        "bench",
+        "api",
+        "--out",
+        "{tmp}/a.json",
+        "--model",
+        "sda",
+        "--registry",
+        "{tmp}/nope",
+        needle="no model named 'sda'",
+    ),
+    case(
+        "bench-api-zero-duration",
+        "bench",
+        "api",
+        "--out",
+        "{tmp}/a.json",
+        "--model",
+        "sda",
+        "--duration-s",
+        "0",
+        needle="--duration-s: must be positive",
+    ),
+    case("bench-api-missing-model-path", "bench", "api", "--out", "{tmp}/a.json", "--model", "./nope", needle="nope"),
     # serve
     case("serve-port-zero", "serve", "--model", "sda", "--port", "0", needle="--port: must be at least 1"),
     case("serve-port-too-high", "serve", "--model", "sda", "--port", "70000", needle="TCP port"),
-    case("serve-missing-registry", "serve", "--model", "sda", "--registry", "{tmp}/nope",
-         needle="no model named 'sda'"),
+    case(
+        "serve-missing-registry", "serve", "--model", "sda", "--registry", "{tmp}/nope", needle="no model named 'sda'"
+    ),
     case("serve-missing-model-path", "serve", "--model", "./nope", needle="nope"),
     case("serve-empty-model", "serve", "--model", " ", needle="invalid settings"),
     case("serve-no-model", "serve", needle="no model to serve"),
@@ -155,27 +495,82 @@ CASES = [
     case("sim-port-not-a-number", "sim", "--port", "http", needle="not an integer"),
     case("sim-missing-model-controller", "sim", "--controller", "{tmp}/nope", needle="--controller: no ONNX model"),
     case("sim-unknown-neck-model", "sim", "--model", "neck99", needle="unknown model 'neck99'"),
-    case("sim-api-controller-without-model", "sim", "--controller", "http://127.0.0.1:8000",
-         needle="http://HOST:PORT/MODEL"),
+    case(
+        "sim-api-controller-without-model",
+        "sim",
+        "--controller",
+        "http://127.0.0.1:8000",
+        needle="http://HOST:PORT/MODEL",
+    ),
     case("sim-empty-host", "sim", "--host", " ", needle="--host"),
     # solve
     case("solve-yaw-out-of-range", "solve", "--yaw-deg", "95", "--pitch-deg", "0", needle="outside the model's range"),
-    case("solve-shoulder-roll-out-of-range", "solve", "--yaw-deg", "0", "--pitch-deg", "0", "--shoulder-roll-deg",
-         "60", needle="outside ±45"),
-    case("solve-negative-hold", "solve", "--yaw-deg", "0", "--pitch-deg", "0", "--hold-s", "-1",
-         needle="--hold-s: must be zero or positive"),
-    case("solve-unknown-solver", "solve", "--yaw-deg", "0", "--pitch-deg", "0", "--solver", "cplex",
-         needle="invalid choice"),
+    case(
+        "solve-shoulder-roll-out-of-range",
+        "solve",
+        "--yaw-deg",
+        "0",
+        "--pitch-deg",
+        "0",
+        "--shoulder-roll-deg",
+        "60",
+        needle="outside ±45",
+    ),
+    case(
+        "solve-negative-hold",
+        "solve",
+        "--yaw-deg",
+        "0",
+        "--pitch-deg",
+        "0",
+        "--hold-s",
+        "-1",
+        needle="--hold-s: must be zero or positive",
+    ),
+    case(
+        "solve-unknown-solver",
+        "solve",
+        "--yaw-deg",
+        "0",
+        "--pitch-deg",
+        "0",
+        "--solver",
+        "cplex",
+        needle="invalid choice",
+    ),
     case("solve-nan-gain", "solve", "--yaw-deg", "0", "--pitch-deg", "0", "--kp", "nan", needle="must be finite"),
     case("solve-missing-pitch", "solve", "--yaw-deg", "0", needle="required: --pitch-deg"),
     # model export
     case("model-export-out-is-a-directory", "model", "export", "{outdir}", needle="is a directory"),
-    case("model-export-out-in-a-missing-directory", "model", "export", "{tmp}/no/m.xml",
-         needle="output directory does not exist"),
-    case("model-export-missing-mjcf", "model", "export", "{tmp}/m.xml", "--mjcf", "{tmp}/nope.xml", "--head-body",
-         "a", "--base-body", "b", needle="MJCF file not found"),
-    case("model-export-bodies-without-mjcf", "model", "export", "{tmp}/m.xml", "--head-body", "skull",
-         needle="go with --mjcf"),
+    case(
+        "model-export-out-in-a-missing-directory",
+        "model",
+        "export",
+        "{tmp}/no/m.xml",
+        needle="output directory does not exist",
+    ),
+    case(
+        "model-export-missing-mjcf",
+        "model",
+        "export",
+        "{tmp}/m.xml",
+        "--mjcf",
+        "{tmp}/nope.xml",
+        "--head-body",
+        "a",
+        "--base-body",
+        "b",
+        needle="MJCF file not found",
+    ),
+    case(
+        "model-export-bodies-without-mjcf",
+        "model",
+        "export",
+        "{tmp}/m.xml",
+        "--head-body",
+        "skull",
+        needle="go with --mjcf",
+    ),
     # demo, and the top level
     case("demo-data-is-a-file", "demo", "--data", "{file}", needle="not a directory"),
     case("unknown-command", "fly", needle="invalid choice: 'fly'"),
@@ -191,8 +586,9 @@ def scratch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
             monkeypatch.delenv(name)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "data").mkdir()
-    (tmp_path / "data" / MANIFEST).write_text(json.dumps({"format": FORMAT, "job_id": "fake-job",
-                                                          "grid": {"name": "fake"}}))
+    (tmp_path / "data" / MANIFEST).write_text(
+        json.dumps({"format": FORMAT, "job_id": "fake-job", "grid": {"name": "fake"}})
+    )
     (tmp_path / "data2").mkdir()
     (tmp_path / "data2" / MANIFEST).write_text(json.dumps({"format": FORMAT, "job_id": "other-job"}))
     (tmp_path / "notdata").mkdir()
@@ -202,10 +598,18 @@ def scratch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
     (tmp_path / "file.txt").write_text("not a directory\n")
     (tmp_path / "oldrun").mkdir()  # an interrupted `train --data data --out oldrun` with the default flags
     (tmp_path / "oldrun" / "checkpoint.pt").write_bytes(b"a checkpoint")
-    (tmp_path / "oldrun" / "config.json").write_text(json.dumps({
-        "config": preset_config("sda", "fast").to_dict(), "dataset": "data", "dataset_id": "fake-job"}))
-    places = {"data": "data", "notdata": "notdata", "outdir": "outdir", "run": "run", "file": "file.txt",
-              "oldrun": "oldrun", "data2": "data2"}
+    (tmp_path / "oldrun" / "config.json").write_text(
+        json.dumps({"config": preset_config("sda", "fast").to_dict(), "dataset": "data", "dataset_id": "fake-job"})
+    )
+    places = {
+        "data": "data",
+        "notdata": "notdata",
+        "outdir": "outdir",
+        "run": "run",
+        "file": "file.txt",
+        "oldrun": "oldrun",
+        "data2": "data2",
+    }
     return {"tmp": str(tmp_path), **{k: str(tmp_path / v) for k, v in places.items()}}
 
 
@@ -222,8 +626,9 @@ def assert_clean_failure(rc: int, err: str) -> None:
 
 
 @pytest.mark.parametrize(("argv", "needle"), CASES)
-def test_bad_input_fails_fast_in_one_line_and_writes_nothing(argv: list[str], needle: str, scratch: dict[str, str],
-                                                             capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_input_fails_fast_in_one_line_and_writes_nothing(
+    argv: list[str], needle: str, scratch: dict[str, str], capsys: pytest.CaptureFixture[str]
+) -> None:
     root = Path(scratch["tmp"])
     before = listing(root)
     t0 = time.perf_counter()
@@ -238,21 +643,42 @@ def test_bad_input_fails_fast_in_one_line_and_writes_nothing(argv: list[str], ne
     assert elapsed < 15.0, f"validation took {elapsed:.2f} s: it should fail before any work"
 
 
-@pytest.mark.parametrize(("env", "argv", "needle"), [
-    pytest.param({"NECKHEAD_BROKER_URL": "amqp://h/0"}, ["datagen", "--grid", "tiny", "--out", "{tmp}/ds"],
-                 "broker_url must be redis://", id="datagen-env-broker-not-redis"),
-    pytest.param({"NECKHEAD_BROKER_URL": "amqp://h/0"}, ["datagen", "status", D], "broker_url must be redis://",
-                 id="datagen-status-env-broker-not-redis"),
-    pytest.param({"NECKHEAD_MAX_ATTEMPTS": "0"}, ["worker"], "max_attempts", id="worker-env-zero-attempts"),
-    pytest.param({"NECKHEAD_BROKER_URL": "amqp://h/0"}, ["bench", "datagen", "--out", "{tmp}/d.json"],
-                 "broker_url must be redis://", id="bench-datagen-env-broker-not-redis"),
-    pytest.param({"NECKHEAD_ENV": "prod"}, ["serve", "--model", "sda"], "NECKHEAD_API_KEY",
-                 id="serve-prod-without-key"),
-    pytest.param({"NECKHEAD_MAX_BATCH": "0"}, ["serve", "--model", "sda"], "max_batch", id="serve-env-zero-batch"),
-])
-def test_bad_settings_from_the_environment_fail_in_one_line(env: dict[str, str], argv: list[str], needle: str,
-                                                            scratch: dict[str, str], monkeypatch: pytest.MonkeyPatch,
-                                                            capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("env", "argv", "needle"),
+    [
+        pytest.param(
+            {"NECKHEAD_BROKER_URL": "amqp://h/0"},
+            ["datagen", "--grid", "tiny", "--out", "{tmp}/ds"],
+            "broker_url must be redis://",
+            id="datagen-env-broker-not-redis",
+        ),
+        pytest.param(
+            {"NECKHEAD_BROKER_URL": "amqp://h/0"},
+            ["datagen", "status", D],
+            "broker_url must be redis://",
+            id="datagen-status-env-broker-not-redis",
+        ),
+        pytest.param({"NECKHEAD_MAX_ATTEMPTS": "0"}, ["worker"], "max_attempts", id="worker-env-zero-attempts"),
+        pytest.param(
+            {"NECKHEAD_BROKER_URL": "amqp://h/0"},
+            ["bench", "datagen", "--out", "{tmp}/d.json"],
+            "broker_url must be redis://",
+            id="bench-datagen-env-broker-not-redis",
+        ),
+        pytest.param(
+            {"NECKHEAD_ENV": "prod"}, ["serve", "--model", "sda"], "NECKHEAD_API_KEY", id="serve-prod-without-key"
+        ),
+        pytest.param({"NECKHEAD_MAX_BATCH": "0"}, ["serve", "--model", "sda"], "max_batch", id="serve-env-zero-batch"),
+    ],
+)
+def test_bad_settings_from_the_environment_fail_in_one_line(
+    env: dict[str, str],
+    argv: list[str],
+    needle: str,
+    scratch: dict[str, str],
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     for name, value in env.items():
         monkeypatch.setenv(name, value)
     root = Path(scratch["tmp"])
@@ -264,9 +690,9 @@ def test_bad_settings_from_the_environment_fail_in_one_line(env: dict[str, str],
     assert listing(root) == before
 
 
-def test_register_with_a_bad_name_fails_before_training_on_a_real_dataset(tiny_data: Path, tmp_path: Path,
-                                                                          capsys: pytest.CaptureFixture[str],
-                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+def test_register_with_a_bad_name_fails_before_training_on_a_real_dataset(
+    tiny_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The defect of issue 11: this trained for 17 minutes, then died with a traceback at registration."""
     import neckhead.trainer.run
 
@@ -274,14 +700,27 @@ def test_register_with_a_bad_name_fails_before_training_on_a_real_dataset(tiny_d
         raise AssertionError("training started before the registry name was checked")
 
     monkeypatch.setattr(neckhead.trainer.run, "train_run", no_training)
-    rc = main(["train", "--data", str(tiny_data), "--out", str(tmp_path / "run"), "--register", str(tmp_path / "reg"),
-               "--name", "Bad!", "--quiet"])
+    rc = main(
+        [
+            "train",
+            "--data",
+            str(tiny_data),
+            "--out",
+            str(tmp_path / "run"),
+            "--register",
+            str(tmp_path / "reg"),
+            "--name",
+            "Bad!",
+            "--quiet",
+        ]
+    )
     assert_clean_failure(rc, capsys.readouterr().err)
     assert list(tmp_path.iterdir()) == []
 
 
-def test_sim_without_the_simulation_service_says_it_is_not_installed(monkeypatch: pytest.MonkeyPatch,
-                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_sim_without_the_simulation_service_says_it_is_not_installed(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     monkeypatch.setitem(sys.modules, "neckhead.simulation.service.server", None)  # import fails as if absent
     rc = main(["sim", "--port", "8765"])
     err = capsys.readouterr().err
@@ -309,21 +748,32 @@ def test_sim_starts_the_service_with_the_given_flags_only(monkeypatch: pytest.Mo
 NECKHEAD = Path(sys.executable).with_name("neckhead")
 
 
-@pytest.mark.parametrize("argv", [
-    pytest.param(["train", "--data", "{data}", "--out", "{tmp}/r1", "--register", "{tmp}/reg", "--name", "Bad!"],
-                 id="train-register-bad-name"),
-    pytest.param(["solve", "--yaw-deg", "nan", "--pitch-deg", "0"], id="solve-nan-angle"),
-    pytest.param(["sim", "--port", "70000"], id="sim-port-too-high"),
-    pytest.param(["serve", "--registry", "{tmp}/nope", "--model", "sda"], id="serve-missing-registry"),
-    pytest.param(["datagen", "status", "{notdata}"], id="datagen-status-not-a-dataset"),
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        pytest.param(
+            ["train", "--data", "{data}", "--out", "{tmp}/r1", "--register", "{tmp}/reg", "--name", "Bad!"],
+            id="train-register-bad-name",
+        ),
+        pytest.param(["solve", "--yaw-deg", "nan", "--pitch-deg", "0"], id="solve-nan-angle"),
+        pytest.param(["sim", "--port", "70000"], id="sim-port-too-high"),
+        pytest.param(["serve", "--registry", "{tmp}/nope", "--model", "sda"], id="serve-missing-registry"),
+        pytest.param(["datagen", "status", "{notdata}"], id="datagen-status-not-a-dataset"),
+    ],
+)
 def test_bad_input_through_the_console_script(argv: list[str], scratch: dict[str, str]) -> None:
     if not NECKHEAD.is_file():
         pytest.skip(f"no console script at {NECKHEAD}")
     root = Path(scratch["tmp"])
     before = listing(root)
-    proc = subprocess.run([str(NECKHEAD), *(a.format(**scratch) for a in argv)], capture_output=True, text=True,
-                          timeout=60, cwd=root, check=False)
+    proc = subprocess.run(
+        [str(NECKHEAD), *(a.format(**scratch) for a in argv)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=root,
+        check=False,
+    )
     assert_clean_failure(proc.returncode, proc.stderr)
     assert proc.stdout == ""
     assert listing(root) == before

@@ -18,20 +18,26 @@ def _embedded(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("NECKHEAD_EMBEDDED_DIR", str(tmp_path / "emb"))
 
 
-@pytest.mark.parametrize(("args", "needle"), [
-    (["train"], "train needs --data and --out"),
-    (["train", "--data", "{tiny}", "--out", "{tmp}/r1", "--detach"], "--detach and --broker go with --submit"),
-    (["train", "--data", "{tiny}", "--out", "{tmp}/r1", "--submit", "--aggregate", "1"], "--aggregate with --submit"),
-    (["train", "--data", "{tiny}", "--out", "{tmp}/r 1", "--submit"], "invalid run id"),
-    (["train", "--data", "{tiny}", "--out", "{tmp}/r1", "--submit", "--broker", "amqp://h/0"], "redis://"),
-    (["train", "--data", "{tmp}/nope", "--out", "{tmp}/r1", "--submit"], "not a neckhead dataset"),
-    (["train", "cancel", "../x"], "invalid run id"),
-    (["train", "cancel", "nope"], "no run 'nope'"),
-    (["train", "follow", "nope"], "no run 'nope'"),
-])
-def test_bad_train_queue_input_is_one_line_and_sends_nothing(args: list[str], needle: str, tmp_path: Path,
-                                                             tiny_data: Path,
-                                                             capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["train"], "train needs --data and --out"),
+        (["train", "--data", "{tiny}", "--out", "{tmp}/r1", "--detach"], "--detach and --broker go with --submit"),
+        (
+            ["train", "--data", "{tiny}", "--out", "{tmp}/r1", "--submit", "--aggregate", "1"],
+            "--aggregate with --submit",
+        ),
+        (["train", "--data", "{tiny}", "--out", "{tmp}/r 1", "--submit"], "invalid run id"),
+        (["train", "--data", "{tiny}", "--out", "{tmp}/r1", "--submit", "--broker", "amqp://h/0"], "redis://"),
+        (["train", "--data", "{tmp}/nope", "--out", "{tmp}/r1", "--submit"], "not a neckhead dataset"),
+        (["train", "cancel", "../x"], "invalid run id"),
+        (["train", "cancel", "nope"], "no run 'nope'"),
+        (["train", "follow", "nope"], "no run 'nope'"),
+    ],
+)
+def test_bad_train_queue_input_is_one_line_and_sends_nothing(
+    args: list[str], needle: str, tmp_path: Path, tiny_data: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     argv = [a.replace("{tiny}", str(tiny_data)).replace("{tmp}", str(tmp_path)) for a in args]
     assert main(argv) == 2
     err = capsys.readouterr().err
@@ -41,11 +47,28 @@ def test_bad_train_queue_input_is_one_line_and_sends_nothing(args: list[str], ne
     assert not (tmp_path / "r1").exists()
 
 
-def test_submit_detach_then_cancel_on_the_embedded_queue(tmp_path: Path, tiny_data: Path,
-                                                         capsys: pytest.CaptureFixture[str]) -> None:
+def test_submit_detach_then_cancel_on_the_embedded_queue(
+    tmp_path: Path, tiny_data: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "r1"
-    assert main(["train", "--data", str(tiny_data), "--out", str(out), "--submit", "--detach", "--arch", "shallow",
-                 "--finetune-max-epochs", "2"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--data",
+                str(tiny_data),
+                "--out",
+                str(out),
+                "--submit",
+                "--detach",
+                "--arch",
+                "shallow",
+                "--finetune-max-epochs",
+                "2",
+            ]
+        )
+        == 0
+    )
     assert '"status": "queued"' in capsys.readouterr().out
     record = SqliteRuns(tmp_path / "emb" / "train.sqlite").get("r1")
     assert record is not None and record["config"]["arch"] == "shallow" and record["run_dir"] == str(out.resolve())

@@ -22,10 +22,17 @@ KEY = "k" * 24
 
 
 def _settings(tmp_path: Path, **over: Any) -> ConsoleSettings:
-    values: dict[str, Any] = {"data_root": tmp_path / "data", "runs_root": tmp_path / "runs",
-                              "registry_dir": tmp_path / "registry", "embedded_dir": tmp_path / "embedded",
-                              "state_dir": tmp_path / "state", "web_dir": tmp_path / "web", "broker_url": None,
-                              "inference_url": "http://127.0.0.1:9", "poll_s": 0.1}
+    values: dict[str, Any] = {
+        "data_root": tmp_path / "data",
+        "runs_root": tmp_path / "runs",
+        "registry_dir": tmp_path / "registry",
+        "embedded_dir": tmp_path / "embedded",
+        "state_dir": tmp_path / "state",
+        "web_dir": tmp_path / "web",
+        "broker_url": None,
+        "inference_url": "http://127.0.0.1:9",
+        "poll_s": 0.1,
+    }
     values.update(over)
     return ConsoleSettings(**values)
 
@@ -79,8 +86,14 @@ def test_jobs_list_the_dataset_in_storage_with_the_farm_figures(client: TestClie
     (job,) = jobs
     assert job["id"] == "tiny" and job["manifest_status"] == "complete" and job["grid"] == "tiny"
     assert job["shards_committed"] == job["shards"] and job["poses_committed"] == job["poses"] == 1089
-    assert job["dead_letters"] == [] and set(job["farm"]) >= {"shards_done", "running", "queued", "poses_per_s",
-                                                               "eta_s", "workers_alive"}
+    assert job["dead_letters"] == [] and set(job["farm"]) >= {
+        "shards_done",
+        "running",
+        "queued",
+        "poses_per_s",
+        "eta_s",
+        "workers_alive",
+    }
     assert client.get("/v1/jobs/tiny").json()["job_id"] == job["job_id"]
 
 
@@ -92,38 +105,47 @@ def test_unknown_job_run_and_endpoint_are_404_problems(client: TestClient) -> No
     _problem(client.get("/v1/nothing"), 404, None)
 
 
-@pytest.mark.parametrize(("body", "status", "field"), [
-    ({"id": "r1", "data": "tiny", "config": {"batch_size": 0}}, 422, "config.batch_size"),
-    ({"id": "r1", "data": "tiny", "config": {"arch": "cnn"}}, 422, "config.arch"),
-    ({"id": "r1", "data": "tiny", "config": {"arch": "mlp", "pretrain": True}}, 422, "config"),
-    ({"id": "r1", "data": "tiny", "config": {"learning_rate": 0.1}}, 422, "config.learning_rate"),
-    ({"id": "r1", "data": "tiny", "config": {}, "colour": "red"}, 422, "colour"),
-    ({"id": "../r1", "data": "tiny"}, 422, "id"),
-    ({"id": "r1", "data": "missing"}, 422, "data"),
-    ({"id": "r1", "data": "tiny", "register": {"name": "Bad!"}}, 422, "register.name"),
-    ({"id": "r1", "data": "tiny", "resume": True}, 409, "resume"),
-    ({"data": "tiny"}, 422, "id"),
-])
-def test_bad_runs_are_refused_naming_the_field_and_change_nothing(client: TestClient, roots: Path,
-                                                                   body: dict[str, Any], status: int,
-                                                                   field: str) -> None:
+@pytest.mark.parametrize(
+    ("body", "status", "field"),
+    [
+        ({"id": "r1", "data": "tiny", "config": {"batch_size": 0}}, 422, "config.batch_size"),
+        ({"id": "r1", "data": "tiny", "config": {"arch": "cnn"}}, 422, "config.arch"),
+        ({"id": "r1", "data": "tiny", "config": {"arch": "mlp", "pretrain": True}}, 422, "config"),
+        ({"id": "r1", "data": "tiny", "config": {"learning_rate": 0.1}}, 422, "config.learning_rate"),
+        ({"id": "r1", "data": "tiny", "config": {}, "colour": "red"}, 422, "colour"),
+        ({"id": "../r1", "data": "tiny"}, 422, "id"),
+        ({"id": "r1", "data": "missing"}, 422, "data"),
+        ({"id": "r1", "data": "tiny", "register": {"name": "Bad!"}}, 422, "register.name"),
+        ({"id": "r1", "data": "tiny", "resume": True}, 409, "resume"),
+        ({"data": "tiny"}, 422, "id"),
+    ],
+)
+def test_bad_runs_are_refused_naming_the_field_and_change_nothing(
+    client: TestClient, roots: Path, body: dict[str, Any], status: int, field: str
+) -> None:
     _problem(client.post("/v1/runs", json=body), status, field)
     _nothing_changed(roots)
 
 
-@pytest.mark.parametrize(("body", "status", "field"), [
-    ({"name": "j1", "grid": "huge"}, 422, "grid"),
-    ({"name": "j1", "grid": "head=-50:50:0,shoulders=0:0:1,shard=5"}, 422, "grid"),
-    ({"name": "j1", "grid": "/etc/passwd"}, 422, "grid"),
-    ({"name": "j1", "grid": "tiny", "model": {"mjcf": "/nope.xml", "head_body": "h", "base_body": "b"}}, 422,
-     "model.mjcf"),
-    ({"name": "tiny", "grid": "tiny"}, 409, "name"),
-    ({"name": "j 1", "grid": "tiny"}, 422, "name"),
-    ({"name": "j1", "grid": "tiny", "workers": 3}, 422, "workers"),
-])
-def test_bad_jobs_are_refused_naming_the_field_and_change_nothing(client: TestClient, roots: Path,
-                                                                   body: dict[str, Any], status: int,
-                                                                   field: str) -> None:
+@pytest.mark.parametrize(
+    ("body", "status", "field"),
+    [
+        ({"name": "j1", "grid": "huge"}, 422, "grid"),
+        ({"name": "j1", "grid": "head=-50:50:0,shoulders=0:0:1,shard=5"}, 422, "grid"),
+        ({"name": "j1", "grid": "/etc/passwd"}, 422, "grid"),
+        (
+            {"name": "j1", "grid": "tiny", "model": {"mjcf": "/nope.xml", "head_body": "h", "base_body": "b"}},
+            422,
+            "model.mjcf",
+        ),
+        ({"name": "tiny", "grid": "tiny"}, 409, "name"),
+        ({"name": "j 1", "grid": "tiny"}, 422, "name"),
+        ({"name": "j1", "grid": "tiny", "workers": 3}, 422, "workers"),
+    ],
+)
+def test_bad_jobs_are_refused_naming_the_field_and_change_nothing(
+    client: TestClient, roots: Path, body: dict[str, Any], status: int, field: str
+) -> None:
     _problem(client.post("/v1/jobs", json=body), status, field)
     _nothing_changed(roots)
 
@@ -145,17 +167,22 @@ def test_models_say_the_inference_api_is_down(client: TestClient) -> None:
 
 
 def test_prod_refuses_every_action_without_the_right_key(prod: TestClient, roots: Path) -> None:
-    actions = [("/v1/jobs", {"name": "j1", "grid": "tiny"}), ("/v1/jobs/tiny/resume", None),
-               ("/v1/runs", {"id": "r1", "data": "tiny"}), ("/v1/runs/r1/cancel", None),
-               ("/v1/models/sda-fast/promote", {"version": 1})]
+    actions = [
+        ("/v1/jobs", {"name": "j1", "grid": "tiny"}),
+        ("/v1/jobs/tiny/resume", None),
+        ("/v1/runs", {"id": "r1", "data": "tiny"}),
+        ("/v1/runs/r1/cancel", None),
+        ("/v1/models/sda-fast/promote", {"version": 1}),
+    ]
     for path, body in actions:
         _problem(prod.post(path, json=body), 401, None)
         _problem(prod.post(path, json=body, headers={"Authorization": "Bearer wrong"}), 401, None)
         _problem(prod.post(path, json=body, headers={"X-API-Key": KEY, "Authorization": "Bearer wrong"}), 401, None)
     _nothing_changed(roots)
     assert prod.get("/v1/health").status_code == 200  # reads stay open
-    ok = prod.post("/v1/runs", json={"id": "r1", "data": "tiny", "config": {"batch_size": 0}},
-                   headers={"X-API-Key": KEY})
+    ok = prod.post(
+        "/v1/runs", json={"id": "r1", "data": "tiny", "config": {"batch_size": 0}}, headers={"X-API-Key": KEY}
+    )
     _problem(ok, 422, "config.batch_size")  # the right key gets to validation
 
 
@@ -166,8 +193,9 @@ def test_prod_settings_refuse_a_missing_or_weak_key(tmp_path: Path) -> None:
         _settings(tmp_path, env="test", api_key="short")
 
 
-def test_a_run_submitted_on_the_embedded_queue_is_recorded_listed_and_cancellable(client: TestClient,
-                                                                                  roots: Path) -> None:
+def test_a_run_submitted_on_the_embedded_queue_is_recorded_listed_and_cancellable(
+    client: TestClient, roots: Path
+) -> None:
     config = {"arch": "shallow", "pairs_per_epoch": 4096, "finetune_max_epochs": 2, "threads": 1}
     record = client.post("/v1/runs", json={"id": "r1", "data": "tiny", "config": config})
     assert record.status_code == 202, record.text
@@ -191,10 +219,12 @@ def test_console_placeholder_until_the_web_app_is_built_then_its_page(roots: Pat
 
 
 def test_importing_the_console_loads_no_torch_and_no_mujoco() -> None:
-    code = ("import sys; from neckhead.console.app import create_app; from neckhead.console.settings import "
-            "ConsoleSettings; create_app(ConsoleSettings()); import neckhead.cli.console; "
-            "bad = [m for m in ('torch', 'mujoco', 'onnxruntime', 'neckhead.trainer', 'neckhead.biomech', "
-            "'neckhead.simulation', 'neckhead.trainer_service.core') if m in sys.modules]; print(bad)")
+    code = (
+        "import sys; from neckhead.console.app import create_app; from neckhead.console.settings import "
+        "ConsoleSettings; create_app(ConsoleSettings()); import neckhead.cli.console; "
+        "bad = [m for m in ('torch', 'mujoco', 'onnxruntime', 'neckhead.trainer', 'neckhead.biomech', "
+        "'neckhead.simulation', 'neckhead.trainer_service.core') if m in sys.modules]; print(bad)"
+    )
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
     assert out.returncode == 0, out.stderr

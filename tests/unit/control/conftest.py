@@ -10,8 +10,17 @@ from neckhead.biomech.model import NeckModel, builtin_model
 from neckhead.trainer.config import preset_config
 from neckhead.trainer.run import train_run
 
-SMALL = {"hidden": (48, 48), "pairs_per_epoch": 8192, "batch_size": 256, "pretrain_epochs_per_layer": 1,
-         "finetune_max_epochs": 4, "finetune_lr": 1e-2, "val_pairs": 2000, "test_pairs": 2000, "threads": 1}
+SMALL = {
+    "hidden": (48, 48),
+    "pairs_per_epoch": 8192,
+    "batch_size": 256,
+    "pretrain_epochs_per_layer": 1,
+    "finetune_max_epochs": 4,
+    "finetune_lr": 1e-2,
+    "val_pairs": 2000,
+    "test_pairs": 2000,
+    "threads": 1,
+}
 
 
 @pytest.fixture(scope="session")

@@ -23,9 +23,9 @@ def test_rollout_states_are_labelled_by_the_static_optimum(model72: NeckModel, t
     assert np.all((y >= 0) & (y <= 1)) and np.all(np.isfinite(x))
 
 
-def test_aggregation_rounds_are_recorded_in_the_final_model_card(model72: NeckModel, tiny_runs: dict[str, Path],
-                                                                 tiny_data: Path, tmp_path: Path,
-                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+def test_aggregation_rounds_are_recorded_in_the_final_model_card(
+    model72: NeckModel, tiny_runs: dict[str, Path], tiny_data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import shutil
 
     from neckhead.trainer import finetune
@@ -33,8 +33,7 @@ def test_aggregation_rounds_are_recorded_in_the_final_model_card(model72: NeckMo
     calls: list[dict[str, Any]] = []
     real = finetune.fine_tune_on_states
 
-    def spy(parent: Path, data_url: str, inputs: np.ndarray, targets: np.ndarray, out_dir: Path,
-            **kw: Any) -> Any:
+    def spy(parent: Path, data_url: str, inputs: np.ndarray, targets: np.ndarray, out_dir: Path, **kw: Any) -> Any:
         calls.append({"inputs": inputs.copy(), "heldout": kw.get("heldout")})
         return real(parent, data_url, inputs, targets, out_dir, **kw)
 

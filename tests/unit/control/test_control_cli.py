@@ -14,8 +14,10 @@ from neckhead.cli import main
 
 def test_eval_writes_metrics_and_a_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "m.json"
-    assert main(["eval", "--controller", "reflex", "--scenario", "tilt_back_25", "--out", str(out),
-                 "--dt-s", "0.002"]) == 0
+    assert (
+        main(["eval", "--controller", "reflex", "--scenario", "tilt_back_25", "--out", str(out), "--dt-s", "0.002"])
+        == 0
+    )
     metrics = json.loads(out.read_text())
     assert metrics["scenario"] == "tilt_back_25" and metrics["loop"]["physics_dt_s"] == 0.002
     assert out.with_suffix(".png").is_file()
@@ -24,24 +26,54 @@ def test_eval_writes_metrics_and_a_plot(tmp_path: Path, capsys: pytest.CaptureFi
 
 def test_eval_of_a_trained_model_runs_in_process(tmp_path: Path, tiny_runs: dict[str, Path]) -> None:
     out = tmp_path / "m.json"
-    assert main(["eval", "--controller", str(tiny_runs["sda"]), "--scenario", "gaze_steps_40", "--out", str(out),
-                 "--dt-s", "0.002"]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "--controller",
+                str(tiny_runs["sda"]),
+                "--scenario",
+                "gaze_steps_40",
+                "--out",
+                str(out),
+                "--dt-s",
+                "0.002",
+            ]
+        )
+        == 0
+    )
     assert json.loads(out.read_text())["controller"]["arch"] == "sda"
 
 
-@pytest.mark.parametrize(("text", "needle"), [
-    ('{"name": "x", "duration_s": 2, "target": {"keys": [[0, 1, 0, 0.2]]}}', "shoulders"),
-    ('{"name": "x", "duration_s": 2, "speed": 1, "target": {"keys": [[0, 1, 0, 0.2]]}, '
-     '"shoulders": {"keys": [[0, 0, 0]]}}', "speed"),
-    ('{"name": "x", "duration_s": 2, "target": {"keys": [[1, 1, 0, 0.2], [0.5, 1, 0, 0.2]]}, '
-     '"shoulders": {"keys": [[0, 0, 0]]}}', "target.keys[1][0]"),
-    ('{"name": "x", "duration_s": 2, "target": {"keys": [[0, NaN, 0, 0.2]]}, "shoulders": {"keys": [[0, 0, 0]]}}',
-     "target.keys[0][1]"),
-    ('{"name": "x", "duration_s": 2, "target": {"keys": [[0, 0.1, 0, 0.17]]}, "shoulders": {"keys": [[0, 0, 0]]}}',
-     "head"),
-])
-def test_eval_refuses_a_bad_scenario_file_naming_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                                          text: str, needle: str) -> None:
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ('{"name": "x", "duration_s": 2, "target": {"keys": [[0, 1, 0, 0.2]]}}', "shoulders"),
+        (
+            '{"name": "x", "duration_s": 2, "speed": 1, "target": {"keys": [[0, 1, 0, 0.2]]}, '
+            '"shoulders": {"keys": [[0, 0, 0]]}}',
+            "speed",
+        ),
+        (
+            '{"name": "x", "duration_s": 2, "target": {"keys": [[1, 1, 0, 0.2], [0.5, 1, 0, 0.2]]}, '
+            '"shoulders": {"keys": [[0, 0, 0]]}}',
+            "target.keys[1][0]",
+        ),
+        (
+            '{"name": "x", "duration_s": 2, "target": {"keys": [[0, NaN, 0, 0.2]]}, '
+            '"shoulders": {"keys": [[0, 0, 0]]}}',
+            "target.keys[0][1]",
+        ),
+        (
+            '{"name": "x", "duration_s": 2, "target": {"keys": [[0, 0.1, 0, 0.17]]}, '
+            '"shoulders": {"keys": [[0, 0, 0]]}}',
+            "head",
+        ),
+    ],
+)
+def test_eval_refuses_a_bad_scenario_file_naming_the_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, needle: str
+) -> None:
     path = tmp_path / "bad.json"
     path.write_text(text)
     assert main(["eval", "--controller", "oracle", "--scenario", str(path), "--out", str(tmp_path / "m.json")]) == 2
@@ -50,20 +82,24 @@ def test_eval_refuses_a_bad_scenario_file_naming_the_field(tmp_path: Path, capsy
     assert not (tmp_path / "m.json").exists()
 
 
-def test_eval_refuses_a_model_of_another_anatomy(tmp_path: Path, tiny_runs: dict[str, Path],
-                                                 capsys: pytest.CaptureFixture[str]) -> None:
+def test_eval_refuses_a_model_of_another_anatomy(
+    tmp_path: Path, tiny_runs: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
     other = tmp_path / "other"
     shutil.copytree(tiny_runs["sda"], other)
     card = json.loads((other / "model.json").read_text())
     card["anatomy_hash"] = "f" * 64
     (other / "model.json").write_text(json.dumps(card))
-    assert main(["eval", "--controller", str(other), "--scenario", "level_doll_orbit",
-                 "--out", str(tmp_path / "m.json")]) == 2
+    assert (
+        main(["eval", "--controller", str(other), "--scenario", "level_doll_orbit", "--out", str(tmp_path / "m.json")])
+        == 2
+    )
     assert "anatomy_hash" in capsys.readouterr().err
 
 
-def test_eval_of_an_unknown_library_scenario_lists_the_library(tmp_path: Path,
-                                                              capsys: pytest.CaptureFixture[str]) -> None:
+def test_eval_of_an_unknown_library_scenario_lists_the_library(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["eval", "--controller", "oracle", "--scenario", "no_such", "--out", str(tmp_path / "m.json")]) == 2
     assert "level_doll_orbit" in capsys.readouterr().err
 
@@ -74,8 +110,22 @@ def test_eval_record_writes_the_sessions_table_with_every_column_filled(tmp_path
     from neckhead.simulation.recording import read_recording, recording_columns
 
     record = tmp_path / f"run{suffix}"
-    assert main(["eval", "--controller", "oracle", "--scenario", "tilt_left_25", "--out", str(tmp_path / "m.json"),
-                 "--record", str(record)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "--controller",
+                "oracle",
+                "--scenario",
+                "tilt_left_25",
+                "--out",
+                str(tmp_path / "m.json"),
+                "--record",
+                str(record),
+            ]
+        )
+        == 0
+    )
     table = read_recording(record.read_bytes(), "parquet" if suffix == ".parquet" else "csv")
     metrics = json.loads((tmp_path / "m.json").read_text())
     assert table.columns == recording_columns(MUSCLES)
@@ -85,8 +135,23 @@ def test_eval_record_writes_the_sessions_table_with_every_column_filled(tmp_path
     assert abs(float(np.median(table.column("shoulder_roll_deg")))) > 20.0  # tilted left 25 degrees
 
 
-def test_eval_record_refuses_an_unknown_format_before_running(tmp_path: Path,
-                                                              capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["eval", "--controller", "oracle", "--scenario", "tilt_left_25", "--out", str(tmp_path / "m.json"),
-                 "--record", str(tmp_path / "run.xlsx")]) == 2
+def test_eval_record_refuses_an_unknown_format_before_running(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert (
+        main(
+            [
+                "eval",
+                "--controller",
+                "oracle",
+                "--scenario",
+                "tilt_left_25",
+                "--out",
+                str(tmp_path / "m.json"),
+                "--record",
+                str(tmp_path / "run.xlsx"),
+            ]
+        )
+        == 2
+    )
     assert "--record" in capsys.readouterr().err and list(tmp_path.iterdir()) == []

@@ -19,8 +19,9 @@ from neckhead.simulation.scenario import load_scenario
 
 
 @pytest.mark.parametrize("arch", ["sda", "state", "shallow"])
-def test_onnx_controller_answers_what_onnx_runtime_answers(model72: NeckModel, tiny_runs: dict[str, Path],
-                                                           arch: str) -> None:
+def test_onnx_controller_answers_what_onnx_runtime_answers(
+    model72: NeckModel, tiny_runs: dict[str, Path], arch: str
+) -> None:
     controller = onnx_controller(tiny_runs[arch], model72)
     loop = ClosedLoop(model72, controller)
     loop.reset(_world())
@@ -59,8 +60,9 @@ def test_shallow_baseline_assumes_level_shoulders(model72: NeckModel, tiny_runs:
     assert onnx_controller(tiny_runs["sda"], model72).preferred_setpoint == "sensed"
 
 
-def test_a_model_card_of_another_anatomy_is_refused_naming_the_hash(model72: NeckModel, tiny_runs: dict[str, Path],
-                                                                    tmp_path: Path) -> None:
+def test_a_model_card_of_another_anatomy_is_refused_naming_the_hash(
+    model72: NeckModel, tiny_runs: dict[str, Path], tmp_path: Path
+) -> None:
     other = tmp_path / "other"
     shutil.copytree(tiny_runs["sda"], other)
     card = json.loads((other / "model.json").read_text())

@@ -61,8 +61,14 @@ def test_the_metrics_file_has_exactly_the_keys_of_eval_metrics(model72: NeckMode
 
 
 def test_a_collapsed_run_reports_its_time_and_keeps_metrics_finite(model72: NeckModel) -> None:
-    scenario = parse_scenario({"name": "fall", "duration_s": 8.0, "target": {"keys": [[0.0, 1.0, 0.0, 0.17]]},
-                               "shoulders": {"keys": [[0.0, 25.0, 0.0]]}})
+    scenario = parse_scenario(
+        {
+            "name": "fall",
+            "duration_s": 8.0,
+            "target": {"keys": [[0.0, 1.0, 0.0, 0.17]]},
+            "shoulders": {"keys": [[0.0, 25.0, 0.0]]},
+        }
+    )
     # no velocity gain and a tiny length gain: the minimum-effort equilibrium is unstable and the head falls
     metrics, _ = evaluate(model72, ReflexOnlyController(model72.n_muscles), scenario, LoopSettings(kp=0.5, kd=0.0))
     assert metrics["collapsed"] is True
@@ -89,8 +95,9 @@ def test_shallow_setpoint_default_is_level_and_can_be_overridden() -> None:
 
 def test_plot_is_written(model72: NeckModel, tmp_path: Path) -> None:
     scenario = load_scenario("level_doll_orbit")
-    metrics, rollout = evaluate(model72, ReflexOnlyController(model72.n_muscles), scenario,
-                                LoopSettings(physics_dt_s=0.002))
+    metrics, rollout = evaluate(
+        model72, ReflexOnlyController(model72.n_muscles), scenario, LoopSettings(physics_dt_s=0.002)
+    )
     plot_rollout(rollout, metrics, tmp_path / "run.png")
     assert (tmp_path / "run.png").stat().st_size > 10_000
     assert math.isfinite(metrics["head_error_deg"]["rms"])

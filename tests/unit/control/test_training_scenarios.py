@@ -16,7 +16,6 @@ def _full_relative_angles(s: Scenario) -> np.ndarray:
     return np.vstack([s.relative_angles_deg(t, "neutral"), s.relative_angles_deg(t, "carried")])
 
 
-
 def test_random_scenario_is_deterministic_for_a_seed() -> None:
     assert random_scenario(7) == random_scenario(7)
 
@@ -51,8 +50,9 @@ def test_random_scenario_respects_max_tilt() -> None:
         assert np.max(np.abs(random_scenario(seed, max_tilt_deg=5.0).shoulder_keys[:, 1:])) <= 5.0
 
 
-@pytest.mark.parametrize(("args", "kwargs"), [((-1,), {}), ((1, 0.0), {}), ((1,), {"max_tilt_deg": 31.0}),
-                                              ((1, float("nan")), {})])
+@pytest.mark.parametrize(
+    ("args", "kwargs"), [((-1,), {}), ((1, 0.0), {}), ((1,), {"max_tilt_deg": 31.0}), ((1, float("nan")), {})]
+)
 def test_random_scenario_refuses_bad_arguments(args: tuple[Any, ...], kwargs: dict[str, Any]) -> None:
     with pytest.raises(ValueError):
         random_scenario(*args, **kwargs)

@@ -15,11 +15,14 @@ from neckhead.data.grid import GRIDS, Axis, GridError, GridSpec, parse_grid
 CUSTOM = GridSpec("custom", Axis(-20, 20, 5), Axis(-10, 30, 10), Axis(-5, 5, 5), Axis(0, 0, 1), 7)  # 9*5 heads, 3 tilts
 
 
-@pytest.mark.parametrize(("name", "n_head", "n_tilts", "n_poses", "n_shards"), [
-    ("paper", 101 * 101, 11 * 11, 1_234_321, 301),
-    ("small", 41 * 41, 11 * 11, 203_401, 50),
-    ("tiny", 11 * 11, 3 * 3, 1_089, 11),
-])
+@pytest.mark.parametrize(
+    ("name", "n_head", "n_tilts", "n_poses", "n_shards"),
+    [
+        ("paper", 101 * 101, 11 * 11, 1_234_321, 301),
+        ("small", 41 * 41, 11 * 11, 203_401, 50),
+        ("tiny", 11 * 11, 3 * 3, 1_089, 11),
+    ],
+)
 def test_named_grid_has_documented_size(name: str, n_head: int, n_tilts: int, n_poses: int, n_shards: int) -> None:
     grid = GRIDS[name]
     assert grid.name == name
@@ -151,26 +154,29 @@ def test_parse_grid_reads_a_json_grid_file(tmp_path: Path) -> None:
     assert parse_grid(str(path)) == CUSTOM
 
 
-@pytest.mark.parametrize(("text", "message"), [
-    ("huge", r"unknown grid 'huge'; choose paper, small, tiny"),
-    ("head=-30:30:0", "step must be positive"),
-    ("head=-30:30:-5", "step must be positive"),
-    ("head=30:-30:5", "below its start"),
-    ("head=-30:30:7", "not a whole number of steps"),
-    ("head=nan:30:5", "must be finite"),
-    ("yaw=-95:95:5", "yaw axis -95:95:5 leaves ±90°"),
-    ("pitch=0:91:1", "pitch axis 0:91:1 leaves ±90°"),
-    ("shoulders=-50:50:10", "shoulder_pitch axis -50:50:10 leaves ±45°"),
-    ("shoulder_roll=0:46:1", "shoulder_roll axis 0:46:1 leaves ±45°"),
-    ("neck=-30:30:5", "bad grid item 'neck=-30:30:5'; keys: head, pitch"),
-    ("head=-30:30:5,shard", "bad grid item 'shard'"),
-    ("head=a:b:c", "head: could not convert"),
-    ("head=-30:30", "head must be start:stop:step"),
-    ("shard=0", "at least one head pose, got 0"),
-    ("shard=-3", "at least one head pose"),
-    ("shard=many", "shard must be an integer, got 'many'"),
-    ("head=-90:90:0.01", "more than the 100,000,000 limit"),
-])
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("huge", r"unknown grid 'huge'; choose paper, small, tiny"),
+        ("head=-30:30:0", "step must be positive"),
+        ("head=-30:30:-5", "step must be positive"),
+        ("head=30:-30:5", "below its start"),
+        ("head=-30:30:7", "not a whole number of steps"),
+        ("head=nan:30:5", "must be finite"),
+        ("yaw=-95:95:5", "yaw axis -95:95:5 leaves ±90°"),
+        ("pitch=0:91:1", "pitch axis 0:91:1 leaves ±90°"),
+        ("shoulders=-50:50:10", "shoulder_pitch axis -50:50:10 leaves ±45°"),
+        ("shoulder_roll=0:46:1", "shoulder_roll axis 0:46:1 leaves ±45°"),
+        ("neck=-30:30:5", "bad grid item 'neck=-30:30:5'; keys: head, pitch"),
+        ("head=-30:30:5,shard", "bad grid item 'shard'"),
+        ("head=a:b:c", "head: could not convert"),
+        ("head=-30:30", "head must be start:stop:step"),
+        ("shard=0", "at least one head pose, got 0"),
+        ("shard=-3", "at least one head pose"),
+        ("shard=many", "shard must be an integer, got 'many'"),
+        ("head=-90:90:0.01", "more than the 100,000,000 limit"),
+    ],
+)
 def test_parse_grid_rejects_bad_input_with_a_helpful_message(text: str, message: str) -> None:
     with pytest.raises(GridError, match=message):
         parse_grid(text)

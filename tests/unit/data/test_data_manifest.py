@@ -101,8 +101,11 @@ def test_committed_shards_ignores_records_of_another_job(tmp_path: Path) -> None
     assert set(mf.committed_shards(Storage(tmp_path), OTHER_JOB)) == {1}
 
 
-@pytest.mark.parametrize("content", [b'{"job_id": "0123456789abcdef", "shard_id": 1', b"", b"\xff\xfe\xfa"],
-                         ids=["truncated-json", "empty", "not-utf8"])
+@pytest.mark.parametrize(
+    "content",
+    [b'{"job_id": "0123456789abcdef", "shard_id": 1', b"", b"\xff\xfe\xfa"],
+    ids=["truncated-json", "empty", "not-utf8"],
+)
 def test_committed_shards_ignores_unreadable_records(tmp_path: Path, content: bytes) -> None:
     mine = write_record(tmp_path, "shards", 0)
     (tmp_path / "shards" / "shard-000001.json").write_bytes(content)

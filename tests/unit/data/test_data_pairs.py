@@ -57,15 +57,19 @@ def angle_deg(table: PoseTable, i: np.ndarray, j: np.ndarray) -> np.ndarray:
 
 
 def row(table: PoseTable, yaw_deg: float, pitch_deg: float, tilt: int) -> int:
-    hits = np.flatnonzero(np.isclose(table.yaw_rad, math.radians(yaw_deg))
-                          & np.isclose(table.pitch_rad, math.radians(pitch_deg)) & (table.tilt_index == tilt))
+    hits = np.flatnonzero(
+        np.isclose(table.yaw_rad, math.radians(yaw_deg))
+        & np.isclose(table.pitch_rad, math.radians(pitch_deg))
+        & (table.tilt_index == tilt)
+    )
     assert len(hits) == 1, f"no unique feasible pose yaw={yaw_deg} pitch={pitch_deg} tilt={tilt}"
     return int(hits[0])
 
 
 @pytest.mark.parametrize(("inputs", "width"), [("activations", 74), ("state", 7), ("target", 3)])
-def test_each_variant_gives_float32_inputs_of_its_width_and_72_targets(table: PoseTable, inputs: str,
-                                                                       width: int) -> None:
+def test_each_variant_gives_float32_inputs_of_its_width_and_72_targets(
+    table: PoseTable, inputs: str, width: int
+) -> None:
     x, y = sampler(table, inputs).sample(257, np.random.default_rng(0))
     assert x.shape == (257, width) and x.dtype == np.float32
     assert y.shape == (257, 72) and y.dtype == np.float32

@@ -184,8 +184,9 @@ def test_planned_dataset_raises_dataset_error(tmp_path: Path, neck_model: NeckMo
         Dataset(str(tmp_path / "ds"))
 
 
-def test_planned_dataset_opens_empty_with_allow_incomplete(tmp_path: Path, neck_model: NeckModel,
-                                                           tiny_spec: JobSpec) -> None:
+def test_planned_dataset_opens_empty_with_allow_incomplete(
+    tmp_path: Path, neck_model: NeckModel, tiny_spec: JobSpec
+) -> None:
     prepare_output(Storage(tmp_path / "ds"), tiny_spec, neck_model)
     ds = Dataset(str(tmp_path / "ds"), allow_incomplete=True)
     assert not ds.complete
@@ -222,5 +223,7 @@ def test_dataset_on_memory_storage_reads_the_same_data_without_mmap(tiny_dataset
     assert remote.n_samples == 1089
     assert not isinstance(remote.read_shard(remote.shards[0]), np.memmap)
     assert remote.verify() == []
-    np.testing.assert_array_equal(remote.load(["activations"], split="val")["activations"],
-                                  local.load(["activations"], split="val")["activations"])
+    np.testing.assert_array_equal(
+        remote.load(["activations"], split="val")["activations"],
+        local.load(["activations"], split="val")["activations"],
+    )

@@ -31,9 +31,22 @@ def make_records(n: int = 25, seed: int = 7) -> np.ndarray:
 
 def test_record_dtype_has_the_documented_fields_in_order() -> None:
     dtype = shard.record_dtype(N_MUSCLES, NQ)
-    assert dtype.names == ("sample", "head_index", "tilt_index", "yaw_rad", "pitch_rad", "shoulder_pitch_rad",
-                           "shoulder_roll_rad", "head_yaw_world_rad", "head_pitch_world_rad", "status",
-                           "residual_nm", "activations", "muscle_lengths_m", "qpos")
+    assert dtype.names == (
+        "sample",
+        "head_index",
+        "tilt_index",
+        "yaw_rad",
+        "pitch_rad",
+        "shoulder_pitch_rad",
+        "shoulder_roll_rad",
+        "head_yaw_world_rad",
+        "head_pitch_world_rad",
+        "status",
+        "residual_nm",
+        "activations",
+        "muscle_lengths_m",
+        "qpos",
+    )
 
 
 def test_record_dtype_sizes_per_sample_arrays_by_muscle_and_dof_count() -> None:
@@ -133,6 +146,9 @@ def test_status_counts_ignore_unknown_codes() -> None:
 
 
 def test_status_codes_and_names_match() -> None:
-    assert shard.STATUS_NAMES == {shard.STATUS_FEASIBLE: "feasible", shard.STATUS_INFEASIBLE: "infeasible",
-                                  shard.STATUS_UNREACHABLE: "unreachable"}
+    assert shard.STATUS_NAMES == {
+        shard.STATUS_FEASIBLE: "feasible",
+        shard.STATUS_INFEASIBLE: "infeasible",
+        shard.STATUS_UNREACHABLE: "unreachable",
+    }
     assert (shard.STATUS_FEASIBLE, shard.STATUS_INFEASIBLE, shard.STATUS_UNREACHABLE) == (0, 1, 2)

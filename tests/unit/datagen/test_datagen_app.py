@@ -19,8 +19,12 @@ def test_redis_app_has_at_least_once_settings_and_json_only() -> None:
 
 
 def test_time_limits_stay_well_under_the_visibility_timeout() -> None:
-    settings = DatagenSettings(broker_url="redis://127.0.0.1:6379/0", task_time_limit_s=100.0,
-                               task_soft_time_limit_s=80.0, visibility_timeout_s=250.0)
+    settings = DatagenSettings(
+        broker_url="redis://127.0.0.1:6379/0",
+        task_time_limit_s=100.0,
+        task_soft_time_limit_s=80.0,
+        visibility_timeout_s=250.0,
+    )
     conf = create_app(settings).conf
     visibility = conf.broker_transport_options["visibility_timeout"]
     assert visibility == conf.result_backend_transport_options["visibility_timeout"] == 250.0

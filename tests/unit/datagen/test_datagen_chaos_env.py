@@ -30,27 +30,42 @@ def test_unset_neckhead_env_is_dev_as_in_every_service(monkeypatch: pytest.Monke
 
 
 @pytest.mark.parametrize("env", ["prod", "staging"])
-def test_settings_with_the_chaos_knob_outside_dev_and_test_are_refused(env: str,
-                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+def test_settings_with_the_chaos_knob_outside_dev_and_test_are_refused(
+    env: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setenv("NECKHEAD_ENV", env)
     with pytest.raises(ValidationError, match=f"only when NECKHEAD_ENV is dev or test .got NECKHEAD_ENV={env}"):
         DatagenSettings(chaos_crash_shards="3")
     assert DatagenSettings().crash_shards() == frozenset()  # without the knob, prod is fine
 
 
-@pytest.mark.parametrize("argv", [
-    pytest.param(["worker", "--broker", "embedded"], id="worker"),
-    pytest.param(["worker", "--check"], id="worker-check"),
-    pytest.param(["datagen", "--grid", "tiny", "--out", "{tmp}/ds", "--workers", "0"], id="coordinator"),
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        pytest.param(["worker", "--broker", "embedded"], id="worker"),
+        pytest.param(["worker", "--check"], id="worker-check"),
+        pytest.param(["datagen", "--grid", "tiny", "--out", "{tmp}/ds", "--workers", "0"], id="coordinator"),
+    ],
+)
 def test_a_worker_or_coordinator_with_the_knob_in_prod_refuses_to_start(argv: list[str], tmp_path: Path) -> None:
     if not NECKHEAD.is_file():
         pytest.skip(f"no console script at {NECKHEAD}")
-    env = {**os.environ, "NECKHEAD_ENV": "prod", "NECKHEAD_CHAOS_CRASH_SHARDS": "3",
-           "NECKHEAD_EMBEDDED_DIR": str(tmp_path / "embedded")}
+    env = {
+        **os.environ,
+        "NECKHEAD_ENV": "prod",
+        "NECKHEAD_CHAOS_CRASH_SHARDS": "3",
+        "NECKHEAD_EMBEDDED_DIR": str(tmp_path / "embedded"),
+    }
     env.pop("NECKHEAD_BROKER_URL", None)
-    proc = subprocess.run([str(NECKHEAD), *(a.format(tmp=tmp_path) for a in argv)], capture_output=True, text=True,
-                          timeout=60, cwd=tmp_path, env=env, check=False)
+    proc = subprocess.run(
+        [str(NECKHEAD), *(a.format(tmp=tmp_path) for a in argv)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+        env=env,
+        check=False,
+    )
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("neckhead: error: "), proc.stderr

@@ -149,8 +149,7 @@ def test_runner_reraises_storage_errors_so_the_queue_retries(model: NeckModel, t
     assert 3 not in mf.dead_letters(storage, job_id)
 
 
-def test_runner_refuses_a_task_whose_grid_coordinates_disagree_with_the_plan(model: NeckModel,
-                                                                            tmp_path: Path) -> None:
+def test_runner_refuses_a_task_whose_grid_coordinates_disagree_with_the_plan(model: NeckModel, tmp_path: Path) -> None:
     storage, manifest, progress = _runner_setup(model, tmp_path)
     job_id = str(manifest["job_id"])
     out = ShardRunner(3, 30.0, "test").run(progress, storage.url, job_id, 0, head_range=(0, 5))
@@ -175,8 +174,11 @@ def test_bring_your_own_model_generates_a_dataset(tmp_path: Path) -> None:
     if not neck6d_path().is_file():
         pytest.fail(f"third-party reference model missing: {neck6d_path()}", pytrace=False)
     neck6d = load_registered("neck6d")
-    spec = JobSpec(parse_grid("head=-60:20:20,shoulders=-10:10:10,shard=5"),
-                   ModelRef.of(neck6d, neck6d_path(), "skull", "spine"), StaticsSettings())
+    spec = JobSpec(
+        parse_grid("head=-60:20:20,shoulders=-10:10:10,shard=5"),
+        ModelRef.of(neck6d, neck6d_path(), "skull", "spine"),
+        StaticsSettings(),
+    )
     storage = Storage(str(tmp_path / "ds"))
     manifest, _ = prepare_output(storage, spec, neck6d)
     final = serial_run(storage, manifest)  # the model is rebuilt from the manifest's path, as a worker would

@@ -40,8 +40,9 @@ def test_settings_come_from_neckhead_environment_variables(monkeypatch: pytest.M
 
 
 def test_env_round_trips_through_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
-    original = DatagenSettings(broker_url="redis://127.0.0.1:6379/2", max_attempts=5, storage_fsync=False,
-                               chaos_crash_shards="1,4")
+    original = DatagenSettings(
+        broker_url="redis://127.0.0.1:6379/2", max_attempts=5, storage_fsync=False, chaos_crash_shards="1,4"
+    )
     for key, value in original.env().items():
         monkeypatch.setenv(key, value)
     assert DatagenSettings() == original

@@ -40,8 +40,9 @@ def make_tiny_data(root: Path) -> Path:
 
     model = builtin_model()
     storage = Storage(str(root))
-    manifest, _ = prepare_output(storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None),
-                                                  StaticsSettings()), model)
+    manifest, _ = prepare_output(
+        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
+    )
     serial_run(storage, manifest, model)
     return root
 
@@ -51,9 +52,21 @@ def _train(data: Path, out: Path, arch: str, seed: int) -> Path:
     from neckhead.trainer.run import train_run
 
     hidden = (32, 32) if arch == "shallow" else (64, 64)
-    cfg = preset_config(arch, "fast", hidden=hidden, pairs_per_epoch=4096, batch_size=256,  # type: ignore[arg-type]
-                        pretrain_epochs_per_layer=1, finetune_max_epochs=2, val_pairs=1000, test_pairs=1000,
-                        threads=1, time_cap_s=0.0, seed=seed, device="cpu")
+    cfg = preset_config(
+        arch,  # type: ignore[arg-type]
+        "fast",
+        hidden=hidden,
+        pairs_per_epoch=4096,
+        batch_size=256,
+        pretrain_epochs_per_layer=1,
+        finetune_max_epochs=2,
+        val_pairs=1000,
+        test_pairs=1000,
+        threads=1,
+        time_cap_s=0.0,
+        seed=seed,
+        device="cpu",
+    )
     train_run(str(data), out, cfg, progress=False)
     return out
 
@@ -63,15 +76,23 @@ def build_models(base: Path, data: Path | None = None) -> ModelSet:
     from neckhead.modelcard.registry import Registry
 
     registry, runs_dir, done = base / "registry", base / "runs", base / "complete"
-    runs = {"sda-v1": runs_dir / "sda-v1", "sda-v2": runs_dir / "sda-v2", "shallow-v1": runs_dir / "shallow-v1",
-            "state-v1": runs_dir / "state-v1"}
+    runs = {
+        "sda-v1": runs_dir / "sda-v1",
+        "sda-v2": runs_dir / "sda-v2",
+        "shallow-v1": runs_dir / "shallow-v1",
+        "state-v1": runs_dir / "state-v1",
+    }
     if done.is_file():
         return ModelSet(registry, runs)
     shutil.rmtree(base, ignore_errors=True)
     base.mkdir(parents=True)
     data = data if data is not None else make_tiny_data(base / "data")
-    for key, arch, seed in (("sda-v1", "sda", 0), ("sda-v2", "sda", 1), ("shallow-v1", "shallow", 0),
-                            ("state-v1", "state", 0)):
+    for key, arch, seed in (
+        ("sda-v1", "sda", 0),
+        ("sda-v2", "sda", 1),
+        ("shallow-v1", "shallow", 0),
+        ("state-v1", "state", 0),
+    ):
         _train(data, runs[key], arch, seed)
     reg = Registry(registry)
     reg.register(runs["sda-v1"], DEEP)
@@ -101,23 +122,38 @@ def make_slow_model(directory: Path, like: Path, hidden: int = 2048, layers: int
         w = (rng.standard_normal((a, b)) / np.sqrt(a)).astype(np.float32)
         inits.append(numpy_helper.from_array(w, f"w{k}"))
         out = "activations" if k == len(sizes) - 2 else f"h{k}"
-        nodes += [helper.make_node("MatMul", [prev, f"w{k}"], [f"m{k}"]),
-                  helper.make_node("Sigmoid", [f"m{k}"], [out])]
+        nodes += [helper.make_node("MatMul", [prev, f"w{k}"], [f"m{k}"]), helper.make_node("Sigmoid", [f"m{k}"], [out])]
         prev = out
-    graph = helper.make_graph(nodes, "slow",
-                              [helper.make_tensor_value_info("input", TensorProto.FLOAT, ["batch", n_in])],
-                              [helper.make_tensor_value_info("activations", TensorProto.FLOAT, ["batch", n_out])],
-                              initializer=inits)
+    graph = helper.make_graph(
+        nodes,
+        "slow",
+        [helper.make_tensor_value_info("input", TensorProto.FLOAT, ["batch", n_in])],
+        [helper.make_tensor_value_info("activations", TensorProto.FLOAT, ["batch", n_out])],
+        initializer=inits,
+    )
     data = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 20)], ir_version=10).SerializeToString()
     directory.mkdir(parents=True, exist_ok=True)
     (directory / "model.onnx").write_bytes(data)
-    slow = build_card(name="slow", arch=card["arch"], preset=card["preset"], anatomy_hash=card["anatomy_hash"],
-                      dataset=card["dataset"], inputs=card["inputs"], outputs=card["outputs"], metrics={},
-                      training={"config": {"hidden": hidden, "layers": layers}, "wall_s": 0.0, "device": "cpu",
-                                "epochs": 0},
-                      onnx={"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data), "opset": 20,
-                            "input_name": "input", "output_name": "activations", "n_inputs": n_in,
-                            "n_outputs": n_out})
+    slow = build_card(
+        name="slow",
+        arch=card["arch"],
+        preset=card["preset"],
+        anatomy_hash=card["anatomy_hash"],
+        dataset=card["dataset"],
+        inputs=card["inputs"],
+        outputs=card["outputs"],
+        metrics={},
+        training={"config": {"hidden": hidden, "layers": layers}, "wall_s": 0.0, "device": "cpu", "epochs": 0},
+        onnx={
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "bytes": len(data),
+            "opset": 20,
+            "input_name": "input",
+            "output_name": "activations",
+            "n_inputs": n_in,
+            "n_outputs": n_out,
+        },
+    )
     write_card(slow, directory / "model.json")
     return directory
 
@@ -126,8 +162,13 @@ def make_settings(registry: Path, **overrides: object) -> Any:
     """InferenceSettings for in-process apps: the three test models, quiet, quick warm-up."""
     from neckhead.inference.settings import InferenceSettings
 
-    values: dict[str, object] = {"models": [DEEP, SHALLOW, STATE], "registry_dir": registry, "api_key": API_KEY,
-                                 "access_log": False, "warmup_iterations": 2}
+    values: dict[str, object] = {
+        "models": [DEEP, SHALLOW, STATE],
+        "registry_dir": registry,
+        "api_key": API_KEY,
+        "access_log": False,
+        "warmup_iterations": 2,
+    }
     values.update(overrides)
     return InferenceSettings(**values)  # type: ignore[arg-type]
 
@@ -179,8 +220,7 @@ def stop_server(server: Server, timeout_s: float = 30.0) -> int:
 
 
 @contextmanager
-def running_server(models: list[str], registry: Path, log: Path, env: dict[str, str] | None = None
-                   ) -> Iterator[Server]:
+def running_server(models: list[str], registry: Path, log: Path, env: dict[str, str] | None = None) -> Iterator[Server]:
     server = start_server(models, registry, log, env)
     try:
         wait_ready(server)

@@ -29,8 +29,9 @@ def test_without_the_key_no_dataset_url_and_no_storage_path(client: TestClient, 
 
 
 @pytest.mark.parametrize("headers", [{"X-API-Key": API_KEY}, {"Authorization": f"Bearer {API_KEY}"}])
-def test_with_the_admin_key_the_storage_fields_are_shown(client: TestClient, models: ModelSet,
-                                                         headers: dict[str, str]) -> None:
+def test_with_the_admin_key_the_storage_fields_are_shown(
+    client: TestClient, models: ModelSet, headers: dict[str, str]
+) -> None:
     card = Registry(models.registry).version(DEEP, 2).card
     deep = client.get(f"/v1/models/{DEEP}", headers=headers).json()
     assert deep["dataset"]["url"] == card["dataset"]["url"] and deep["ref"] == DEEP

@@ -39,15 +39,26 @@ def onnx_of(models: ModelSet, name: str, version: int = 1) -> Path:
 
 
 def oip_json(x: np.ndarray, **extra: object) -> bytes:
-    return orjson.dumps({"inputs": [{"name": "input", "shape": list(x.shape), "datatype": "FP32",
-                                     "data": x.ravel().tolist()}], **extra})
+    return orjson.dumps(
+        {"inputs": [{"name": "input", "shape": list(x.shape), "datatype": "FP32", "data": x.ravel().tolist()}], **extra}
+    )
 
 
 def oip_binary(x: np.ndarray, binary_output: bool = True) -> tuple[bytes, dict[str, str]]:
     raw = x.astype("<f4").tobytes()
-    header = orjson.dumps({"inputs": [{"name": "input", "shape": list(x.shape), "datatype": "FP32",
-                                       "parameters": {"binary_data_size": len(raw)}}],
-                           "parameters": {"binary_data_output": binary_output}})
+    header = orjson.dumps(
+        {
+            "inputs": [
+                {
+                    "name": "input",
+                    "shape": list(x.shape),
+                    "datatype": "FP32",
+                    "parameters": {"binary_data_size": len(raw)},
+                }
+            ],
+            "parameters": {"binary_data_output": binary_output},
+        }
+    )
     return header + raw, {"Inference-Header-Content-Length": str(len(header))}
 
 
@@ -61,8 +72,9 @@ def decode_binary(content: bytes, header_length: str) -> tuple[dict[str, object]
 
 
 # ---- /v1/activations ---------------------------------------------------------------------------------------------
-def test_v1_activations_one_state_equals_onnx_runtime_on_the_converted_input(client: TestClient,
-                                                                            models: ModelSet) -> None:
+def test_v1_activations_one_state_equals_onnx_runtime_on_the_converted_input(
+    client: TestClient, models: ModelSet
+) -> None:
     gaze = [12.5, -7.25]
     acts = np.linspace(0.0, 0.5, 72).round(4).tolist()
     r = client.post("/v1/activations", content=orjson.dumps({"gaze_error_deg": gaze, "activations": acts}))
@@ -78,8 +90,9 @@ def test_v1_activations_one_state_equals_onnx_runtime_on_the_converted_input(cli
 def test_v1_activations_batch_returns_one_row_per_state(client: TestClient, models: ModelSet) -> None:
     rng = np.random.default_rng(3)
     gaze, acts = rng.uniform(-30, 30, (5, 2)), rng.uniform(0, 0.4, (5, 72))
-    r = client.post("/v1/activations", content=orjson.dumps({"gaze_error_deg": gaze.tolist(),
-                                                             "activations": acts.tolist()}))
+    r = client.post(
+        "/v1/activations", content=orjson.dumps({"gaze_error_deg": gaze.tolist(), "activations": acts.tolist()})
+    )
     assert r.status_code == 200, r.text
     got = np.asarray(r.json()["activations"], dtype=np.float32)
     x = np.concatenate([gaze * (math.pi / 180.0), acts], axis=1).astype(np.float32)
@@ -88,15 +101,17 @@ def test_v1_activations_batch_returns_one_row_per_state(client: TestClient, mode
 
 
 def test_v1_activations_muscles_flag_returns_the_card_muscle_order(client: TestClient, models: ModelSet) -> None:
-    r = client.post("/v1/activations?muscles=true", content=orjson.dumps({"gaze_error_deg": [0, 0],
-                                                                          "activations": [0.1] * 72}))
+    r = client.post(
+        "/v1/activations?muscles=true", content=orjson.dumps({"gaze_error_deg": [0, 0], "activations": [0.1] * 72})
+    )
     card = Registry(models.registry).version(DEEP, 1).card
     assert r.json()["muscles"] == card["outputs"][0]["columns"]
     assert len(r.json()["muscles"]) == 72
 
 
-def test_v1_activations_for_the_shallow_model_take_the_target_forward_vector(client: TestClient,
-                                                                             models: ModelSet) -> None:
+def test_v1_activations_for_the_shallow_model_take_the_target_forward_vector(
+    client: TestClient, models: ModelSet
+) -> None:
     forward = [0.9, 0.3, math.sqrt(1 - 0.81 - 0.09)]
     r = client.post("/v1/activations", content=orjson.dumps({"model": SHALLOW, "target_forward": forward}))
     assert r.status_code == 200, r.text
@@ -104,10 +119,15 @@ def test_v1_activations_for_the_shallow_model_take_the_target_forward_vector(cli
     assert np.array_equal(np.asarray(r.json()["activations"], dtype=np.float32), expected)
 
 
-def test_v1_activations_for_the_state_model_take_head_direction_and_gravity(client: TestClient,
-                                                                            models: ModelSet) -> None:
-    body = {"model": STATE, "gaze_error_deg": [5.0, 2.0], "head_direction_deg": [-10.0, 20.0],
-            "gravity_base": [0.1, 0.0, -math.sqrt(0.99)]}
+def test_v1_activations_for_the_state_model_take_head_direction_and_gravity(
+    client: TestClient, models: ModelSet
+) -> None:
+    body = {
+        "model": STATE,
+        "gaze_error_deg": [5.0, 2.0],
+        "head_direction_deg": [-10.0, 20.0],
+        "gravity_base": [0.1, 0.0, -math.sqrt(0.99)],
+    }
     r = client.post("/v1/activations", content=orjson.dumps(body))
     assert r.status_code == 200, r.text
     x = np.concatenate([np.asarray([5.0, 2.0, -10.0, 20.0]) * (math.pi / 180.0), body["gravity_base"]])
@@ -145,8 +165,7 @@ def test_v1_models_lists_every_served_model_with_columns_and_fields(client: Test
     assert [f["name"] for f in deep["v1_fields"]] == ["gaze_error_deg", "activations"]
     assert deep["registry_versions"] == [1, 2] and deep["sha256"] == card["onnx"]["sha256"]
     assert [f["name"] for f in by_name[SHALLOW]["v1_fields"]] == ["target_forward"]
-    assert [f["name"] for f in by_name[STATE]["v1_fields"]] == ["gaze_error_deg", "head_direction_deg",
-                                                                "gravity_base"]
+    assert [f["name"] for f in by_name[STATE]["v1_fields"]] == ["gaze_error_deg", "head_direction_deg", "gravity_base"]
     assert client.get(f"/v1/models/{SHALLOW}").json()["arch"] == "shallow"
 
 
@@ -169,8 +188,9 @@ def test_oip_model_metadata_comes_from_the_onnx_session(client: TestClient, name
 
 
 @pytest.mark.parametrize("name", [DEEP, SHALLOW])
-def test_oip_infer_json_equals_onnx_runtime_bit_for_bit_and_echoes_the_id(client: TestClient, models: ModelSet,
-                                                                         name: str) -> None:
+def test_oip_infer_json_equals_onnx_runtime_bit_for_bit_and_echoes_the_id(
+    client: TestClient, models: ModelSet, name: str
+) -> None:
     x = raw_inputs(ARCH_N_IN[name], 4, seed=11)
     r = client.post(f"/v2/models/{name}/infer", content=oip_json(x, id="req-7"))
     assert r.status_code == 200, r.text
@@ -184,8 +204,9 @@ def test_oip_infer_json_equals_onnx_runtime_bit_for_bit_and_echoes_the_id(client
 
 
 @pytest.mark.parametrize("name", [DEEP, SHALLOW])
-def test_oip_infer_binary_extension_equals_onnx_runtime_bit_for_bit(client: TestClient, models: ModelSet,
-                                                                   name: str) -> None:
+def test_oip_infer_binary_extension_equals_onnx_runtime_bit_for_bit(
+    client: TestClient, models: ModelSet, name: str
+) -> None:
     x = raw_inputs(ARCH_N_IN[name], 256, seed=5)
     body, headers = oip_binary(x)
     r = client.post(f"/v2/models/{name}/infer", content=body, headers=headers)
@@ -225,8 +246,9 @@ def test_oip_gzip_request_body_is_decompressed(client: TestClient, models: Model
     import gzip
 
     x = raw_inputs(74, 2, seed=9)
-    r = client.post(f"/v2/models/{DEEP}/infer", content=gzip.compress(oip_json(x)),
-                    headers={"Content-Encoding": "gzip"})
+    r = client.post(
+        f"/v2/models/{DEEP}/infer", content=gzip.compress(oip_json(x)), headers={"Content-Encoding": "gzip"}
+    )
     assert r.status_code == 200, r.text
     y = np.asarray(r.json()["outputs"][0]["data"], dtype=np.float32).reshape(2, 72)
     assert np.array_equal(y, ort_run(onnx_of(models, DEEP, 2), x))
@@ -334,9 +356,19 @@ def test_metrics_count_requests_by_route_and_status_and_report_models(client: Te
 
 def test_openapi_documents_every_route_and_the_docs_page_renders(client: TestClient) -> None:
     spec = client.get("/openapi.json").json()
-    for path in ("/v1/activations", "/v1/models", "/v1/models/{name}/promote", "/v2", "/v2/health/live",
-                 "/v2/health/ready", "/v2/models/{name}", "/v2/models/{name}/ready", "/v2/models/{name}/infer",
-                 "/v2/models/{name}/versions/{version}/infer", "/metrics"):
+    for path in (
+        "/v1/activations",
+        "/v1/models",
+        "/v1/models/{name}/promote",
+        "/v2",
+        "/v2/health/live",
+        "/v2/health/ready",
+        "/v2/models/{name}",
+        "/v2/models/{name}/ready",
+        "/v2/models/{name}/infer",
+        "/v2/models/{name}/versions/{version}/infer",
+        "/metrics",
+    ):
         assert path in spec["paths"], path
     body = spec["paths"]["/v1/activations"]["post"]["requestBody"]["content"]["application/json"]["schema"]
     assert set(body["properties"]) >= {"gaze_error_deg", "activations", "target_forward"}
@@ -358,15 +390,17 @@ def test_promote_needs_the_api_key(admin_client: TestClient) -> None:
     missing = admin_client.post(f"/v1/models/{DEEP}/promote", json={"version": 2})
     assert missing.status_code == 401 and missing.headers["www-authenticate"] == "Bearer"
     assert missing.headers["content-type"] == "application/problem+json"
-    wrong = admin_client.post(f"/v1/models/{DEEP}/promote", json={"version": 2},
-                              headers={"Authorization": "Bearer " + "x" * 24})
+    wrong = admin_client.post(
+        f"/v1/models/{DEEP}/promote", json={"version": 2}, headers={"Authorization": "Bearer " + "x" * 24}
+    )
     assert wrong.status_code == 401 and wrong.json()["detail"] == "invalid API key"
     assert admin_client.get("/v1/models").json()["models"][0]["version"] == 1
 
 
 @pytest.mark.parametrize("header", ["Authorization", "X-API-Key"])
-def test_promote_with_the_key_swaps_the_served_version_and_persists_it(admin_client: TestClient, models: ModelSet,
-                                                                       header: str) -> None:
+def test_promote_with_the_key_swaps_the_served_version_and_persists_it(
+    admin_client: TestClient, models: ModelSet, header: str
+) -> None:
     value = f"Bearer {API_KEY}" if header == "Authorization" else API_KEY
     x = raw_inputs(74, 1, seed=1)
     before = admin_client.post(f"/v2/models/{DEEP}/infer", content=oip_json(x)).json()
@@ -375,8 +409,9 @@ def test_promote_with_the_key_swaps_the_served_version_and_persists_it(admin_cli
     assert r.json()["version"] == 2 and r.json()["previous_version"] == 1
     after = admin_client.post(f"/v2/models/{DEEP}/infer", content=oip_json(x)).json()
     assert before["model_version"] == "1" and after["model_version"] == "2"
-    assert np.array_equal(np.asarray(after["outputs"][0]["data"], dtype=np.float32).reshape(1, 72),
-                          ort_run(onnx_of(models, DEEP, 2), x))
+    assert np.array_equal(
+        np.asarray(after["outputs"][0]["data"], dtype=np.float32).reshape(1, 72), ort_run(onnx_of(models, DEEP, 2), x)
+    )
     service = admin_client.app.state.service  # type: ignore[attr-defined]
     assert Registry(service.manager.registry.root).promoted(DEEP) == 2
     pinned_old = admin_client.post(f"/v2/models/{DEEP}/versions/1/infer", content=oip_json(x))
@@ -403,8 +438,9 @@ def test_promote_without_a_version_takes_the_newest(admin_client: TestClient) ->
 def test_promote_with_a_malformed_body_is_422(admin_client: TestClient) -> None:
     r = admin_client.post(f"/v1/models/{DEEP}/promote", json={"version": "two"}, headers={"X-API-Key": API_KEY})
     assert r.status_code == 422 and r.headers["content-type"] == "application/problem+json"
-    r = admin_client.post(f"/v1/models/{DEEP}/promote", json={"version": 2, "force": True},
-                          headers={"X-API-Key": API_KEY})
+    r = admin_client.post(
+        f"/v1/models/{DEEP}/promote", json={"version": 2, "force": True}, headers={"X-API-Key": API_KEY}
+    )
     assert r.status_code == 422 and "force" in r.json()["detail"]
 
 
@@ -429,8 +465,11 @@ def test_admin_routes_are_disabled_in_dev_without_a_key(models: ModelSet) -> Non
 
 def test_promote_reads_a_json_body_whatever_its_content_type(admin_client: TestClient) -> None:
     """curl -d sends application/x-www-form-urlencoded; the body is still JSON and must be read as such."""
-    r = admin_client.post(f"/v1/models/{DEEP}/promote", content=b'{"version": 2}',
-                          headers={"X-API-Key": API_KEY, "Content-Type": "application/x-www-form-urlencoded"})
+    r = admin_client.post(
+        f"/v1/models/{DEEP}/promote",
+        content=b'{"version": 2}',
+        headers={"X-API-Key": API_KEY, "Content-Type": "application/x-www-form-urlencoded"},
+    )
     assert r.status_code == 200 and r.json()["version"] == 2
     bad = admin_client.post(f"/v1/models/{DEEP}/promote", content=b'{"version": 2', headers={"X-API-Key": API_KEY})
     assert bad.status_code == 400 and bad.headers["content-type"] == "application/problem+json"

@@ -46,9 +46,11 @@ def test_the_serve_command_imports_neither_torch_nor_mujoco(tmp_path: Path) -> N
 
 
 def test_the_client_needs_only_numpy_and_httpx() -> None:
-    code = ("import json, sys\nimport neckhead.clients.inference\n"
-            "print(json.dumps([m for m in ['onnxruntime', 'fastapi', 'starlette', 'neckhead.inference', 'torch', "
-            "'mujoco'] if m in sys.modules]))\n")
+    code = (
+        "import json, sys\nimport neckhead.clients.inference\n"
+        "print(json.dumps([m for m in ['onnxruntime', 'fastapi', 'starlette', 'neckhead.inference', 'torch', "
+        "'mujoco'] if m in sys.modules]))\n"
+    )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout) == []

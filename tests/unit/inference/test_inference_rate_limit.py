@@ -67,8 +67,7 @@ def test_over_the_limit_is_429_problem_json_with_retry_after(client: TestClient,
 
 def test_each_client_address_has_its_own_bucket(client: TestClient, models: ModelSet) -> None:
     app = _limited_app(client, models, 0.01, 1)
-    with TestClient(app, client=("192.0.2.2", 50000)) as a, \
-            TestClient(app, client=("192.0.2.3", 50000)) as b:
+    with TestClient(app, client=("192.0.2.2", 50000)) as a, TestClient(app, client=("192.0.2.3", 50000)) as b:
         assert a.get("/v1/models").status_code == 200 and a.get("/v1/models").status_code == 429
         assert b.get("/v1/models").status_code == 200 and b.get("/v1/models").status_code == 429
 

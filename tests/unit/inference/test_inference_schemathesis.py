@@ -34,8 +34,11 @@ from neckhead.inference.settings import InferenceSettings
 EXAMPLES = 20
 _SPEC = create_app(InferenceSettings(models=["x"])).openapi()  # the routes' documentation needs no model
 OPERATIONS = sorted((method.upper(), path) for path, ops in _SPEC["paths"].items() for method in ops)
-MODEL_DEPENDENT_BODY = {("POST", "/v1/activations"), ("POST", "/v2/models/{name}/infer"),
-                        ("POST", "/v2/models/{name}/versions/{version}/infer")}
+MODEL_DEPENDENT_BODY = {
+    ("POST", "/v1/activations"),
+    ("POST", "/v2/models/{name}/infer"),
+    ("POST", "/v2/models/{name}/versions/{version}/infer"),
+}
 
 
 def _has_input(method: str, path: str) -> bool:
@@ -48,15 +51,18 @@ for _m, _p in OPERATIONS:
     for _mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
         if _mode is GenerationMode.NEGATIVE and not _has_input(_m, _p):
             continue  # nothing to make invalid (path parameters are strings whatever they hold)
-        for _name in ([None, DEEP, SHALLOW] if "{name}" in _p else [None]):
-            for _auth in ([False, True] if _p.endswith("/promote") else [False]):
+        for _name in [None, DEEP, SHALLOW] if "{name}" in _p else [None]:
+            for _auth in [False, True] if _p.endswith("/promote") else [False]:
                 CASES.append((_m, _p, _mode, _name, _auth))
 
 
 def _case_id(case: tuple[str, str, GenerationMode, str | None, bool]) -> str:
     m, p, mode, name, auth = case
-    return (f"{m} {p} {'valid' if mode is GenerationMode.POSITIVE else 'invalid'}"
-            + (f" name={name}" if name else "") + (" with-key" if auth else ""))
+    return (
+        f"{m} {p} {'valid' if mode is GenerationMode.POSITIVE else 'invalid'}"
+        + (f" name={name}" if name else "")
+        + (" with-key" if auth else "")
+    )
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +75,9 @@ def api_schema(models: ModelSet, tmp_path_factory: pytest.TempPathFactory) -> An
     return schemathesis.openapi.from_asgi("/openapi.json", create_app(settings, manager))
 
 
-def drive(operation: Any, mode: GenerationMode, name: str | None, auth: bool, excluded: list[Callable[..., Any]]
-          ) -> tuple[list[int], list[str]]:
+def drive(
+    operation: Any, mode: GenerationMode, name: str | None, auth: bool, excluded: list[Callable[..., Any]]
+) -> tuple[list[int], list[str]]:
     failures: list[str] = []
     statuses: list[int] = []
     kwargs: dict[str, Any] = {}
@@ -80,8 +87,9 @@ def drive(operation: Any, mode: GenerationMode, name: str | None, auth: bool, ex
         kwargs["headers"] = {"X-API-Key": API_KEY}
 
     @given(case=operation.as_strategy(generation_mode=mode, **kwargs))
-    @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True,
-              database=None)
+    @settings(
+        max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True, database=None
+    )
     def run(case: Any) -> None:
         try:
             statuses.append(case.call_and_validate(excluded_checks=excluded).status_code)
@@ -95,21 +103,30 @@ def drive(operation: Any, mode: GenerationMode, name: str | None, auth: bool, ex
 
 
 @pytest.mark.parametrize(("method", "path", "mode", "name", "auth"), CASES, ids=[_case_id(c) for c in CASES])
-def test_the_api_conforms_to_its_openapi(api_schema: Any, method: str, path: str, mode: GenerationMode,
-                                         name: str | None, auth: bool) -> None:
+def test_the_api_conforms_to_its_openapi(
+    api_schema: Any, method: str, path: str, mode: GenerationMode, name: str | None, auth: bool
+) -> None:
     excluded = [positive_data_acceptance] if (method, path) in MODEL_DEPENDENT_BODY else []
     statuses, failures = drive(api_schema[path][method], mode, name, auth, excluded)
     assert not failures, "\n\n".join(failures)
     assert statuses, "no request was made"
     assert max(statuses) < 500
-    if name is not None and mode is GenerationMode.POSITIVE and (method, path) not in MODEL_DEPENDENT_BODY \
-            and "{version}" not in path and not path.endswith("/promote"):
+    if (
+        name is not None
+        and mode is GenerationMode.POSITIVE
+        and (method, path) not in MODEL_DEPENDENT_BODY
+        and "{version}" not in path
+        and not path.endswith("/promote")
+    ):
         assert 200 in statuses, f"a served model never answered 200: {statuses}"
 
 
 # ---- valid requests drawn per model (what the generic schema cannot generate) ----------------------------------
-_unit = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: math.hypot(*v) > 0.2).map(
-    lambda v: [c / math.hypot(*v) for c in v])
+_unit = (
+    st.tuples(*[st.floats(-1, 1)] * 3)
+    .filter(lambda v: math.hypot(*v) > 0.2)
+    .map(lambda v: [c / math.hypot(*v) for c in v])
+)
 _angles = st.tuples(st.floats(-180, 180), st.floats(-90, 90)).map(list)
 _acts = st.lists(st.floats(0, 1), min_size=72, max_size=72)
 
@@ -136,12 +153,20 @@ def _oip_cases(operation: Any, model: str, n_in: int) -> st.SearchStrategy[Any]:
         request["inputs"][0]["parameters"] = {"binary_data_size": len(raw)}
         request["outputs"] = [{"name": "activations", "parameters": {"binary_data": True}}]
         header = orjson.dumps(request)
-        return operation.Case(path_parameters={"name": model}, body=header + raw,
-                              media_type="application/octet-stream",
-                              headers={"Inference-Header-Content-Length": str(len(header))})
+        return operation.Case(
+            path_parameters={"name": model},
+            body=header + raw,
+            media_type="application/octet-stream",
+            headers={"Inference-Header-Content-Length": str(len(header))},
+        )
 
-    return st.builds(build, st.integers(1, 300), st.lists(st.floats(-10, 10, width=32), min_size=1, max_size=50),
-                     st.booleans(), st.none() | st.text(max_size=20))
+    return st.builds(
+        build,
+        st.integers(1, 300),
+        st.lists(st.floats(-10, 10, width=32), min_size=1, max_size=50),
+        st.booleans(),
+        st.none() | st.text(max_size=20),
+    )
 
 
 def drive_cases(strategy: st.SearchStrategy[Any]) -> tuple[list[int], list[str]]:
@@ -149,8 +174,9 @@ def drive_cases(strategy: st.SearchStrategy[Any]) -> tuple[list[int], list[str]]
     statuses: list[int] = []
 
     @given(case=strategy)
-    @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True,
-              database=None)
+    @settings(
+        max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True, database=None
+    )
     def run(case: Any) -> None:
         try:
             statuses.append(case.call_and_validate().status_code)
@@ -173,8 +199,9 @@ def test_valid_v1_requests_for_each_model_are_answered_within_the_schema(api_sch
 
 
 @pytest.mark.parametrize(("model", "n_in"), [(DEEP, 74), (SHALLOW, 3)])
-def test_valid_oip_requests_for_each_model_json_and_binary_are_answered_within_the_schema(api_schema: Any, model: str,
-                                                                                          n_in: int) -> None:
+def test_valid_oip_requests_for_each_model_json_and_binary_are_answered_within_the_schema(
+    api_schema: Any, model: str, n_in: int
+) -> None:
     statuses, failures = drive_cases(_oip_cases(api_schema["/v2/models/{name}/infer"]["POST"], model, n_in))
     assert not failures, "\n\n".join(failures)
     assert set(statuses) == {200}

@@ -71,9 +71,18 @@ def test_prod_with_a_strong_key_enables_the_admin_routes_and_hides_the_key() -> 
     assert s.admin_enabled and STRONG not in repr(s) and STRONG not in str(s.model_dump())
 
 
-@pytest.mark.parametrize(("field", "value"), [("port", 0), ("port", 70000), ("max_batch", 0),
-                                              ("max_body_bytes", 10), ("warmup_iterations", 0),
-                                              ("drain_timeout_s", 0), ("ort_intra_op_threads", -1)])
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("port", 0),
+        ("port", 70000),
+        ("max_batch", 0),
+        ("max_body_bytes", 10),
+        ("warmup_iterations", 0),
+        ("drain_timeout_s", 0),
+        ("ort_intra_op_threads", -1),
+    ],
+)
 def test_out_of_range_limits_are_refused(field: str, value: int) -> None:
     with pytest.raises(ValidationError, match=field):
         InferenceSettings(models=["sda"], **{field: value})  # type: ignore[arg-type]

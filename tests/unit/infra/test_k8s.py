@@ -27,11 +27,17 @@ K8S = ROOT / "infra" / "k8s"
 KUBE_VERSION = "1.32.0"
 """The oldest Kubernetes these manifests target (kubernetes-validate ships its schemas)."""
 LAYOUTS = {"base": ("neckhead", K8S / "base"), "dev": ("neckhead-dev", K8S / "overlays" / "dev")}
-HTTP = {"inference": ("/v2/health/live", "/v2/health/ready"), "simulation": ("/v1/health/live", "/v1/health/ready"),
-        "console": ("/v1/health", "/v1/health"), "web": ("/healthz", "/healthz")}
+HTTP = {
+    "inference": ("/v2/health/live", "/v2/health/ready"),
+    "simulation": ("/v1/health/live", "/v1/health/ready"),
+    "console": ("/v1/health", "/v1/health"),
+    "web": ("/healthz", "/healthz"),
+}
 QUEUES = {"datagen-worker": DatagenSettings().queue, "train-worker": TRAIN_QUEUE}
-SOFT_SHUTDOWN_ENV = {"datagen-worker": "NECKHEAD_SOFT_SHUTDOWN_TIMEOUT_S",
-                     "train-worker": "NECKHEAD_TRAIN_SOFT_SHUTDOWN_TIMEOUT_S"}
+SOFT_SHUTDOWN_ENV = {
+    "datagen-worker": "NECKHEAD_SOFT_SHUTDOWN_TIMEOUT_S",
+    "train-worker": "NECKHEAD_TRAIN_SOFT_SHUTDOWN_TIMEOUT_S",
+}
 
 
 # ---- rendering ----------------------------------------------------------------------------------------------------
@@ -106,8 +112,9 @@ def test_the_render_equals_kubectl_kustomize(name: str) -> None:
     kubectl = shutil.which("kubectl")
     if kubectl is None:
         pytest.skip("kubectl not installed: the Python render alone is validated")
-    out = subprocess.run([kubectl, "kustomize", str(LAYOUTS[name][1])], capture_output=True, text=True, timeout=60,
-                         check=True).stdout
+    out = subprocess.run(
+        [kubectl, "kustomize", str(LAYOUTS[name][1])], capture_output=True, text=True, timeout=60, check=True
+    ).stdout
     theirs = {_key(d): d for d in yaml.safe_load_all(out) if d}
     ours = {_key(d): d for d in render(LAYOUTS[name][1])}
     assert theirs == ours
@@ -117,8 +124,14 @@ def test_the_render_equals_kubectl_kustomize(name: str) -> None:
 def test_every_built_in_object_is_valid_against_the_kubernetes_schemas(layout: Any) -> None:
     _, _, objects = layout
     built_in = [o for o in objects if not o["apiVersion"].startswith("keda.sh/")]
-    assert {o["kind"] for o in built_in} == {"Deployment", "Service", "PodDisruptionBudget", "NetworkPolicy",
-                                             "ConfigMap", "PersistentVolumeClaim"}
+    assert {o["kind"] for o in built_in} == {
+        "Deployment",
+        "Service",
+        "PodDisruptionBudget",
+        "NetworkPolicy",
+        "ConfigMap",
+        "PersistentVolumeClaim",
+    }
     for obj in built_in:
         kubernetes_validate.validate(obj, KUBE_VERSION, strict=True)  # raises ValidationError with the path
 
@@ -148,8 +161,11 @@ def _keda_check(obj: dict[str, Any]) -> None:
 def test_keda_objects_are_valid_against_keda_crd_types(layout: Any) -> None:
     _, _, objects = layout
     keda = [o for o in objects if o["apiVersion"].startswith("keda.sh/")]
-    assert sorted(_key(o) for o in keda) == [("ScaledObject", "datagen-worker"), ("ScaledObject", "train-worker"),
-                                             ("TriggerAuthentication", "neckhead-redis")]
+    assert sorted(_key(o) for o in keda) == [
+        ("ScaledObject", "datagen-worker"),
+        ("ScaledObject", "train-worker"),
+        ("TriggerAuthentication", "neckhead-redis"),
+    ]
     for obj in keda:
         _keda_check(obj)
 
@@ -158,8 +174,12 @@ def test_the_keda_check_rejects_what_keda_rejects() -> None:
     from pydantic import ValidationError
 
     scaled = _by_kind(render(LAYOUTS["base"][1]), "ScaledObject")["datagen-worker"]
-    for mutate in (lambda s: s["spec"].pop("scaleTargetRef"), lambda s: s["spec"].update(minReplicaCount="one"),
-                   lambda s: s["spec"]["triggers"][0].pop("type"), lambda s: s["spec"].update(minReplicas=1)):
+    for mutate in (
+        lambda s: s["spec"].pop("scaleTargetRef"),
+        lambda s: s["spec"].update(minReplicaCount="one"),
+        lambda s: s["spec"]["triggers"][0].pop("type"),
+        lambda s: s["spec"].update(minReplicas=1),
+    ):
         broken = copy.deepcopy(scaled)
         mutate(broken)
         with pytest.raises((ValidationError, AssertionError)):
@@ -236,8 +256,9 @@ def test_secrets_only_by_reference_and_the_broker_url_carries_the_acl_user(layou
                 assert names.index("NECKHEAD_REDIS_PASSWORD") < names.index("NECKHEAD_BROKER_URL")  # $(VAR) order
     assert refs == {"redis-password", "api-key", "sim-token"}
     auth = _by_kind(objects, "TriggerAuthentication")["neckhead-redis"]
-    assert auth["spec"]["secretTargetRef"] == [{"parameter": "password", "name": "neckhead-secrets",
-                                                "key": "redis-password"}]
+    assert auth["spec"]["secretTargetRef"] == [
+        {"parameter": "password", "name": "neckhead-secrets", "key": "redis-password"}
+    ]
 
 
 def test_redis_runs_the_same_config_and_entrypoint_as_compose(layout: Any) -> None:
@@ -286,8 +307,11 @@ def test_web_upstreams_are_the_services_of_its_namespace(layout: Any) -> None:
     _, namespace, objects = layout
     env = _env(_containers(_by_kind(objects, "Deployment")["web"])[0])
     ports = {n: s["spec"]["ports"][0]["port"] for n, s in _by_kind(objects, "Service").items()}
-    for var, service in (("NECKHEAD_SIM_UPSTREAM", "simulation"), ("NECKHEAD_CONSOLE_UPSTREAM", "console"),
-                         ("NECKHEAD_INFERENCE_UPSTREAM", "inference")):
+    for var, service in (
+        ("NECKHEAD_SIM_UPSTREAM", "simulation"),
+        ("NECKHEAD_CONSOLE_UPSTREAM", "console"),
+        ("NECKHEAD_INFERENCE_UPSTREAM", "inference"),
+    ):
         assert env[var]["value"] == f"{service}.{namespace}.svc.cluster.local:{ports[service]}"
 
 

@@ -37,14 +37,18 @@ ANATOMY_HASH = hashlib.sha256(b"neckhead anatomy").hexdigest()
 def write_onnx(path: Path, n_in: int = N_IN, n_out: int = N_OUT) -> bytes:
     """A real (tiny) ONNX network: sigmoid of a slice of the input; (None, n_in) -> (None, n_out)."""
     graph = helper.make_graph(
-        [helper.make_node("Slice", ["input", "starts", "ends", "axes"], ["sliced"]),
-         helper.make_node("Sigmoid", ["sliced"], ["activations"])],
+        [
+            helper.make_node("Slice", ["input", "starts", "ends", "axes"], ["sliced"]),
+            helper.make_node("Sigmoid", ["sliced"], ["activations"]),
+        ],
         "tiny",
         [helper.make_tensor_value_info("input", TensorProto.FLOAT, ["batch", n_in])],
         [helper.make_tensor_value_info("activations", TensorProto.FLOAT, ["batch", n_out])],
-        initializer=[helper.make_tensor("starts", TensorProto.INT64, [1], [0]),
-                     helper.make_tensor("ends", TensorProto.INT64, [1], [n_out]),
-                     helper.make_tensor("axes", TensorProto.INT64, [1], [1])],
+        initializer=[
+            helper.make_tensor("starts", TensorProto.INT64, [1], [0]),
+            helper.make_tensor("ends", TensorProto.INT64, [1], [n_out]),
+            helper.make_tensor("axes", TensorProto.INT64, [1], [1]),
+        ],
     )
     data = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 20)], ir_version=10).SerializeToString()
     onnx.checker.check_model(onnx.load_model_from_string(data))
@@ -53,9 +57,17 @@ def write_onnx(path: Path, n_in: int = N_IN, n_out: int = N_OUT) -> bytes:
 
 
 def onnx_summary(data: bytes) -> dict[str, Any]:
-    return {"opset": 20, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(), "max_abs_diff": 1.2e-7,
-            "checked_rows": 23, "input_name": "input", "output_name": "activations", "n_inputs": N_IN,
-            "n_outputs": N_OUT}
+    return {
+        "opset": 20,
+        "bytes": len(data),
+        "sha256": hashlib.sha256(data).hexdigest(),
+        "max_abs_diff": 1.2e-7,
+        "checked_rows": 23,
+        "input_name": "input",
+        "output_name": "activations",
+        "n_inputs": N_IN,
+        "n_outputs": N_OUT,
+    }
 
 
 def card_kwargs(data: bytes) -> dict[str, Any]:
@@ -65,10 +77,24 @@ def card_kwargs(data: bytes) -> dict[str, Any]:
         "preset": "paper",
         "anatomy_hash": ANATOMY_HASH,
         "dataset": {"id": "0123456789abcdef", "url": "file:///data/small", "grid": "small", "n_samples": 4096},
-        "inputs": [{"name": "input", "shape": [None, N_IN], "dtype": "float32", "units": "mixed (see columns)",
-                    "columns": [f"feature_{i}" for i in range(N_IN)]}],
-        "outputs": [{"name": "activations", "shape": [None, N_OUT], "dtype": "float32", "units": "activation (0..1)",
-                     "columns": [f"muscle_{i}" for i in range(N_OUT)]}],
+        "inputs": [
+            {
+                "name": "input",
+                "shape": [None, N_IN],
+                "dtype": "float32",
+                "units": "mixed (see columns)",
+                "columns": [f"feature_{i}" for i in range(N_IN)],
+            }
+        ],
+        "outputs": [
+            {
+                "name": "activations",
+                "shape": [None, N_OUT],
+                "dtype": "float32",
+                "units": "activation (0..1)",
+                "columns": [f"muscle_{i}" for i in range(N_OUT)],
+            }
+        ],
         "metrics": {"val_mse": 1.5e-4, "head_error_deg": {"rms": 0.8, "p95": 1.9, "max": 3.2}},
         "training": {"config": {"lr": 1e-3, "layers": [400, 300]}, "wall_s": 12.5, "device": "cpu", "epochs": 30},
         "onnx": onnx_summary(data),
@@ -94,8 +120,10 @@ def as_card(data: dict[str, Any]) -> ModelCard:
 
 
 def test_modelcard_imports_neither_torch_nor_mujoco_nor_onnxruntime() -> None:
-    probe = ("import sys, neckhead.modelcard; "
-             "print(sorted(m for m in ('torch', 'mujoco', 'onnxruntime', 'onnxscript') if m in sys.modules))")
+    probe = (
+        "import sys, neckhead.modelcard; "
+        "print(sorted(m for m in ('torch', 'mujoco', 'onnxruntime', 'onnxscript') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True, text=True).stdout
     assert out.strip() == "[]"
 
@@ -106,7 +134,8 @@ def test_schema_is_a_valid_draft_2020_12_schema() -> None:
 
 
 def test_build_card_stamps_format_and_package_version_and_keeps_the_export_summary(
-        card: dict[str, Any], onnx_file: tuple[Path, bytes]) -> None:
+    card: dict[str, Any], onnx_file: tuple[Path, bytes]
+) -> None:
     assert card["format"] == FORMAT == "neckhead.model/1"
     assert card["neckhead_version"] == __version__
     assert card["onnx"] == onnx_summary(onnx_file[1])
@@ -162,8 +191,10 @@ def test_schema_rejects_a_card_missing_a_required_field(card: dict[str, Any], fi
         validate_card(card)
 
 
-@pytest.mark.parametrize(("section", "field"), [("dataset", "id"), ("dataset", "n_samples"),
-                                                ("training", "wall_s"), ("onnx", "sha256"), ("onnx", "opset")])
+@pytest.mark.parametrize(
+    ("section", "field"),
+    [("dataset", "id"), ("dataset", "n_samples"), ("training", "wall_s"), ("onnx", "sha256"), ("onnx", "opset")],
+)
 def test_schema_rejects_a_card_missing_a_nested_field(card: dict[str, Any], section: str, field: str) -> None:
     del card[section][field]
     with pytest.raises(ModelCardError, match=rf"at \$\.{section}: '{field}' is a required property"):
@@ -252,8 +283,7 @@ def test_validate_rejects_an_onnx_input_size_that_differs_from_the_card(card: di
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf")])
-def test_validate_rejects_non_finite_numbers_which_strict_json_cannot_hold(card: dict[str, Any],
-                                                                          value: float) -> None:
+def test_validate_rejects_non_finite_numbers_which_strict_json_cannot_hold(card: dict[str, Any], value: float) -> None:
     card["metrics"]["head_error_deg"]["max"] = value
     with pytest.raises(ModelCardError, match=r"at \$\.metrics\.head_error_deg\.max: .* not a finite number"):
         validate_card(card)
@@ -295,8 +325,7 @@ def test_read_card_names_a_missing_file(tmp_path: Path) -> None:
         read_card(tmp_path / "model.json")
 
 
-def test_verify_onnx_accepts_the_file_the_card_describes(card: dict[str, Any],
-                                                         onnx_file: tuple[Path, bytes]) -> None:
+def test_verify_onnx_accepts_the_file_the_card_describes(card: dict[str, Any], onnx_file: tuple[Path, bytes]) -> None:
     verify_onnx(card, onnx_file[0])
     assert sha256_file(onnx_file[0]) == card["onnx"]["sha256"]
 

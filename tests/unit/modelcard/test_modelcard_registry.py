@@ -20,30 +20,59 @@ N_IN, N_OUT = 6, 4
 def make_model_dir(directory: Path, scale: float = 1.0, name: str = "tiny") -> Path:
     """A real model directory: an ONNX network computing sigmoid(scale * x[:, :N_OUT]) and its valid card."""
     graph = helper.make_graph(
-        [helper.make_node("Slice", ["input", "starts", "ends", "axes"], ["sliced"]),
-         helper.make_node("Mul", ["sliced", "scale"], ["scaled"]),
-         helper.make_node("Sigmoid", ["scaled"], ["activations"])],
+        [
+            helper.make_node("Slice", ["input", "starts", "ends", "axes"], ["sliced"]),
+            helper.make_node("Mul", ["sliced", "scale"], ["scaled"]),
+            helper.make_node("Sigmoid", ["scaled"], ["activations"]),
+        ],
         "tiny",
         [helper.make_tensor_value_info("input", TensorProto.FLOAT, ["batch", N_IN])],
         [helper.make_tensor_value_info("activations", TensorProto.FLOAT, ["batch", N_OUT])],
-        initializer=[helper.make_tensor("starts", TensorProto.INT64, [1], [0]),
-                     helper.make_tensor("ends", TensorProto.INT64, [1], [N_OUT]),
-                     helper.make_tensor("axes", TensorProto.INT64, [1], [1]),
-                     helper.make_tensor("scale", TensorProto.FLOAT, [], [scale])],
+        initializer=[
+            helper.make_tensor("starts", TensorProto.INT64, [1], [0]),
+            helper.make_tensor("ends", TensorProto.INT64, [1], [N_OUT]),
+            helper.make_tensor("axes", TensorProto.INT64, [1], [1]),
+            helper.make_tensor("scale", TensorProto.FLOAT, [], [scale]),
+        ],
     )
     data = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 20)], ir_version=10).SerializeToString()
     directory.mkdir(parents=True, exist_ok=True)
     (directory / ONNX_FILE).write_bytes(data)
     card = build_card(
-        name=name, arch="mlp", preset="fast", anatomy_hash=hashlib.sha256(b"anatomy").hexdigest(),
+        name=name,
+        arch="mlp",
+        preset="fast",
+        anatomy_hash=hashlib.sha256(b"anatomy").hexdigest(),
         dataset={"id": "ds-1", "url": "file:///data/tiny", "grid": "tiny", "n_samples": 10},
-        inputs=[{"name": "input", "shape": [None, N_IN], "dtype": "float32", "units": "mixed",
-                 "columns": [f"x{i}" for i in range(N_IN)]}],
-        outputs=[{"name": "activations", "shape": [None, N_OUT], "dtype": "float32", "units": "activation (0..1)",
-                  "columns": [f"m{i}" for i in range(N_OUT)]}],
-        metrics={"val_mse": 0.01}, training={"config": {"scale": scale}, "wall_s": 1.0, "device": "cpu", "epochs": 1},
-        onnx={"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data), "opset": 20,
-              "input_name": "input", "output_name": "activations", "n_inputs": N_IN, "n_outputs": N_OUT},
+        inputs=[
+            {
+                "name": "input",
+                "shape": [None, N_IN],
+                "dtype": "float32",
+                "units": "mixed",
+                "columns": [f"x{i}" for i in range(N_IN)],
+            }
+        ],
+        outputs=[
+            {
+                "name": "activations",
+                "shape": [None, N_OUT],
+                "dtype": "float32",
+                "units": "activation (0..1)",
+                "columns": [f"m{i}" for i in range(N_OUT)],
+            }
+        ],
+        metrics={"val_mse": 0.01},
+        training={"config": {"scale": scale}, "wall_s": 1.0, "device": "cpu", "epochs": 1},
+        onnx={
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "bytes": len(data),
+            "opset": 20,
+            "input_name": "input",
+            "output_name": "activations",
+            "n_inputs": N_IN,
+            "n_outputs": N_OUT,
+        },
         created_utc="2026-01-02T03:04:05Z",
     )
     write_card(card, directory / CARD_FILE)
@@ -92,8 +121,9 @@ def test_versions_increment_per_name(registry: Registry, model_a: Path, model_b:
     assert registry.list() == {"mlp": [1], "sda": [1, 2]}
 
 
-def test_registering_again_never_overwrites_an_existing_version(registry: Registry, model_a: Path,
-                                                                model_b: Path) -> None:
+def test_registering_again_never_overwrites_an_existing_version(
+    registry: Registry, model_a: Path, model_b: Path
+) -> None:
     first = registry.register(model_a, "sda")
     before = first.onnx_path.read_bytes(), first.card_path.read_bytes()
     registry.register(model_b, "sda")
@@ -144,8 +174,7 @@ def test_latest_is_the_highest_version(registry: Registry, model_a: Path, model_
 
 
 @pytest.mark.parametrize(("ref", "expected"), [("sda", 2), ("sda:latest", 2), ("sda@v1", 1), ("sda@v2", 2)])
-def test_resolve_registry_references(registry: Registry, model_a: Path, model_b: Path, ref: str,
-                                     expected: int) -> None:
+def test_resolve_registry_references(registry: Registry, model_a: Path, model_b: Path, ref: str, expected: int) -> None:
     registry.register(model_a, "sda")
     registry.register(model_b, "sda")
     version = registry.resolve(ref)

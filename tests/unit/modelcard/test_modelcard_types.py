@@ -52,8 +52,9 @@ def _compare(td: Any, node: dict[str, Any], where: str, seen: list[str]) -> None
         prop = _resolve(node["properties"][key])
         inner, is_list = _typeddict_in(hint)
         if inner is None:
-            assert prop.get("type") != "object" or "properties" not in prop, \
+            assert prop.get("type") != "object" or "properties" not in prop, (
                 f"{where}.{key}: the schema describes an object the type leaves untyped"
+            )
             continue
         _compare(inner, prop["items"] if is_list else prop, f"{where}.{key}{'[]' if is_list else ''}", seen)
 
@@ -61,8 +62,9 @@ def _compare(td: Any, node: dict[str, Any], where: str, seen: list[str]) -> None
 def test_typed_card_keys_equal_the_schema_recursively() -> None:
     seen: list[str] = []
     _compare(ModelCard, MODEL_CARD_SCHEMA, "$", seen)
-    assert {"$", "$.dataset", "$.inputs[]", "$.outputs[]", "$.training", "$.training.aggregation[]",
-            "$.onnx"} <= set(seen)
+    assert {"$", "$.dataset", "$.inputs[]", "$.outputs[]", "$.training", "$.training.aggregation[]", "$.onnx"} <= set(
+        seen
+    )
 
 
 def test_every_schema_object_with_properties_has_a_typed_dict() -> None:
@@ -80,18 +82,53 @@ def test_optional_keys_are_not_required() -> None:
 def _card() -> ModelCard:
     n_in, n_out = 3, 2
     return build_card(
-        name="tiny", arch="shallow", preset="fast", anatomy_hash="a" * 64,
+        name="tiny",
+        arch="shallow",
+        preset="fast",
+        anatomy_hash="a" * 64,
         dataset={"id": "0123456789abcdef", "url": "file:///data/tiny", "grid": "tiny", "n_samples": 10},
-        inputs=[{"name": "input", "shape": [None, n_in], "dtype": "float32", "units": "unit vector",
-                 "columns": ["x", "y", "z"]}],
-        outputs=[{"name": "activations", "shape": [None, n_out], "dtype": "float32", "units": "activation (0..1)",
-                  "columns": ["m0", "m1"]}],
+        inputs=[
+            {
+                "name": "input",
+                "shape": [None, n_in],
+                "dtype": "float32",
+                "units": "unit vector",
+                "columns": ["x", "y", "z"],
+            }
+        ],
+        outputs=[
+            {
+                "name": "activations",
+                "shape": [None, n_out],
+                "dtype": "float32",
+                "units": "activation (0..1)",
+                "columns": ["m0", "m1"],
+            }
+        ],
         metrics={"test_rmse": 0.1, "head_error_deg": {"rms": 0.8}},
-        training={"config": {"lr": 1e-3}, "wall_s": 1.5, "device": "cpu", "epochs": 3, "torch": "2.x",
-                  "epochs_by_phase": {"finetune": 3}, "time_capped": False, "history": [{"phase": "finetune"}]},
-        onnx={"sha256": "b" * 64, "bytes": 100, "opset": 20, "input_name": "input", "output_name": "activations",
-              "n_inputs": n_in, "n_outputs": n_out, "max_abs_diff": 1e-7, "checked_rows": 12},
-        created_utc="2026-01-02T03:04:05Z")
+        training={
+            "config": {"lr": 1e-3},
+            "wall_s": 1.5,
+            "device": "cpu",
+            "epochs": 3,
+            "torch": "2.x",
+            "epochs_by_phase": {"finetune": 3},
+            "time_capped": False,
+            "history": [{"phase": "finetune"}],
+        },
+        onnx={
+            "sha256": "b" * 64,
+            "bytes": 100,
+            "opset": 20,
+            "input_name": "input",
+            "output_name": "activations",
+            "n_inputs": n_in,
+            "n_outputs": n_out,
+            "max_abs_diff": 1e-7,
+            "checked_rows": 12,
+        },
+        created_utc="2026-01-02T03:04:05Z",
+    )
 
 
 def test_card_json_round_trip_keeps_the_bytes(tmp_path: Path) -> None:
@@ -114,9 +151,19 @@ def test_card_from_json_refuses_what_is_not_a_card() -> None:
 
 def test_a_card_from_before_held_out_states_still_loads() -> None:
     card = _card()
-    old_round = {"round": 1, "parent": "/runs/r", "new_states": 10, "total_states": 10, "rollouts": [],
-                 "rollout_head_error_rms_deg_mean": None, "rollouts_collapsed": 0, "states_mse": 1e-3,
-                 "test_rmse": 0.01, "rollout_s": 1.0, "finetune_s": 2.0}
+    old_round = {
+        "round": 1,
+        "parent": "/runs/r",
+        "new_states": 10,
+        "total_states": 10,
+        "rollouts": [],
+        "rollout_head_error_rms_deg_mean": None,
+        "rollouts_collapsed": 0,
+        "states_mse": 1e-3,
+        "test_rmse": 0.01,
+        "rollout_s": 1.0,
+        "finetune_s": 2.0,
+    }
     card["training"]["aggregation"] = [typing.cast(AggregationRound, old_round)]
     card["training"]["aggregation_settings"] = {"rounds": 1}
     assert card_from_json(card_to_json(card))["training"]["aggregation"][0]["states_mse"] == 1e-3

@@ -55,8 +55,10 @@ def test_weights_always_sum_to_one_and_stay_in_unit_range() -> None:
         assert w.min() >= 0.0 and w.max() <= 1.0
 
 
-@pytest.mark.parametrize("name", [n for n in scenario_names() if "face" not in load_scenario(n).tags
-                                  and "gaze_steps" not in load_scenario(n).tags])
+@pytest.mark.parametrize(
+    "name",
+    [n for n in scenario_names() if "face" not in load_scenario(n).tags and "gaze_steps" not in load_scenario(n).tags],
+)
 def test_smoothly_moving_doll_keeps_the_face_neutral(name: str) -> None:
     _, _, dominant = _scenario_run(load_scenario(name))
     assert float(np.mean(dominant == "neutral")) >= 0.9
@@ -94,8 +96,10 @@ def test_one_jolt_of_a_smooth_start_is_not_read_as_shaking() -> None:
     assert "anger" not in set(dominant)
 
 
-@pytest.mark.parametrize(("elevation_deg", "expected"), [(0.0, "pleasure"), (35.0, "awe"), (27.0, "awe"),
-                                                         (17.0, "neutral"), (-35.0, "neutral")])
+@pytest.mark.parametrize(
+    ("elevation_deg", "expected"),
+    [(0.0, "pleasure"), (35.0, "awe"), (27.0, "awe"), (17.0, "neutral"), (-35.0, "neutral")],
+)
 def test_a_doll_held_still_shows_the_expression_of_its_elevation(elevation_deg: float, expected: str) -> None:
     e = math.radians(elevation_deg)
     point = EYE + 0.9 * np.array([math.cos(e), 0.0, math.sin(e)])
@@ -129,17 +133,27 @@ def test_time_that_does_not_increase_is_refused(t_next: float) -> None:
         face.update(t_next, AHEAD, EYE)
 
 
-@pytest.mark.parametrize(("t_s", "target", "eye"), [(float("nan"), AHEAD, EYE), (0.0, np.array([1.0, 0.0]), EYE),
-                                                    (0.0, AHEAD, np.array([np.inf, 0.0, 0.0]))])
+@pytest.mark.parametrize(
+    ("t_s", "target", "eye"),
+    [(float("nan"), AHEAD, EYE), (0.0, np.array([1.0, 0.0]), EYE), (0.0, AHEAD, np.array([np.inf, 0.0, 0.0]))],
+)
 def test_non_finite_or_misshapen_inputs_are_refused(t_s: float, target: np.ndarray, eye: np.ndarray) -> None:
     with pytest.raises(ValueError):
         FaceExpression().update(t_s, target, eye)
 
 
-@pytest.mark.parametrize("overrides", [{"shake_accel_m_per_s2": 0.0}, {"calm_speed_m_per_s": -0.1},
-                                       {"smoothing_s": float("nan")}, {"smoothing_s": -1.0},
-                                       {"awe_onset_deg": 30.0, "awe_elevation_deg": 30.0},
-                                       {"resample_s": 0.3}, {"shake_window_s": True}])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"shake_accel_m_per_s2": 0.0},
+        {"calm_speed_m_per_s": -0.1},
+        {"smoothing_s": float("nan")},
+        {"smoothing_s": -1.0},
+        {"awe_onset_deg": 30.0, "awe_elevation_deg": 30.0},
+        {"resample_s": 0.3},
+        {"shake_window_s": True},
+    ],
+)
 def test_face_settings_refuse_nonsense(overrides: dict[str, Any]) -> None:
     with pytest.raises(ValueError):
         FaceSettings(**overrides)

@@ -16,10 +16,12 @@ from neckhead.data.pairs import forward_vectors
 from neckhead.simulation.gaze import Eyes, clamp_error, egocentric_error
 
 
-@pytest.mark.parametrize(("yaw_i", "pitch_i", "yaw_j", "pitch_j"),
-                         [(0, 0, 20, 0), (30, -10, 10, 25), (-40, 35, -5, -30), (45, 45, -45, -45)])
+@pytest.mark.parametrize(
+    ("yaw_i", "pitch_i", "yaw_j", "pitch_j"), [(0, 0, 20, 0), (30, -10, 10, 25), (-40, 35, -5, -30), (45, 45, -45, -45)]
+)
 def test_egocentric_error_of_a_posed_head_matches_the_training_pairs_reference(
-        neck72: NeckModel, yaw_i: float, pitch_i: float, yaw_j: float, pitch_j: float) -> None:
+    neck72: NeckModel, yaw_i: float, pitch_i: float, yaw_j: float, pitch_j: float
+) -> None:
     """Pose the real head by IK at pose i (level shoulders); a far target along pose j's direction."""
     opt = StaticOptimizer(neck72)
     d = mujoco.MjData(neck72.mj)
@@ -29,8 +31,9 @@ def test_egocentric_error_of_a_posed_head_matches_the_training_pairs_reference(
     eye = eyes.eye_point(d)
     target = eye + 1e6 * forward_vectors(np.radians(yaw_j), np.radians(pitch_j))
     theta, phi = egocentric_error(eyes.head_frame(d), eye, target)
-    ref_theta, ref_phi = pair_egocentric_error(np.radians(yaw_i), np.radians(pitch_i), np.radians(yaw_j),
-                                               np.radians(pitch_j))
+    ref_theta, ref_phi = pair_egocentric_error(
+        np.radians(yaw_i), np.radians(pitch_i), np.radians(yaw_j), np.radians(pitch_j)
+    )
     assert theta == pytest.approx(float(ref_theta), abs=1e-6)
     assert phi == pytest.approx(float(ref_phi), abs=1e-6)
 

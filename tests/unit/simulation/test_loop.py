@@ -21,9 +21,14 @@ from neckhead.simulation.scenario import Scenario, library_scenarios, load_scena
 
 
 def _still(name: str = "still", pitch_deg: float = 0.0, roll_deg: float = 0.0, duration_s: float = 1.0) -> Scenario:
-    return parse_scenario({"name": name, "duration_s": duration_s,
-                           "target": {"keys": [[0.0, 1.0, 0.2, 0.25]]},
-                           "shoulders": {"keys": [[0.0, pitch_deg, roll_deg]]}})
+    return parse_scenario(
+        {
+            "name": name,
+            "duration_s": duration_s,
+            "target": {"keys": [[0.0, 1.0, 0.2, 0.25]]},
+            "shoulders": {"keys": [[0.0, pitch_deg, roll_deg]]},
+        }
+    )
 
 
 class _Broken:
@@ -112,7 +117,8 @@ def test_the_loop_does_not_change_the_shared_models_time_step(neck72: NeckModel)
 
 @pytest.mark.parametrize("name", scenario_names())
 def test_every_library_scenario_runs_its_first_second_on_every_registered_model(
-        registered_model: NeckModel, name: str) -> None:
+    registered_model: NeckModel, name: str
+) -> None:
     settings = LoopSettings() if registered_model.anatomy is not None else LoopSettings(head_range_deg=20.0)
     loop = ClosedLoop(registered_model, ReflexOnlyController(registered_model.n_muscles), settings)
     rollout = loop.run(load_scenario(name), until_s=1.0)
@@ -124,8 +130,17 @@ def test_library_is_not_empty() -> None:
     assert len(library_scenarios()) >= 8
 
 
-@pytest.mark.parametrize(("field", "value"), [("physics_dt_s", 0.01), ("control_hz", 0.5), ("kp", -1.0),
-                                              ("kd", math.nan), ("look_ahead_deg", 0.0), ("setpoint", "tilted")])
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("physics_dt_s", 0.01),
+        ("control_hz", 0.5),
+        ("kp", -1.0),
+        ("kd", math.nan),
+        ("look_ahead_deg", 0.0),
+        ("setpoint", "tilted"),
+    ],
+)
 def test_bad_loop_settings_are_refused_naming_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         LoopSettings(**{field: value})  # type: ignore[arg-type]

@@ -39,8 +39,12 @@ EXPECTED_TAGS = {
     "gaze_steps_40_tilted": ("gaze_steps",),
     "doll_face": ("face",),
 }
-FIXED_TILTS_DEG = {"tilt_forward_25": (25.0, 0.0), "tilt_back_25": (-25.0, 0.0), "tilt_left_25": (0.0, 25.0),
-                   "tilt_right_25": (0.0, -25.0)}
+FIXED_TILTS_DEG = {
+    "tilt_forward_25": (25.0, 0.0),
+    "tilt_back_25": (-25.0, 0.0),
+    "tilt_left_25": (0.0, 25.0),
+    "tilt_right_25": (0.0, -25.0),
+}
 LIBRARY_DIR = Path(__file__).parents[3] / "services" / "neckhead" / "simulation" / "scenarios"
 
 
@@ -146,14 +150,18 @@ def test_level_doll_orbit_circles_in_front_of_the_head() -> None:
 
 
 def test_tilt_forward_target_straight_ahead_is_up_relative_to_the_base() -> None:
-    s = Scenario(name="ahead", duration_s=1.0, target_keys=np.array([[0.0, *_ahead(0.0, 0.0)]]),
-                 shoulder_keys=np.array([[0.0, 25.0, 0.0]]))
+    s = Scenario(
+        name="ahead",
+        duration_s=1.0,
+        target_keys=np.array([[0.0, *_ahead(0.0, 0.0)]]),
+        shoulder_keys=np.array([[0.0, 25.0, 0.0]]),
+    )
     assert s.relative_angles_deg(np.array([0.5]))[0] == pytest.approx([0.0, 25.0])
 
 
 def test_doll_face_raises_the_doll_at_least_30_deg_above_the_eye_line() -> None:
     s = load_scenario("doll_face")
-    (awe_t0, awe_t1), = [(a, b) for a, b, e in s.expect_expressions if e == "awe"]
+    ((awe_t0, awe_t1),) = [(a, b) for a, b, e in s.expect_expressions if e == "awe"]
     t = np.arange(awe_t0, awe_t1, 0.01)
     d = s.target_path_m(t) - EYE_MIDPOINT_NEUTRAL_M
     elevation = np.degrees(np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1])))
@@ -170,7 +178,8 @@ def test_doll_face_expects_pleasure_anger_awe_pleasure_in_order() -> None:
 
 def _two_key_scenario(**overrides: Any) -> Scenario:
     fields: dict[str, Any] = {
-        "name": "interp", "duration_s": 5.0,
+        "name": "interp",
+        "duration_s": 5.0,
         "target_keys": np.array([[1.0, 1.0, 0.0, 0.2], [3.0, 1.0, 0.4, 0.6]]),
         "shoulder_keys": np.array([[1.0, 0.0, 10.0], [2.0, 20.0, -10.0]]),
     }
@@ -220,9 +229,15 @@ def test_smooth_orbit_has_no_gaze_steps() -> None:
 
 
 def test_a_step_spread_over_several_close_keys_counts_once_at_its_start() -> None:
-    keys = [[0.0, *_ahead(-20.0, 0.0)], [1.0, *_ahead(-20.0, 0.0)], [1.01, *_ahead(-10.0, 0.0)],
-            [1.02, *_ahead(0.0, 0.0)], [1.03, *_ahead(10.0, 0.0)], [1.04, *_ahead(20.0, 0.0)],
-            [3.0, *_ahead(20.0, 0.0)]]
+    keys = [
+        [0.0, *_ahead(-20.0, 0.0)],
+        [1.0, *_ahead(-20.0, 0.0)],
+        [1.01, *_ahead(-10.0, 0.0)],
+        [1.02, *_ahead(0.0, 0.0)],
+        [1.03, *_ahead(10.0, 0.0)],
+        [1.04, *_ahead(20.0, 0.0)],
+        [3.0, *_ahead(20.0, 0.0)],
+    ]
     s = Scenario(name="ramp", duration_s=3.0, target_keys=np.array(keys), shoulder_keys=np.zeros((1, 3)))
     assert s.gaze_steps_s() == (1.0,)
     assert s.gaze_steps_s(threshold_deg=45.0) == ()
@@ -243,6 +258,7 @@ def _set(path: tuple[Any, ...], value: Any) -> Callable[[dict[str, Any]], Any]:
         for key in path[:-1]:
             node = node[key]
         node[path[-1]] = value
+
     return edit
 
 
@@ -252,6 +268,7 @@ def _delete(path: tuple[Any, ...]) -> Callable[[dict[str, Any]], Any]:
         for key in path[:-1]:
             node = node[key]
         del node[path[-1]]
+
     return edit
 
 
@@ -283,8 +300,12 @@ BAD_INPUTS: list[tuple[str, Callable[[dict[str, Any]], Any], str, str]] = [
     ("keys empty", _set(("target", "keys"), []), "target.keys", "at least one key"),
     ("row not an array", _set(("target", "keys", 1), 2.0), "target.keys[1]", "must be [t_s, x_m, y_m, z_m]"),
     ("target row too short", _set(("target", "keys", 1), [2.0, 1.0, 0.0]), "target.keys[1]", "got 3 values"),
-    ("shoulder row too long", _set(("shoulders", "keys", 0), [0.0, 1.0, 2.0, 3.0]), "shoulders.keys[0]",
-     "got 4 values"),
+    (
+        "shoulder row too long",
+        _set(("shoulders", "keys", 0), [0.0, 1.0, 2.0, 3.0]),
+        "shoulders.keys[0]",
+        "got 4 values",
+    ),
     ("coordinate a bool", _set(("target", "keys", 1, 2), True), "target.keys[1][2]", "must be a number"),
     ("coordinate null", _set(("target", "keys", 1, 3), None), "target.keys[1][3]", "got null"),
     ("coordinate nan", _set(("target", "keys", 2, 1), float("nan")), "target.keys[2][1]", "finite"),
@@ -294,37 +315,76 @@ BAD_INPUTS: list[tuple[str, Callable[[dict[str, Any]], Any], str, str]] = [
     ("first time negative", _set(("shoulders", "keys", 0, 0), -0.5), "shoulders.keys[0][0]", ">= 0"),
     ("key beyond duration", _set(("duration_s",), 3.0), "target.keys[2][0]", "beyond duration_s 3"),
     ("key inside the head", _set(("target", "keys", 1), [2.0, 0.2, 0.05, 0.2]), "target.keys[1]", "inside the head"),
-    ("segment through the head", _set(("target", "keys"), [[0.0, *_ahead(0.0, 0.0)], [2.0, -1.0, 0.0, 0.17]]),
-     "target.keys[0..1]", "passes"),
+    (
+        "segment through the head",
+        _set(("target", "keys"), [[0.0, *_ahead(0.0, 0.0)], [2.0, -1.0, 0.0, 0.17]]),
+        "target.keys[0..1]",
+        "passes",
+    ),
     ("shoulder pitch too large", _set(("shoulders", "keys", 1, 1), 31.0), "shoulders.keys[1][1]", "beyond ±30°"),
     ("shoulder roll too large", _set(("shoulders", "keys", 0, 2), -30.5), "shoulders.keys[0][2]", "beyond ±30°"),
-    ("target too far left", _set(("target", "keys", 1), [2.0, *_ahead(60.0, 0.0)]), "target.keys[0..1]",
-     "(worst: yaw 60.0° at t=2.00 s)"),
-    ("target too high for the tilted base", _set(("target", "keys", 2), [4.0, *_ahead(10.0, 45.0)]),
-     "target.keys[1..2]", "beyond the neck's ±50°"),
+    (
+        "target too far left",
+        _set(("target", "keys", 1), [2.0, *_ahead(60.0, 0.0)]),
+        "target.keys[0..1]",
+        "(worst: yaw 60.0° at t=2.00 s)",
+    ),
+    (
+        "target too high for the tilted base",
+        _set(("target", "keys", 2), [4.0, *_ahead(10.0, 45.0)]),
+        "target.keys[1..2]",
+        "beyond the neck's ±50°",
+    ),
     ("tags not an array", _set(("tags",), "level"), "tags", "must be an array"),
     ("unknown tag", _set(("tags",), ["level", "wobbly"]), "tags[1]", "unknown tag 'wobbly'"),
     ("duplicate tag", _set(("tags",), ["level", "level"]), "tags[1]", "duplicate tag"),
-    ("expect window reversed", _set(("expect",), {"expressions": [[2.0, 1.0, "awe"]]}), "expect.expressions[0]",
-     "t0 < t1"),
-    ("expect window empty", _set(("expect",), {"expressions": [[2.0, 2.0, "awe"]]}), "expect.expressions[0]",
-     "t0 < t1"),
-    ("expect window past the end", _set(("expect",), {"expressions": [[1.0, 5.0, "awe"]]}),
-     "expect.expressions[0][1]", "beyond duration_s"),
-    ("expect window before the start", _set(("expect",), {"expressions": [[-1.0, 1.0, "awe"]]}),
-     "expect.expressions[0][0]", "before the start"),
-    ("expect unknown expression", _set(("expect",), {"expressions": [[1.0, 2.0, "joy"]]}),
-     "expect.expressions[0][2]", "unknown expression 'joy'"),
-    ("expect row too short", _set(("expect",), {"expressions": [[1.0, 2.0]]}), "expect.expressions[0]",
-     "[t0_s, t1_s, expression]"),
-    ("expect windows overlap", _set(("expect",), {"expressions": [[0.0, 2.0, "awe"], [1.5, 3.0, "anger"]]}),
-     "expect.expressions[1]", "overlaps expect.expressions[0]"),
+    (
+        "expect window reversed",
+        _set(("expect",), {"expressions": [[2.0, 1.0, "awe"]]}),
+        "expect.expressions[0]",
+        "t0 < t1",
+    ),
+    (
+        "expect window empty",
+        _set(("expect",), {"expressions": [[2.0, 2.0, "awe"]]}),
+        "expect.expressions[0]",
+        "t0 < t1",
+    ),
+    (
+        "expect window past the end",
+        _set(("expect",), {"expressions": [[1.0, 5.0, "awe"]]}),
+        "expect.expressions[0][1]",
+        "beyond duration_s",
+    ),
+    (
+        "expect window before the start",
+        _set(("expect",), {"expressions": [[-1.0, 1.0, "awe"]]}),
+        "expect.expressions[0][0]",
+        "before the start",
+    ),
+    (
+        "expect unknown expression",
+        _set(("expect",), {"expressions": [[1.0, 2.0, "joy"]]}),
+        "expect.expressions[0][2]",
+        "unknown expression 'joy'",
+    ),
+    (
+        "expect row too short",
+        _set(("expect",), {"expressions": [[1.0, 2.0]]}),
+        "expect.expressions[0]",
+        "[t0_s, t1_s, expression]",
+    ),
+    (
+        "expect windows overlap",
+        _set(("expect",), {"expressions": [[0.0, 2.0, "awe"], [1.5, 3.0, "anger"]]}),
+        "expect.expressions[1]",
+        "overlaps expect.expressions[0]",
+    ),
 ]
 
 
 @pytest.mark.parametrize(("edit", "path", "words"), [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
-def test_bad_scenario_is_refused_naming_the_field(edit: Callable[[dict[str, Any]], Any], path: str,
-                                                  words: str) -> None:
+def test_bad_scenario_is_refused_naming_the_field(edit: Callable[[dict[str, Any]], Any], path: str, words: str) -> None:
     d = _base()
     edit(d)
     with pytest.raises(ScenarioError) as info:
@@ -350,8 +410,10 @@ def test_relative_range_error_says_when_and_by_how_much() -> None:
     d["target"]["keys"] = [[0.0, *_ahead(55.0, 0.0)]]
     with pytest.raises(ScenarioError) as info:
         parse_scenario(d, "far.json")
-    assert str(info.value).startswith("far.json: target.keys[0]: at t=0.00 s the target is at yaw 55.0° relative to "
-                                      "the shoulder base (pitch 0.0°, roll 0.0°)")
+    assert str(info.value).startswith(
+        "far.json: target.keys[0]: at t=0.00 s the target is at yaw 55.0° relative to "
+        "the shoulder base (pitch 0.0°, roll 0.0°)"
+    )
     assert "5.0° beyond the neck's ±50°" in str(info.value)
 
 
@@ -406,8 +468,9 @@ def test_load_scenario_lists_the_library_for_an_unknown_name() -> None:
 
 def test_constructing_an_invalid_scenario_directly_is_refused() -> None:
     with pytest.raises(ScenarioError, match=r"^scenario 'inside': target\.keys\[0\]: .*inside the head"):
-        Scenario(name="inside", duration_s=1.0, target_keys=np.array([[0.0, 0.1, 0.0, 0.17]]),
-                 shoulder_keys=np.zeros((1, 3)))
+        Scenario(
+            name="inside", duration_s=1.0, target_keys=np.array([[0.0, 0.1, 0.0, 0.17]]), shoulder_keys=np.zeros((1, 3))
+        )
 
 
 def test_scenario_keys_are_read_only() -> None:
@@ -433,7 +496,8 @@ def test_relative_angles_can_be_seen_from_a_models_own_eye_midpoint(neck72: Neck
     s = load_scenario("tilt_forward_25")
     t = s.sample_times_s()
     own = s.relative_angles_deg(t, "carried", eye_m=neck72.eye_midpoint_neutral_m)
-    assert np.array_equal(s.relative_angles_deg(t, "carried", eye_m=EYE_MIDPOINT_NEUTRAL_M),
-                          s.relative_angles_deg(t, "carried"))
+    assert np.array_equal(
+        s.relative_angles_deg(t, "carried", eye_m=EYE_MIDPOINT_NEUTRAL_M), s.relative_angles_deg(t, "carried")
+    )
     np.testing.assert_allclose(own, s.relative_angles_deg(t, "carried"), atol=0.05)
     assert not np.array_equal(own, s.relative_angles_deg(t, "carried"))

@@ -21,8 +21,9 @@ def test_fast_preset_caps_training_time_under_twenty_minutes() -> None:
     assert cfg.pretrain and cfg.optimizer == "adam"
 
 
-@pytest.mark.parametrize(("arch", "hidden", "pretrain"), [("shallow", (100, 100), False), ("mlp", None, False),
-                                                          ("state", None, False)])
+@pytest.mark.parametrize(
+    ("arch", "hidden", "pretrain"), [("shallow", (100, 100), False), ("mlp", None, False), ("state", None, False)]
+)
 def test_baselines_are_not_pretrained(arch: str, hidden: tuple[int, ...] | None, pretrain: bool) -> None:
     cfg = preset_config(arch, "fast")  # type: ignore[arg-type]
     assert cfg.pretrain is pretrain
@@ -35,9 +36,20 @@ def test_config_round_trips_through_a_dict() -> None:
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg
 
 
-@pytest.mark.parametrize("overrides", [{"arch": "cnn"}, {"preset": "slow"}, {"hidden": ()}, {"hidden": (0,)},
-                                       {"batch_size": 0}, {"finetune_lr": -1.0}, {"masking_noise": 1.0},
-                                       {"max_error_deg": 0.0}, {"arch": "mlp", "pretrain": True}])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"arch": "cnn"},
+        {"preset": "slow"},
+        {"hidden": ()},
+        {"hidden": (0,)},
+        {"batch_size": 0},
+        {"finetune_lr": -1.0},
+        {"masking_noise": 1.0},
+        {"max_error_deg": 0.0},
+        {"arch": "mlp", "pretrain": True},
+    ],
+)
 def test_bad_configs_are_refused(overrides: dict[str, object]) -> None:
     with pytest.raises(ConfigError):
         TrainConfig(**overrides)  # type: ignore[arg-type]

@@ -73,8 +73,9 @@ def test_exported_mlp_agrees_with_torch_on_the_example_inputs(exported: dict[str
 
 
 @pytest.mark.parametrize("batch", [1, 50])
-def test_exported_file_runs_at_other_batch_sizes_with_named_input_and_output(exported: dict[str, Any],
-                                                                             batch: int) -> None:
+def test_exported_file_runs_at_other_batch_sizes_with_named_input_and_output(
+    exported: dict[str, Any], batch: int
+) -> None:
     sess = session(exported["path"])
     assert [i.name for i in sess.get_inputs()] == ["input"]
     assert [o.name for o in sess.get_outputs()] == ["activations"]
@@ -94,8 +95,17 @@ def test_returned_sha256_and_size_are_those_of_the_written_file(exported: dict[s
 
 def test_summary_describes_the_interface(exported: dict[str, Any]) -> None:
     summary = exported["summary"]
-    assert set(summary) == {"opset", "bytes", "sha256", "max_abs_diff", "checked_rows", "input_name", "output_name",
-                            "n_inputs", "n_outputs"}
+    assert set(summary) == {
+        "opset",
+        "bytes",
+        "sha256",
+        "max_abs_diff",
+        "checked_rows",
+        "input_name",
+        "output_name",
+        "n_inputs",
+        "n_outputs",
+    }
     assert summary["opset"] == OPSET
     assert (summary["input_name"], summary["output_name"]) == ("input", "activations")
     assert (summary["n_inputs"], summary["n_outputs"]) == (74, 72)
@@ -119,8 +129,15 @@ def test_an_export_that_differs_from_eager_raises_and_keeps_the_existing_file(tm
     assert [p.name for p in tmp_path.iterdir()] == ["model.onnx"]  # no temporary file left behind
 
 
-@pytest.mark.parametrize("bad", [np.zeros((4, 74), np.float64), np.zeros(74, np.float32), np.zeros((0, 74), np.float32),
-                                 np.full((4, 74), np.nan, np.float32)])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        np.zeros((4, 74), np.float64),
+        np.zeros(74, np.float32),
+        np.zeros((0, 74), np.float32),
+        np.full((4, 74), np.nan, np.float32),
+    ],
+)
 def test_export_refuses_inputs_outside_the_float32_batch_contract(tmp_path: Path, bad: np.ndarray) -> None:
     with pytest.raises(ValueError, match="example_inputs"):
         export_onnx(sigmoid_mlp([74, 72]), bad, tmp_path / "model.onnx")

@@ -22,11 +22,32 @@ from neckhead.trainer.config import TrainConfig, preset_config
 from neckhead.trainer.loop import TrainingError
 from neckhead.trainer.run import train_run
 
-SMALL = {"hidden": (48, 48), "pairs_per_epoch": 8192, "batch_size": 256, "pretrain_epochs_per_layer": 2,
-         "finetune_max_epochs": 20, "finetune_lr": 1e-2, "early_stop_patience": 5, "val_pairs": 2000,
-         "test_pairs": 2000, "threads": 1, "time_cap_s": 0.0}
-CLI_SMALL = ["--pairs-per-epoch", "8192", "--batch-size", "256", "--pretrain-epochs-per-layer", "3",
-             "--finetune-max-epochs", "8", "--threads", "1", "--no-verify"]
+SMALL = {
+    "hidden": (48, 48),
+    "pairs_per_epoch": 8192,
+    "batch_size": 256,
+    "pretrain_epochs_per_layer": 2,
+    "finetune_max_epochs": 20,
+    "finetune_lr": 1e-2,
+    "early_stop_patience": 5,
+    "val_pairs": 2000,
+    "test_pairs": 2000,
+    "threads": 1,
+    "time_cap_s": 0.0,
+}
+CLI_SMALL = [
+    "--pairs-per-epoch",
+    "8192",
+    "--batch-size",
+    "256",
+    "--pretrain-epochs-per-layer",
+    "3",
+    "--finetune-max-epochs",
+    "8",
+    "--threads",
+    "1",
+    "--no-verify",
+]
 
 
 def small(arch: str = "sda", **kw: object) -> TrainConfig:
@@ -67,8 +88,13 @@ def test_baselines_train_on_their_own_inputs(tiny_data: Path, tmp_path: Path, ar
 
 def _cli(args: list[str]) -> subprocess.Popen[str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
-    return subprocess.Popen([sys.executable, "-m", "neckhead.cli", "train", *args, "--quiet"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "neckhead.cli", "train", *args, "--quiet"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _epochs_logged(run: Path) -> int:
@@ -98,8 +124,9 @@ def test_resume_after_sigkill_gives_the_same_final_weights(tiny_data: Path, tmp_
 def test_resume_with_other_settings_is_refused(tiny_data: Path, tmp_path: Path) -> None:
     train_run(str(tiny_data), tmp_path / "run", small(finetune_max_epochs=1), progress=False)
     with pytest.raises(TrainingError, match="differs in: batch_size"):
-        train_run(str(tiny_data), tmp_path / "run", small(finetune_max_epochs=1, batch_size=128), resume=True,
-                  progress=False)
+        train_run(
+            str(tiny_data), tmp_path / "run", small(finetune_max_epochs=1, batch_size=128), resume=True, progress=False
+        )
 
 
 def test_existing_run_is_not_overwritten_without_resume(tiny_data: Path, tmp_path: Path) -> None:
@@ -154,12 +181,13 @@ def test_fine_tuning_on_extra_states_fits_them_and_exports(tiny_data: Path, tmp_
     x = rng.normal(0.0, 0.2, size=(256, 74)).astype(np.float32)
     x[:, 2:] = np.abs(x[:, 2:])
     y = np.full((256, 72), 0.3, dtype=np.float32)  # states the static data never showed, with their labels
-    before = float(np.mean((ort.InferenceSession(str(tmp_path / "parent" / "model.onnx")).run(
-        None, {"input": x})[0] - y) ** 2))
-    result = fine_tune_on_states(tmp_path / "parent", str(tiny_data), x, y, tmp_path / "child", epochs=30,
-                                 lr=3e-3)
-    after = float(np.mean((ort.InferenceSession(str(tmp_path / "child" / "model.onnx")).run(
-        None, {"input": x})[0] - y) ** 2))
+    before = float(
+        np.mean((ort.InferenceSession(str(tmp_path / "parent" / "model.onnx")).run(None, {"input": x})[0] - y) ** 2)
+    )
+    result = fine_tune_on_states(tmp_path / "parent", str(tiny_data), x, y, tmp_path / "child", epochs=30, lr=3e-3)
+    after = float(
+        np.mean((ort.InferenceSession(str(tmp_path / "child" / "model.onnx")).run(None, {"input": x})[0] - y) ** 2)
+    )
     assert after < 0.5 * before
     assert any(h["phase"] == "aggregate" for h in result.card["training"]["history"])
 
@@ -169,12 +197,18 @@ def test_fine_tuning_refuses_states_of_the_wrong_width(tiny_data: Path, tmp_path
 
     train_run(str(tiny_data), tmp_path / "parent", small(finetune_max_epochs=1), progress=False)
     with pytest.raises(TrainingError, match="inputs"):
-        fine_tune_on_states(tmp_path / "parent", str(tiny_data), np.zeros((4, 7), np.float32),
-                            np.zeros((4, 72), np.float32), tmp_path / "child")
+        fine_tune_on_states(
+            tmp_path / "parent",
+            str(tiny_data),
+            np.zeros((4, 7), np.float32),
+            np.zeros((4, 72), np.float32),
+            tmp_path / "child",
+        )
 
 
-def test_progress_events_are_published_on_redis(tiny_data: Path, tmp_path: Path,
-                                                monkeypatch: pytest.MonkeyPatch) -> None:
+def test_progress_events_are_published_on_redis(
+    tiny_data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import redis
 
     from neckhead.trainer.events import CHANNEL

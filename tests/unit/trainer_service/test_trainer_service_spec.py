@@ -19,10 +19,24 @@ def test_the_mirror_has_exactly_train_configs_fields() -> None:
 
 
 CASES: list[dict[str, Any]] = [
-    {}, {"arch": "shallow"}, {"arch": "mlp", "finetune_lr": 1e-3}, {"batch_size": 0}, {"pairs_per_epoch": -1},
-    {"masking_noise": 1.0}, {"masking_noise": 0.5}, {"max_error_deg": 0}, {"max_error_deg": 181},
-    {"arch": "mlp", "pretrain": True}, {"arch": "sda", "pretrain": False}, {"hidden": []}, {"hidden": [0, 4]},
-    {"hidden": [8, 8]}, {"pretrain_lr": 0}, {"val_pairs": 0}, {"test_pairs": 5}, {"preset": "paper"},
+    {},
+    {"arch": "shallow"},
+    {"arch": "mlp", "finetune_lr": 1e-3},
+    {"batch_size": 0},
+    {"pairs_per_epoch": -1},
+    {"masking_noise": 1.0},
+    {"masking_noise": 0.5},
+    {"max_error_deg": 0},
+    {"max_error_deg": 181},
+    {"arch": "mlp", "pretrain": True},
+    {"arch": "sda", "pretrain": False},
+    {"hidden": []},
+    {"hidden": [0, 4]},
+    {"hidden": [8, 8]},
+    {"pretrain_lr": 0},
+    {"val_pairs": 0},
+    {"test_pairs": 5},
+    {"preset": "paper"},
 ]
 
 
@@ -43,8 +57,11 @@ def test_the_mirror_and_train_config_agree(fields: dict[str, Any]) -> None:
     assert mirror == accepted, fields
     if accepted:  # what the worker expands gives the config `neckhead train` builds
         rest = {k: (tuple(v) if k == "hidden" else v) for k, v in request.items() if k not in ("arch", "preset")}
-        assert preset_config(request["arch"], request["preset"], **rest) == preset_config(arch, preset, **{
-            k: (tuple(v) if k == "hidden" else v) for k, v in fields.items() if k not in ("arch", "preset")})
+        assert preset_config(request["arch"], request["preset"], **rest) == preset_config(
+            arch,
+            preset,
+            **{k: (tuple(v) if k == "hidden" else v) for k, v in fields.items() if k not in ("arch", "preset")},
+        )
 
 
 def test_a_full_config_round_trips() -> None:

@@ -38,5 +38,13 @@ from neckhead.bench.api.run import run_api_bench
 from neckhead.bench.api.verify import raw_ort
 from neckhead.bench.server_process import ServerProcess, free_port
 
-__all__ = ["TARGETS", "ApiBenchConfig", "ApiBenchError", "ServerProcess", "free_port", "plot_api", "raw_ort",
-           "run_api_bench"]
+__all__ = [
+    "TARGETS",
+    "ApiBenchConfig",
+    "ApiBenchError",
+    "ServerProcess",
+    "free_port",
+    "plot_api",
+    "raw_ort",
+    "run_api_bench",
+]

@@ -47,11 +47,11 @@ class _Conn(asyncio.Protocol):
             length = 0
             if at >= 0:
                 stop = head.find(b"\r\n", at + 2)
-                length = int(head[at + 17:stop if stop >= 0 else len(head)])
+                length = int(head[at + 17 : stop if stop >= 0 else len(head)])
             self.total = end + 4 + length
         if len(self.buf) >= self.total:
             done = time.perf_counter()
-            del self.buf[:self.total]
+            del self.buf[: self.total]
             self.total = -1
             waiter, self.waiter = self.waiter, None
             if waiter is not None and not waiter.done():
@@ -79,8 +79,12 @@ async def _connect(port: int) -> _Conn:
 
 def summary(lat_s: Sequence[float], errors: int, wall_s: float, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     lat = np.asarray(lat_s, dtype=np.float64) * 1e3
-    out: dict[str, Any] = {"requests": int(lat.size), "errors": errors, "wall_s": round(wall_s, 3),
-                           "achieved_rps": round(lat.size / wall_s, 1) if wall_s > 0 else 0.0}
+    out: dict[str, Any] = {
+        "requests": int(lat.size),
+        "errors": errors,
+        "wall_s": round(wall_s, 3),
+        "achieved_rps": round(lat.size / wall_s, 1) if wall_s > 0 else 0.0,
+    }
     if lat.size:
         out.update({f"p{q}_ms": round(float(np.percentile(lat, q)), 4) for q in (50, 90, 99)})
         out.update({"mean_ms": round(float(lat.mean()), 4), "max_ms": round(float(lat.max()), 4)})
@@ -88,8 +92,9 @@ def summary(lat_s: Sequence[float], errors: int, wall_s: float, extra: dict[str,
     return out
 
 
-async def _open_loop(port: int, requests: list[bytes], rate: float, duration_s: float, max_requests: int,
-                     connections: int = 8) -> tuple[dict[str, Any], list[float]]:
+async def _open_loop(
+    port: int, requests: list[bytes], rate: float, duration_s: float, max_requests: int, connections: int = 8
+) -> tuple[dict[str, Any], list[float]]:
     """Requests at fixed intended times (`rate`/s) over a fixed pool of keep-alive connections. A request whose
     time comes while every connection is busy waits for the next free one, and its latency counts from its intended
     time (no coordinated omission: a server that falls behind shows it). Service time (from the write) is
@@ -138,14 +143,23 @@ async def _open_loop(port: int, requests: list[bytes], rate: float, duration_s: 
         await asyncio.gather(*pending)
     wall = time.perf_counter() - start
     service_ms = np.asarray(service) * 1e3
-    return summary(lat, errors, wall, {
-        "offered_rps": rate, "connections": connections, "latency_from": "intended send time",
-        "service_p50_ms": round(float(np.percentile(service_ms, 50)), 4) if service_ms.size else None,
-        "service_p99_ms": round(float(np.percentile(service_ms, 99)), 4) if service_ms.size else None}), lat
+    return summary(
+        lat,
+        errors,
+        wall,
+        {
+            "offered_rps": rate,
+            "connections": connections,
+            "latency_from": "intended send time",
+            "service_p50_ms": round(float(np.percentile(service_ms, 50)), 4) if service_ms.size else None,
+            "service_p99_ms": round(float(np.percentile(service_ms, 99)), 4) if service_ms.size else None,
+        },
+    ), lat
 
 
-async def _closed_loop(port: int, requests: list[bytes], connections: int, duration_s: float,
-                       max_requests: int) -> tuple[dict[str, Any], list[float]]:
+async def _closed_loop(
+    port: int, requests: list[bytes], connections: int, duration_s: float, max_requests: int
+) -> tuple[dict[str, Any], list[float]]:
     conns = [await _connect(port) for _ in range(connections)]
     for conn in conns:  # one request each before timing: connections warm
         await conn.send(requests[0])
@@ -201,18 +215,24 @@ async def _run_all(port: int, phases: list[dict[str, Any]]) -> list[dict[str, An
     results = []
     for phase in phases:
         if phase["kind"] == "open":
-            summary, lat = await _open_loop(port, phase["requests"], phase["rate"], phase["duration_s"],
-                                            phase["max_requests"], phase.get("connections", 8))
+            summary, lat = await _open_loop(
+                port,
+                phase["requests"],
+                phase["rate"],
+                phase["duration_s"],
+                phase["max_requests"],
+                phase.get("connections", 8),
+            )
         else:
-            summary, lat = await _closed_loop(port, phase["requests"], phase["connections"], phase["duration_s"],
-                                              phase["max_requests"])
+            summary, lat = await _closed_loop(
+                port, phase["requests"], phase["connections"], phase["duration_s"], phase["max_requests"]
+            )
         summary["name"] = phase["name"]
         results.append({"summary": summary, "latencies_ms": (np.asarray(lat) * 1e3).astype(np.float32)})
     return results
 
 
-def _loadgen_main(port: int, phases: list[dict[str, Any]], cpu: int | None, busy_poll: bool,
-                  conn: Connection) -> None:
+def _loadgen_main(port: int, phases: list[dict[str, Any]], cpu: int | None, busy_poll: bool, conn: Connection) -> None:
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})
     try:
@@ -226,8 +246,9 @@ def _loadgen_main(port: int, phases: list[dict[str, Any]], cpu: int | None, busy
         conn.close()
 
 
-def run_loadgen(port: int, phases: list[dict[str, Any]], cpu: int | None, timeout_s: float,
-                 busy_poll: bool = False) -> list[dict[str, Any]]:
+def run_loadgen(
+    port: int, phases: list[dict[str, Any]], cpu: int | None, timeout_s: float, busy_poll: bool = False
+) -> list[dict[str, Any]]:
     ctx = multiprocessing.get_context("spawn")
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_loadgen_main, args=(port, phases, cpu, busy_poll, child), daemon=True)

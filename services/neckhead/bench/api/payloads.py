@@ -44,21 +44,35 @@ def v1_body(fields: list[dict[str, Any]], rows: int, rng: np.random.Generator, b
 
 
 def _http(path: str, body: bytes, port: int, extra: str = "", content_type: str = "application/json") -> bytes:
-    head = (f"POST {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Type: {content_type}\r\n"
-            f"Content-Length: {len(body)}\r\n{extra}\r\n")
+    head = (
+        f"POST {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Type: {content_type}\r\n"
+        f"Content-Length: {len(body)}\r\n{extra}\r\n"
+    )
     return head.encode() + body
 
 
 def _oip_json(input_name: str, x: np.ndarray) -> bytes:
-    return orjson.dumps({"inputs": [{"name": input_name, "shape": list(x.shape), "datatype": "FP32",
-                                     "data": x.ravel()}]}, option=orjson.OPT_SERIALIZE_NUMPY)
+    return orjson.dumps(
+        {"inputs": [{"name": input_name, "shape": list(x.shape), "datatype": "FP32", "data": x.ravel()}]},
+        option=orjson.OPT_SERIALIZE_NUMPY,
+    )
 
 
 def _oip_binary(input_name: str, output_name: str, x: np.ndarray) -> tuple[bytes, int]:
     raw = x.astype("<f4").tobytes()
-    header = orjson.dumps({"inputs": [{"name": input_name, "shape": list(x.shape), "datatype": "FP32",
-                                       "parameters": {"binary_data_size": len(raw)}}],
-                           "outputs": [{"name": output_name, "parameters": {"binary_data": True}}]})
+    header = orjson.dumps(
+        {
+            "inputs": [
+                {
+                    "name": input_name,
+                    "shape": list(x.shape),
+                    "datatype": "FP32",
+                    "parameters": {"binary_data_size": len(raw)},
+                }
+            ],
+            "outputs": [{"name": output_name, "parameters": {"binary_data": True}}],
+        }
+    )
     return header + raw, len(header)
 
 
@@ -71,8 +85,7 @@ class Requests:
     oip_bin_big: list[bytes]
 
 
-def build_requests(info: dict[str, Any], port: int, big: int, rng: np.random.Generator, variants: int = 32
-                    ) -> Requests:
+def build_requests(info: dict[str, Any], port: int, big: int, rng: np.random.Generator, variants: int = 32) -> Requests:
     name, cols = info["name"], info["input_columns"]
     infer = f"/v2/models/{name}/infer"
     fields = info["v1_fields"]
@@ -80,13 +93,15 @@ def build_requests(info: dict[str, Any], port: int, big: int, rng: np.random.Gen
     oip_bin_b1 = []
     for _ in range(variants):
         body, n = _oip_binary(info["input_name"], info["output_name"], raw_inputs(cols, 1, rng))
-        oip_bin_b1.append(_http(infer, body, port, f"Inference-Header-Content-Length: {n}\r\n",
-                                "application/octet-stream"))
+        oip_bin_b1.append(
+            _http(infer, body, port, f"Inference-Header-Content-Length: {n}\r\n", "application/octet-stream")
+        )
     v1_big = [_http("/v1/activations", orjson.dumps(v1_body(fields, big, rng, True)), port) for _ in range(4)]
     oip_json_big = [_http(infer, _oip_json(info["input_name"], raw_inputs(cols, big, rng)), port) for _ in range(4)]
     oip_bin_big = []
     for _ in range(4):
         body, n = _oip_binary(info["input_name"], info["output_name"], raw_inputs(cols, big, rng))
-        oip_bin_big.append(_http(infer, body, port, f"Inference-Header-Content-Length: {n}\r\n",
-                                 "application/octet-stream"))
+        oip_bin_big.append(
+            _http(infer, body, port, f"Inference-Header-Content-Length: {n}\r\n", "application/octet-stream")
+        )
     return Requests(v1_b1, oip_bin_b1, v1_big, oip_json_big, oip_bin_big)

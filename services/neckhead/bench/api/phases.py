@@ -35,10 +35,14 @@ class PhaseSpec:
 
     def to_loadgen(self, requests: Requests, cfg: ApiBenchConfig) -> dict[str, Any]:
         """The dict the load generator process takes (pickled: plain data and the pre-serialized requests)."""
-        out: dict[str, Any] = {"name": self.name, "kind": self.kind, "requests": payload(requests, self.route,
-                                                                                         self.batch),
-                               "duration_s": cfg.duration_s if self.duration_s is None else self.duration_s,
-                               "max_requests": cfg.max_requests, "connections": self.connections}
+        out: dict[str, Any] = {
+            "name": self.name,
+            "kind": self.kind,
+            "requests": payload(requests, self.route, self.batch),
+            "duration_s": cfg.duration_s if self.duration_s is None else self.duration_s,
+            "max_requests": cfg.max_requests,
+            "connections": self.connections,
+        }
         if self.rate is not None:
             out["rate"] = self.rate
         return out
@@ -46,9 +50,13 @@ class PhaseSpec:
 
 def payload(requests: Requests, route: Route, batch: int) -> list[bytes]:
     big = batch > 1
-    table = {("v1_json", False): requests.v1_b1, ("oip_binary", False): requests.oip_bin_b1,
-             ("v1_json", True): requests.v1_big, ("oip_json", True): requests.oip_json_big,
-             ("oip_binary", True): requests.oip_bin_big}
+    table = {
+        ("v1_json", False): requests.v1_b1,
+        ("oip_binary", False): requests.oip_bin_b1,
+        ("v1_json", True): requests.v1_big,
+        ("oip_json", True): requests.oip_json_big,
+        ("oip_binary", True): requests.oip_bin_big,
+    }
     if (route, big) not in table:
         raise ValueError(f"no prepared requests for {route} at batch {batch}")
     return table[(route, big)]
@@ -68,8 +76,9 @@ def server_phases(cfg: ApiBenchConfig) -> list[PhaseSpec]:
     big, conns = cfg.big_batch, cfg.big_batch_connections
     return [
         PhaseSpec("warmup", "v1_json", 1, 2, duration_s=1.0, warmup=True),
-        PhaseSpec(open_rate_name(cfg.rate), "v1_json", 1, OPEN_LOOP_CONNECTIONS, rate=cfg.rate,
-                  duration_s=2 * cfg.duration_s),
+        PhaseSpec(
+            open_rate_name(cfg.rate), "v1_json", 1, OPEN_LOOP_CONNECTIONS, rate=cfg.rate, duration_s=2 * cfg.duration_s
+        ),
         *(PhaseSpec(f"closed_{c}_v1_json", "v1_json", 1, c) for c in cfg.connections),
         PhaseSpec("closed_4_oip_binary_b1", "oip_binary", 1, 4),
         PhaseSpec(open_rate_name(cfg.sustained_rate), "v1_json", 1, OPEN_LOOP_CONNECTIONS, rate=cfg.sustained_rate),

@@ -27,14 +27,23 @@ def figures(runs: dict[str, dict[str, Any]], two: dict[str, dict[str, Any]], cfg
     def states(s: dict[str, Any]) -> float:
         return round(float(s["achieved_rps"]) * big, 1)
 
-    batch: dict[str, dict[str, Any]] = {"threads_1": {
-        "oip_json_states_per_s": states(b_json), "oip_binary_states_per_s": states(b_bin),
-        "v1_json_states_per_s": states(b_v1), "runs": [b_json, b_bin, b_v1]}}
+    batch: dict[str, dict[str, Any]] = {
+        "threads_1": {
+            "oip_json_states_per_s": states(b_json),
+            "oip_binary_states_per_s": states(b_bin),
+            "v1_json_states_per_s": states(b_v1),
+            "runs": [b_json, b_bin, b_v1],
+        }
+    }
     if two:
         t_json, t_bin, t_v1 = (two[f"b{big}_{k}"]["summary"] for k in ("oip_json", "oip_binary", "v1_json"))
-        batch["threads_2"] = {"oip_json_states_per_s": states(t_json), "oip_binary_states_per_s": states(t_bin),
-                              "v1_json_states_per_s": states(t_v1), "runs": [t_json, t_bin, t_v1],
-                              "open_rate_batch1": two[f"open_{cfg.rate:g}_v1_json"]["summary"]}
+        batch["threads_2"] = {
+            "oip_json_states_per_s": states(t_json),
+            "oip_binary_states_per_s": states(t_bin),
+            "v1_json_states_per_s": states(t_v1),
+            "runs": [t_json, t_bin, t_v1],
+            "open_rate_batch1": two[f"open_{cfg.rate:g}_v1_json"]["summary"],
+        }
     best_binary_cfg = max(batch, key=lambda k: float(batch[k]["oip_binary_states_per_s"]))
     binary_rows = [s for k in batch for s in batch[k]["runs"][1:2]]
     # "max sustained": the closed-loop saturation rate with no error; the open loop at the target rate is reported
@@ -46,8 +55,11 @@ def figures(runs: dict[str, dict[str, Any]], two: dict[str, dict[str, Any]], cfg
         "batch1_closed_loop": closed,
         "batch1_closed_loop_oip_binary": runs["closed_4_oip_binary_b1"]["summary"],
         "batch1_closed_loop_sleeping_generator": runs["closed_4_v1_json_sleeping_generator"]["summary"],
-        "max_rps": {"best_closed_loop": best, f"open_loop_{cfg.sustained_rate:g}": sustained,
-                    "no_errors_at_target_rate": sustained_ok},
+        "max_rps": {
+            "best_closed_loop": best,
+            f"open_loop_{cfg.sustained_rate:g}": sustained,
+            "no_errors_at_target_rate": sustained_ok,
+        },
         f"batch{big}": batch,
     }
     best_binary = float(batch[best_binary_cfg]["oip_binary_states_per_s"])
@@ -57,10 +69,19 @@ def figures(runs: dict[str, dict[str, Any]], two: dict[str, dict[str, Any]], cfg
         "max_rps": best["achieved_rps"] if best["requests"] else None,
         "batch256_states_per_s": best_binary if any(s["requests"] for s in binary_rows) else None,
     }
-    clean = {"batch1_p50_ms": open_rate["errors"] == 0, "batch1_p99_ms": open_rate["errors"] == 0,
-             "max_rps": best["errors"] == 0 and sustained_ok, "batch256_states_per_s": True}
-    return {"detail": detail, "headline": headline, "clean": clean, "errors": errors,
-            "best_binary_cfg": best_binary_cfg}
+    clean = {
+        "batch1_p50_ms": open_rate["errors"] == 0,
+        "batch1_p99_ms": open_rate["errors"] == 0,
+        "max_rps": best["errors"] == 0 and sustained_ok,
+        "batch256_states_per_s": True,
+    }
+    return {
+        "detail": detail,
+        "headline": headline,
+        "clean": clean,
+        "errors": errors,
+        "best_binary_cfg": best_binary_cfg,
+    }
 
 
 def headline_checks(per_run: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
@@ -73,9 +94,15 @@ def headline_checks(per_run: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         clean = all(r["clean"][name] for r in per_run)
         lower_is_better = name.endswith("_ms")
         ok = None if median is None else clean and (median <= target if lower_is_better else median >= target)
-        out[name] = check(ok, target=target, measured=median, judged_on="median", clean=clean,
-                          spread={k: s[k] for k in ("min", "p25", "p75", "max", "runs", "measured_runs")},
-                          per_run=s["values"])
+        out[name] = check(
+            ok,
+            target=target,
+            measured=median,
+            judged_on="median",
+            clean=clean,
+            spread={k: s[k] for k in ("min", "p25", "p75", "max", "runs", "measured_runs")},
+            per_run=s["values"],
+        )
     return out
 
 
@@ -85,8 +112,13 @@ def verify_check(verify: dict[str, Any]) -> dict[str, Any]:
     return check(ok, target=True, measured=verify)
 
 
-def judge(result: dict[str, Any], per_run: list[dict[str, Any]], raw1: dict[str, Any], raw2: dict[str, Any],
-          cfg: ApiBenchConfig) -> None:
+def judge(
+    result: dict[str, Any],
+    per_run: list[dict[str, Any]],
+    raw1: dict[str, Any],
+    raw2: dict[str, Any],
+    cfg: ApiBenchConfig,
+) -> None:
     """Add `overhead`, `repeat`, `pass` and `summary` to `result` (in place)."""
     big = cfg.big_batch
     batch = result[f"batch{big}"]
@@ -96,25 +128,34 @@ def judge(result: dict[str, Any], per_run: list[dict[str, Any]], raw1: dict[str,
         "batch1_http_p50_over_raw_p50": None if p50 is None else round(p50 / raw1["batch1_p50_ms"], 2),
         "batch1_http_p50_minus_raw_p50_ms": None if p50 is None else round(p50 - raw1["batch1_p50_ms"], 4),
         f"batch{big}_raw_over_binary_states_1_thread": round(
-            raw1[f"batch{big}_states_per_s"] / max(1.0, batch["threads_1"]["oip_binary_states_per_s"]), 3),
+            raw1[f"batch{big}_states_per_s"] / max(1.0, batch["threads_1"]["oip_binary_states_per_s"]), 3
+        ),
         f"batch{big}_raw_over_json_states_1_thread": round(
-            raw1[f"batch{big}_states_per_s"] / max(1.0, batch["threads_1"]["oip_json_states_per_s"]), 3),
+            raw1[f"batch{big}_states_per_s"] / max(1.0, batch["threads_1"]["oip_json_states_per_s"]), 3
+        ),
     }
     if "threads_2" in batch:
         result["overhead"][f"batch{big}_raw_over_binary_states_2_threads"] = round(
-            raw2[f"batch{big}_states_per_s"] / max(1.0, batch["threads_2"]["oip_binary_states_per_s"]), 3)
+            raw2[f"batch{big}_states_per_s"] / max(1.0, batch["threads_2"]["oip_binary_states_per_s"]), 3
+        )
     errors = sum(r["errors"] for r in per_run)
-    result["repeat"] = {"runs": cfg.repeat, "headline_per_run": [r["headline"] for r in per_run],
-                        "best_binary_config_per_run": [r["best_binary_cfg"] for r in per_run]}
-    result["pass"] = {**checks,
-                      "no_errors": check(errors == 0, target=0, measured=errors),
-                      "answers_equal_raw_ort": verify_check(result["verify"])}
+    result["repeat"] = {
+        "runs": cfg.repeat,
+        "headline_per_run": [r["headline"] for r in per_run],
+        "best_binary_config_per_run": [r["best_binary_cfg"] for r in per_run],
+    }
+    result["pass"] = {
+        **checks,
+        "no_errors": check(errors == 0, target=0, measured=errors),
+        "answers_equal_raw_ort": verify_check(result["verify"]),
+    }
     result["pass"]["batch256_states_per_s"]["config"] = per_run[0]["best_binary_cfg"]
     result["summary"] = {
         "runs": cfg.repeat,
         "batch1_p50_ms_at_rate": checks["batch1_p50_ms"]["measured"],
         "batch1_p99_ms_at_rate": checks["batch1_p99_ms"]["measured"],
-        "rate": cfg.rate, "max_rps": checks["max_rps"]["measured"],
+        "rate": cfg.rate,
+        "max_rps": checks["max_rps"]["measured"],
         "sustained_rps": result["max_rps"][f"open_loop_{cfg.sustained_rate:g}"]["achieved_rps"],
         "batch256_oip_json_states_per_s": batch["threads_1"]["oip_json_states_per_s"],
         "batch256_oip_binary_states_per_s": batch["threads_1"]["oip_binary_states_per_s"],
@@ -156,12 +197,16 @@ def plot_api(result: dict[str, Any], arrays: dict[str, np.ndarray], out: Path) -
     ax1.legend(fontsize=8, loc="lower right")
 
     closed = result["batch1_closed_loop"]
-    labels = [f"{s['connections']} conn" for s in closed] + ["4 conn\nOIP bin", "4 conn\nsleeping gen",
-                                                             f"open\n{sustained_rate:g}/s"]
+    labels = [f"{s['connections']} conn" for s in closed] + [
+        "4 conn\nOIP bin",
+        "4 conn\nsleeping gen",
+        f"open\n{sustained_rate:g}/s",
+    ]
     values = [s["achieved_rps"] for s in closed] + [
         result["batch1_closed_loop_oip_binary"]["achieved_rps"],
         result["batch1_closed_loop_sleeping_generator"]["achieved_rps"],
-        result["max_rps"][f"open_loop_{sustained_rate:g}"]["achieved_rps"]]
+        result["max_rps"][f"open_loop_{sustained_rate:g}"]["achieved_rps"],
+    ]
     ax2.bar(labels, values, color=["tab:blue"] * len(closed) + ["tab:purple", "tab:gray", "tab:cyan"])
     ax2.axhline(TARGETS["max_rps"], color="r", ls="--", lw=0.8, label="target")
     ax2.set_ylabel("requests/s")
@@ -188,8 +233,10 @@ def plot_api(result: dict[str, Any], arrays: dict[str, np.ndarray], out: Path) -
     ax3.set_title(f"batch {big} throughput")
     ax3.tick_params(axis="x", labelsize=7)
     ax3.legend(fontsize=8)
-    fig.suptitle(f"neckhead inference API, {result['model']['name']} ({result['model']['arch']}), "
-                 f"{result['machine']['cpu']}", fontsize=10)
+    fig.suptitle(
+        f"neckhead inference API, {result['model']['name']} ({result['model']['arch']}), {result['machine']['cpu']}",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)

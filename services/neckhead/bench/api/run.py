@@ -40,8 +40,14 @@ def _machine() -> dict[str, Any]:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             versions[pkg] = None
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
-            "loadavg_before": list(os.getloadavg()), "packages": versions}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "loadavg_before": list(os.getloadavg()),
+        "packages": versions,
+    }
 
 
 def _busy_jiffies() -> tuple[float, float, float]:
@@ -61,8 +67,16 @@ def _by_name(results: list[dict[str, Any]]) -> Runs:
     return {r["summary"]["name"]: r for r in results}
 
 
-def _run(server: ServerProcess, specs: list[PhaseSpec], reqs: Any, cfg: ApiBenchConfig, cpu: int | None,
-         timeout_s: float, busy_poll: bool, first: bool) -> Runs:
+def _run(
+    server: ServerProcess,
+    specs: list[PhaseSpec],
+    reqs: Any,
+    cfg: ApiBenchConfig,
+    cpu: int | None,
+    timeout_s: float,
+    busy_poll: bool,
+    first: bool,
+) -> Runs:
     """One pass over `specs` (warm-ups only on the first pass)."""
     phases = [s.to_loadgen(reqs, cfg) for s in specs if first or not s.warmup]
     runs = _by_name(run_loadgen(server.port, phases, cpu, timeout_s, busy_poll=busy_poll))
@@ -83,8 +97,9 @@ def _start(cfg: ApiBenchConfig, env: dict[str, str], cpu: int | None) -> ServerP
 def _info(server: ServerProcess, name: str) -> dict[str, Any]:
     import httpx
 
-    info: dict[str, Any] = next(m for m in httpx.get(f"{server.url}/v1/models", timeout=5).json()["models"]
-                                if m["name"] == name)
+    info: dict[str, Any] = next(
+        m for m in httpx.get(f"{server.url}/v1/models", timeout=5).json()["models"] if m["name"] == name
+    )
     return info
 
 
@@ -94,13 +109,19 @@ def run_api_bench(cfg: ApiBenchConfig) -> tuple[dict[str, Any], dict[str, np.nda
     mv = registry.resolve(cfg.model, promoted=True)
     machine = _machine()
     server_cpu, gen_cpu = (0, 1) if cfg.pin and (os.cpu_count() or 1) >= 2 else (None, None)
-    env = {"NECKHEAD_ACCESS_LOG": "true" if cfg.access_log else "false", "NECKHEAD_ORT_INTRA_OP_THREADS": "1",
-           **cfg.extra_env}
+    env = {
+        "NECKHEAD_ACCESS_LOG": "true" if cfg.access_log else "false",
+        "NECKHEAD_ORT_INTRA_OP_THREADS": "1",
+        **cfg.extra_env,
+    }
     timeout = 120.0 + 40 * cfg.duration_s
     big = cfg.big_batch
     result = _result_header(cfg, mv, machine)
-    print(f"bench api: {mv.name}@v{mv.version} ({mv.card['arch']}), server on cpu {server_cpu}, load generator on "
-          f"cpu {gen_cpu}, {cfg.repeat} run(s)", file=sys.stderr)
+    print(
+        f"bench api: {mv.name}@v{mv.version} ({mv.card['arch']}), server on cpu {server_cpu}, load generator on "
+        f"cpu {gen_cpu}, {cfg.repeat} run(s)",
+        file=sys.stderr,
+    )
     busy0, own0, steal0 = _busy_jiffies()
     wall0 = time.monotonic()
     runs = _one_thread_runs(cfg, mv, env, server_cpu, gen_cpu, timeout, result)
@@ -117,8 +138,10 @@ def run_api_bench(cfg: ApiBenchConfig) -> tuple[dict[str, Any], dict[str, np.nda
     result["machine"]["loadavg_after"] = list(os.getloadavg())
     _judge_quiet(result["machine"], (busy0, own0, steal0), wall0)
     judge(result, per_run, raw1, raw2, cfg)
-    arrays = {"open_rate": runs[0][f"open_{cfg.rate:g}_v1_json"]["latencies_ms"],
-              "sustained": runs[0][f"open_{cfg.sustained_rate:g}_v1_json"]["latencies_ms"]}
+    arrays = {
+        "open_rate": runs[0][f"open_{cfg.rate:g}_v1_json"]["latencies_ms"],
+        "sustained": runs[0][f"open_{cfg.sustained_rate:g}_v1_json"]["latencies_ms"],
+    }
     if cfg.plot is not None:
         plot_api(result, arrays, cfg.plot)
         result["plot"] = str(cfg.plot)
@@ -127,34 +150,61 @@ def run_api_bench(cfg: ApiBenchConfig) -> tuple[dict[str, Any], dict[str, np.nda
 
 def _result_header(cfg: ApiBenchConfig, mv: ModelVersion, machine: dict[str, Any]) -> dict[str, Any]:
     """The result's model, machine, config, targets and phase plan (before anything runs)."""
-    return {"model": {"ref": cfg.model, "name": mv.name, "version": mv.version,
-                      "arch": mv.card["arch"], "sha256": mv.card["onnx"]["sha256"],
-                      "n_in": mv.card["inputs"][0]["shape"][-1]},
-            "machine": machine, "config": {**asdict(cfg), "registry": str(cfg.registry)},
-            "targets": TARGETS,
-            "phases": {"server": [asdict(s) for s in server_phases(cfg)],
-                       "sleeping_generator": [asdict(s) for s in sleeping_generator_phases(cfg)],
-                       "two_thread_server": [asdict(s) for s in two_thread_phases(cfg)]
-                       if cfg.two_thread_server else []}}
+    return {
+        "model": {
+            "ref": cfg.model,
+            "name": mv.name,
+            "version": mv.version,
+            "arch": mv.card["arch"],
+            "sha256": mv.card["onnx"]["sha256"],
+            "n_in": mv.card["inputs"][0]["shape"][-1],
+        },
+        "machine": machine,
+        "config": {**asdict(cfg), "registry": str(cfg.registry)},
+        "targets": TARGETS,
+        "phases": {
+            "server": [asdict(s) for s in server_phases(cfg)],
+            "sleeping_generator": [asdict(s) for s in sleeping_generator_phases(cfg)],
+            "two_thread_server": [asdict(s) for s in two_thread_phases(cfg)] if cfg.two_thread_server else [],
+        },
+    }
 
 
-def _one_thread_runs(cfg: ApiBenchConfig, mv: ModelVersion, env: dict[str, str], server_cpu: int | None,
-                     gen_cpu: int | None, timeout: float, result: dict[str, Any]) -> list[Runs]:
+def _one_thread_runs(
+    cfg: ApiBenchConfig,
+    mv: ModelVersion,
+    env: dict[str, str],
+    server_cpu: int | None,
+    gen_cpu: int | None,
+    timeout: float,
+    result: dict[str, Any],
+) -> list[Runs]:
     """The pinned one-thread server: its settings and checks into `result`, then `cfg.repeat` passes of the server
     phases and the sleeping-generator phases."""
     runs: list[Runs] = [{} for _ in range(cfg.repeat)]
     server = _start(cfg, env, server_cpu)
     try:
         info = _info(server, mv.name)
-        result["server_settings"] = {"ort_intra_op_threads": 1, "ort_allow_spinning": False, "inline_max_batch": 64,
-                                     "access_log": cfg.access_log, "workers": 1, "loop": "uvloop", "http": "httptools",
-                                     "cpu": server_cpu, "generator_cpu": gen_cpu,
-                                     "generator": "busy-polling" if cfg.busy_poll else "sleeping"}
+        result["server_settings"] = {
+            "ort_intra_op_threads": 1,
+            "ort_allow_spinning": False,
+            "inline_max_batch": 64,
+            "access_log": cfg.access_log,
+            "workers": 1,
+            "loop": "uvloop",
+            "http": "httptools",
+            "cpu": server_cpu,
+            "generator_cpu": gen_cpu,
+            "generator": "busy-polling" if cfg.busy_poll else "sleeping",
+        }
         result["verify"] = verify(server, mv, info)
         reqs = build_requests(info, server.port, cfg.big_batch, np.random.default_rng(0))
         for k in range(cfg.repeat):
-            print(f"  run {k + 1}/{cfg.repeat}: {len(server_phases(cfg))} phases of ~{cfg.duration_s:g} s against "
-                  f"{server.url} ...", file=sys.stderr)
+            print(
+                f"  run {k + 1}/{cfg.repeat}: {len(server_phases(cfg))} phases of ~{cfg.duration_s:g} s against "
+                f"{server.url} ...",
+                file=sys.stderr,
+            )
             runs[k].update(_run(server, server_phases(cfg), reqs, cfg, gen_cpu, timeout * 2, cfg.busy_poll, k == 0))
             runs[k].update(_run(server, sleeping_generator_phases(cfg), reqs, cfg, gen_cpu, timeout, False, k == 0))
     finally:
@@ -162,16 +212,26 @@ def _one_thread_runs(cfg: ApiBenchConfig, mv: ModelVersion, env: dict[str, str],
     return runs
 
 
-def _two_thread_runs(cfg: ApiBenchConfig, mv: ModelVersion, env: dict[str, str], timeout: float,
-                     result: dict[str, Any]) -> list[Runs]:
+def _two_thread_runs(
+    cfg: ApiBenchConfig, mv: ModelVersion, env: dict[str, str], timeout: float, result: dict[str, Any]
+) -> list[Runs]:
     """The unpinned server with 2 spinning ONNX Runtime threads: `cfg.repeat` passes of the big-batch phases."""
     big = cfg.big_batch
     two: list[Runs] = [{} for _ in range(cfg.repeat)]
-    env2 = {**env, "NECKHEAD_ORT_INTRA_OP_THREADS": "2", "NECKHEAD_ORT_ALLOW_SPINNING": "true",
-            "NECKHEAD_INLINE_MAX_BATCH": str(big)}
-    result["server2_settings"] = {"ort_intra_op_threads": 2, "ort_allow_spinning": True,
-                                  "inline_max_batch": big, "cpu": None, "access_log": cfg.access_log,
-                                  "generator": "sleeping (its polling would take the core ONNX Runtime spins on)"}
+    env2 = {
+        **env,
+        "NECKHEAD_ORT_INTRA_OP_THREADS": "2",
+        "NECKHEAD_ORT_ALLOW_SPINNING": "true",
+        "NECKHEAD_INLINE_MAX_BATCH": str(big),
+    }
+    result["server2_settings"] = {
+        "ort_intra_op_threads": 2,
+        "ort_allow_spinning": True,
+        "inline_max_batch": big,
+        "cpu": None,
+        "access_log": cfg.access_log,
+        "generator": "sleeping (its polling would take the core ONNX Runtime spins on)",
+    }
     print(f"  again with 2 spinning ONNX Runtime threads (both cores) for batch {big} ...", file=sys.stderr)
     server2 = _start(cfg, env2, None)
     try:
@@ -189,8 +249,16 @@ def _judge_quiet(machine: dict[str, Any], jiffies0: tuple[float, float, float], 
     busy1, own1, steal1 = _busy_jiffies()
     cpu_s = max(1e-9, (time.monotonic() - wall0) * (os.cpu_count() or 1))
     foreign, steal = max(0.0, (busy1 - busy0) - (own1 - own0)) / cpu_s, (steal1 - steal0) / cpu_s
-    machine.update({"foreign_cpu_share": round(foreign, 4), "steal_share": round(steal, 4),
-                    "quiet": foreign < 0.05 and steal < 0.02})
+    machine.update(
+        {
+            "foreign_cpu_share": round(foreign, 4),
+            "steal_share": round(steal, 4),
+            "quiet": foreign < 0.05 and steal < 0.02,
+        }
+    )
     if not machine["quiet"]:
-        print(f"  warning: other processes used {100 * foreign:.0f} % and the hypervisor stole {100 * steal:.0f} % "
-              "of the CPUs during the run: these are not the figures of a quiet machine", file=sys.stderr)
+        print(
+            f"  warning: other processes used {100 * foreign:.0f} % and the hypervisor stole {100 * steal:.0f} % "
+            "of the CPUs during the run: these are not the figures of a quiet machine",
+            file=sys.stderr,
+        )

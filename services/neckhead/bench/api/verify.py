@@ -41,8 +41,9 @@ def verify(server: ServerProcess, mv: ModelVersion, info: dict[str, Any]) -> dic
     from neckhead.clients.inference import InferenceClient
     from neckhead.inference.models import OrtOptions
 
-    session = ort.InferenceSession(mv.onnx_path.read_bytes(), OrtOptions().session_options(),
-                                   providers=["CPUExecutionProvider"])
+    session = ort.InferenceSession(
+        mv.onnx_path.read_bytes(), OrtOptions().session_options(), providers=["CPUExecutionProvider"]
+    )
     rng = np.random.default_rng(7)
     x = raw_inputs(info["input_columns"], 5, rng)
     (expected,) = session.run([info["output_name"]], {info["input_name"]: x})
@@ -60,8 +61,12 @@ def verify(server: ServerProcess, mv: ModelVersion, info: dict[str, Any]) -> dic
             x1 = v1_inputs(fields, body, len(info["input_columns"]))
             (want,) = session.run([info["output_name"]], {info["input_name"]: x1})
             send = body if batched else {k: v[0] for k, v in body.items()}
-            response = httpx.post(f"{server.url}/v1/activations", content=orjson.dumps({"model": info["name"], **send}),
-                                  headers={"Content-Type": "application/json"}, timeout=10.0)
+            response = httpx.post(
+                f"{server.url}/v1/activations",
+                content=orjson.dumps({"model": info["name"], **send}),
+                headers={"Content-Type": "application/json"},
+                timeout=10.0,
+            )
             if response.status_code != 200:
                 ok = False
                 continue
@@ -74,8 +79,9 @@ def verify(server: ServerProcess, mv: ModelVersion, info: dict[str, Any]) -> dic
     return out
 
 
-def raw_ort(mv: ModelVersion, threads: int, spinning: bool, big: int, duration_s: float, cpu: int | None
-            ) -> dict[str, Any]:
+def raw_ort(
+    mv: ModelVersion, threads: int, spinning: bool, big: int, duration_s: float, cpu: int | None
+) -> dict[str, Any]:
     """The in-process session call alone (same options as the server), batch 1 latency and batch `big` rate."""
     import onnxruntime as ort
 
@@ -85,8 +91,11 @@ def raw_ort(mv: ModelVersion, threads: int, spinning: bool, big: int, duration_s
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})
     try:
-        session = ort.InferenceSession(mv.onnx_path.read_bytes(), OrtOptions(threads, 1, spinning).session_options(),
-                                       providers=["CPUExecutionProvider"])
+        session = ort.InferenceSession(
+            mv.onnx_path.read_bytes(),
+            OrtOptions(threads, 1, spinning).session_options(),
+            providers=["CPUExecutionProvider"],
+        )
         (inp,), (out,) = session.get_inputs(), session.get_outputs()
         rng = np.random.default_rng(1)
         cols = mv.card["inputs"][0]["columns"]
@@ -111,8 +120,13 @@ def raw_ort(mv: ModelVersion, threads: int, spinning: bool, big: int, duration_s
     finally:
         os.sched_setaffinity(0, before)
     lat_ms = np.asarray(lat) * 1e3
-    return {"ort_threads": threads, "ort_allow_spinning": spinning, "batch1_calls": len(lat),
-            "batch1_p50_ms": round(float(np.percentile(lat_ms, 50)), 4),
-            "batch1_p99_ms": round(float(np.percentile(lat_ms, 99)), 4),
-            "batch1_calls_per_s": round(len(lat) / float(np.sum(lat)), 1),
-            f"batch{big}_calls": n, f"batch{big}_states_per_s": round(n * big / wall, 1)}
+    return {
+        "ort_threads": threads,
+        "ort_allow_spinning": spinning,
+        "batch1_calls": len(lat),
+        "batch1_p50_ms": round(float(np.percentile(lat_ms, 50)), 4),
+        "batch1_p99_ms": round(float(np.percentile(lat_ms, 99)), 4),
+        "batch1_calls_per_s": round(len(lat) / float(np.sum(lat)), 1),
+        f"batch{big}_calls": n,
+        f"batch{big}_states_per_s": round(n * big / wall, 1),
+    }

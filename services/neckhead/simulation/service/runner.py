@@ -92,8 +92,9 @@ class SessionHandle:
         raise NotImplementedError
 
 
-def _drive(config: SessionConfig, emit: Callable[[tuple[Any, ...]], None],
-           inbox_get: Callable[[float], tuple[Any, ...] | None]) -> None:
+def _drive(
+    config: SessionConfig, emit: Callable[[tuple[Any, ...]], None], inbox_get: Callable[[float], tuple[Any, ...] | None]
+) -> None:
     try:
         session = Session(config)
     except Exception as exc:
@@ -114,8 +115,9 @@ class ThreadSession(SessionHandle):
             except queue.Empty:
                 return None
 
-        self._thread = threading.Thread(target=_drive, args=(config, self._dispatch, get),
-                                        name=f"session-{config.session_id}", daemon=True)
+        self._thread = threading.Thread(
+            target=_drive, args=(config, self._dispatch, get), name=f"session-{config.session_id}", daemon=True
+        )
         self._thread.start()
 
     def _send(self, item: tuple[Any, ...]) -> None:
@@ -162,8 +164,9 @@ class ProcessSession(SessionHandle):
         super().__init__(config, on_frame, on_message)
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe(duplex=True)
-        self._proc = ctx.Process(target=_child_main, args=(child, config), name=f"session-{config.session_id}",
-                                 daemon=True)
+        self._proc = ctx.Process(
+            target=_child_main, args=(child, config), name=f"session-{config.session_id}", daemon=True
+        )
         self._proc.start()
         child.close()
         self._send_lock = threading.Lock()
@@ -211,7 +214,6 @@ class ProcessSession(SessionHandle):
         self._conn.close()
 
 
-def start_session(kind: RunnerKind, config: SessionConfig, on_frame: OnFrame, on_message: OnMessage
-                  ) -> SessionHandle:
+def start_session(kind: RunnerKind, config: SessionConfig, on_frame: OnFrame, on_message: OnMessage) -> SessionHandle:
     cls = ProcessSession if kind == "process" else ThreadSession
     return cls(config, on_frame, on_message)

@@ -69,8 +69,11 @@ def same_api_controller(spec: str, named: dict[str, str]) -> str | None:
     model = parts.path.strip("/")
     if parts.scheme not in ("http", "https") or not model or "/" in model:
         return None
-    bases = {urlsplit(v)._replace(path="", query="", fragment="").geturl() for v in named.values()
-             if v.startswith(("http://", "https://"))}
+    bases = {
+        urlsplit(v)._replace(path="", query="", fragment="").geturl()
+        for v in named.values()
+        if v.startswith(("http://", "https://"))
+    }
     if parts._replace(path="", query="", fragment="").geturl() not in bases:
         return None
     return model if model not in named else spec
@@ -156,26 +159,47 @@ class Hub:
         if controller not in named:
             extra = same_api_controller(controller, named)
             if extra is None:
-                raise ApiError(422, "unknown controller", f"unknown controller {controller!r}; one of "
-                               f"{', '.join(named)}, or http://HOST:PORT/MODEL[@vN] on an inference API of theirs",
-                               "controller")
+                raise ApiError(
+                    422,
+                    "unknown controller",
+                    f"unknown controller {controller!r}; one of "
+                    f"{', '.join(named)}, or http://HOST:PORT/MODEL[@vN] on an inference API of theirs",
+                    "controller",
+                )
             named = {**named, extra: controller}
             controller = extra
         if scenario not in scenario_names():
-            raise ApiError(404, "unknown scenario", f"unknown scenario {scenario!r}; one of "
-                           f"{', '.join(scenario_names())}", "scenario")
+            raise ApiError(
+                404,
+                "unknown scenario",
+                f"unknown scenario {scenario!r}; one of {', '.join(scenario_names())}",
+                "scenario",
+            )
         if len(self.sessions) + self._creating >= s.max_sessions:
-            raise ApiError(429, "too many sessions", f"this server runs at most {s.max_sessions} sessions; delete "
-                           "one (DELETE /v1/sessions/{id}) or wait for an idle one to close")
+            raise ApiError(
+                429,
+                "too many sessions",
+                f"this server runs at most {s.max_sessions} sessions; delete "
+                "one (DELETE /v1/sessions/{id}) or wait for an idle one to close",
+            )
         sid = uuid.uuid4().hex[:12]
-        config = SessionConfig(session_id=sid, model=model, controller=controller,
-                               controllers={k: v for k, v in named.items() if k not in ("oracle", "reflex")},
-                               scenario=scenario, stream_hz=s.stream_hz, paced=s.paced, api_timeout_s=s.api_timeout_s,
-                               retry_s=s.retry_s, recording_s=s.recording_s,
-                               meshes_url=f"/v1/models/{model}/meshes")
+        config = SessionConfig(
+            session_id=sid,
+            model=model,
+            controller=controller,
+            controllers={k: v for k, v in named.items() if k not in ("oracle", "reflex")},
+            scenario=scenario,
+            stream_hz=s.stream_hz,
+            paced=s.paced,
+            api_timeout_s=s.api_timeout_s,
+            retry_s=s.retry_s,
+            recording_s=s.recording_s,
+            meshes_url=f"/v1/models/{model}/meshes",
+        )
         holder: dict[str, Entry] = {}
-        handle = start_session(s.runner, config, lambda d: self._on_frame(holder["e"], d),
-                               lambda c, d: self._on_message(holder["e"], c, d))
+        handle = start_session(
+            s.runner, config, lambda d: self._on_frame(holder["e"], d), lambda c, d: self._on_message(holder["e"], c, d)
+        )
         entry = Entry(sid, handle, model, controller, scenario, time.time())
         holder["e"] = entry
         self._creating += 1
@@ -208,12 +232,20 @@ class Hub:
             status = await asyncio.to_thread(entry.handle.call, "status", None, 5.0)
         except Exception as exc:
             status = {"error": str(exc)}
-        return {"id": entry.id, "model": entry.model, "controller": status.get("controller"),
-                "scenario": status.get("scenario", entry.scenario), "sim_time_s": status.get("sim_time_s"),
-                "paused": status.get("paused"), "time_scale": status.get("time_scale"),
-                "realtime_factor": status.get("realtime_factor"), "collapsed": status.get("collapsed"),
-                "clients": len(entry.clients), "frames": entry.frames_in,
-                "stream": f"/v1/sessions/{entry.id}/stream"}
+        return {
+            "id": entry.id,
+            "model": entry.model,
+            "controller": status.get("controller"),
+            "scenario": status.get("scenario", entry.scenario),
+            "sim_time_s": status.get("sim_time_s"),
+            "paused": status.get("paused"),
+            "time_scale": status.get("time_scale"),
+            "realtime_factor": status.get("realtime_factor"),
+            "collapsed": status.get("collapsed"),
+            "clients": len(entry.clients),
+            "frames": entry.frames_in,
+            "stream": f"/v1/sessions/{entry.id}/stream",
+        }
 
     def publish_rate(self, entry: Entry) -> None:
         rate = max((c.rate_hz for c in entry.clients.values()), default=self.settings.stream_hz)
@@ -296,8 +328,11 @@ def _add_errors_and_auth(app: FastAPI, settings: SimSettings) -> None:
     @app.middleware("http")
     async def _auth(request: Request, call_next: Any) -> Response:
         path = request.url.path
-        if path.startswith("/v1/") and not path.startswith("/v1/health/") and not _authorized(
-                settings, request.headers, request.query_params):
+        if (
+            path.startswith("/v1/")
+            and not path.startswith("/v1/health/")
+            and not _authorized(settings, request.headers, request.query_params)
+        ):
             return problem(401, "unauthorized", "an access token is required: Authorization: Bearer TOKEN")
         response: Response = await call_next(request)
         return response
@@ -324,8 +359,12 @@ def _add_session_routes(app: FastAPI, hub: Hub) -> None:
             wait = buckets.take(request.client.host if request.client else "-")
             if wait > 0:
                 retry = max(1, math.ceil(wait))
-                response = problem(429, "too many new sessions", f"at most {rate:g} new sessions a second from one "
-                                   f"address (bursts of {hub.settings.session_burst}); retry in {retry} s")
+                response = problem(
+                    429,
+                    "too many new sessions",
+                    f"at most {rate:g} new sessions a second from one "
+                    f"address (bursts of {hub.settings.session_burst}); retry in {retry} s",
+                )
                 response.headers["Retry-After"] = str(retry)
                 return response
         raw = await request.body()
@@ -336,9 +375,16 @@ def _add_session_routes(app: FastAPI, hub: Hub) -> None:
             where = ".".join(str(p) for p in err.get("loc", ())) or "body"
             raise ApiError(422, "invalid request", f"{where}: {err.get('msg')}", where) from None
         entry = await hub.create(body)
-        return JSONResponse({"id": entry.id, "model": entry.model, "controller": entry.controller,
-                             "scenario": entry.scenario, "stream": f"/v1/sessions/{entry.id}/stream"},
-                            status_code=201)
+        return JSONResponse(
+            {
+                "id": entry.id,
+                "model": entry.model,
+                "controller": entry.controller,
+                "scenario": entry.scenario,
+                "stream": f"/v1/sessions/{entry.id}/stream",
+            },
+            status_code=201,
+        )
 
     @app.get("/v1/sessions")
     async def list_sessions() -> list[dict[str, Any]]:
@@ -360,8 +406,9 @@ def _add_session_routes(app: FastAPI, hub: Hub) -> None:
             raise ApiError(422, "invalid format", f"format must be parquet or csv, got {format!r}", "format")
         data = await asyncio.to_thread(entry.handle.call, "recording", format, 30.0)
         media = "application/vnd.apache.parquet" if format == "parquet" else "text/csv"
-        return Response(data, media_type=media,
-                        headers={"Content-Disposition": f'attachment; filename="session-{sid}.{format}"'})
+        return Response(
+            data, media_type=media, headers={"Content-Disposition": f'attachment; filename="session-{sid}.{format}"'}
+        )
 
 
 def _add_catalogue_routes(app: FastAPI, settings: SimSettings) -> None:
@@ -371,15 +418,29 @@ def _add_catalogue_routes(app: FastAPI, settings: SimSettings) -> None:
     async def scenarios() -> list[dict[str, Any]]:
         from neckhead.simulation.scenario import library_scenarios
 
-        return [{"name": sc.name, "duration_s": sc.duration_s, "description": sc.description, "tags": list(sc.tags),
-                 "default": sc.name == DEFAULT_SCENARIO} for sc in library_scenarios()]
+        return [
+            {
+                "name": sc.name,
+                "duration_s": sc.duration_s,
+                "description": sc.description,
+                "tags": list(sc.tags),
+                "default": sc.name == DEFAULT_SCENARIO,
+            }
+            for sc in library_scenarios()
+        ]
 
     @app.get("/v1/controllers")
     async def controllers() -> list[dict[str, Any]]:
         default = settings.default_controller_name()
-        return [{"name": n, "spec": spec, "kind": "builtin" if n == spec else ("api" if spec.startswith("http")
-                                                                                  else "onnx"),
-                 "default": n == default} for n, spec in settings.named_controllers().items()]
+        return [
+            {
+                "name": n,
+                "spec": spec,
+                "kind": "builtin" if n == spec else ("api" if spec.startswith("http") else "onnx"),
+                "default": n == default,
+            }
+            for n, spec in settings.named_controllers().items()
+        ]
 
     mesh_cache: dict[str, list[dict[str, Any]]] = {}
 
@@ -446,10 +507,13 @@ def _add_viewer(app: FastAPI, settings: SimSettings) -> None:
 
         app.mount("/", StaticFiles(directory=str(web), html=True), name="web")
     else:
+
         @app.get("/", response_class=PlainTextResponse)
         async def index() -> str:
-            return (f"neckhead simulation service. The browser viewer is not built ({web} is missing): run "
-                    "`npm ci && npm run build` in web/, then restart. API: /v1/sessions, /docs.\n")
+            return (
+                f"neckhead simulation service. The browser viewer is not built ({web} is missing): run "
+                "`npm ci && npm run build` in web/, then restart. API: /v1/sessions, /docs.\n"
+            )
 
 
 async def _send_loop(ws: WebSocket, entry: Entry, client: Client) -> None:
@@ -505,13 +569,21 @@ async def _receive_loop(ws: WebSocket, hub: Hub, entry: Entry, client: Client, m
         entry.handle.command(client.id, data)
 
 
-def run(host: str | None = None, port: int | None = None, controller: str | None = None,
-        model: str | None = None, **overrides: Any) -> int:
+def run(
+    host: str | None = None,
+    port: int | None = None,
+    controller: str | None = None,
+    model: str | None = None,
+    **overrides: Any,
+) -> int:
     """`neckhead sim`: serve until interrupted; 0 on a clean stop, 2 on bad settings."""
     import uvicorn
 
-    values: dict[str, Any] = {k: v for k, v in {"host": host, "port": port, "controller": controller,
-                                               "model": model, **overrides}.items() if v is not None}
+    values: dict[str, Any] = {
+        k: v
+        for k, v in {"host": host, "port": port, "controller": controller, "model": model, **overrides}.items()
+        if v is not None
+    }
     try:
         settings = SimSettings(**values)
     except ValidationError as exc:
@@ -519,6 +591,13 @@ def run(host: str | None = None, port: int | None = None, controller: str | None
         return 2
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s %(message)s")
     app = create_app(settings)
-    uvicorn.run(app, host=settings.host, port=settings.port, ws="websockets", ws_max_size=settings.max_message_bytes,
-                log_level=settings.log_level, access_log=False)
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        ws="websockets",
+        ws_max_size=settings.max_message_bytes,
+        log_level=settings.log_level,
+        access_log=False,
+    )
     return 0

@@ -111,8 +111,16 @@ def _kind(controller: VoluntaryController) -> str:
 class ControllerSlot:
     """The requested voluntary controller, or the reflex alone while it is unavailable (never silently)."""
 
-    def __init__(self, name: str, spec: str, model: NeckModel, factory: ControllerFactory, *, retry_s: float,
-                 notice: Callable[[str, str], None]) -> None:
+    def __init__(
+        self,
+        name: str,
+        spec: str,
+        model: NeckModel,
+        factory: ControllerFactory,
+        *,
+        retry_s: float,
+        notice: Callable[[str, str], None],
+    ) -> None:
         self.name, self.spec, self.model = name, spec, model
         self._factory, self._retry_s, self._notice = factory, retry_s, notice
         self._zeros = np.zeros(model.n_muscles)
@@ -136,8 +144,13 @@ class ControllerSlot:
     def state(self) -> dict[str, Any]:
         active = "reflex" if self.fallback or self.controller is None else self.name
         kind = "reflex_only" if self.fallback or self.controller is None else _kind(self.controller)
-        return {"requested": self.name, "active": active, "fallback": self.fallback, "reason": self.reason,
-                "kind": kind}
+        return {
+            "requested": self.name,
+            "active": active,
+            "fallback": self.fallback,
+            "reason": self.reason,
+            "kind": kind,
+        }
 
     def poll_recovery(self) -> bool:
         """Swap in a controller the retry thread rebuilt (sim thread only); True when it did."""
@@ -246,16 +259,23 @@ def load_session_model(name: str) -> NeckModel:
 class Session:
     """One character: the loop, its world and controller, the live state the frames report, the recording."""
 
-    def __init__(self, config: SessionConfig, *, model: NeckModel | None = None,
-                 factory: ControllerFactory | None = None, settings: LoopSettings = LOOP_SETTINGS) -> None:
+    def __init__(
+        self,
+        config: SessionConfig,
+        *,
+        model: NeckModel | None = None,
+        factory: ControllerFactory | None = None,
+        settings: LoopSettings = LOOP_SETTINGS,
+    ) -> None:
         self.config = config
         self.model = model if model is not None else load_session_model(config.model)
         self.base_settings = settings
         self.notices: deque[bytes] = deque(maxlen=64)
         self._factory = factory or default_factory(config.api_timeout_s)
         self.layout = stream.ModelLayout.of(self.model)
-        scenario = (loads_scenario(config.scenario_json, "scenario") if config.scenario_json
-                    else load_scenario(config.scenario))
+        scenario = (
+            loads_scenario(config.scenario_json, "scenario") if config.scenario_json else load_scenario(config.scenario)
+        )
         self.slot = self._make_slot(config.controller)
         self.scenario: Scenario = scenario
         self.loop = self._new_loop(scenario)
@@ -272,18 +292,28 @@ class Session:
         ticks = max(1, round(config.recording_s * settings.control_hz))
         self.recording = RecordingRing(self.model.muscle_names, ticks)
         self._record()
-        self.scene_bytes = stream.encode_scene(stream.build_scene(
-            self.model, session_id=config.session_id, physics_dt_s=self.loop.settings.physics_dt_s,
-            control_hz=self.loop.settings.control_hz, stream_hz=config.stream_hz, scenarios=list(scenario_names()),
-            controllers=config.controller_names(), target_m=self.state.target_m, meshes_url=config.meshes_url))
+        self.scene_bytes = stream.encode_scene(
+            stream.build_scene(
+                self.model,
+                session_id=config.session_id,
+                physics_dt_s=self.loop.settings.physics_dt_s,
+                control_hz=self.loop.settings.control_hz,
+                stream_hz=config.stream_hz,
+                scenarios=list(scenario_names()),
+                controllers=config.controller_names(),
+                target_m=self.state.target_m,
+                meshes_url=config.meshes_url,
+            )
+        )
 
     # --- building blocks ---
     def notice(self, level: str, message: str) -> None:
         self.notices.append(stream.notice_message(level, message))
 
     def _make_slot(self, name: str) -> ControllerSlot:
-        return ControllerSlot(name, self.config.spec_of(name), self.model, self._factory,
-                              retry_s=self.config.retry_s, notice=self.notice)
+        return ControllerSlot(
+            name, self.config.spec_of(name), self.model, self._factory, retry_s=self.config.retry_s, notice=self.notice
+        )
 
     def _world(self, scenario: Scenario) -> World:
         return LoopingWorld(scenario) if self.config.loop_scenario else World(scenario)
@@ -352,8 +382,11 @@ class Session:
         self.ticks += 1
         if state.collapsed:
             self.collapsed, self.collapse_reason = True, state.collapse_reason
-            self.notice("error", f"the character collapsed at t = {state.t_s:.2f} s ({state.collapse_reason}); "
-                                 "send Reset or PlayScenario to start again")
+            self.notice(
+                "error",
+                f"the character collapsed at t = {state.t_s:.2f} s ({state.collapse_reason}); "
+                "send Reset or PlayScenario to start again",
+            )
             if math.isfinite(state.head_error_deg):
                 self.state = state
             return
@@ -363,34 +396,71 @@ class Session:
     def _record(self) -> None:
         s = self.state
         ty, tp = s.target_base_deg
-        self.recording.append(tick_row(
-            t_s=s.t_s, head_yaw_deg=s.head_yaw_world_deg, head_pitch_deg=s.head_pitch_world_deg, target_yaw_deg=ty,
-            target_pitch_deg=tp, shoulder_pitch_deg=s.shoulder_pitch_deg, shoulder_roll_deg=s.shoulder_roll_deg,
-            head_error_deg=s.head_error_deg, gaze_error_deg=s.gaze_error_deg,
-            activations=s.activations, face=s.face))
+        self.recording.append(
+            tick_row(
+                t_s=s.t_s,
+                head_yaw_deg=s.head_yaw_world_deg,
+                head_pitch_deg=s.head_pitch_world_deg,
+                target_yaw_deg=ty,
+                target_pitch_deg=tp,
+                shoulder_pitch_deg=s.shoulder_pitch_deg,
+                shoulder_roll_deg=s.shoulder_roll_deg,
+                head_error_deg=s.head_error_deg,
+                gaze_error_deg=s.gaze_error_deg,
+                activations=s.activations,
+                face=s.face,
+            )
+        )
 
     # --- frames ---
     def frame_state(self) -> dict[str, Any]:
         s = self.state
-        return {"face": s.face, "target_m": s.target_m, "shoulder_pitch_deg": s.shoulder_pitch_deg,
-                "shoulder_roll_deg": s.shoulder_roll_deg, "head_error_deg": s.head_error_deg,
-                "gaze_error_deg": s.gaze_error_deg, "head_yaw_deg": s.head_yaw_world_deg,
-                "head_pitch_deg": s.head_pitch_world_deg, "realtime_factor": self.realtime_factor,
-                "controller_latency_ms": self.slot.latency_ms, "time_scale": self.time_scale,
-                "controller": self.slot.state(), "paused": self.paused, "scenario": self.scenario.name,
-                "collapsed": self.collapsed, "collapse_reason": self.collapse_reason,
-                "last_command_seq": self.last_command_seq}
+        return {
+            "face": s.face,
+            "target_m": s.target_m,
+            "shoulder_pitch_deg": s.shoulder_pitch_deg,
+            "shoulder_roll_deg": s.shoulder_roll_deg,
+            "head_error_deg": s.head_error_deg,
+            "gaze_error_deg": s.gaze_error_deg,
+            "head_yaw_deg": s.head_yaw_world_deg,
+            "head_pitch_deg": s.head_pitch_world_deg,
+            "realtime_factor": self.realtime_factor,
+            "controller_latency_ms": self.slot.latency_ms,
+            "time_scale": self.time_scale,
+            "controller": self.slot.state(),
+            "paused": self.paused,
+            "scenario": self.scenario.name,
+            "collapsed": self.collapsed,
+            "collapse_reason": self.collapse_reason,
+            "last_command_seq": self.last_command_seq,
+        }
 
     def frame_bytes(self) -> bytes:
         self.frame_seq += 1
-        return stream.build_frame(self.loop.mj, self.loop.data, self.layout, seq=self.frame_seq, sim_time_s=self.t_s,
-                                  state=self.frame_state(), encoding=self.config.activation_encoding)
+        return stream.build_frame(
+            self.loop.mj,
+            self.loop.data,
+            self.layout,
+            seq=self.frame_seq,
+            sim_time_s=self.t_s,
+            state=self.frame_state(),
+            encoding=self.config.activation_encoding,
+        )
 
     def status(self) -> dict[str, Any]:
-        return {"id": self.config.session_id, "model": self.model.name, "scenario": self.scenario.name,
-                "controller": self.slot.state(), "sim_time_s": self.t_s, "paused": self.paused,
-                "time_scale": self.time_scale, "collapsed": self.collapsed, "realtime_factor": self.realtime_factor,
-                "ticks": self.ticks, "recording_rows": len(self.recording)}
+        return {
+            "id": self.config.session_id,
+            "model": self.model.name,
+            "scenario": self.scenario.name,
+            "controller": self.slot.state(),
+            "sim_time_s": self.t_s,
+            "paused": self.paused,
+            "time_scale": self.time_scale,
+            "collapsed": self.collapsed,
+            "realtime_factor": self.realtime_factor,
+            "ticks": self.ticks,
+            "recording_rows": len(self.recording),
+        }
 
     def recording_bytes(self, fmt: str) -> bytes:
         return encode_recording(self.recording.table(), fmt)  # type: ignore[arg-type]
@@ -422,8 +492,9 @@ class Session:
         self.world.command_target(None)
 
     def _set_shoulders(self, msg: pb.ClientMessage) -> None:
-        pitch, roll = (self._check_angle(f"set_shoulders.{f}", getattr(msg.set_shoulders, f))
-                       for f in ("pitch_deg", "roll_deg"))
+        pitch, roll = (
+            self._check_angle(f"set_shoulders.{f}", getattr(msg.set_shoulders, f)) for f in ("pitch_deg", "roll_deg")
+        )
         self.world.command_shoulders(math.radians(pitch), math.radians(roll))
 
     def _play_scenario(self, msg: pb.ClientMessage) -> None:
@@ -459,8 +530,10 @@ class Session:
     def _switch_controller(self, msg: pb.ClientMessage) -> None:
         name = msg.switch_controller.controller
         if name not in self.config.controller_names():
-            raise CommandError("switch_controller.controller",
-                               f"unknown controller {name!r}; one of {', '.join(self.config.controller_names())}")
+            raise CommandError(
+                "switch_controller.controller",
+                f"unknown controller {name!r}; one of {', '.join(self.config.controller_names())}",
+            )
         self.slot.close()
         self.slot = self._make_slot(name)
         self._keep_setpoint()
@@ -469,9 +542,16 @@ class Session:
         check_stream_hz(float(msg.set_stream_rate.hz))  # the rate itself is the connection's (runner)
 
     _COMMANDS: ClassVar[dict[str, Callable[[Session, pb.ClientMessage], None]]] = {
-        "move_target": _move_target, "release_target": _release_target, "set_shoulders": _set_shoulders,
-        "play_scenario": _play_scenario, "pause": _pause, "resume": _resume, "reset": _reset, "step": _step,
-        "set_time_scale": _set_time_scale, "switch_controller": _switch_controller,
+        "move_target": _move_target,
+        "release_target": _release_target,
+        "set_shoulders": _set_shoulders,
+        "play_scenario": _play_scenario,
+        "pause": _pause,
+        "resume": _resume,
+        "reset": _reset,
+        "step": _step,
+        "set_time_scale": _set_time_scale,
+        "switch_controller": _switch_controller,
         "set_stream_rate": _set_stream_rate,
     }
     """The ClientMessage `command` oneof member -> its handler."""
@@ -502,8 +582,9 @@ class Session:
         source = play.WhichOneof("source")
         if source == "name":
             if play.name not in scenario_names():
-                raise CommandError("play_scenario.name",
-                                   f"unknown scenario {play.name!r}; one of {', '.join(scenario_names())}")
+                raise CommandError(
+                    "play_scenario.name", f"unknown scenario {play.name!r}; one of {', '.join(scenario_names())}"
+                )
             return load_scenario(play.name)
         if source == "json":
             try:

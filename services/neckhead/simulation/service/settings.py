@@ -23,8 +23,7 @@ DEFAULT_CONTROLLER_NAME = "default"
 
 
 class SimSettings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="NECKHEAD_SIM_", extra="ignore", frozen=True,
-                                      populate_by_name=True)
+    model_config = SettingsConfigDict(env_prefix="NECKHEAD_SIM_", extra="ignore", frozen=True, populate_by_name=True)
 
     env: Literal["dev", "test", "prod"] = Field("dev", validation_alias=AliasChoices("NECKHEAD_ENV", "env"))
     token: SecretStr | None = None
@@ -86,8 +85,9 @@ class SimSettings(BaseSettings):
         if self.env == "prod":
             token = self.token.get_secret_value() if self.token is not None else ""
             if len(token.strip()) < MIN_TOKEN_CHARS:
-                raise ValueError(f"NECKHEAD_SIM_TOKEN must be set (at least {MIN_TOKEN_CHARS} characters) when "
-                                 "NECKHEAD_ENV=prod")
+                raise ValueError(
+                    f"NECKHEAD_SIM_TOKEN must be set (at least {MIN_TOKEN_CHARS} characters) when NECKHEAD_ENV=prod"
+                )
         return self
 
     def named_controllers(self) -> dict[str, str]:

@@ -49,10 +49,15 @@ _WRAP_PULLEY = int(mujoco.mjtWrap.mjWRAP_PULLEY)
 _MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
 # MuJoCo geom type -> wire GeomType (a height field has no wire type: UNSPECIFIED).
 _G = mujoco.mjtGeom
-_GEOM_TYPES = {int(_G.mjGEOM_PLANE): pb.GEOM_TYPE_PLANE, int(_G.mjGEOM_SPHERE): pb.GEOM_TYPE_SPHERE,
-               int(_G.mjGEOM_CAPSULE): pb.GEOM_TYPE_CAPSULE, int(_G.mjGEOM_ELLIPSOID): pb.GEOM_TYPE_ELLIPSOID,
-               int(_G.mjGEOM_CYLINDER): pb.GEOM_TYPE_CYLINDER, int(_G.mjGEOM_BOX): pb.GEOM_TYPE_BOX,
-               _MESH: pb.GEOM_TYPE_MESH}
+_GEOM_TYPES = {
+    int(_G.mjGEOM_PLANE): pb.GEOM_TYPE_PLANE,
+    int(_G.mjGEOM_SPHERE): pb.GEOM_TYPE_SPHERE,
+    int(_G.mjGEOM_CAPSULE): pb.GEOM_TYPE_CAPSULE,
+    int(_G.mjGEOM_ELLIPSOID): pb.GEOM_TYPE_ELLIPSOID,
+    int(_G.mjGEOM_CYLINDER): pb.GEOM_TYPE_CYLINDER,
+    int(_G.mjGEOM_BOX): pb.GEOM_TYPE_BOX,
+    _MESH: pb.GEOM_TYPE_MESH,
+}
 
 
 def muscle_side(name: str) -> str:
@@ -82,33 +87,63 @@ class ModelLayout:
         return ModelLayout(tendons, np.array(eye_q, dtype=np.int64), m.actuator_actadr[model.muscle_ids].copy())
 
 
-def build_scene(model: NeckModel, *, session_id: str, physics_dt_s: float, control_hz: float, stream_hz: float,
-                scenarios: list[str], controllers: list[str], target_m: np.ndarray, meshes_url: str) -> pb.Scene:
+def build_scene(
+    model: NeckModel,
+    *,
+    session_id: str,
+    physics_dt_s: float,
+    control_hz: float,
+    stream_hz: float,
+    scenarios: list[str],
+    controllers: list[str],
+    target_m: np.ndarray,
+    meshes_url: str,
+) -> pb.Scene:
     m = model.mj
-    scene = pb.Scene(session_id=session_id, model_name=model.name, anatomy_hash=model.anatomy_hash,
-                     length_unit="m", angle_unit="deg",
-                     frame_convention="x forward, y left, z up; quaternions w, x, y, z",
-                     layers=list(names.LAYERS), physics_dt_s=physics_dt_s, control_hz=control_hz,
-                     stream_hz=stream_hz, scenarios=scenarios, controllers=controllers,
-                     base_body=model.base_body_id, head_body=model.head_body_id)
+    scene = pb.Scene(
+        session_id=session_id,
+        model_name=model.name,
+        anatomy_hash=model.anatomy_hash,
+        length_unit="m",
+        angle_unit="deg",
+        frame_convention="x forward, y left, z up; quaternions w, x, y, z",
+        layers=list(names.LAYERS),
+        physics_dt_s=physics_dt_s,
+        control_hz=control_hz,
+        stream_hz=stream_hz,
+        scenarios=scenarios,
+        controllers=controllers,
+        base_body=model.base_body_id,
+        head_body=model.head_body_id,
+    )
     has_mesh = False
     for b in range(m.nbody):
-        body = scene.bodies.add(name=m.body(b).name or ("world" if b == 0 else f"body{b}"),
-                                parent=int(m.body_parentid[b]) if b > 0 else -1)
+        body = scene.bodies.add(
+            name=m.body(b).name or ("world" if b == 0 else f"body{b}"), parent=int(m.body_parentid[b]) if b > 0 else -1
+        )
         for g in np.flatnonzero(m.geom_bodyid == b):
             gtype = int(m.geom_type[g])
             has_mesh |= gtype == _MESH
-            body.geoms.add(name=m.geom(int(g)).name, type=_GEOM_TYPES.get(gtype, pb.GEOM_TYPE_UNSPECIFIED),
-                           size=m.geom_size[g].tolist(), pos=m.geom_pos[g].tolist(), quat=m.geom_quat[g].tolist(),
-                           rgba=m.geom_rgba[g].tolist(), mesh=int(m.geom_dataid[g]) if gtype == _MESH else -1)
+            body.geoms.add(
+                name=m.geom(int(g)).name,
+                type=_GEOM_TYPES.get(gtype, pb.GEOM_TYPE_UNSPECIFIED),
+                size=m.geom_size[g].tolist(),
+                pos=m.geom_pos[g].tolist(),
+                quat=m.geom_quat[g].tolist(),
+                rgba=m.geom_rgba[g].tolist(),
+                mesh=int(m.geom_dataid[g]) if gtype == _MESH else -1,
+            )
     if has_mesh:
         scene.meshes_url = meshes_url
     layer_of = {mu.name: mu.layer for mu in model.anatomy.muscles} if model.anatomy is not None else {}
     for a in model.muscle_ids:
         name = m.actuator(int(a)).name
         t = int(m.actuator_trnid[a, 0])
-        sites = [m.site(int(m.wrap_objid[w])).name for w in range(m.tendon_adr[t], m.tendon_adr[t] + m.tendon_num[t])
-                 if int(m.wrap_type[w]) == _WRAP_SITE]
+        sites = [
+            m.site(int(m.wrap_objid[w])).name
+            for w in range(m.tendon_adr[t], m.tendon_adr[t] + m.tendon_num[t])
+            if int(m.wrap_type[w]) == _WRAP_SITE
+        ]
         scene.muscles.add(name=name, layer=layer_of.get(name, ""), side=muscle_side(name), sites=sites)
     eye_bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, e) for e in names.EYES]
     if all(b >= 0 for b in eye_bodies):
@@ -138,7 +173,7 @@ def tendon_points(m: mujoco.MjModel, d: mujoco.MjData, tendon_ids: np.ndarray) -
         adr, num = int(d.ten_wrapadr[t]), int(d.ten_wrapnum[t])
         if num <= 0:
             continue
-        pts = xpos[adr:adr + num][objs[adr:adr + num] != -2]  # pulleys are markers, not points
+        pts = xpos[adr : adr + num][objs[adr : adr + num] != -2]  # pulleys are markers, not points
         counts[k] = len(pts)
         chunks.append(pts)
     points = np.concatenate(chunks).astype(np.float32) if chunks else np.zeros((0, 3), dtype=np.float32)
@@ -163,8 +198,16 @@ def _finite(x: float) -> float:
     return float(x) if math.isfinite(x) else 0.0
 
 
-def build_frame(m: mujoco.MjModel, d: mujoco.MjData, layout: ModelLayout, *, seq: int, sim_time_s: float,
-                state: dict[str, Any], encoding: Encoding) -> bytes:
+def build_frame(
+    m: mujoco.MjModel,
+    d: mujoco.MjData,
+    layout: ModelLayout,
+    *,
+    seq: int,
+    sim_time_s: float,
+    state: dict[str, Any],
+    encoding: Encoding,
+) -> bytes:
     """One Frame as ServerMessage bytes. `state`: the session's scalars (see `Session._frame_state`)."""
     frame = pb.Frame(seq=seq, sim_time_s=sim_time_s)
     frame.body_pos.extend(d.xpos.astype(np.float32).ravel().tolist())
@@ -179,8 +222,17 @@ def build_frame(m: mujoco.MjModel, d: mujoco.MjData, layout: ModelLayout, *, seq
         frame.eye_angles_deg.extend(np.degrees(d.qpos[layout.eye_qpos]).tolist())
     frame.face_weights.extend(_finite(state["face"].get(e, 0.0)) for e in EXPRESSIONS)
     frame.target_m.extend(np.asarray(state["target_m"], dtype=np.float64).tolist())
-    for key in ("shoulder_pitch_deg", "shoulder_roll_deg", "head_error_deg", "gaze_error_deg", "head_yaw_deg",
-                "head_pitch_deg", "realtime_factor", "controller_latency_ms", "time_scale"):
+    for key in (
+        "shoulder_pitch_deg",
+        "shoulder_roll_deg",
+        "head_error_deg",
+        "gaze_error_deg",
+        "head_yaw_deg",
+        "head_pitch_deg",
+        "realtime_factor",
+        "controller_latency_ms",
+        "time_scale",
+    ):
         setattr(frame, key, _finite(float(state[key])))
     c = state["controller"]
     frame.controller.requested, frame.controller.active = c["requested"], c["active"]
@@ -210,9 +262,16 @@ def mesh_data(model: NeckModel) -> list[dict[str, Any]]:
     for i in range(m.nmesh):
         va, vn = int(m.mesh_vertadr[i]), int(m.mesh_vertnum[i])
         fa, fn = int(m.mesh_faceadr[i]), int(m.mesh_facenum[i])
-        verts = m.mesh_vert[va:va + vn].astype("<f4").tobytes()
-        faces = m.mesh_face[fa:fa + fn].astype("<u4").tobytes()
-        out.append({"index": i, "name": m.mesh(i).name, "vertex_count": vn, "face_count": fn,
-                    "vertices_f32_b64": base64.b64encode(verts).decode(),
-                    "faces_u32_b64": base64.b64encode(faces).decode()})
+        verts = m.mesh_vert[va : va + vn].astype("<f4").tobytes()
+        faces = m.mesh_face[fa : fa + fn].astype("<u4").tobytes()
+        out.append(
+            {
+                "index": i,
+                "name": m.mesh(i).name,
+                "vertex_count": vn,
+                "face_count": fn,
+                "vertices_f32_b64": base64.b64encode(verts).decode(),
+                "faces_u32_b64": base64.b64encode(faces).decode(),
+            }
+        )
     return out

@@ -19,9 +19,20 @@ def test_a_model_name_that_is_already_a_controller_name_keeps_the_whole_url() ->
     assert same_api_controller("http://127.0.0.1:8000/sda", NAMED) == "http://127.0.0.1:8000/sda"
 
 
-@pytest.mark.parametrize("spec", ["http://10.0.0.9:8000/sda-fast", "http://127.0.0.1:9000/sda-fast",
-                                  "https://127.0.0.1:8000/sda-fast", "http://127.0.0.1:8000/", "http://127.0.0.1:8000",
-                                  "http://127.0.0.1:8000/a/b", "file:///etc/passwd", "/some/model/dir", "nope"])
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "http://10.0.0.9:8000/sda-fast",
+        "http://127.0.0.1:9000/sda-fast",
+        "https://127.0.0.1:8000/sda-fast",
+        "http://127.0.0.1:8000/",
+        "http://127.0.0.1:8000",
+        "http://127.0.0.1:8000/a/b",
+        "file:///etc/passwd",
+        "/some/model/dir",
+        "nope",
+    ],
+)
 def test_anything_else_is_refused(spec: str) -> None:
     assert same_api_controller(spec, NAMED) is None
 

@@ -65,26 +65,36 @@ def error_of(data: bytes | None) -> pb.Error:
     return msg.error
 
 
-@pytest.mark.parametrize(("message", "field"), [
-    (cmd(1, move_target=pb.MoveTarget(position_m=[1.0, math.nan, 0.2])), "move_target.position_m"),
-    (cmd(2, move_target=pb.MoveTarget(position_m=[1.0, 0.0])), "move_target.position_m"),
-    (cmd(3, move_target=pb.MoveTarget(position_m=EYE_MIDPOINT_NEUTRAL_M.tolist())), "move_target.position_m"),
-    (cmd(4, move_target=pb.MoveTarget(position_m=[99.0, 0.0, 0.5])), "move_target.position_m"),
-    (cmd(5, set_shoulders=pb.SetShoulders(pitch_deg=80.0)), "set_shoulders.pitch_deg"),
-    (cmd(6, set_shoulders=pb.SetShoulders(roll_deg=math.inf)), "set_shoulders.roll_deg"),
-    (cmd(7, play_scenario=pb.PlayScenario(name="no_such")), "play_scenario.name"),
-    (cmd(8, play_scenario=pb.PlayScenario(json="{not json")), "play_scenario.json"),
-    (cmd(9, play_scenario=pb.PlayScenario(json='{"name": "x", "duration_s": -1, "target": {"keys": [[0, 1, 0, 0.2]]},'
-                                                 ' "shoulders": {"keys": [[0, 0, 0]]}}')),
-     "play_scenario.json.duration_s"),
-    (cmd(10, play_scenario=pb.PlayScenario()), "play_scenario"),
-    (cmd(11, set_time_scale=pb.SetTimeScale(scale=5.0)), "set_time_scale.scale"),
-    (cmd(12, set_time_scale=pb.SetTimeScale(scale=math.nan)), "set_time_scale.scale"),
-    (cmd(13, switch_controller=pb.SwitchController(controller="nope")), "switch_controller.controller"),
-    (cmd(14, set_stream_rate=pb.SetStreamRate(hz=500.0)), "set_stream_rate.hz"),
-    (cmd(15, step=pb.Step(ticks=1)), "step"),
-    (pb.ClientMessage(seq=16), "command"),
-])
+@pytest.mark.parametrize(
+    ("message", "field"),
+    [
+        (cmd(1, move_target=pb.MoveTarget(position_m=[1.0, math.nan, 0.2])), "move_target.position_m"),
+        (cmd(2, move_target=pb.MoveTarget(position_m=[1.0, 0.0])), "move_target.position_m"),
+        (cmd(3, move_target=pb.MoveTarget(position_m=EYE_MIDPOINT_NEUTRAL_M.tolist())), "move_target.position_m"),
+        (cmd(4, move_target=pb.MoveTarget(position_m=[99.0, 0.0, 0.5])), "move_target.position_m"),
+        (cmd(5, set_shoulders=pb.SetShoulders(pitch_deg=80.0)), "set_shoulders.pitch_deg"),
+        (cmd(6, set_shoulders=pb.SetShoulders(roll_deg=math.inf)), "set_shoulders.roll_deg"),
+        (cmd(7, play_scenario=pb.PlayScenario(name="no_such")), "play_scenario.name"),
+        (cmd(8, play_scenario=pb.PlayScenario(json="{not json")), "play_scenario.json"),
+        (
+            cmd(
+                9,
+                play_scenario=pb.PlayScenario(
+                    json='{"name": "x", "duration_s": -1, "target": {"keys": [[0, 1, 0, 0.2]]},'
+                    ' "shoulders": {"keys": [[0, 0, 0]]}}'
+                ),
+            ),
+            "play_scenario.json.duration_s",
+        ),
+        (cmd(10, play_scenario=pb.PlayScenario()), "play_scenario"),
+        (cmd(11, set_time_scale=pb.SetTimeScale(scale=5.0)), "set_time_scale.scale"),
+        (cmd(12, set_time_scale=pb.SetTimeScale(scale=math.nan)), "set_time_scale.scale"),
+        (cmd(13, switch_controller=pb.SwitchController(controller="nope")), "switch_controller.controller"),
+        (cmd(14, set_stream_rate=pb.SetStreamRate(hz=500.0)), "set_stream_rate.hz"),
+        (cmd(15, step=pb.Step(ticks=1)), "step"),
+        (pb.ClientMessage(seq=16), "command"),
+    ],
+)
 def test_a_bad_command_is_refused_naming_its_field(neck72: NeckModel, message: pb.ClientMessage, field: str) -> None:
     s = make(neck72)
     t0, target0 = s.t_s, s.state.target_m.copy()
