@@ -112,7 +112,7 @@ def sim(inference: Inference, tmp_path_factory: pytest.TempPathFactory) -> Itera
 # --- the browser ---------------------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")  # torn down after each module: its asyncio loop must not outlive the e2e tests
 def browser_context(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     from playwright.sync_api import sync_playwright
 

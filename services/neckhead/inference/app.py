@@ -148,7 +148,7 @@ def _admin(service: InferenceService, request: Request) -> bool:
     return service.is_admin(request.headers.get("authorization"), request.headers.get("x-api-key"))
 
 
-_TRUE, _FALSE = frozenset({"1", "true", "yes", "on"}), frozenset({"0", "false", "no", "off", ""})
+_TRUE, _FALSE = frozenset({"1", "true", "yes", "on"}), frozenset({"0", "false", "no", "off"})
 
 
 def _flag(request: Request, name: str) -> bool:
