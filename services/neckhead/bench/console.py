@@ -30,6 +30,7 @@ from typing import Any
 import httpx
 import numpy as np
 
+from neckhead.bench.redis_server import RedisServer
 from neckhead.bench.report import check, verdict
 from neckhead.bench.server_process import free_port
 
@@ -47,36 +48,6 @@ TRAIN = {
     "time_cap_s": 0.0,
     "device": "cpu",
 }
-
-
-class _Redis:
-    def __init__(self, workdir: Path) -> None:
-        exe = shutil.which("redis-server")
-        if exe is None:
-            raise RuntimeError("redis-server not found (the bench starts a private one)")
-        self.port = free_port()
-        self.proc = subprocess.Popen(
-            [
-                exe,
-                "--port",
-                str(self.port),
-                "--bind",
-                "127.0.0.1",
-                "--save",
-                "",
-                "--appendonly",
-                "no",
-                "--dir",
-                str(workdir),
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        self.url = f"redis://127.0.0.1:{self.port}/0"
-
-    def stop(self) -> None:
-        self.proc.kill()
-        self.proc.wait(10)
 
 
 class _Console:
@@ -262,7 +233,8 @@ def run_console_bench(
     from neckhead.trainer.events import ProgressLog
 
     tmp = Path(tempfile.mkdtemp(prefix="neckhead-bench-console-"))
-    redis_server = _Redis(tmp)
+    redis_server = RedisServer(free_port(), tmp)
+    redis_server.start()
     runs_root = tmp / "runs"
     runs_root.mkdir()
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}

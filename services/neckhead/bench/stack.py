@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from neckhead.bench.redis_server import RedisServer
 from neckhead.stack.supervisor import free_port
 
 TRAIN_FLAGS = [
@@ -91,64 +92,6 @@ def _neckhead(*args: str) -> list[str]:
 
 
 # --- the private Redis -------------------------------------------------------------------------------------------
-
-
-class _Redis:
-    def __init__(self, workdir: Path) -> None:
-        self.port = free_port()
-        self.dir = workdir
-        self.proc: subprocess.Popen[bytes] | None = None
-
-    @property
-    def url(self) -> str:
-        return f"redis://127.0.0.1:{self.port}/0"
-
-    def start(self) -> None:
-        exe = shutil.which("redis-server")
-        if exe is None:
-            raise RuntimeError("redis-server not found (Debian: apt-get install -y redis-server)")
-        self.dir.mkdir(parents=True, exist_ok=True)
-        self.proc = subprocess.Popen(
-            [
-                exe,
-                "--port",
-                str(self.port),
-                "--bind",
-                "127.0.0.1",
-                "--dir",
-                str(self.dir),
-                "--appendonly",
-                "yes",
-                "--appendfsync",
-                "everysec",
-                "--save",
-                "",
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        import redis
-
-        client = redis.Redis(port=self.port, socket_connect_timeout=0.2)
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            try:
-                client.ping()
-                return
-            except redis.RedisError:
-                time.sleep(0.05)
-        raise RuntimeError("the private redis-server did not start")
-
-    def stop(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()  # SIGTERM: Redis flushes its AOF and exits
-            try:
-                self.proc.wait(20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.proc = None
 
 
 # --- references (before the stack starts) ------------------------------------------------------------------------
@@ -497,7 +440,7 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
         flush=True,
     )
 
-    rds = _Redis(work_dir / "redis")
+    rds = RedisServer(free_port(), work_dir / "redis", aof=True)
     rds.start()
     port = free_port()
     base = f"http://127.0.0.1:{port}"
@@ -595,7 +538,7 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
         time.sleep(cfg.fault_gap_s)
         faults.append({"t": round(now(), 2), "fault": "restart Redis"})
         print(f"  t={now():5.1f} s: restart Redis", flush=True)
-        rds.stop()
+        rds.stop(graceful=True)
         time.sleep(1.0)
         rds.start()
         faults[-1]["down_s"] = round(now() - faults[-1]["t"], 2)
@@ -650,7 +593,7 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
             up.kill()
             up_code = -9
         stop_s = time.monotonic() - t_stop
-        rds.stop()
+        rds.stop(graceful=True)
     left = sorted(p for p in tree if _alive(p))
     state = _state(work_dir)
     windows = {

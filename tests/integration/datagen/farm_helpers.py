@@ -6,16 +6,14 @@ may restart it) or the embedded farm, and compare what they write byte for byte 
 
 from __future__ import annotations
 
-import shutil
-import subprocess
-import time
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-import redis
 
+from neckhead.bench.redis_server import RedisServer as _RedisServer
+from neckhead.bench.redis_server import RedisServerMissingError
 from neckhead.biomech.model import NeckModel
 from neckhead.biomech.statics import StaticsSettings
 from neckhead.data.grid import GridSpec, parse_grid
@@ -28,53 +26,14 @@ CHAOS_GRID = "head=-50:50:5,shoulders=-25:25:5,shard=9"
 
 
 @dataclass
-class RedisServer:
-    port: int
-    workdir: Path
-    proc: subprocess.Popen[bytes] | None = None
+class RedisServer(_RedisServer):
+    """The benches' private redis-server; a missing binary fails the test with how to install it."""
 
-    @property
-    def url(self) -> str:
-        return f"redis://127.0.0.1:{self.port}/0"
-
-    def start(self) -> None:
-        exe = shutil.which("redis-server")
-        if exe is None:
-            pytest.fail(
-                "redis-server not found: install Debian's redis-server (the tests start a private one)", pytrace=False
-            )
-        self.proc = subprocess.Popen(
-            [
-                exe,
-                "--port",
-                str(self.port),
-                "--bind",
-                "127.0.0.1",
-                "--save",
-                "",
-                "--appendonly",
-                "no",
-                "--dir",
-                str(self.workdir),
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        client = redis.Redis(port=self.port, socket_connect_timeout=0.2)
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline:
-            try:
-                client.ping()
-                return
-            except redis.ConnectionError:
-                time.sleep(0.05)
-        raise RuntimeError(f"private redis-server on port {self.port} did not start")
-
-    def stop(self) -> None:
-        if self.proc is not None:
-            self.proc.kill()
-            self.proc.wait(10)
-            self.proc = None
+    def start(self, timeout_s: float = 20.0) -> None:
+        try:
+            super().start(timeout_s)
+        except RedisServerMissingError as exc:
+            pytest.fail(f"{exc} (the tests start a private one)", pytrace=False)
 
 
 def farm_settings(tmp_path: Path, broker_url: str | None, **overrides: object) -> DatagenSettings:

@@ -763,7 +763,7 @@ NECKHEAD = Path(sys.executable).with_name("neckhead")
 )
 def test_bad_input_through_the_console_script(argv: list[str], scratch: dict[str, str]) -> None:
     if not NECKHEAD.is_file():
-        pytest.skip(f"no console script at {NECKHEAD}")
+        pytest.fail(f"no console script at {NECKHEAD}: run `make setup`", pytrace=False)
     root = Path(scratch["tmp"])
     before = listing(root)
     proc = subprocess.run(

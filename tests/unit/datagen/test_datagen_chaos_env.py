@@ -49,7 +49,7 @@ def test_settings_with_the_chaos_knob_outside_dev_and_test_are_refused(
 )
 def test_a_worker_or_coordinator_with_the_knob_in_prod_refuses_to_start(argv: list[str], tmp_path: Path) -> None:
     if not NECKHEAD.is_file():
-        pytest.skip(f"no console script at {NECKHEAD}")
+        pytest.fail(f"no console script at {NECKHEAD}: run `make setup`", pytrace=False)
     env = {
         **os.environ,
         "NECKHEAD_ENV": "prod",

@@ -14,6 +14,7 @@ import itertools
 import multiprocessing as mp
 import queue
 import threading
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any, Literal
@@ -29,7 +30,7 @@ class SessionStartError(RuntimeError):
     """The session could not start (its model, scenario or controller failed to build)."""
 
 
-class SessionHandle:
+class SessionHandle(ABC):
     """A running session, as the server sees it."""
 
     def __init__(self, config: SessionConfig, on_frame: OnFrame, on_message: OnMessage) -> None:
@@ -42,9 +43,9 @@ class SessionHandle:
         self._lock = threading.Lock()
         self.closed = False
 
-    # the transport (subclasses)
-    def _send(self, item: tuple[Any, ...]) -> None:
-        raise NotImplementedError
+    # the transport (a thread or a worker process: the subclasses)
+    @abstractmethod
+    def _send(self, item: tuple[Any, ...]) -> None: ...
 
     def _dispatch(self, item: tuple[Any, ...]) -> None:
         kind = item[0]
@@ -85,11 +86,11 @@ class SessionHandle:
         return fut.result(timeout_s)
 
     @property
-    def alive(self) -> bool:
-        raise NotImplementedError
+    @abstractmethod
+    def alive(self) -> bool: ...
 
-    def close(self) -> None:
-        raise NotImplementedError
+    @abstractmethod
+    def close(self) -> None: ...
 
 
 def _drive(
