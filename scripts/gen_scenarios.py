@@ -111,6 +111,7 @@ def make() -> list[Scenario]:
             tags=("varying_shoulders",),
         )
     )
+    out += wide_shoulders()
     for name, sh_keys, pitch_c, what in (
         ("gaze_steps_40", fixed(0, 0), 0.0, "Level shoulders"),
         ("gaze_steps_40_tilted", fixed(15.0, -10.0), 0.0, "Shoulders fixed at pitch 15°, roll -10°"),
@@ -129,6 +130,46 @@ def make() -> list[Scenario]:
             )
         )
     out.append(doll_face())
+    return out
+
+
+def wide_shoulders() -> list[Scenario]:
+    """Issue 15 §3: the tilts at ±35° (the `wide` grid's edge) and both axes sweeping ±35°. The doll's pitch swing
+    is smaller than at ±25° so that, relative to a base tilted 35°, it stays within the library's ±42°."""
+    out = []
+    tilts = {
+        "tilt_forward_35": (35.0, 0.0, "forward (pitch +35°)", (26.0, 4.0, -5.0)),
+        "tilt_back_35": (-35.0, 0.0, "back (pitch -35°)", (30.0, 5.0, 0.0)),
+        "tilt_left_35": (0.0, 35.0, "left shoulder up (roll +35°)", (30.0, 8.0, 0.0)),
+        "tilt_right_35": (0.0, -35.0, "right shoulder up (roll -35°)", (30.0, 8.0, 0.0)),
+    }
+    for name, (pitch, roll, what, (ya, pa, pc)) in tilts.items():
+        out.append(
+            Scenario(
+                name=name,
+                duration_s=20.0,
+                target_keys=lissajous(20.0, ya, pa, pitch_c=pc),
+                shoulder_keys=fixed(pitch, roll),
+                description=f"Shoulders fixed {what}, the wide grid's edge; the doll circles in front of the eyes "
+                f"{'at eye level' if not pc else f'{-pc:g}° below eye level'} (Lissajous ±{ya:g}° yaw, ±{pa:g}° "
+                "pitch in the world, 0.8-1.0 m), within the library's ±42° of the tilted base.",
+                tags=("fixed_tilt",),
+            )
+        )
+    ts = grid(30.0, 0.1)
+    sh = np.round(np.column_stack([ts, 35.0 * np.sin(TAU * 0.13 * ts), 35.0 * np.sin(TAU * 0.21 * ts + 1.0)]), 4)
+    out.append(
+        Scenario(
+            name="varying_shoulders_35",
+            duration_s=30.0,
+            target_keys=lissajous(30.0, 12.0, 3.0, pitch_c=-4.0, f_yaw=0.1, f_pitch=0.17, dist=(0.95, 0.1, 0.04)),
+            shoulder_keys=sh,
+            description="Both shoulder axes sway continuously within ±35° (pitch at 0.13 Hz, roll at 0.21 Hz, as in "
+            "varying_shoulders) while the doll moves in front of the eyes, 4° below eye level (±12° yaw at "
+            "0.1 Hz, ±3° pitch at 0.17 Hz, 0.85-1.05 m).",
+            tags=("varying_shoulders",),
+        )
+    )
     return out
 
 

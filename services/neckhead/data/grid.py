@@ -172,6 +172,10 @@ GRIDS: dict[str, GridSpec] = {
     "small": _grid("small", (-50.0, 50.0, 2.5), (-25.0, 25.0, 5.0), 34),
     # 11²·3² = 1,089 poses in 11 shards: tests.
     "tiny": _grid("tiny", (-50.0, 50.0, 10.0), (-25.0, 25.0, 25.0), 11),
+    # issue 15 §3: shoulders ±35° in pitch and roll (step 5°), head ±50° at 2° steps: 51²·15² = 585,225 poses in 153
+    # shards (17 head poses x 225 tilts each). 2° rather than the paper's 1°: the dataset stays under 1 GB and its
+    # datagen within one heavy-job slot here; the closed-loop aggregation labels the states between grid points.
+    "wide": _grid("wide", (-50.0, 50.0, 2.0), (-35.0, 35.0, 5.0), 17),
 }
 
 _KEYS = {"yaw", "pitch", "shoulder_pitch", "shoulder_roll", "shoulders", "head", "shard"}

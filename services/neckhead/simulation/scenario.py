@@ -8,7 +8,10 @@ A scenario file (docs/architecture.md §4) is JSON::
      "target": {"keys": [[t_s, x_m, y_m, z_m], ...]},                       # world frame, the doll
      "shoulders": {"keys": [[t_s, pitch_deg, roll_deg], ...]}}              # shoulder base tilt
 
-Both paths are interpolated linearly and held before the first and after the last key. Parsing is strict
+An optional ``"tone": {"keys": [[t_s, tone], ...]}`` sets the muscle tone τ ∈ [0, 1] along the run (co-contraction
+in the static optimum, `neckhead.biomech.tone`); without it the tone is 0 throughout.
+
+Every path is interpolated linearly and held before the first and after the last key. Parsing is strict
 (unknown keys, wrong types, non-finite numbers, duplicate keys are refused) and every error names the file and
 the JSON path of the field. Beyond the format, a scenario must be physically sensible for the neck: the doll
 never comes within 0.25 m of the eyes (inside the head), the shoulders stay within ±30°, and the doll's
@@ -27,14 +30,14 @@ import functools
 import json
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Final, Literal
 
 import numpy as np
 
-from neckhead.biomech.frames import angles_between, base_to_world, directions_angles, world_to_base
+from neckhead.biomech.frames import angles_between, base_to_world, directions, directions_angles, world_to_base
 from neckhead.errors import NeckheadError
 from neckhead.simulation.face import EXPRESSIONS
 
@@ -50,7 +53,8 @@ MAX_DURATION_S: Final = 3600.0
 DT_RANGE_S: Final = (0.0002, 0.005)
 MIN_EYE_DISTANCE_M: Final = 0.25
 """Closer than this to the eye midpoint the doll would be inside the head."""
-MAX_SHOULDER_DEG: Final = 30.0
+MAX_SHOULDER_DEG: Final = 35.0
+"""Up to the `wide` grid's ±35° (issue 15 §3); the `paper` grid and the ±25° library stay inside ±25°."""
 RELATIVE_RANGE_DEG: Final = 50.0
 """Yaw and pitch limit of the target relative to the shoulder base (the neck's range, the training grid)."""
 LIBRARY_RANGE_DEG: Final = 42.0
@@ -60,7 +64,7 @@ STEP_RAMP_MAX_S: Final = 0.05
 """A gaze step is a ramp whose consecutive keys are at most this far apart (see `Scenario.gaze_steps_s`)."""
 _TIME_EPS_S: Final = 1e-9
 
-_TOP_KEYS: Final = ("name", "duration_s", "dt_s", "description", "tags", "expect", "target", "shoulders")
+_TOP_KEYS: Final = ("name", "duration_s", "dt_s", "description", "tags", "expect", "target", "shoulders", "tone")
 _TOP_REQUIRED: Final = ("name", "duration_s", "target", "shoulders")
 
 
@@ -156,6 +160,8 @@ class Scenario:
     tags: tuple[str, ...] = ()
     expect_expressions: tuple[tuple[float, float, str], ...] = ()
     """(t0_s, t1_s, expression): the dominant face expression expected in that window."""
+    tone_keys: np.ndarray | None = None
+    """(k, 2) float64: t_s, tone in [0, 1] (muscle tone, `neckhead.biomech.tone`); None: tone 0 throughout."""
 
     def __post_init__(self) -> None:
         target = np.array(self.target_keys, dtype=np.float64)
@@ -164,6 +170,10 @@ class Scenario:
         shoulders.setflags(write=False)
         object.__setattr__(self, "target_keys", target)
         object.__setattr__(self, "shoulder_keys", shoulders)
+        if self.tone_keys is not None:
+            tone = np.array(self.tone_keys, dtype=np.float64)
+            tone.setflags(write=False)
+            object.__setattr__(self, "tone_keys", tone)
         object.__setattr__(self, "duration_s", float(self.duration_s))
         if self.dt_s is not None:
             object.__setattr__(self, "dt_s", float(self.dt_s))
@@ -184,6 +194,7 @@ class Scenario:
             == (other.name, other.duration_s, other.dt_s, other.description, other.tags, other.expect_expressions)
             and np.array_equal(self.target_keys, other.target_keys)
             and np.array_equal(self.shoulder_keys, other.shoulder_keys)
+            and _same_optional(self.tone_keys, other.tone_keys)
         )
 
     def __hash__(self) -> int:
@@ -197,6 +208,7 @@ class Scenario:
                 self.expect_expressions,
                 self.target_keys.tobytes(),
                 self.shoulder_keys.tobytes(),
+                None if self.tone_keys is None else self.tone_keys.tobytes(),
             )
         )
 
@@ -222,6 +234,17 @@ class Scenario:
     def shoulders_path_rad(self, t_s: np.ndarray) -> np.ndarray:
         """(n, 2) pitch_rad, roll_rad at the times t_s (n,)."""
         return np.asarray(np.radians(interp_columns(np.asarray(t_s, dtype=np.float64), self.shoulder_keys)))
+
+    def tone(self, t_s: float) -> float:
+        """The muscle tone τ at t_s (0 when the scenario sets none)."""
+        return float(self.tone_path(np.array([float(t_s)]))[0])
+
+    def tone_path(self, t_s: np.ndarray) -> np.ndarray:
+        """(n,) tone at the times t_s (n,): linear between keys, held outside them; zeros without tone keys."""
+        t = np.asarray(t_s, dtype=np.float64)
+        if self.tone_keys is None:
+            return np.zeros(len(t))
+        return np.asarray(np.interp(t, self.tone_keys[:, 0], self.tone_keys[:, 1]))
 
     def sample_times_s(self, rate_hz: float = CHECK_RATE_HZ) -> np.ndarray:
         """Times 0, 1/rate, ... up to duration_s, plus every key time (where a linear path turns)."""
@@ -265,19 +288,22 @@ class Scenario:
             out["expect"] = {"expressions": [[a, b, e] for a, b, e in self.expect_expressions]}
         out["target"] = {"keys": self.target_keys.tolist()}
         out["shoulders"] = {"keys": self.shoulder_keys.tolist()}
+        if self.tone_keys is not None:
+            out["tone"] = {"keys": self.tone_keys.tolist()}
         return out
 
 
 def dumps_scenario(scenario: Scenario) -> str:
     """The scenario as JSON text, one key per line (how the library files are written)."""
     d = scenario.to_dict()
-    head = {k: v for k, v in d.items() if k not in ("target", "shoulders")}
+    head = {k: v for k, v in d.items() if k not in ("target", "shoulders", "tone")}
     lines = ["{"] + [f"  {json.dumps(k)}: {json.dumps(v, ensure_ascii=False)}," for k, v in head.items()]
-    for section in ("target", "shoulders"):
+    sections = [k for k in ("target", "shoulders", "tone") if k in d]
+    for section in sections:
         rows = [json.dumps(row) for row in d[section]["keys"]]
         lines.append(f'  "{section}": {{"keys": [')
         lines += [f"    {row}," for row in rows[:-1]] + [f"    {rows[-1]}"]
-        lines.append("  ]}," if section == "target" else "  ]}")
+        lines.append("  ]}" if section == sections[-1] else "  ]},")
     return "\n".join([*lines, "}", ""])
 
 
@@ -307,6 +333,7 @@ def _validate(s: Scenario) -> None:
             f"shoulders.keys[{i}][{col}]",
             f"shoulder {('pitch', 'roll')[col - 1]} {s.shoulder_keys[i, col]:g}° is beyond ±{MAX_SHOULDER_DEG:g}°",
         )
+    _validate_tone(s.tone_keys, s.duration_s)
     _validate_head_clearance(s.target_keys)
     _validate_expect(s)
     _validate_relative_range(s)
@@ -329,6 +356,21 @@ def _validate_keys(keys: np.ndarray, path: str, width: int, duration_s: float) -
     if t[-1] > duration_s + _TIME_EPS_S:
         i = int(np.flatnonzero(t > duration_s + _TIME_EPS_S)[0])
         raise _fail(f"{path}[{i}][0]", f"time {t[i]:g} is beyond duration_s {duration_s:g}")
+
+
+def _validate_tone(keys: np.ndarray | None, duration_s: float) -> None:
+    """tone.keys: rows [t_s, tone], times increasing within the run, every tone in [0, 1]."""
+    if keys is None:
+        return
+    _validate_keys(keys, "tone.keys", 2, duration_s)
+    bad = np.flatnonzero((keys[:, 1] < 0.0) | (keys[:, 1] > 1.0))
+    if bad.size:
+        i = int(bad[0])
+        raise _fail(f"tone.keys[{i}][1]", f"tone must be in [0, 1], got {keys[i, 1]:g}")
+
+
+def _same_optional(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
 
 
 def _validate_head_clearance(keys: np.ndarray) -> None:
@@ -539,6 +581,7 @@ def parse_scenario(obj: Any, source: str = "<scenario>") -> Scenario:
                 )
         target = _keys(top["target"], "target", 4, "t_s, x_m, y_m, z_m")
         shoulders = _keys(top["shoulders"], "shoulders", 3, "t_s, pitch_deg, roll_deg")
+        tone = _keys(top["tone"], "tone", 2, "t_s, tone") if "tone" in top else None
         return Scenario(
             name=name,
             duration_s=duration_s,
@@ -548,6 +591,7 @@ def parse_scenario(obj: Any, source: str = "<scenario>") -> Scenario:
             description=description,
             tags=tags,
             expect_expressions=tuple(expect),
+            tone_keys=tone,
         )
     except ScenarioError as exc:
         raise exc.with_source(source) from None
@@ -606,6 +650,33 @@ def _library() -> dict[str, Scenario]:
             raise ScenarioError(f"{scenario.name!r} differs from the file name", source=entry.name, path="name")
         out[stem] = scenario
     return dict(sorted(out.items()))
+
+
+def scale_scenario(scenario: Scenario, factor: float, eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M) -> Scenario:
+    """The scenario shrunk into a model's smaller range (a registered model's `ModelRange.scenario_factor`).
+
+    Each doll key's direction from the neutral eye midpoint (yaw and pitch in the world) and each shoulder tilt
+    are multiplied by `factor`, the doll's distance kept, and the path re-centred on `eye_m`, the model's own eye
+    midpoint (`NeckModel.eye_midpoint_neutral_m`: a third-party model's head may sit far from neck72's). So the
+    doll's directions relative to the base shrink by about `factor`, and so do its gaze steps. The name and tags
+    stay (reports compare the same scenario across models); the description says it was scaled.
+    """
+    if not (math.isfinite(factor) and 0.0 < factor <= 1.0):
+        raise ValueError(f"scenario range factor must be in (0, 1], got {factor}")
+    eye = np.asarray(eye_m, dtype=np.float64).reshape(3)
+    if factor == 1.0 and np.array_equal(eye, EYE_MIDPOINT_NEUTRAL_M):
+        return scenario
+    rel = scenario.target_keys[:, 1:] - EYE_MIDPOINT_NEUTRAL_M
+    yaw, pitch = directions_angles(rel)
+    target = eye + directions(factor * yaw, factor * pitch) * np.linalg.norm(rel, axis=1, keepdims=True)
+    shoulders = np.column_stack([scenario.shoulder_keys[:, :1], factor * scenario.shoulder_keys[:, 1:]])
+    note = f" Scaled by {factor:g} about the model's eye midpoint ({', '.join(f'{v:.3f}' for v in eye)} m)."
+    return replace(
+        scenario,
+        target_keys=np.column_stack([scenario.target_keys[:, :1], target]),
+        shoulder_keys=shoulders,
+        description=scenario.description + note,
+    )
 
 
 def scenario_names() -> tuple[str, ...]:

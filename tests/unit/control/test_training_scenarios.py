@@ -51,7 +51,7 @@ def test_random_scenario_respects_max_tilt() -> None:
 
 
 @pytest.mark.parametrize(
-    ("args", "kwargs"), [((-1,), {}), ((1, 0.0), {}), ((1,), {"max_tilt_deg": 31.0}), ((1, float("nan")), {})]
+    ("args", "kwargs"), [((-1,), {}), ((1, 0.0), {}), ((1,), {"max_tilt_deg": 36.0}), ((1, float("nan")), {})]
 )
 def test_random_scenario_refuses_bad_arguments(args: tuple[Any, ...], kwargs: dict[str, Any]) -> None:
     with pytest.raises(ValueError):

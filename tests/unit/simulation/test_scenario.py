@@ -25,6 +25,7 @@ from neckhead.simulation.scenario import (
     load_scenario,
     loads_scenario,
     parse_scenario,
+    scale_scenario,
     scenario_names,
 )
 
@@ -35,6 +36,11 @@ EXPECTED_TAGS = {
     "tilt_left_25": ("fixed_tilt",),
     "tilt_right_25": ("fixed_tilt",),
     "varying_shoulders": ("varying_shoulders",),
+    "tilt_forward_35": ("fixed_tilt",),
+    "tilt_back_35": ("fixed_tilt",),
+    "tilt_left_35": ("fixed_tilt",),
+    "tilt_right_35": ("fixed_tilt",),
+    "varying_shoulders_35": ("varying_shoulders",),
     "gaze_steps_40": ("gaze_steps",),
     "gaze_steps_40_tilted": ("gaze_steps",),
     "doll_face": ("face",),
@@ -44,6 +50,10 @@ FIXED_TILTS_DEG = {
     "tilt_back_25": (-25.0, 0.0),
     "tilt_left_25": (0.0, 25.0),
     "tilt_right_25": (0.0, -25.0),
+    "tilt_forward_35": (35.0, 0.0),
+    "tilt_back_35": (-35.0, 0.0),
+    "tilt_left_35": (0.0, 35.0),
+    "tilt_right_35": (0.0, -35.0),
 }
 LIBRARY_DIR = Path(__file__).parents[3] / "services" / "neckhead" / "simulation" / "scenarios"
 
@@ -138,6 +148,38 @@ def test_varying_shoulders_sweeps_both_axes_within_25_deg() -> None:
     angles = load_scenario("varying_shoulders").shoulder_keys[:, 1:]
     assert np.max(np.abs(angles)) <= 25.0
     assert np.min(np.max(np.abs(angles), axis=0)) >= 24.0
+
+
+def test_varying_shoulders_35_sweeps_both_axes_to_35_deg() -> None:
+    angles = load_scenario("varying_shoulders_35").shoulder_keys[:, 1:]
+    assert np.max(np.abs(angles)) <= 35.0
+    assert np.min(np.max(np.abs(angles), axis=0)) >= 34.0
+
+
+@pytest.mark.parametrize("name", scenario_names())
+def test_scaled_library_scenario_shrinks_directions_and_tilts_about_the_models_eyes(name: str) -> None:
+    s = load_scenario(name)
+    eye = np.array([-0.03, 0.0, 0.48])  # a head far from neck72's, as neck6d's is
+    scaled = scale_scenario(s, 0.55, eye)
+    t = s.sample_times_s()
+    rel, rel_scaled = s.relative_angles_deg(t), scaled.relative_angles_deg(t, eye_m=eye)
+    assert np.max(np.abs(rel_scaled)) <= 0.55 * np.max(np.abs(rel)) + 3.0
+    assert np.max(np.abs(rel_scaled)) <= 0.55 * LIBRARY_RANGE_DEG + 3.0
+    assert np.array_equal(scaled.shoulder_keys[:, 1:], 0.55 * s.shoulder_keys[:, 1:])
+    far = np.linalg.norm(s.target_keys[:, 1:] - EYE_MIDPOINT_NEUTRAL_M, axis=1)
+    assert np.allclose(np.linalg.norm(scaled.target_keys[:, 1:] - eye, axis=1), far)
+    assert (scaled.name, scaled.tags, len(scaled.gaze_steps_s(eye))) == (s.name, s.tags, len(s.gaze_steps_s()))
+
+
+def test_scale_scenario_by_one_about_the_neutral_eyes_is_the_same_scenario() -> None:
+    s = load_scenario("varying_shoulders")
+    assert scale_scenario(s, 1.0) is s
+
+
+@pytest.mark.parametrize("factor", [0.0, -0.5, 1.5, math.nan])
+def test_scale_scenario_refuses_a_factor_outside_0_1(factor: float) -> None:
+    with pytest.raises(ValueError, match="range factor"):
+        scale_scenario(load_scenario("level_doll_orbit"), factor)
 
 
 def test_level_doll_orbit_circles_in_front_of_the_head() -> None:
@@ -321,8 +363,8 @@ BAD_INPUTS: list[tuple[str, Callable[[dict[str, Any]], Any], str, str]] = [
         "target.keys[0..1]",
         "passes",
     ),
-    ("shoulder pitch too large", _set(("shoulders", "keys", 1, 1), 31.0), "shoulders.keys[1][1]", "beyond ±30°"),
-    ("shoulder roll too large", _set(("shoulders", "keys", 0, 2), -30.5), "shoulders.keys[0][2]", "beyond ±30°"),
+    ("shoulder pitch too large", _set(("shoulders", "keys", 1, 1), 36.0), "shoulders.keys[1][1]", "beyond ±35°"),
+    ("shoulder roll too large", _set(("shoulders", "keys", 0, 2), -35.5), "shoulders.keys[0][2]", "beyond ±35°"),
     (
         "target too far left",
         _set(("target", "keys", 1), [2.0, *_ahead(60.0, 0.0)]),
