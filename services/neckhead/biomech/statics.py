@@ -18,6 +18,10 @@ IK, the muscle lengths, gains, moment arms and E do not change with the tilt; on
 frame, and the gravity torque is linear in it. `solve_tilt_sweep` therefore builds E once per head pose, keeps one
 DAQP workspace (only the right-hand side changes, the working set carries over) and is about 6x faster per
 sample than `solve_pose`, with the same answer to ~1e-13.
+
+Muscle tone τ ∈ [0, 1] (`neckhead.biomech.tone`) changes only the cost: min ||a − τ·ā·1||², i.e. the linear term
+f = −τā·1 next to the same identity Hessian, so the moment balance stays an equality constraint (it holds at
+every τ as at τ = 0) and τ = 0 is today's QP, bit-identical. See that module for the derivation.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from neckhead.biomech.frames import base_rotations, direction_angles, directions
 from neckhead.biomech.ik import NumericIK, PoseRangeError
 from neckhead.biomech.model import NeckModel
 from neckhead.biomech.split_ik import SplitIK
+from neckhead.biomech.tone import tone_linear_term
 
 Solver = Literal["daqp", "osqp", "quadprog"]
 
@@ -133,9 +138,17 @@ class StaticOptimizer:
 
     # --- statics ---
     def problem(
-        self, qpos: np.ndarray, shoulder_pitch_rad: float = 0.0, shoulder_roll_rad: float = 0.0
+        self,
+        qpos: np.ndarray,
+        shoulder_pitch_rad: float = 0.0,
+        shoulder_roll_rad: float = 0.0,
+        gravity_scale: float = 1.0,
     ) -> StaticProblem:
-        """Moment balance of a pose at rest: E (n_independent x n_muscles), r."""
+        """Moment balance of a pose at rest: E (n_independent x n_muscles), r.
+
+        `gravity_scale` multiplies the gravity load (the effective-gravity magnitude in g, `gravity_load`): at
+        qvel = 0 the bias force is gravity alone, so the load under a base acceleration is the scaled bias.
+        """
         m, d, model = self.model.mj, self.data, self.model
         d.qpos[:] = qpos
         d.qvel[:] = 0.0
@@ -155,33 +168,34 @@ class StaticOptimizer:
             bias = np.zeros_like(bias)
         mujoco.mju_sparse2dense(self._moment, d.actuator_moment, d.moment_rownnz, d.moment_rowadr, d.moment_colind)
         moment = self._moment[np.ix_(ids, model.neck_dofs)]  # (n_muscles, n_neck_dofs)
-        tau = d.qfrc_bias[model.neck_dofs] - d.qfrc_passive[model.neck_dofs]
+        tau = gravity_scale * d.qfrc_bias[model.neck_dofs] - d.qfrc_passive[model.neck_dofs]
         coupling = model.coupling_matrix(qpos)
         E = coupling.T @ (moment.T * gain)
         r = coupling.T @ (tau - moment.T @ bias)
         return StaticProblem(E=E, r=r, muscle_lengths=d.actuator_length[ids].copy(), gain=gain, bias=bias)
 
-    def solve_problem(self, prob: StaticProblem) -> tuple[np.ndarray, float, bool, int]:
-        """Activations, residual (N·m, max abs), feasible, solver iterations."""
+    def solve_problem(self, prob: StaticProblem, tone: float = 0.0) -> tuple[np.ndarray, float, bool, int]:
+        """Activations, residual (N·m, max abs), feasible, solver iterations; `tone` τ ∈ [0, 1] adds co-contraction
+        in the null space of the balance (`neckhead.biomech.tone`)."""
         solver = self.settings.solver
+        f = tone_linear_term(tone, prob.E.shape[1])
         if solver == "daqp":
-            act, iters, ok = self._solve_daqp(prob)
+            act, iters, ok = self._solve_daqp(prob, f)
         elif solver == "osqp":
-            act, iters, ok = _solve_osqp(prob)
+            act, iters, ok = _solve_osqp(prob, f)
         else:
-            act, iters, ok = _solve_quadprog(prob)
+            act, iters, ok = _solve_quadprog(prob, f)
         residual = float(np.max(np.abs(prob.E @ act - prob.r))) if prob.r.size else 0.0
         if not ok or residual > self.settings.feasibility_tol_nm:
-            act = self._solve_penalized(prob)
+            act = self._solve_penalized(prob, f)
             residual = float(np.max(np.abs(prob.E @ act - prob.r)))
             self._last_x = None
             return act, residual, residual <= self.settings.feasibility_tol_nm, iters
         return act, residual, True, iters
 
-    def _solve_daqp(self, prob: StaticProblem) -> tuple[np.ndarray, int, bool]:
+    def _solve_daqp(self, prob: StaticProblem, f: np.ndarray) -> tuple[np.ndarray, int, bool]:
         n = prob.E.shape[1]
         n_eq = prob.E.shape[0]
-        f = np.zeros(n)
         bupper = np.concatenate([self._upper, prob.r])
         blower = np.concatenate([self._lower, prob.r])
         sense = np.concatenate([np.zeros(n, dtype=np.int32), np.full(n_eq, 5, dtype=np.int32)])
@@ -194,20 +208,27 @@ class StaticOptimizer:
         self._last_x = x if ok else None
         return x, int(info.get("iterations", 0)), ok
 
-    def _solve_penalized(self, prob: StaticProblem) -> np.ndarray:
+    def _solve_penalized(self, prob: StaticProblem, tone_f: np.ndarray | None = None) -> np.ndarray:
         w = self.settings.infeasible_penalty
         n = prob.E.shape[1]
         H = self._hessian + w * prob.E.T @ prob.E
         f = -w * prob.E.T @ prob.r
+        if tone_f is not None and np.any(tone_f):  # tone 0 leaves today's fallback untouched
+            f = f + tone_f
         x, _fval, _exitflag, _info = daqp.solve(
             H, f, np.zeros((0, n)), self._upper.copy(), self._lower.copy(), np.zeros(n, dtype=np.int32), primal_tol=1e-9
         )
         return np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
 
     def solve_pose(
-        self, yaw_rad: float, pitch_rad: float, shoulder_pitch_rad: float = 0.0, shoulder_roll_rad: float = 0.0
+        self,
+        yaw_rad: float,
+        pitch_rad: float,
+        shoulder_pitch_rad: float = 0.0,
+        shoulder_roll_rad: float = 0.0,
+        tone: float = 0.0,
     ) -> StaticsResult:
-        """IK + statics of one pose given relative to the shoulder base."""
+        """IK + statics of one pose given relative to the shoulder base, at muscle tone `tone`."""
         for label, value in (("shoulder pitch", shoulder_pitch_rad), ("shoulder roll", shoulder_roll_rad)):
             if not math.isfinite(value):
                 raise PoseRangeError(f"{label} must be finite, got {value}")
@@ -215,7 +236,7 @@ class StaticOptimizer:
                 raise PoseRangeError(f"{label} {math.degrees(value):.2f} deg is outside ±45 deg")
         qpos = self.pose_qpos(yaw_rad, pitch_rad)
         prob = self.problem(qpos, shoulder_pitch_rad, shoulder_roll_rad)
-        act, residual, feasible, iters = self.solve_problem(prob)
+        act, residual, feasible, iters = self.solve_problem(prob, tone)
         fwd = self.data.xmat[self.model.head_body_id].reshape(3, 3) @ self.model.head_forward_local
         yaw_w, pitch_w = direction_angles(fwd)
         return StaticsResult(
@@ -229,13 +250,36 @@ class StaticOptimizer:
             iterations=iters,
         )
 
-    def solve_tilt_sweep(self, yaw_rad: float, pitch_rad: float, tilts_rad: np.ndarray) -> TiltSweep:
+    def problem_under(self, qpos: np.ndarray, gravity_base: np.ndarray) -> StaticProblem:
+        """Moment balance of a pose held on an accelerating base: `gravity_base` is the effective gravity g − a in
+        the base frame, in g (the sensed specific force, negated; (0, 0, −1) on level shoulders at rest)."""
+        pitch, roll, scale = gravity_load(gravity_base)
+        return self.problem(qpos, pitch, roll, scale)
+
+    def solve_tilt_sweep(
+        self, yaw_rad: float, pitch_rad: float, tilts_rad: np.ndarray, gravity_g: np.ndarray | None = None
+    ) -> TiltSweep:
         """One head pose (relative to the base) at each (shoulder pitch, roll) row of `tilts_rad` (k, 2).
 
+        With `gravity_g` (m,), every tilt at every effective-gravity magnitude (in g): k·m rows, magnitude-major
+        (row = g_index·k + tilt_index); the load is linear in the gravity vector, so a magnitude costs one QP per
+        tilt and nothing else. None is exactly the one magnitude 1 g (today's sweep, bit-identical).
         Deterministic: every call starts from a cold QP workspace, so the result depends only on the arguments.
         Raises PoseRangeError when the IK cannot reach the head pose.
         """
-        return _tilt_sweep(self, yaw_rad, pitch_rad, tilts_rad)
+        return _tilt_sweep(self, yaw_rad, pitch_rad, tilts_rad, gravity_g)
+
+
+def gravity_load(gravity_base: np.ndarray) -> tuple[float, float, float]:
+    """(shoulder pitch, shoulder roll, magnitude in g) whose gravity load equals an effective gravity g − a given in
+    the base frame in g: the tilt turns (0, 0, −1) into its direction (pitch = asin(x), roll = atan2(−y, −z) of
+    the unit vector, `frames.base_rotation`ᵀ·(0, 0, −1) inverted) and the magnitude scales the load."""
+    g = np.asarray(gravity_base, dtype=np.float64).reshape(3)
+    scale = float(np.linalg.norm(g))
+    if not (math.isfinite(scale) and scale > 1e-9):
+        raise ValueError(f"effective gravity must be finite and non-zero, got {g.tolist()}")
+    x, y, z = (float(v) / scale for v in g)
+    return math.asin(max(-1.0, min(1.0, x))), math.atan2(-y, -z), scale
 
 
 @dataclass
@@ -261,9 +305,14 @@ def snake_order(tilts_rad: np.ndarray) -> np.ndarray:
     return order
 
 
-def _tilt_sweep(opt: StaticOptimizer, yaw_rad: float, pitch_rad: float, tilts_rad: np.ndarray) -> TiltSweep:
+def _tilt_sweep(
+    opt: StaticOptimizer, yaw_rad: float, pitch_rad: float, tilts_rad: np.ndarray, gravity_g: np.ndarray | None
+) -> TiltSweep:
     model, m, d = opt.model, opt.model.mj, opt.data
     tilts_rad = np.asarray(tilts_rad, dtype=np.float64).reshape(-1, 2)
+    magnitudes = np.ones(1) if gravity_g is None else np.asarray(gravity_g, dtype=np.float64).reshape(-1)
+    if not np.all(np.isfinite(magnitudes)) or np.any(magnitudes <= 0.0):
+        raise ValueError("effective-gravity magnitudes must be finite and positive")
     for label, values in (("shoulder pitch", tilts_rad[:, 0]), ("shoulder roll", tilts_rad[:, 1])):
         if not np.all(np.isfinite(values)) or np.any(np.abs(values) > math.radians(45.0)):
             raise PoseRangeError(f"{label} must be finite and within ±45 deg")
@@ -275,11 +324,14 @@ def _tilt_sweep(opt: StaticOptimizer, yaw_rad: float, pitch_rad: float, tilts_ra
     gravity_basis = coupling.T @ _unit_gravity_forces(m, d)[model.neck_dofs]  # (n_independent, 3)
     rot = base_rotations(tilts_rad[:, 0], tilts_rad[:, 1])
     gravity_in_base = np.einsum("kji,j->ki", rot, gravity)  # R^T g per tilt
+    if gravity_g is not None:  # magnitude-major: every tilt at each effective-gravity magnitude in turn
+        gravity_in_base = (magnitudes[:, None, None] * gravity_in_base[None]).reshape(-1, 3)
+        rot = np.tile(rot, (len(magnitudes), 1, 1))
     rhs = (level.r - gravity_basis @ gravity)[None, :] + gravity_in_base @ gravity_basis.T  # (k, n_independent)
     fwd = rot @ fwd_level
     head_yaw_world, head_pitch_world = directions_angles(fwd)
     E = np.ascontiguousarray(level.E)
-    n, k = E.shape[1], len(tilts_rad)
+    n, k = E.shape[1], len(rhs)
     out = TiltSweep(
         qpos=qpos,
         muscle_lengths=level.muscle_lengths,
@@ -289,7 +341,12 @@ def _tilt_sweep(opt: StaticOptimizer, yaw_rad: float, pitch_rad: float, tilts_ra
         head_yaw_world_rad=head_yaw_world,
         head_pitch_world_rad=head_pitch_world,
     )
-    _solve_tilts(opt, level, E, rhs, snake_order(tilts_rad), out)
+    order = snake_order(tilts_rad)
+    if gravity_g is not None:  # each magnitude's tilts in snake order, reversed every other one (neighbouring QPs)
+        order = np.concatenate(
+            [g * len(tilts_rad) + (order if g % 2 == 0 else order[::-1]) for g in range(len(magnitudes))]
+        )
+    _solve_tilts(opt, level, E, rhs, order, out)
     out.feasible[:] = out.residual_nm <= opt.settings.feasibility_tol_nm
     return out
 
@@ -352,7 +409,7 @@ def _solve_tilts(
         out.residual_nm[i] = residual
 
 
-def _solve_osqp(prob: StaticProblem) -> tuple[np.ndarray, int, bool]:
+def _solve_osqp(prob: StaticProblem, f: np.ndarray) -> tuple[np.ndarray, int, bool]:
     """General-purpose baseline (as in the MyoSuite static-optimization tutorial); tight tolerances."""
     import osqp
     from scipy import sparse
@@ -364,7 +421,7 @@ def _solve_osqp(prob: StaticProblem) -> tuple[np.ndarray, int, bool]:
     solver = osqp.OSQP()
     solver.setup(
         P=sparse.eye(n, format="csc"),
-        q=np.zeros(n),
+        q=f,
         A=A,
         l=lo,
         u=hi,
@@ -380,14 +437,14 @@ def _solve_osqp(prob: StaticProblem) -> tuple[np.ndarray, int, bool]:
     return x, int(res.info.iter), ok
 
 
-def _solve_quadprog(prob: StaticProblem) -> tuple[np.ndarray, int, bool]:
+def _solve_quadprog(prob: StaticProblem, f: np.ndarray) -> tuple[np.ndarray, int, bool]:
     import quadprog
 
     n = prob.E.shape[1]
     C = np.hstack([prob.E.T, np.eye(n), -np.eye(n)])
     b = np.concatenate([prob.r, np.zeros(n), -np.ones(n)])
     try:
-        x, _f, _xu, iters, _lag, _act = quadprog.solve_qp(np.eye(n), np.zeros(n), C, b, meq=prob.E.shape[0])
+        x, _f, _xu, iters, _lag, _act = quadprog.solve_qp(np.eye(n), 0.0 - f, C, b, meq=prob.E.shape[0])
     except ValueError:
         return np.zeros(n), 0, False
     return np.clip(x, 0.0, 1.0), int(iters[0]), True
