@@ -350,6 +350,9 @@ class _Follow:
         self.local, self.report, self.bar = local, report, bar
         self.poses_before = sum(r["poses"] for r in committed.values())
         self.done_map = dict(committed)
+        self.dead_ids: set[int] = set()
+        self.running: list[int] = []
+        """The shards really running now (see `_live`), from the last poll."""
         self.snap_left = len(plans)
         self.idle_since: float | None = None
         self.broker_lost_since: float | None = None
@@ -383,12 +386,13 @@ class _Follow:
                 self._watch_stall(snap, queued, now)
 
     def _poll(self, conn: Any, now: float) -> tuple[Snapshot, int] | None:
-        """The broker's snapshot and queue length; None while the broker is briefly lost (DatagenError after
-        twice its connect timeout)."""
+        """The broker's snapshot and queue length (and the shards really running); None while the broker is briefly
+        lost (DatagenError after twice its connect timeout)."""
         try:
             snap = self.store.snapshot(self.job_id)
             self.snap_left = len(self.plans) - snap.done - snap.dead
             queued = _queue_length(conn, self.settings.queue)
+            self.running = self._live(self.store.running(self.job_id), snap.workers)
             self.broker_lost_since = None
         except (redis.RedisError, OSError) as exc:
             self.broker_lost_since = self.broker_lost_since or now
@@ -399,6 +403,22 @@ class _Follow:
                 ) from exc
             return None
         return snap, queued
+
+    def _live(self, records: dict[int, str], workers: list[str]) -> list[int]:
+        """The in-flight records that are a shard really running: one storage has not settled (neither committed nor
+        dead-lettered), on a worker process that still heartbeats ("" = a worker that did not say: trusted).
+
+        A record outlives its attempt whenever the worker cannot remove it: Redis away when the attempt ends (the
+        shard is committed, `end_attempt` fails, Celery's retry cannot publish and rejects the task with
+        requeue=False) or the worker killed mid-shard. Counted as running, such a record held the stall watch below
+        for its whole TTL (task_time_limit_s + 10 s) while a lost shard waited: about two minutes in
+        `bench stack` (docs/stack.md)."""
+        alive = set(workers)
+        return sorted(
+            s
+            for s, worker in records.items()
+            if s not in self.done_map and s not in self.dead_ids and (not worker or worker in alive)
+        )
 
     def _watch_workers(self, snap: Snapshot, now: float) -> None:
         """Warn once when no worker is alive after 10 s; restart the local worker if it exited."""
@@ -417,13 +437,14 @@ class _Follow:
         plans, job_id = self.plans, self.job_id
         self.done_map = mf.committed_shards(self.storage, job_id, known=self.done_map)
         dead_map = {s: d for s, d in mf.dead_letters(self.storage, job_id).items() if s not in self.done_map}
+        self.dead_ids = set(dead_map)
         done_storage, dead_storage = len(self.done_map), len(dead_map)
         poses_now = sum(r["poses"] for r in self.done_map.values())
         self.bar.update(poses_now - self.bar.n)
         self.report.timeline.append((round(now - self.t0, 3), poses_now))
         self.bar.set_postfix_str(
             f"shards {done_storage}/{len(plans)}, dead {dead_storage}, "
-            f"running {snap.inflight}, queued {queued}, workers {len(snap.workers)}"
+            f"running {len(self.running)}, queued {queued}, workers {len(snap.workers)}"
         )
         elapsed = now - self.t0
         rate = (poses_now - self.poses_before) / elapsed if elapsed > 0 else 0.0
@@ -439,14 +460,14 @@ class _Follow:
                     "eta_s": round((self.n_poses - poses_now) / rate, 1) if rate > 0 else "",
                     "workers_alive": len(snap.workers),
                     "queued": queued,
-                    "running": snap.inflight,
+                    "running": len(self.running),
                 },
             )
         return done_storage + dead_storage >= len(plans)
 
     def _watch_stall(self, snap: Snapshot, queued: int, now: float) -> None:
-        """Nothing queued or running for stall_timeout_s: re-enqueue the shards neither committed nor dead."""
-        if snap.inflight != 0 or queued != 0:
+        """Nothing queued or really running for stall_timeout_s: re-enqueue the shards neither committed nor dead."""
+        if self.running or queued != 0:
             self.idle_since = None
             return
         self.idle_since = self.idle_since or now

@@ -2,7 +2,8 @@
 
 Redis on a farm (the broker's server; keys under `neckhead:datagen:<job>:`), SQLite in the embedded farm's
 directory otherwise. Both keep: attempts per shard, shards done / dead, poses done, shards in flight (with an
-expiry, so a killed worker's shard stops counting), worker heartbeats, last error per shard.
+expiry, so a killed worker's shard stops counting, and the worker process that runs it), worker heartbeats, last
+error per shard.
 Storage stays the source of truth for what is committed; this is bookkeeping that may be lost (a Redis
 restart) without losing data: `resume` rebuilds it from storage.
 """
@@ -50,11 +51,23 @@ class RedisProgress:
         pipe = self.r.pipeline()
         pipe.hincrby(self._k(job_id, "attempts"), str(shard_id), 1)
         pipe.zadd(self._k(job_id, "inflight"), {str(shard_id): time.time() + ttl_s})
-        attempts, _ = pipe.execute()
+        pipe.hset(self._k(job_id, "inflight_by"), str(shard_id), worker)
+        attempts, _, _ = pipe.execute()
         return int(attempts)
 
     def end_attempt(self, job_id: str, shard_id: int) -> None:
-        self.r.zrem(self._k(job_id, "inflight"), str(shard_id))
+        pipe = self.r.pipeline()
+        pipe.zrem(self._k(job_id, "inflight"), str(shard_id))
+        pipe.hdel(self._k(job_id, "inflight_by"), str(shard_id))
+        pipe.execute()
+
+    def running(self, job_id: str) -> dict[int, str]:
+        """Shard -> the worker process ("host:pid") of each unexpired in-flight record ("" when unknown)."""
+        shards = [str(s) for s in self.r.zrangebyscore(self._k(job_id, "inflight"), time.time(), "+inf")]
+        if not shards:
+            return {}
+        workers = self.r.hmget(self._k(job_id, "inflight_by"), shards)
+        return {int(s): str(w or "") for s, w in zip(shards, workers, strict=True)}
 
     def mark_done(self, job_id: str, shard_id: int, poses: int) -> None:
         if self.r.sadd(self._k(job_id, "done"), str(shard_id)):
@@ -77,7 +90,7 @@ class RedisProgress:
     def start_job(self, job_id: str, committed: dict[int, int], retry: list[int], meta: dict[str, Any]) -> None:
         """Rebuild the bookkeeping from storage: `committed` shard -> poses; `retry` get fresh attempts."""
         pipe = self.r.pipeline()
-        for name in ("done", "poses", "dead", "inflight"):
+        for name in ("done", "poses", "dead", "inflight", "inflight_by"):
             pipe.delete(self._k(job_id, name))
         if committed:
             pipe.sadd(self._k(job_id, "done"), *[str(s) for s in committed])
@@ -126,6 +139,7 @@ class SqliteProgress:
     CREATE TABLE IF NOT EXISTS done (job TEXT, shard INTEGER, poses INTEGER, PRIMARY KEY (job, shard));
     CREATE TABLE IF NOT EXISTS dead (job TEXT, shard INTEGER, reason TEXT, PRIMARY KEY (job, shard));
     CREATE TABLE IF NOT EXISTS inflight (job TEXT, shard INTEGER, expires REAL, PRIMARY KEY (job, shard));
+    CREATE TABLE IF NOT EXISTS inflight_by (job TEXT, shard INTEGER, worker TEXT, PRIMARY KEY (job, shard));
     CREATE TABLE IF NOT EXISTS errors (job TEXT, shard INTEGER, error TEXT, PRIMARY KEY (job, shard));
     CREATE TABLE IF NOT EXISTS workers (name TEXT PRIMARY KEY, expires REAL);
     CREATE TABLE IF NOT EXISTS meta (job TEXT, key TEXT, value TEXT, PRIMARY KEY (job, key));
@@ -148,11 +162,23 @@ class SqliteProgress:
                 (job_id, shard_id),
             )
             self.db.execute("INSERT OR REPLACE INTO inflight VALUES (?, ?, ?)", (job_id, shard_id, time.time() + ttl_s))
+            self.db.execute("INSERT OR REPLACE INTO inflight_by VALUES (?, ?, ?)", (job_id, shard_id, worker))
             row = self.db.execute("SELECT n FROM attempts WHERE job = ? AND shard = ?", (job_id, shard_id)).fetchone()
         return int(row[0])
 
     def end_attempt(self, job_id: str, shard_id: int) -> None:
-        self.db.execute("DELETE FROM inflight WHERE job = ? AND shard = ?", (job_id, shard_id))
+        with self.db:
+            for table in ("inflight", "inflight_by"):
+                self.db.execute(f"DELETE FROM {table} WHERE job = ? AND shard = ?", (job_id, shard_id))
+
+    def running(self, job_id: str) -> dict[int, str]:
+        """Shard -> the worker process ("host:pid") of each unexpired in-flight record ("" when unknown)."""
+        rows = self.db.execute(
+            "SELECT i.shard, COALESCE(b.worker, '') FROM inflight i LEFT JOIN inflight_by b "
+            "ON b.job = i.job AND b.shard = i.shard WHERE i.job = ? AND i.expires > ?",
+            (job_id, time.time()),
+        )
+        return {int(s): str(w) for s, w in rows}
 
     def mark_done(self, job_id: str, shard_id: int, poses: int) -> None:
         self.db.execute("INSERT OR IGNORE INTO done VALUES (?, ?, ?)", (job_id, shard_id, poses))
@@ -172,7 +198,7 @@ class SqliteProgress:
 
     def start_job(self, job_id: str, committed: dict[int, int], retry: list[int], meta: dict[str, Any]) -> None:
         with self.db:
-            for table in ("done", "dead", "inflight"):
+            for table in ("done", "dead", "inflight", "inflight_by"):
                 self.db.execute(f"DELETE FROM {table} WHERE job = ?", (job_id,))
             self.db.executemany("INSERT INTO done VALUES (?, ?, ?)", [(job_id, s, p) for s, p in committed.items()])
             for table in ("attempts", "errors"):
