@@ -52,17 +52,6 @@ TRAIN_FLAGS = [
     "--device",
     "cpu",
 ]
-TINY_MODEL = {
-    "hidden": (48, 48),
-    "pairs_per_epoch": 8192,
-    "batch_size": 256,
-    "pretrain_epochs_per_layer": 1,
-    "finetune_max_epochs": 4,
-    "finetune_lr": 1e-2,
-    "val_pairs": 2000,
-    "test_pairs": 2000,
-    "threads": 1,
-}
 
 
 @dataclass(frozen=True)
@@ -99,26 +88,10 @@ def _neckhead(*args: str) -> list[str]:
 
 def _tiny_registry(base: Path) -> tuple[Path, Path]:
     """A small SdA on the tiny grid, registered (the model the sessions and the load use); (registry, dataset)."""
-    from neckhead.biomech.model import builtin_model
-    from neckhead.biomech.statics import StaticsSettings
-    from neckhead.data.grid import GRIDS
-    from neckhead.data.storage import Storage
-    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
-    from neckhead.modelcard.registry import Registry
-    from neckhead.trainer.config import preset_config
-    from neckhead.trainer.run import train_run
+    from neckhead.bench.tiny_model import tiny_registry
 
-    data = base / "tiny-data"
-    model = builtin_model()
-    storage = Storage(str(data))
-    manifest, _ = prepare_output(
-        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
-    )
-    serial_run(storage, manifest, model)
-    cfg = preset_config("sda", "fast", **TINY_MODEL)
-    run = train_run(str(data), base / "tiny-run", cfg, progress=False, verify_data=False)
-    Registry(base / "registry").register(run.run_dir, "sda-tiny")
-    return base / "registry", data
+    models = tiny_registry(base, {"sda-tiny": "sda"}, data=base / "tiny-data")
+    return Path(models.registry), models.data
 
 
 def _serial_shards(grid: str, out: Path) -> tuple[dict[str, str], float]:
