@@ -27,9 +27,10 @@ USER neckhead
 ENTRYPOINT ["neckhead"]
 CMD ["worker", "--queue", "train"]
 
-# The inference API: FastAPI + ONNX Runtime only (tests/integration/infra/test_inference_extra.py holds it).
+# The inference API: FastAPI + ONNX Runtime, and s3fs for a registry on s3:// (no torch, no MuJoCo, no scipy:
+# tests/integration/infra/test_inference_extra.py holds it).
 FROM python-base AS inference
-RUN pip install ".[inference]"
+RUN pip install ".[inference,s3]"
 USER neckhead
 EXPOSE 8000
 ENTRYPOINT ["neckhead"]

@@ -283,7 +283,7 @@ def test_one_image_per_service_from_a_slim_base_with_its_own_extras(compose: dic
     images = {s["image"].split(":")[0] for n, s in compose["services"].items() if "build" in s and n != "datagen"}
     assert len(images) == len(_long_running(compose)) - 1  # one image per service (redis uses the official one)
     installs = {t: re.findall(r'pip install .*"\.\[([a-z0-9,]+)\]"', body) for t, body in stages.items()}
-    assert installs["inference"] == ["inference"]  # no torch, no MuJoCo: tests/integration/infra
+    assert installs["inference"] == ["inference,s3"]  # no torch, no MuJoCo: tests/integration/infra
     assert installs["datagen"] == ["datagen,s3"] and "trainer" in installs["trainer"][0]
     runs = {t: [ln for ln in body.splitlines() if ln.startswith("RUN ")] for t, body in stages.items()}
     assert all("torch" not in " ".join(lines) for t, lines in runs.items() if t != "trainer")

@@ -309,7 +309,9 @@ def add_serve_parser(sub: Sub) -> None:
         "a model directory or model.onnx; repeat to serve several side by side (default: $NECKHEAD_MODELS)",
     )
     p.add_argument(
-        "--registry", type=Path, help="model registry directory (default: $NECKHEAD_REGISTRY_DIR, else out/registry)"
+        "--registry",
+        help="model registry: a directory or an fsspec URL such as s3://bucket/models (default: "
+        "$NECKHEAD_REGISTRY_DIR, else out/registry)",
     )
     p.add_argument("--host", help="listen address (default: $NECKHEAD_HOST, else 127.0.0.1)")
     p.add_argument("--port", type=_port, help="listen port (default: $NECKHEAD_PORT, else 8000)")

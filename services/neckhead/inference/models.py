@@ -1,11 +1,12 @@
 """Serving models: ONNX Runtime sessions loaded from the registry, verified, warmed up and hot-swapped.
 
-Framework-free (no FastAPI): `ModelManager` resolves references in the registry (or paths), reads each ONNX file
-once, checks the bytes it loads against the model card's sha256, checks the session's interface against the card
-(one FP32 input and output, dynamic batch, the card's widths), warms it up, and serves several models side by
-side. A promotion loads and warms the new version first and then swaps one reference: a request takes the model
-once and finishes on it, so in-flight requests complete on the old session while new ones get the new version,
-and no request ever sees a half-loaded model.
+Framework-free (no FastAPI): `ModelManager` resolves references in the registry (a local directory or an
+object store such as s3://, see neckhead.modelcard.registry) or paths, reads each ONNX file once (ONNX Runtime
+opens the bytes: nothing is downloaded to disk), checks the bytes it loads against the model card's sha256, checks
+the session's interface against the card (one FP32 input and output, dynamic batch, the card's widths), warms it
+up, and serves several models side by side. A promotion loads and warms the new version first and then swaps one
+reference: a request takes the model once and finishes on it, so in-flight requests complete on the old session
+while new ones get the new version, and no request ever sees a half-loaded model.
 """
 
 from __future__ import annotations
@@ -193,6 +194,7 @@ class ModelManager:
         self.draining = False
         self.load_error: str | None = None
         self.swaps = 0
+        self._listing: tuple[float, dict[str, list[int]]] = (-float("inf"), {})
 
     # ---- loading -------------------------------------------------------------------------------------------
     def resolve(self, ref: str) -> ModelVersion:
@@ -202,8 +204,31 @@ class ModelManager:
         except RegistryError as exc:
             raise ModelLoadError(f"cannot serve {ref!r}: {exc}") from exc
 
+    def check_registry(self) -> None:
+        """The registry's store is usable (on S3: the bucket exists and the credentials may use it); one
+        ModelLoadError before any model is read otherwise."""
+        try:
+            self.registry.check()
+        except RegistryError as exc:
+            raise ModelLoadError(f"cannot serve from the registry: {exc}") from exc
+
+    def registry_listing(self, max_age_s: float = 2.0) -> dict[str, list[int]]:
+        """The registry's names and versions, cached for `max_age_s` (on an object store a listing is a request);
+        empty when the registry cannot be listed now (the served models do not depend on it)."""
+        t, listing = self._listing
+        now = time.monotonic()
+        if now - t > max_age_s:
+            try:
+                listing = self.registry.list()
+            except (RegistryError, OSError) as exc:
+                log.warning("cannot list the registry", extra={"registry": self.registry.url, "error": str(exc)})
+                listing = {}
+            self._listing = (now, listing)
+        return listing
+
     def resolve_all(self, refs: Sequence[str]) -> list[tuple[str, ModelVersion]]:
         """Every reference resolved (cards valid, files hashed), names unique; ModelLoadError otherwise."""
+        self.check_registry()
         resolved = [(ref, self.resolve(ref)) for ref in refs]
         names = [mv.name for _, mv in resolved]
         twice = sorted({n for n in names if names.count(n) > 1})
@@ -218,19 +243,19 @@ class ModelManager:
         """Read, verify, open, check and warm up one model version."""
         t0 = time.perf_counter()
         try:
-            data = mv.onnx_path.read_bytes()
+            data = mv.read_onnx()
         except OSError as exc:
-            raise ModelLoadError(f"cannot read {mv.onnx_path}: {exc}") from exc
+            raise ModelLoadError(f"cannot read {mv.onnx_url}: {exc}") from exc
         digest = hashlib.sha256(data).hexdigest()
         expected = mv.card["onnx"]["sha256"]
         if digest != expected:
             raise ModelLoadError(
-                f"{mv.onnx_path}: sha256 {digest} does not match its model card's {expected}; refusing to serve it"
+                f"{mv.onnx_url}: sha256 {digest} does not match its model card's {expected}; refusing to serve it"
             )
         try:
             session = ort.InferenceSession(data, self.ort_options.session_options(), providers=["CPUExecutionProvider"])
         except Exception as exc:  # ONNX Runtime raises its own exception types
-            raise ModelLoadError(f"ONNX Runtime cannot load {mv.onnx_path}: {exc}") from exc
+            raise ModelLoadError(f"ONNX Runtime cannot load {mv.onnx_url}: {exc}") from exc
         _check_interface(session, mv)
         model = LoadedModel(mv.name, mv.version, ref, mv.card, session, digest, mv.onnx_path, utc_now())
         self._warm_up(model)
@@ -329,12 +354,15 @@ class ModelManager:
                     f"model {name!r} was loaded from a path ({current.onnx_path}), not from the "
                     "registry: it has no versions to promote"
                 )
-            known = self.registry.list().get(name, [])
+            try:
+                known = self.registry.list().get(name, [])
+            except RegistryError as exc:  # the store refused the listing
+                raise ModelLoadError(str(exc)) from exc
             if not known or (version is not None and version not in known):
                 listing = ", ".join(f"v{n}" for n in known) or "none"
                 raise UnknownModelError(
                     f"model {name!r} has no {'v' + str(version) if version else 'version'} in the "
-                    f"registry at {self.registry.root} (versions: {listing})"
+                    f"registry at {self.registry.url} (versions: {listing})"
                 )
             try:
                 mv = self.registry.latest(name) if version is None else self.registry.version(name, version)
@@ -349,9 +377,10 @@ class ModelManager:
             except (RegistryError, OSError) as exc:
                 raise ModelLoadError(
                     f"cannot record the promotion of {name!r} v{mv.version} in the registry at "
-                    f"{self.registry.root}: {exc}"
+                    f"{self.registry.url}: {exc}"
                 ) from exc
             previous = self.install(model)
+            self._listing = (-float("inf"), {})  # the next listing shows the promotion
             self.swaps += 1
             log.info(
                 "promoted model",
@@ -378,7 +407,7 @@ def _version_key(version: int | str) -> int | bool | None:
 def _check_interface(session: ort.InferenceSession, mv: ModelVersion) -> None:
     """The session must be what the card says: one float32 (batch, n) input and output with the card's names."""
     ins, outs = session.get_inputs(), session.get_outputs()
-    where = f"{mv.onnx_path}"
+    where = mv.onnx_url
     if len(ins) != 1 or len(outs) != 1:
         raise ModelLoadError(
             f"{where}: the graph has {len(ins)} inputs and {len(outs)} outputs; the server runs "

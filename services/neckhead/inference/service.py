@@ -149,7 +149,7 @@ class InferenceService:
         return json_response(out)
 
     def models_info(self, admin: bool = False) -> dict[str, Any]:
-        registry = self.manager.registry.list() if self.manager.registry.root.is_dir() else {}
+        registry = self.manager.registry_listing()
         return {
             "default": self.manager.default_name,
             "ready": self.not_ready_reason() is None,
@@ -158,7 +158,7 @@ class InferenceService:
 
     def model_info(self, name: str, admin: bool = False) -> dict[str, Any]:
         model = self.model(name)
-        registry = self.manager.registry.list() if self.manager.registry.root.is_dir() else {}
+        registry = self.manager.registry_listing()
         return self._info(model, registry, admin)
 
     def _info(self, model: LoadedModel, registry: dict[str, list[int]], admin: bool) -> dict[str, Any]:

@@ -13,6 +13,8 @@ from typing import Annotated, Any, Literal, Self
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from neckhead.modelcard.registry import is_url
+
 MIN_API_KEY_CHARS = 16
 """Shorter keys are refused outside dev; that also refuses the usual placeholders ("changeme", "secret", ...)."""
 
@@ -24,8 +26,10 @@ class InferenceSettings(BaseSettings):
     """`prod` insists on an API key for the admin routes; `dev` disables those routes while no key is set."""
     api_key: SecretStr | None = None
     """Admin key (promote): sent as `Authorization: Bearer KEY` or `X-API-Key: KEY`, compared in constant time."""
-    registry_dir: Path = Path("out/registry")
-    """The model registry in shared storage (`neckhead train --register DIR`)."""
+    registry_dir: Path | str = Path("out/registry")
+    """The model registry in shared storage (`neckhead train --register DIR`): a directory, or an fsspec URL such
+    as s3://bucket/models (credentials from the environment: AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, ...;
+    AWS_ENDPOINT_URL_S3 for an S3-compatible server)."""
     models: Annotated[list[str], NoDecode] = Field(default_factory=list)
     """Models to serve, side by side: registry names ("sda", served at its promoted version, else the newest),
     "name@v3", "name:latest" or paths to a model directory / model.onnx. Comma-separated or a JSON list."""
@@ -67,6 +71,12 @@ class InferenceSettings(BaseSettings):
     log_json: bool = True
     otel: bool = False
     """FastAPI's native OpenTelemetry (spans, metrics) for a configured OTel SDK; off, it costs nothing per request."""
+
+    @field_validator("registry_dir", mode="after")
+    @classmethod
+    def _registry_location(cls, value: Path | str) -> Path | str:
+        """A URL stays a string (a Path would fold its "//"); anything else is a local directory."""
+        return value if isinstance(value, str) and is_url(value) else Path(value)
 
     @field_validator("models", mode="before")
     @classmethod

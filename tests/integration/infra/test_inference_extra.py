@@ -1,7 +1,8 @@
-"""The inference image's dependencies: a fresh venv with `.[inference]` only serves, with no torch, MuJoCo or scipy.
+"""The inference image's dependencies: a fresh venv with `.[inference,s3]` only serves, with no torch, MuJoCo or
+scipy, and can read a registry on s3://.
 
-The image (infra/Dockerfile, target `inference`) installs exactly this extra; the core `dependencies` no longer carry
-the physics (it moved to the `physics` extra), so this is what keeps the image slim.
+The image (infra/Dockerfile, target `inference`) installs exactly these extras; the core `dependencies` no longer
+carry the physics (it moved to the `physics` extra), so this is what keeps the image slim.
 """
 
 from __future__ import annotations
@@ -27,12 +28,14 @@ PROBE = textwrap.dedent("""
     app = create_app(InferenceSettings(models=["sda"]))
     args = build_parser().parse_args(["serve", "--host", "0.0.0.0", "--port", "8000"])
     absent = {name: importlib.util.find_spec(name) is None for name in ("torch", "mujoco", "scipy", "daqp", "celery")}
-    print(json.dumps({"app": type(app).__name__, "command": args.command, "absent": absent}))
+    from neckhead.modelcard.registry import Registry
+    remote = Registry("s3://neckhead-probe/models").is_remote  # s3fs imports: a registry on S3 can be opened
+    print(json.dumps({"app": type(app).__name__, "command": args.command, "absent": absent, "s3": remote}))
 """)
 
 
 @pytest.mark.slow
-def test_the_inference_extra_alone_creates_the_app_without_torch_mujoco_or_scipy(tmp_path: Path) -> None:
+def test_the_inference_extras_alone_create_the_app_without_torch_mujoco_or_scipy(tmp_path: Path) -> None:
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
     python = venv / "bin" / "python"
@@ -43,7 +46,7 @@ def test_the_inference_extra_alone_creates_the_app_without_torch_mujoco_or_scipy
         shutil.copy2(ROOT / name, src / name)
     env = {**os.environ, "PIP_DISABLE_PIP_VERSION_CHECK": "1"}
     install = subprocess.run(
-        [str(python), "-m", "pip", "install", "--quiet", f"{src}[inference]"],
+        [str(python), "-m", "pip", "install", "--quiet", f"{src}[inference,s3]"],
         env=env,
         capture_output=True,
         text=True,
@@ -63,3 +66,4 @@ def test_the_inference_extra_alone_creates_the_app_without_torch_mujoco_or_scipy
     result = json.loads(probe.stdout.strip().splitlines()[-1])
     assert result["app"] == "FastAPI" and result["command"] == "serve"
     assert result["absent"] == {"torch": True, "mujoco": True, "scipy": True, "daqp": True, "celery": True}
+    assert result["s3"] is True

@@ -14,6 +14,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -215,3 +216,110 @@ def test_the_storage_check_names_a_missing_bucket(aws: dict[str, str]) -> None:
     with pytest.raises(StorageError, match="does not exist"):
         Storage("s3://another-missing-bucket/x").check_writable()
     Storage("/tmp").check_reachable()  # a local store needs no such check
+
+
+# --- the model registry on S3, served by the inference API ------------------------------------------------------
+
+REGISTRY = f"s3://{BUCKET}/registry"
+
+
+@pytest.fixture(scope="module")
+def s3_models(s3: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """sda-tiny trained on the tiny grid (neckhead.bench.tiny_model) and registered straight into s3://."""
+    import s3fs
+
+    from neckhead.bench.tiny_model import tiny_registry
+
+    with pytest.MonkeyPatch.context() as mp:
+        for key, value in s3.items():
+            mp.setenv(key, value)
+        s3fs.S3FileSystem.clear_instance_cache()
+        models = tiny_registry(tmp_path_factory.mktemp("s3-models"), registry=REGISTRY)
+    s3fs.S3FileSystem.clear_instance_cache()
+    return models
+
+
+def test_a_model_registered_on_s3_is_versioned_there(s3_models: Any, aws: dict[str, str], tmp_path: Path) -> None:
+    import s3fs
+
+    from neckhead.modelcard.registry import Registry
+
+    reg = Registry(REGISTRY)
+    assert reg.list() == {"sda-tiny": [1]}
+    run = s3_models.runs["sda-tiny"]
+    fs = s3fs.S3FileSystem()
+    assert fs.cat_file(f"{BUCKET}/registry/sda-tiny/v1/model.onnx") == (run / "model.onnx").read_bytes()
+    assert fs.cat_file(f"{BUCKET}/registry/sda-tiny/v1/model.json") == (run / "model.json").read_bytes()
+    again = reg.register(run, "sda-tiny")  # a second registration is a new version, never an overwrite
+    assert again.version == 2 and reg.list() == {"sda-tiny": [1, 2]}
+    assert reg.promote("sda-tiny", 1).version == 1 and reg.serving("sda-tiny").version == 1
+    fs.rm(f"{BUCKET}/registry/sda-tiny/v2", recursive=True)
+    fs.rm(f"{BUCKET}/registry/sda-tiny/promoted.json")
+
+
+def test_the_inference_api_serves_a_model_from_the_registry_on_s3(
+    s3_models: Any, aws: dict[str, str], tmp_path: Path
+) -> None:
+    import httpx
+    import numpy as np
+    import onnxruntime as ort
+
+    from neckhead.bench.server_process import ServerProcess
+
+    server = ServerProcess("sda-tiny", env={"NECKHEAD_REGISTRY_DIR": REGISTRY}, log_path=tmp_path / "serve.log")
+    try:
+        server.wait_ready(120)
+        meta = httpx.get(f"{server.url}/v2/models/sda-tiny", timeout=10).json()
+        assert meta["name"] == "sda-tiny" and meta["versions"] == ["1"] and meta["platform"] == "onnx_onnxv1"
+        x = np.random.default_rng(0).uniform(-0.3, 0.3, size=(3, 74)).astype(np.float32)
+        body = {"inputs": [{"name": "input", "shape": [3, 74], "datatype": "FP32", "data": x.ravel().tolist()}]}
+        answer = httpx.post(f"{server.url}/v2/models/sda-tiny/infer", json=body, timeout=10)
+        assert answer.status_code == 200, answer.text
+        served = np.asarray(answer.json()["outputs"][0]["data"], dtype=np.float32).reshape(3, -1)
+        local = ort.InferenceSession(str(s3_models.runs["sda-tiny"] / "model.onnx")).run(None, {"input": x})[0]
+        np.testing.assert_allclose(served, local, rtol=1e-6, atol=1e-6)
+        listed = httpx.get(f"{server.url}/v1/models", timeout=10).json()["models"]
+        assert [(m["name"], m["version"], m["registry_versions"]) for m in listed] == [("sda-tiny", 1, [1])]
+    finally:
+        assert server.stop() in (0, -15), server.log_text()[-3000:]
+
+
+def _serve_fails(env: dict[str, str], cwd: Path, registry: str) -> str:
+    """`neckhead serve` from `registry`: exit 2 with one error line before it listens; that line."""
+    port = free_port()
+    proc = _neckhead(
+        ["serve", "--registry", registry, "--model", "sda-tiny", "--port", str(port)],
+        {**env, "NECKHEAD_ENV": "dev"},
+        cwd,
+        timeout=60,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    with socket.socket() as s:
+        assert s.connect_ex(("127.0.0.1", port)) != 0  # it never listened
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("neckhead: error: "), last
+    return last
+
+
+def test_serving_from_a_missing_bucket_is_one_clear_error(
+    s3_models: Any, s3: dict[str, str], aws: dict[str, str], tmp_path: Path
+) -> None:
+    import s3fs
+
+    from neckhead.modelcard.registry import Registry, RegistryError
+
+    last = _serve_fails(s3, tmp_path, "s3://no-such-bucket/registry")
+    assert "'no-such-bucket' does not exist" in last, last
+    with pytest.raises(RegistryError, match="'no-such-bucket' does not exist"):
+        Registry("s3://no-such-bucket/registry").register(s3_models.runs["sda-tiny"], "sda-tiny")
+    assert not s3fs.S3FileSystem().exists("no-such-bucket")  # never created behind the user's back
+
+
+def test_serving_with_bad_credentials_is_one_clear_error(tmp_path: Path) -> None:
+    server = MotoServer(tmp_path, authenticate=True)
+    try:
+        last = _serve_fails(_aws_env(server.url, key="AKIAWRONGWRONGWRONG1"), tmp_path, REGISTRY)
+    finally:
+        server.stop()
+    assert "denied" in last and "AWS_ACCESS_KEY_ID" in last, last

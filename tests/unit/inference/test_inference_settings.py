@@ -33,6 +33,14 @@ def test_settings_come_from_neckhead_environment_variables(monkeypatch: pytest.M
     assert s.max_batch == 128 and s.inline_max_batch == 16 and s.access_log is False
 
 
+def test_a_registry_url_stays_a_url(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A Path would fold s3://bucket/models into s3:/bucket/models."""
+    monkeypatch.setenv("NECKHEAD_MODELS", "sda")
+    monkeypatch.setenv("NECKHEAD_REGISTRY_DIR", "s3://bucket/models")
+    assert InferenceSettings().registry_dir == "s3://bucket/models"
+    assert InferenceSettings(registry_dir="out/registry").registry_dir == Path("out/registry")
+
+
 def test_models_may_be_a_json_list(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("NECKHEAD_MODELS", '["./runs/a", "b:latest"]')
     assert InferenceSettings().models == ["./runs/a", "b:latest"]
