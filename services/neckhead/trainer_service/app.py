@@ -1,4 +1,5 @@
-"""The Celery app of the trainer service's queue, `neckhead.train` (docs/architecture.md §6 for the rules).
+"""The Celery app of the trainer service's queue, `neckhead.train` (docs/architecture.md §6 for the rules; the shared
+config is `neckhead.celery_reliability`'s).
 
 Workers: `neckhead worker --queue train` (one pool process: torch uses every core), or
 `celery -A neckhead.trainer_service.tasks worker -Q neckhead.train`. A client that only sends runs (`neckhead train
@@ -10,10 +11,10 @@ from __future__ import annotations
 
 from celery import Celery
 
+from neckhead.celery_reliability import WORKER_ENV, reliable_conf
 from neckhead.trainer_service.settings import TrainServiceSettings
 
-WORKER_ENV = {"REMAP_SIGTERM": "SIGQUIT"}
-"""Environment every worker process gets: SIGTERM -> Celery's soft shutdown."""
+__all__ = ["WORKER_ENV", "create_app"]
 
 
 def create_app(settings: TrainServiceSettings | None = None) -> Celery:
@@ -21,28 +22,17 @@ def create_app(settings: TrainServiceSettings | None = None) -> Celery:
     broker, backend, options = settings.broker_options()
     app = Celery("neckhead.train", broker=broker, backend=backend, include=["neckhead.trainer_service.tasks"])
     app.conf.update(
-        task_serializer="json",
-        result_serializer="json",
-        accept_content=["json"],
-        result_accept_content=["json"],
-        task_acks_late=True,
-        task_reject_on_worker_lost=True,
-        worker_prefetch_multiplier=1,
-        task_soft_time_limit=settings.train_soft_time_limit_s,
-        task_time_limit=settings.train_time_limit_s,
-        task_default_queue=settings.train_queue,
-        broker_transport_options=options,
-        result_backend_transport_options=options if not settings.embedded else {},
-        result_expires=7 * 24 * 3600,
-        broker_connection_retry_on_startup=True,
-        broker_connection_timeout=settings.broker_connect_timeout_s,
-        worker_soft_shutdown_timeout=settings.train_soft_shutdown_timeout_s,
-        worker_enable_soft_shutdown_on_idle=False,
-        worker_hijack_root_logger=False,
-        worker_send_task_events=False,
-        worker_enable_remote_control=not settings.embedded,
+        reliable_conf(
+            queue=settings.train_queue,
+            transport_options=options,
+            embedded=settings.embedded,
+            soft_time_limit_s=settings.train_soft_time_limit_s,
+            time_limit_s=settings.train_time_limit_s,
+            soft_shutdown_timeout_s=settings.train_soft_shutdown_timeout_s,
+            connect_timeout_s=settings.broker_connect_timeout_s,
+            result_expires_s=7 * 24 * 3600,
+        ),
         worker_max_tasks_per_child=1,
-        task_store_errors_even_if_ignored=True,
     )
     app.conf.neckhead_settings = settings
     return app

@@ -9,6 +9,8 @@ from urllib.parse import urlsplit, urlunsplit
 from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from neckhead.celery_reliability import embedded_transport, redis_transport
+
 TRAIN_QUEUE = "neckhead.train"
 RUN_TASK = "neckhead.train.run"
 
@@ -84,26 +86,19 @@ class TrainServiceSettings(BaseSettings):
         """(broker URL, result backend URL, transport options)."""
         if self.broker_url is None:
             root = self.embedded_dir
-            for sub in ("queue", "control", "results"):
-                (root / sub).mkdir(parents=True, exist_ok=True)
-            options: dict[str, Any] = {
-                "data_folder_in": str(root / "queue"),
-                "data_folder_out": str(root / "queue"),
-                "control_folder": str(root / "control"),
-                "polling_interval": self.embedded_polling_interval_s,
-            }
-            return "filesystem://", f"file://{root / 'results'}", options
-        options = {
-            # Its own unacked bookkeeping: the data farm's workers restore their unacked shards after their (shorter)
-            # visibility timeout, and must never redeliver a run still training here (kombu shares these keys).
-            "unacked_key": "neckhead:train:unacked",
-            "unacked_index_key": "neckhead:train:unacked_index",
-            "unacked_mutex_key": "neckhead:train:unacked_mutex",
-            "visibility_timeout": self.train_visibility_timeout_s,
-            "unacked_restore_interval": self.unacked_restore_interval_s,
-            "unacked_restore_throttle": 1,
-            "socket_connect_timeout": self.broker_connect_timeout_s,
-            "socket_timeout": 30.0,
-            "health_check_interval": 10,
-        }
+            return (
+                "filesystem://",
+                f"file://{root / 'results'}",
+                embedded_transport(root, self.embedded_polling_interval_s),
+            )
+        # Its own unacked bookkeeping: the data farm's workers restore their unacked shards after their (shorter)
+        # visibility timeout, and must never redeliver a run still training here (kombu shares these keys).
+        options = redis_transport(
+            self.train_visibility_timeout_s,
+            self.unacked_restore_interval_s,
+            self.broker_connect_timeout_s,
+            unacked_key="neckhead:train:unacked",
+            unacked_index_key="neckhead:train:unacked_index",
+            unacked_mutex_key="neckhead:train:unacked_mutex",
+        )
         return self.broker_url, self.broker_url, options
