@@ -38,6 +38,8 @@ the train queue:
   neckhead train follow RUN_ID                          follow a submitted run again
   neckhead train cancel RUN_ID                          stop it at its next checkpoint (status: cancelled)
   neckhead train --data D --out RUN ... --submit --resume    continue a cancelled or failed run from its checkpoint
+  neckhead train ... --submit --aggregate N             train, then N DAgger rounds in the same run (each round a
+                                                        checkpoint); on a trained run with --resume: only the rounds
 """
 
 
@@ -107,7 +109,29 @@ def _check(args: argparse.Namespace) -> TrainConfig:
         raise CliError("--name is the registry name: it needs --register DIR")
     if args.aggregate:
         _check_model_args(args)
+        _aggregate_fields(args)
     return cfg
+
+
+def _aggregate_fields(args: argparse.Namespace) -> dict[str, Any]:
+    """--aggregate N and its flags as the train queue's request carries them (checked: CliError names the flag)."""
+    from neckhead.trainer_service.spec import RunSpecError, check_aggregate
+
+    fields: dict[str, Any] = {
+        "rounds": args.aggregate,
+        "scenarios_per_round": args.aggregate_scenarios,
+        "scenario_duration_s": args.aggregate_duration_s,
+        "seed": args.seed,
+    }
+    if args.mjcf is not None:
+        fields["model"] = {"mjcf": str(args.mjcf.resolve()), "head_body": args.head_body, "base_body": args.base_body}
+    try:
+        return check_aggregate(fields)
+    except RunSpecError as exc:
+        flag = {"aggregate.rounds": "--aggregate", "aggregate.scenarios_per_round": "--aggregate-scenarios"}.get(
+            exc.field, "--aggregate-duration-s" if exc.field == "aggregate.scenario_duration_s" else exc.field
+        )
+        raise CliError(f"{flag}: {str(exc).split(': ', 1)[-1]}") from exc
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -167,6 +191,23 @@ def _train(args: argparse.Namespace, cfg: TrainConfig) -> dict[str, Any]:
     }
 
 
+def _fitted_rollouts(args: argparse.Namespace, model: Any) -> dict[str, Any]:
+    """The rollouts fitted to the model and the dataset: the model's declared range (its loop clamp and scenario
+    factor, `biomech.registry.ModelRange`) and the dataset grid's shoulder range (the `wide` grid: ±35°)."""
+    from neckhead.biomech.registry import model_range
+    from neckhead.simulation.loop import LoopSettings
+    from neckhead.simulation.scenario import MAX_SHOULDER_DEG
+
+    fit = model_range(model)
+    grid = check_dataset(args.data, "--data")["grid"]
+    tilt = max(abs(grid[a][k]) for a in ("shoulder_pitch", "shoulder_roll") for k in ("start_deg", "stop_deg"))
+    return {
+        "max_tilt_deg": min(MAX_SHOULDER_DEG, tilt / fit.scenario_factor),
+        "range_factor": fit.scenario_factor,
+        "loop": LoopSettings(head_range_deg=fit.head_deg),
+    }
+
+
 def _aggregate(args: argparse.Namespace, model: Any, summary: dict[str, Any]) -> Path:
     from neckhead.control.aggregate import AggregateSettings, aggregate
 
@@ -179,6 +220,7 @@ def _aggregate(args: argparse.Namespace, model: Any, summary: dict[str, Any]) ->
             scenarios_per_round=args.aggregate_scenarios,
             scenario_duration_s=args.aggregate_duration_s,
             seed=args.seed,
+            **_fitted_rollouts(args, model),
         ),
     )
     summary["aggregated"] = {
@@ -217,11 +259,6 @@ def _submit(args: argparse.Namespace) -> int:
     from neckhead.trainer_service.spec import RunRequest, check_run_id
     from neckhead.trainer_service.submit import SubmitError, submit_run
 
-    if args.aggregate:
-        raise CliError(
-            "--aggregate with --submit: aggregation runs in process only for now (train with --submit, "
-            "then `neckhead train --resume --aggregate N` on the finished run)"
-        )
     cfg = _check(args)
     check_run_id(args.out.name, "--out")
     settings = _service_settings(args)
@@ -234,6 +271,7 @@ def _submit(args: argparse.Namespace) -> int:
         verify_data=not args.no_verify,
         register_dir=str(args.register.resolve()) if args.register is not None else None,
         register_name=(args.name or f"{cfg.arch}-{cfg.preset}") if args.register else None,
+        aggregate=_aggregate_fields(args) if args.aggregate else None,
     )
     try:
         record = submit_run(settings, request, store)
@@ -328,7 +366,9 @@ def _follow(store: Runs, run_id: str, run_dir: Path, config: dict[str, Any], qui
                     + f" {int(event.get('samples_per_s', 0)):,} samples/s"
                     + (f" eta<={float(eta):.0f}s" if eta is not None else "")
                 )
-            elif kind in ("exported", "cancelled"):
+            elif kind == "aggregate_round":
+                bar.write(_round_line(run_id, event))
+            elif kind in ("exported", "cancelled", "aggregated"):
                 ended_by_event = kind
             now = time.monotonic()
             if now - last_poll > 0.5 or (ended_by_event and not event):
@@ -360,6 +400,21 @@ def _follow(store: Runs, run_id: str, run_dir: Path, config: dict[str, Any], qui
     return 0 if summary["status"] in ("done", "cancelled") else 1
 
 
+def _round_line(run_id: str, event: dict[str, Any]) -> str:
+    def num(key: str, spec: str) -> str:
+        value = event.get(key)
+        return "n/a" if value is None else format(float(value), spec)
+
+    eta = event.get("eta_s")
+    return (
+        f"run {run_id} aggregate round {event.get('round')}/{event.get('rounds')}"
+        + (" (reloaded)" if event.get("reloaded") else "")
+        + f": {event.get('new_states')} new states ({event.get('total_states')} in all), rollout head error RMS "
+        f"{num('rollout_head_error_rms_deg', '.2f')} deg, held-out states MSE {num('heldout_states_mse', '.2e')}"
+        + (f", eta<={float(eta):.0f}s" if eta is not None else "")
+    )
+
+
 def _run_summary(run_id: str, run_dir: Path, record: dict[str, Any] | None) -> dict[str, Any]:
     status = (record or {}).get("status") or ("done" if (run_dir / "model.json").is_file() else "unknown")
     out: dict[str, Any] = {"run": run_id, "run_dir": str(run_dir), "status": status}
@@ -379,7 +434,7 @@ def _run_summary(run_id: str, run_dir: Path, record: dict[str, Any] | None) -> d
                 )
             }
         )
-    for key in ("error", "registered", "attempts"):
+    for key in ("error", "registered", "attempts", "aggregation", "model"):
         if record and record.get(key) is not None:
             out[key] = record[key]
     return out

@@ -40,7 +40,7 @@ from neckhead.modelcard.registry import Registry, RegistryError, check_name
 from neckhead.ratelimit import TokenBuckets
 from neckhead.trainer_service.runs import FINAL, Runs, runs_store
 from neckhead.trainer_service.settings import TrainServiceSettings
-from neckhead.trainer_service.spec import RunRequest, RunSpecError, check_config
+from neckhead.trainer_service.spec import RunRequest, RunSpecError, check_aggregate, check_config
 from neckhead.trainer_service.submit import RunConflictError, SubmitError, cancel_run, submit_run
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$"
@@ -74,6 +74,11 @@ class RunIn(BaseModel):
     resume: bool = False
     verify_data: bool = True
     register_as: RegisterIn | None = Field(None, alias="register", description="add the model to the registry")
+    aggregate: dict[str, Any] | None = Field(
+        None,
+        description="then DAgger rounds (rounds, scenarios_per_round, scenario_duration_s, seed, ...); with resume "
+        "on a trained run: only the rounds",
+    )
 
 
 class PromoteIn(BaseModel):
@@ -470,6 +475,7 @@ def _run_detail(console: Console, run_id: str, run_dir: Path, record: dict[str, 
         "config": (config or {}).get("config") if isinstance(config, dict) else (record or {}).get("config"),
         "dataset": (config or {}).get("dataset") if isinstance(config, dict) else (record or {}).get("data"),
         "history": history,
+        "aggregation": [e for e in events if e.get("event") == "aggregate_round"],
         "events": events[-50:],
         "metrics": _read_json(run_dir / "metrics.json"),
         "card": _read_json(run_dir / "model.json"),
@@ -486,6 +492,7 @@ def _run_request(console: Console, body: RunIn) -> RunRequest:
         config = check_config(body.config)
     except RunSpecError as exc:
         raise ApiError(422, str(exc), field=exc.field) from exc
+    aggregate = _check_aggregate(body.aggregate)
     if body.register_as is not None:
         try:
             check_name(body.register_as.name)
@@ -505,7 +512,21 @@ def _run_request(console: Console, body: RunIn) -> RunRequest:
         verify_data=body.verify_data,
         register_dir=str(settings.registry_dir.resolve()) if body.register_as else None,
         register_name=body.register_as.name if body.register_as else None,
+        aggregate=aggregate,
     )
+
+
+def _check_aggregate(fields: dict[str, Any] | None) -> dict[str, Any] | None:
+    if fields is None:
+        return None
+    try:
+        checked = check_aggregate(fields)
+    except RunSpecError as exc:
+        raise ApiError(422, str(exc), field=exc.field) from exc
+    model = checked.get("model")
+    if model is not None and not Path(model["mjcf"]).is_file():
+        raise ApiError(422, f"MJCF file not found: {model['mjcf']}", field="aggregate.model.mjcf")
+    return checked
 
 
 # --- models ---
@@ -622,7 +643,7 @@ def _add_events_route(app: FastAPI, console: Console) -> None:
     @app.get("/v1/events", tags=["events"], response_class=StreamingResponse)
     async def events(request: Request) -> StreamingResponse:
         hub = console.hub
-        sub = hub.subscribe()
+        sub = hub.subscribe(request.headers.get("last-event-id") or request.query_params.get("last_event_id"))
         return StreamingResponse(
             _event_stream(hub, sub, request),
             media_type="text/event-stream",
@@ -636,6 +657,9 @@ async def _event_stream(hub: Hub, sub: Subscriber, request: Request) -> AsyncIte
     try:
         yield "retry: 1000\n\n"
         yield hub.frame("health", hub.health())
+        for missed in sub.backlog:  # what it missed while reconnecting (or a reset), before anything live
+            yield missed
+        sub.backlog = []
         while True:
             try:
                 item = await asyncio.wait_for(sub.queue.get(), 15.0)

@@ -9,8 +9,12 @@ Sources:
 - the broker's health: `broker: up | down | embedded`; a lost Redis is retried with backoff, and on its return the
   hub resubscribes and catches up from storage.
 
-SSE frames: `id: N`, `event: train | run | job | health`, `data: JSON`. A client that falls `sse_queue` events
-behind is disconnected (its browser reconnects); ids let it tell where it was.
+SSE frames: `id: BOOT.N`, `event: train | run | job | health | reset`, `data: JSON`. A client that falls
+`sse_queue` events behind is disconnected (its browser reconnects). The hub keeps its last `sse_replay` frames: a
+browser reconnecting with `Last-Event-ID: BOOT.N` first gets every frame after N it missed, in order, then the live
+ones. When it cannot be told what it missed (N is older than the buffer, or BOOT names another console process,
+e.g. before a restart) it gets one `reset` frame instead ({reason: gap | restarted, ...}): reload the snapshots
+(GET /v1/jobs, /v1/runs, ...), which the dashboard does.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import contextlib
 import json
 import logging
 import time
+import uuid
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,9 +62,11 @@ class SeqSet:
 
 
 class Subscriber:
-    def __init__(self, maxsize: int) -> None:
+    def __init__(self, maxsize: int, backlog: list[str] | None = None) -> None:
         self.queue: asyncio.Queue[str | None] = asyncio.Queue(maxsize)
         self.overflowed = False
+        self.backlog = backlog or []
+        """Frames it missed (Last-Event-ID replay) or one reset frame: sent before anything from the queue."""
 
 
 class Hub:
@@ -79,6 +87,9 @@ class Hub:
         self.offsets: dict[Path, int] = {}
         self.pending: dict[Path, bytes] = {}
         self.next_id = 0
+        self.boot = uuid.uuid4().hex[:8]
+        """This process's prefix of the event ids: a Last-Event-ID from another (an earlier console) is told apart."""
+        self.replay: deque[tuple[int, str]] = deque(maxlen=settings.sse_replay)
         self.stats = {
             "from_channel": 0,
             "from_files": 0,
@@ -86,6 +97,8 @@ class Hub:
             "sent": 0,
             "reconnects": 0,
             "overflowed_clients": 0,
+            "replayed": 0,
+            "resets": 0,
         }
         self.last_train: dict[str, dict[str, Any]] = {}
         self._statuses: dict[str, Any] = {}
@@ -111,24 +124,52 @@ class Hub:
                 sub.queue.put_nowait(None)
 
     # --- clients ---
-    def subscribe(self) -> Subscriber:
-        sub = Subscriber(self.settings.sse_queue)
+    def subscribe(self, last_event_id: str | None = None) -> Subscriber:
+        """A new client; with the id of the last frame it got (a reconnect), what it missed comes first."""
+        sub = Subscriber(self.settings.sse_queue, self.missed(last_event_id) if last_event_id else None)
         self.subscribers.add(sub)
         return sub
+
+    def missed(self, last_event_id: str) -> list[str]:
+        """The frames after `last_event_id`, or one reset frame when they are not all in the buffer."""
+        boot, _, number = last_event_id.strip().partition(".")
+        oldest = self.replay[0][0] if self.replay else self.next_id + 1
+        reset: dict[str, Any] | None = None
+        if boot != self.boot or not number.isdigit() or int(number) > self.next_id:
+            reset = {"reason": "restarted", "last_event_id": last_event_id[:64], "boot": self.boot}
+        elif int(number) < oldest - 1:
+            reset = {
+                "reason": "gap",
+                "last_event_id": last_event_id[:64],
+                "missed": oldest - 1 - int(number),
+                "buffer": self.settings.sse_replay,
+            }
+        if reset is not None:
+            self.stats["resets"] += 1
+            return [self.frame("reset", reset, self.next_id)]  # its id places the client at now
+        frames = [text for n, text in self.replay if n > int(number)]
+        self.stats["replayed"] += len(frames)
+        return frames
 
     def unsubscribe(self, sub: Subscriber) -> None:
         self.subscribers.discard(sub)
 
     def health(self) -> dict[str, Any]:
-        return {"broker": self.broker, "since": round(self.broker_since, 3), "error": self.broker_error}
+        return {
+            "broker": self.broker,
+            "since": round(self.broker_since, 3),
+            "error": self.broker_error,
+            "last_event_id": f"{self.boot}.{self.next_id}",
+        }
 
     def frame(self, kind: str, data: dict[str, Any], event_id: int | None = None) -> str:
-        head = f"id: {event_id}\n" if event_id is not None else ""
+        head = f"id: {self.boot}.{event_id}\n" if event_id is not None else ""
         return f"{head}event: {kind}\ndata: {json.dumps(data, separators=(',', ':'))}\n\n"
 
     def broadcast(self, kind: str, data: dict[str, Any]) -> None:
         self.next_id += 1
         text = self.frame(kind, data, self.next_id)
+        self.replay.append((self.next_id, text))
         for sub in list(self.subscribers):
             try:
                 sub.queue.put_nowait(text)

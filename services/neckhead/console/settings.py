@@ -44,6 +44,8 @@ class ConsoleSettings(BaseSettings):
     action_burst: int = Field(20, ge=1)
     sse_queue: int = Field(10_000, ge=10)
     """Events buffered per SSE client; a client that falls further behind is disconnected (it reconnects)."""
+    sse_replay: int = Field(2_000, ge=0)
+    """The last events kept for a reconnecting browser (Last-Event-ID); one further behind gets a reset event."""
 
     @model_validator(mode="after")
     def _check(self) -> Self:

@@ -12,11 +12,13 @@ Each round also rolls out `heldout_scenarios` more random scenarios (their own s
 but never trained on, in that round or any later one: the fine-tuned model's MSE on them (`heldout_states_mse`) is
 the round's honest figure; `states_mse` is the MSE on the states it was just trained on, kept beside it.
 
-Layout: RUN/ is the static run; round k writes RUN/aggregate/round-k/; the final model is also RUN/aggregated/.
+Layout: RUN/ is the static run; round k writes RUN/aggregate/round-k/ (its model and its new states, states.npz:
+the round's checkpoint, which `resume` reloads); the final model is also RUN/aggregated/.
 """
 
 from __future__ import annotations
 
+import json
 import shutil
 import time
 from collections.abc import Callable
@@ -30,8 +32,10 @@ from neckhead.biomech.model import NeckModel
 from neckhead.control.controllers import ControllerError, onnx_controller
 from neckhead.control.evaluate import rollout_metrics
 from neckhead.control.training_scenarios import random_scenario
+from neckhead.errors import NeckheadError
 from neckhead.modelcard.card import AggregationRound, read_card, validate_card, write_card
 from neckhead.simulation.loop import ClosedLoop, LoopSettings
+from neckhead.simulation.scenario import scale_scenario
 
 _SEED_STRIDE = 1_000
 """Seeds of round k: base + k * stride + j (training scenarios first, then the held-out ones)."""
@@ -52,8 +56,13 @@ class AggregateSettings:
     loop: LoopSettings = field(default_factory=LoopSettings)
     heldout_scenarios: int = 1
     """Scenarios per round rolled out and labelled for the held-out states MSE only (0: no held-out figure)."""
+    range_factor: float = 1.0
+    """The random scenarios shrunk by this about the model's eyes (`scale_scenario`): a registered model's
+    `ModelRange.scenario_factor`, so a model with a smaller range is rolled out inside it."""
 
     def __post_init__(self) -> None:
+        if not 0.0 < self.range_factor <= 1.0:
+            raise ValueError(f"range_factor must be in (0, 1], got {self.range_factor}")
         if self.rounds < 1 or self.scenarios_per_round < 1 or self.epochs < 1:
             raise ValueError("rounds, scenarios_per_round and epochs must be >= 1")
         if self.heldout_scenarios < 0 or self.scenarios_per_round + self.heldout_scenarios > _SEED_STRIDE:
@@ -97,6 +106,8 @@ def collect(
     runs: list[dict[str, Any]] = []
     for seed in seeds:
         scenario = random_scenario(seed, settings.scenario_duration_s, max_tilt_deg=settings.max_tilt_deg)
+        if settings.range_factor != 1.0:
+            scenario = scale_scenario(scenario, settings.range_factor, model.eye_midpoint_neutral_m)
         rollout = loop.run(scenario, label=True)
         if rollout.labels is not None and rollout.observations:
             n = min(len(rollout.observations), len(rollout.labels))
@@ -124,72 +135,83 @@ def collect(
     return np.concatenate(xs), np.concatenate(ys), runs
 
 
-def aggregate(
-    run_dir: Path, data_url: str, model: NeckModel, settings: AggregateSettings, log: Callable[[str], None] = print
-) -> AggregationResult:
-    """Run the rounds after training; returns the final model directory (RUN/aggregated)."""
-    from neckhead.trainer.finetune import fine_tune_on_states
+class AggregationCancelledError(NeckheadError):
+    """`should_stop` said stop: the rounds done so far are kept (RUN/aggregate/round-k) and a resume continues."""
 
+
+STATES_FILE = "states.npz"
+"""Round k's new (inputs, labels) rows, beside its model: what a resumed aggregation reloads instead of rolling the
+rounds before it out again."""
+
+
+def _comparable(settings: AggregateSettings) -> dict[str, Any]:
+    """The settings a finished round depends on (everything but the number of rounds), as JSON gives them back."""
+    out: dict[str, Any] = json.loads(json.dumps(settings.to_dict()))
+    out.pop("rounds", None)
+    return out
+
+
+def _done_round(
+    run_dir: Path, k: int, settings: AggregateSettings
+) -> tuple[AggregationRound, np.ndarray, np.ndarray] | None:
+    """Round k as an earlier attempt finished it (model, card with k rounds, its states, the same settings), or None."""
+    out_dir = run_dir / "aggregate" / f"round-{k}"
+    try:
+        card = read_card(out_dir / "model.json")
+        rounds = card["training"].get("aggregation") or []
+        recorded = dict(card["training"].get("aggregation_settings") or {})
+        recorded.pop("rounds", None)
+        if len(rounds) != k or recorded != _comparable(settings) or not (out_dir / "model.onnx").is_file():
+            return None
+        with np.load(out_dir / STATES_FILE) as z:
+            x, y = np.asarray(z["x"]), np.asarray(z["y"])
+    except Exception:  # not there, or half written by a killed attempt: the round runs again
+        return None
+    record: AggregationRound = rounds[-1]
+    return record, x, y
+
+
+def aggregate(
+    run_dir: Path,
+    data_url: str,
+    model: NeckModel,
+    settings: AggregateSettings,
+    log: Callable[[str], None] = print,
+    *,
+    resume: bool = False,
+    should_stop: Callable[[], bool] | None = None,
+    on_round: Callable[[AggregationRound, bool], None] | None = None,
+) -> AggregationResult:
+    """Run the rounds after training; returns the final model directory (RUN/aggregated).
+
+    Each finished round is a checkpoint: with `resume`, rounds an earlier attempt finished (same settings) are
+    reloaded, not redone, so a resumed aggregation ends with the model an unbroken one would have. `should_stop` is
+    asked after each round (AggregationCancelledError); `on_round(record, reloaded)` is told of each round.
+    """
     t0 = time.perf_counter()
     current = run_dir
     all_x: list[np.ndarray] = []
     all_y: list[np.ndarray] = []
     rounds: list[AggregationRound] = []
     for k in range(1, settings.rounds + 1):
-        r0 = time.perf_counter()
-        base = settings.seed * 100_003 + k * _SEED_STRIDE
-        seeds = [base + j for j in range(settings.scenarios_per_round)]
-        x, y, runs = collect(model, current, seeds, settings, log)
-        all_x.append(x)
-        all_y.append(y)
-        heldout_seeds = [base + settings.scenarios_per_round + j for j in range(settings.heldout_scenarios)]
-        hx, hy, heldout_runs = (
-            collect(model, current, heldout_seeds, settings, log, what="held-out rollout", require_states=False)
-            if heldout_seeds
-            else (np.empty((0, 0), np.float32), np.empty((0, 0), np.float32), [])
-        )
-        rollout_s = time.perf_counter() - r0
-        out_dir = run_dir / "aggregate" / f"round-{k}"
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        result = fine_tune_on_states(
-            current,
-            data_url,
-            np.concatenate(all_x),
-            np.concatenate(all_y),
-            out_dir,
-            epochs=settings.epochs,
-            lr=settings.lr,
-            static_fraction=settings.static_fraction,
-            heldout=(hx, hy) if len(hx) else None,
-        )
-        errors = [r["head_error_rms_deg"] for r in runs if r["head_error_rms_deg"] is not None]
-        record: AggregationRound = {
-            "round": k,
-            "parent": str(current),
-            "new_states": len(x),
-            "total_states": sum(map(len, all_x)),
-            "rollouts": runs,
-            "rollout_head_error_rms_deg_mean": float(np.mean(errors)) if errors else None,
-            "rollouts_collapsed": sum(r["collapsed"] for r in runs),
-            "states_mse": result.metrics["states_mse"],
-            "test_rmse": result.metrics["test_rmse"],
-            "rollout_s": rollout_s,
-            "finetune_s": time.perf_counter() - r0 - rollout_s,
-            "heldout_states": len(hx),
-            "heldout_states_mse": result.metrics.get("heldout_states_mse"),
-            "heldout_rollouts": heldout_runs,
-        }
+        done = _done_round(run_dir, k, settings) if resume else None
+        if done is not None:
+            record, x, y = done
+            all_x.append(x)
+            all_y.append(y)
+            log(f"aggregate round {k}/{settings.rounds}: finished by an earlier attempt, reloaded")
+        else:
+            record, x, y = _round(run_dir, data_url, model, settings, k, current, all_x, all_y, log)
         rounds.append(record)
-        _record_rounds(out_dir, rounds, settings)
-        log(
-            f"aggregate round {k}/{settings.rounds}: {len(x)} new states ({record['total_states']} in all), "
-            f"rollout head error RMS {_fmt(record['rollout_head_error_rms_deg_mean'])} deg, "
-            f"{record['rollouts_collapsed']} collapsed; fine-tuned: states MSE {_fmt_mse(record['states_mse'])} "
-            f"train, {_fmt_mse(record['heldout_states_mse'])} held-out ({len(hx)} states), "
-            f"static test RMSE {record['test_rmse']:.4f}"
-        )
-        current = out_dir
+        if done is None:
+            _record_rounds(run_dir / "aggregate" / f"round-{k}", rounds, settings)
+        current = run_dir / "aggregate" / f"round-{k}"
+        if on_round is not None:
+            on_round(record, done is not None)
+        if k < settings.rounds and should_stop is not None and should_stop():
+            raise AggregationCancelledError(
+                f"aggregation cancelled after round {k}/{settings.rounds}; resume continues with round {k + 1}"
+            )
     final = run_dir / "aggregated"
     if final.exists():
         shutil.rmtree(final)
@@ -201,6 +223,75 @@ def aggregate(
     card["name"] = f"{run_dir.name}-aggregated"
     write_card(card, final / "model.json")
     return AggregationResult(final, rounds, time.perf_counter() - t0)
+
+
+def _round(
+    run_dir: Path,
+    data_url: str,
+    model: NeckModel,
+    settings: AggregateSettings,
+    k: int,
+    current: Path,
+    all_x: list[np.ndarray],
+    all_y: list[np.ndarray],
+    log: Callable[[str], None],
+) -> tuple[AggregationRound, np.ndarray, np.ndarray]:
+    """Round k: roll `current` out, label, fine-tune on everything so far into RUN/aggregate/round-k."""
+    from neckhead.trainer.finetune import fine_tune_on_states
+
+    r0 = time.perf_counter()
+    base = settings.seed * 100_003 + k * _SEED_STRIDE
+    seeds = [base + j for j in range(settings.scenarios_per_round)]
+    x, y, runs = collect(model, current, seeds, settings, log)
+    all_x.append(x)
+    all_y.append(y)
+    heldout_seeds = [base + settings.scenarios_per_round + j for j in range(settings.heldout_scenarios)]
+    hx, hy, heldout_runs = (
+        collect(model, current, heldout_seeds, settings, log, what="held-out rollout", require_states=False)
+        if heldout_seeds
+        else (np.empty((0, 0), np.float32), np.empty((0, 0), np.float32), [])
+    )
+    rollout_s = time.perf_counter() - r0
+    out_dir = run_dir / "aggregate" / f"round-{k}"
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    result = fine_tune_on_states(
+        current,
+        data_url,
+        np.concatenate(all_x),
+        np.concatenate(all_y),
+        out_dir,
+        epochs=settings.epochs,
+        lr=settings.lr,
+        static_fraction=settings.static_fraction,
+        heldout=(hx, hy) if len(hx) else None,
+    )
+    np.savez(out_dir / STATES_FILE, x=x, y=y)
+    errors = [r["head_error_rms_deg"] for r in runs if r["head_error_rms_deg"] is not None]
+    record: AggregationRound = {
+        "round": k,
+        "parent": str(current),
+        "new_states": len(x),
+        "total_states": sum(map(len, all_x)),
+        "rollouts": runs,
+        "rollout_head_error_rms_deg_mean": float(np.mean(errors)) if errors else None,
+        "rollouts_collapsed": sum(r["collapsed"] for r in runs),
+        "states_mse": result.metrics["states_mse"],
+        "test_rmse": result.metrics["test_rmse"],
+        "rollout_s": rollout_s,
+        "finetune_s": time.perf_counter() - r0 - rollout_s,
+        "heldout_states": len(hx),
+        "heldout_states_mse": result.metrics.get("heldout_states_mse"),
+        "heldout_rollouts": heldout_runs,
+    }
+    log(
+        f"aggregate round {k}/{settings.rounds}: {len(x)} new states ({record['total_states']} in all), "
+        f"rollout head error RMS {_fmt(record['rollout_head_error_rms_deg_mean'])} deg, "
+        f"{record['rollouts_collapsed']} collapsed; fine-tuned: states MSE {_fmt_mse(record['states_mse'])} "
+        f"train, {_fmt_mse(record['heldout_states_mse'])} held-out ({len(hx)} states), "
+        f"static test RMSE {record['test_rmse']:.4f}"
+    )
+    return record, x, y
 
 
 def _fmt(x: float | None) -> str:

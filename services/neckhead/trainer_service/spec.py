@@ -84,6 +84,54 @@ def check_config(config: Any) -> dict[str, Any]:
         raise RunSpecError(f"config.{where}" if where else "config", message) from exc
 
 
+class ModelFields(BaseModel):
+    """The neck model the rollouts run (None: the built-in neck72); the MJCF path is on the workers' machine."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    mjcf: str = Field(min_length=1)
+    head_body: str = Field(min_length=1)
+    base_body: str = Field(min_length=1)
+
+
+class AggregateFields(BaseModel):
+    """AggregateSettings' fields a request may set, with its checks (the console may not import control)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    rounds: int = Field(2, ge=1, le=50)
+    scenarios_per_round: int = Field(8, ge=1, le=999)
+    scenario_duration_s: float = Field(12.0, ge=1.0, le=600.0)
+    max_tilt_deg: float = Field(25.0, ge=0.0, le=90.0)
+    epochs: int = Field(6, ge=1)
+    lr: float = Field(5e-4, gt=0.0, lt=1.0)
+    static_fraction: float = Field(0.5, ge=0.0, lt=1.0)
+    seed: int = Field(0, ge=0)
+    heldout_scenarios: int = Field(1, ge=0)
+    range_factor: float = Field(1.0, gt=0.0, le=1.0)
+    model: ModelFields | None = None
+
+    @model_validator(mode="after")
+    def _seed_room(self) -> Self:
+        if self.scenarios_per_round + self.heldout_scenarios > 1000:
+            raise ValueError("scenarios_per_round + heldout_scenarios must be at most 1000")
+        return self
+
+
+def check_aggregate(fields: Any) -> dict[str, Any]:
+    """An aggregation request's fields (all of them, defaults filled in), or RunSpecError naming the first bad one
+    (`aggregate.<name>`)."""
+    if not isinstance(fields, dict):
+        raise RunSpecError("aggregate", "must be an object of aggregation settings")
+    try:
+        return AggregateFields.model_validate(fields).model_dump()
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        message = str(first.get("msg", "invalid")).removeprefix("Value error, ")
+        raise RunSpecError(f"aggregate.{where}" if where else "aggregate", message) from exc
+
+
 def check_run_id(run_id: str, field: str = "id") -> str:
     if not isinstance(run_id, str) or RUN_ID_RE.fullmatch(run_id) is None:
         raise RunSpecError(
@@ -94,7 +142,8 @@ def check_run_id(run_id: str, field: str = "id") -> str:
 
 @dataclass(frozen=True)
 class RunRequest:
-    """One run: the run directory (in shared storage; its name is the run id), the dataset, the config."""
+    """One run: the run directory (in shared storage; its name is the run id), the dataset, the config, and
+    optionally the aggregation rounds that follow training."""
 
     run_dir: str
     data: str
@@ -102,6 +151,9 @@ class RunRequest:
     verify_data: bool = True
     register_dir: str | None = None
     register_name: str | None = None
+    aggregate: dict[str, Any] | None = None
+    """AggregateFields (checked by `check_aggregate`): after training (or on an already trained run) the run goes on
+    with this many DAgger rounds (RUN/aggregate/round-k, RUN/aggregated); the registry gets the aggregated model."""
 
     @property
     def run_id(self) -> str:

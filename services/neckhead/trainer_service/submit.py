@@ -64,6 +64,7 @@ def submit_run(settings: TrainServiceSettings, request: RunRequest, store: Runs 
         "task_id": task_id,
         "error": None,
         "register": f"{request.register_dir}:{request.register_name}" if request.register_dir else None,
+        "aggregate": request.aggregate,
     }
     store.create(run_id, fields)
     app = create_app(settings)

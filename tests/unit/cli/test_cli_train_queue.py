@@ -24,8 +24,22 @@ def _embedded(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
         (["train"], "train needs --data and --out"),
         (["train", "--data", "{tiny}", "--out", "{tmp}/r1", "--detach"], "--detach and --broker go with --submit"),
         (
-            ["train", "--data", "{tiny}", "--out", "{tmp}/r1", "--submit", "--aggregate", "1"],
-            "--aggregate with --submit",
+            [
+                "train",
+                "--data",
+                "{tiny}",
+                "--out",
+                "{tmp}/r1",
+                "--submit",
+                "--aggregate",
+                "1",
+                "--aggregate-duration-s=700",
+            ],
+            "--aggregate-duration-s: ",
+        ),
+        (
+            ["train", "--data", "{tiny}", "--out", "{tmp}/r1", "--submit", "--aggregate", "1", "--mjcf", "{tmp}/m.xml"],
+            "--mjcf needs --head-body",
         ),
         (["train", "--data", "{tiny}", "--out", "{tmp}/r 1", "--submit"], "invalid run id"),
         (["train", "--data", "{tiny}", "--out", "{tmp}/r1", "--submit", "--broker", "amqp://h/0"], "redis://"),
@@ -81,3 +95,16 @@ def test_submit_detach_then_cancel_on_the_embedded_queue(
 def test_train_worker_check_fails_without_a_heartbeat(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["worker", "--queue", "train", "--check"]) == 1
     assert "0 train pool process(es)" in capsys.readouterr().out
+
+
+def test_submit_with_aggregate_sends_the_rounds_with_the_run(
+    tmp_path: Path, tiny_data: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "r2"
+    argv = ["train", "--data", str(tiny_data), "--out", str(out), "--submit", "--detach", "--aggregate", "2"]
+    assert main([*argv, "--aggregate-scenarios", "3", "--aggregate-duration-s", "4", "--seed", "5"]) == 0
+    record = SqliteRuns(tmp_path / "emb" / "train.sqlite").get("r2")
+    assert record is not None
+    aggregate = record["aggregate"]
+    assert (aggregate["rounds"], aggregate["scenarios_per_round"], aggregate["scenario_duration_s"]) == (2, 3, 4.0)
+    assert aggregate["seed"] == 5 and aggregate["model"] is None

@@ -118,6 +118,18 @@ def test_unknown_job_run_and_endpoint_are_404_problems(client: TestClient) -> No
         ({"id": "r1", "data": "tiny", "register": {"name": "Bad!"}}, 422, "register.name"),
         ({"id": "r1", "data": "tiny", "resume": True}, 409, "resume"),
         ({"data": "tiny"}, 422, "id"),
+        ({"id": "r1", "data": "tiny", "aggregate": {"rounds": 0}}, 422, "aggregate.rounds"),
+        ({"id": "r1", "data": "tiny", "aggregate": {"scenario_duration_s": 0.5}}, 422, "aggregate.scenario_duration_s"),
+        ({"id": "r1", "data": "tiny", "aggregate": {"rounds": 1, "epochz": 2}}, 422, "aggregate.epochz"),
+        (
+            {
+                "id": "r1",
+                "data": "tiny",
+                "aggregate": {"model": {"mjcf": "/no/such.xml", "head_body": "h", "base_body": "b"}},
+            },
+            422,
+            "aggregate.model.mjcf",
+        ),
     ],
 )
 def test_bad_runs_are_refused_naming_the_field_and_change_nothing(

@@ -88,3 +88,39 @@ def test_the_visibility_timeout_must_exceed_the_hard_limit() -> None:
     _, _, options = s.broker_options()
     assert options["visibility_timeout"] > s.train_time_limit_s > s.train_soft_time_limit_s >= 20 * 60
     assert options["unacked_key"] != "unacked"  # its own: datagen workers never restore a run still training
+
+
+def test_the_aggregation_mirror_has_exactly_aggregate_settings_fields_but_the_loop() -> None:
+    from neckhead.control.aggregate import AggregateSettings
+    from neckhead.trainer_service.spec import AggregateFields
+
+    ours = set(AggregateFields.model_fields) - {"model"}
+    assert ours == {f.name for f in dataclasses.fields(AggregateSettings)} - {"loop"}
+
+
+def test_aggregation_defaults_are_aggregate_settings_defaults() -> None:
+    from neckhead.control.aggregate import AggregateSettings
+    from neckhead.trainer_service.spec import check_aggregate
+
+    fields = check_aggregate({})
+    assert fields.pop("model") is None
+    assert AggregateSettings(**fields) == AggregateSettings()
+
+
+@pytest.mark.parametrize(
+    ("fields", "named"),
+    [
+        ({"rounds": 0}, "aggregate.rounds"),
+        ({"scenario_duration_s": 700}, "aggregate.scenario_duration_s"),
+        ({"scenarios_per_round": 999, "heldout_scenarios": 5}, "aggregate"),
+        ({"lr": 1.5}, "aggregate.lr"),
+        ({"model": {"mjcf": "m.xml"}}, "aggregate.model.head_body"),
+        ({"round": 2}, "aggregate.round"),
+    ],
+)
+def test_bad_aggregation_fields_are_named(fields: dict[str, Any], named: str) -> None:
+    from neckhead.trainer_service.spec import check_aggregate
+
+    with pytest.raises(RunSpecError) as info:
+        check_aggregate(fields)
+    assert info.value.field == named

@@ -20,7 +20,7 @@ function toast(text: string, kind = "info"): void {
   setTimeout(() => el.remove(), kind === "error" ? 9000 : 4500);
 }
 
-const state = { broker: "connecting", streamUp: false, events: 0, healthEvents: [] as string[], error: "" };
+const state = { broker: "connecting", streamUp: false, events: 0, resets: 0, healthEvents: [] as string[], error: "" };
 
 function renderHealth(): void {
   const pill = $("broker-pill");
@@ -157,6 +157,13 @@ function connect(): void {
   es.addEventListener("job", (e) => { const d = parse(e as MessageEvent); if (d) jobs.apply(d as unknown as JobEvent); });
   es.addEventListener("run", (e) => { const d = parse(e as MessageEvent); if (d) runs.applyStatus(d); });
   es.addEventListener("train", (e) => { const d = parse(e as MessageEvent); if (d) runs.applyTrain(d); });
+  // The browser reconnects with Last-Event-ID and the console replays what it missed; when it cannot (the gap is
+  // older than its buffer, or the console restarted) it sends one reset: reload every snapshot.
+  es.addEventListener("reset", (e) => {
+    const d = parse(e as MessageEvent);
+    state.resets += 1;
+    if (d) void refreshAll();
+  });
 }
 
 void loadHealth().then(refreshAll).then(connect);
@@ -168,6 +175,7 @@ Object.defineProperty(window, "__console", {
     get broker() { return state.broker; },
     get streamUp() { return state.streamUp; },
     get events() { return state.events; },
+    get resets() { return state.resets; },
     get healthEvents() { return [...state.healthEvents]; },
     points: (run?: string) => runs.chart.points(run),
     get setDataCalls() { return runs.chart.setDataCalls; },
