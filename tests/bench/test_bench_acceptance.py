@@ -12,6 +12,7 @@ from neckhead.bench.datagen import acceptance as datagen_acceptance
 from neckhead.bench.report import FAIL, NOT_MEASURED, PASS, check, fmt, spread, verdict
 from neckhead.bench.sim import acceptance as sim_acceptance
 from neckhead.bench.sim import controller_specs
+from neckhead.bench.tone import acceptance as tone_acceptance
 from neckhead.bench.train import acceptance as train_acceptance
 from neckhead.simulation.scenario import Scenario, library_scenarios
 
@@ -249,3 +250,53 @@ def test_train_acceptance_passes_fails_and_is_not_measured_without_a_model() -> 
     assert train_acceptance(bad)["verdict"] == FAIL
     none = train_acceptance({"fig4": {}})
     assert none["static_accuracy_p95_deg"]["status"] == NOT_MEASURED and none["verdict"] == NOT_MEASURED
+
+
+# ---- bench tone -----------------------------------------------------------------------------------------------
+def _push(tone: float, peak: float, direction: str = "forward", **kw: Any) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "controller": "oracle",
+        "direction": direction,
+        "tone": tone,
+        "tone_keys": True,
+        "peak_deflection_deg": peak,
+        "recover_s": 0.2,
+        "collapsed": False,
+    }
+    if direction == "forward" and tone == 0.0:
+        row["identical_to_no_tone_keys"] = True
+    row.update(kw)
+    return row
+
+
+def _tone_run() -> list[dict[str, Any]]:
+    return [_push(0.0, 4.0), _push(0.5, 2.7), _push(1.0, 1.9), _push(0.0, 3.2, "left"), _push(1.0, 2.6, "left")]
+
+
+def test_tone_acceptance_passes_when_tone_one_halves_the_standard_push() -> None:
+    checks = tone_acceptance(_tone_run())  # the lateral push (0.81x) is reported, not judged
+    assert checks["verdict"] == PASS
+    assert checks["tone1_halves_peak_deflection"]["rows"][0]["ratio"] == pytest.approx(1.9 / 4.0)
+
+
+def test_tone_acceptance_fails_when_tone_one_does_not_halve_the_peak() -> None:
+    rows = [_push(1.0, 2.1) if (r["direction"], r["tone"]) == ("forward", 1.0) else r for r in _tone_run()]
+    checks = tone_acceptance(rows)
+    assert checks["tone1_halves_peak_deflection"]["status"] == FAIL and checks["verdict"] == FAIL
+
+
+def test_tone_acceptance_fails_when_tone_zero_differs_from_a_run_without_tone_or_a_push_is_not_recovered() -> None:
+    rows = [_push(0.0, 4.0, identical_to_no_tone_keys=False), *_tone_run()[1:]]
+    assert tone_acceptance(rows)["tone0_reproduces_today"]["status"] == FAIL
+    rows = [*_tone_run()[:-1], _push(1.0, 2.6, "left", recover_s=None, collapsed=True)]
+    checks = tone_acceptance(rows)
+    assert checks["every_push_recovered"]["status"] == FAIL and checks["never_collapses"]["status"] == FAIL
+
+
+def test_tone_acceptance_without_the_tone_one_push_or_any_row_measures_nothing() -> None:
+    rows = [r for r in _tone_run() if r["tone"] != 1.0 or r["direction"] != "forward"]
+    checks = tone_acceptance(rows)
+    assert checks["tone1_halves_peak_deflection"]["status"] == NOT_MEASURED and checks["verdict"] == NOT_MEASURED
+    empty = tone_acceptance([])
+    assert {c["status"] for k, c in empty.items() if k != "verdict"} == {NOT_MEASURED}
+    assert empty["verdict"] == NOT_MEASURED

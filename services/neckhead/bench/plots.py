@@ -115,3 +115,47 @@ def plot_fig4(result: dict[str, Any], out: Path) -> None:
     fig.savefig(out, dpi=110)
     fig.savefig(out.with_suffix(".svg"))
     plt.close(fig)
+
+
+def plot_tone(result: dict[str, Any], series: dict[str, Any], out: Path) -> None:
+    """Left: the skull's deflection after the standard push, one line per tone. Right: peak deflection per push
+    direction against tone, with the effort (mean activation while holding) on the right axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cfg = result["config"]
+    controller = result["rows"][0]["controller"]
+    rows = [r for r in result["rows"] if r["tone_keys"] and r["controller"] == controller]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.5, 4.5))
+    cmap = plt.get_cmap("viridis")
+    tones = cfg["tones"]
+    for i, tone in enumerate(tones):
+        t, defl, _act = series[f"{controller}|forward|{tone:g}"]
+        ax1.plot(np.asarray(t) * 1e3, defl, color=cmap(i / max(1, len(tones) - 1)), label=f"tone {tone:g}")
+    ax1.axhline(cfg["recover_deg"], color="0.5", ls=":", lw=1)
+    ax1.set_xlim(-20, 600)
+    ax1.set_xlabel("ms after the push's onset")
+    ax1.set_ylabel("skull deflection from its pre-push pose (deg)")
+    ax1.set_title(f"{controller} + reflex: {cfg['impulse_ns']:g} N·s forward push in {cfg['push_s'] * 1e3:g} ms")
+    ax1.legend(fontsize=8)
+    ax3 = ax2.twinx()
+    for j, direction in enumerate(cfg["directions"]):
+        pts = sorted((r["tone"], r["peak_deflection_deg"]) for r in rows if r["direction"] == direction)
+        ax2.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=f"C{j}", label=f"peak, {direction} push")
+    effort = sorted((r["tone"], r["mean_activation_hold"]) for r in rows if r["direction"] == "forward")
+    ax3.plot([e[0] for e in effort], [e[1] for e in effort], "s--", color="0.4", label="effort (mean activation)")
+    ax2.set_xlabel("muscle tone τ")
+    ax2.set_ylabel("peak deflection (deg)")
+    ax3.set_ylabel("mean activation while holding")
+    ax2.set_ylim(bottom=0)
+    ax3.set_ylim(0, 1)
+    ratio = result["acceptance"]["tone1_halves_peak_deflection"]["rows"]
+    title = f"tone 1 / tone 0 (forward): {ratio[0]['ratio']:.2f}×" if ratio and ratio[0]["ratio"] else "peak vs tone"
+    ax2.set_title(title)
+    handles = ax2.get_legend_handles_labels()[0] + ax3.get_legend_handles_labels()[0]
+    ax2.legend(handles, [str(h.get_label()) for h in handles], fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)

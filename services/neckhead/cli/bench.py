@@ -265,3 +265,52 @@ def cmd_bench_console(args: argparse.Namespace) -> int:
     _print_checks(report["acceptance"])
     print(f"wrote {args.out}")
     return 0
+
+
+def cmd_bench_tone(args: argparse.Namespace) -> int:
+    """The push test at tone 0 / 0.5 / 1 (issue 16 §2): every controller and scenario checked before any push."""
+    from neckhead.bench.tone import ToneBenchConfig, run_tone_bench
+    from neckhead.control.controllers import build_controller
+
+    check_out_file(args.out, "--out")
+    _check_model_args(args)
+    loop = _loop_settings(args)
+    controllers = [("oracle", "oracle"), *((spec, spec) for spec in args.controller or [])]
+    try:
+        cfg = ToneBenchConfig(
+            impulse_ns=args.impulse_ns,
+            push_s=args.push_ms / 1e3,
+            controllers=tuple(controllers),
+            loop=loop,
+            plot=args.out.with_suffix(".png"),
+        )
+    except ValueError as exc:
+        raise CliError(f"bench tone: {exc}") from exc
+    model = _model(args)
+    for _label, spec in controllers:
+        build_controller(spec, model)
+    print(
+        f"bench tone: {cfg.impulse_ns:g} N·s pushes in {args.push_ms:g} ms on the skull of {model.name}, "
+        f"tones {', '.join(f'{t:g}' for t in cfg.tones)}, {len(controllers)} controller(s) ..."
+    )
+    result = run_tone_bench(model, cfg)
+    write_json(args.out, result, allow_nan=False)
+    print(result["table_markdown"])
+    _print_checks(result["acceptance"])
+    print(f"wrote {args.out} and {result['plot']} ({result['wall_s']:.0f} s)")
+    return 0
+
+
+def cmd_bench_eyes(args: argparse.Namespace) -> int:
+    """The oculomotor model against the literature and gaze error in the loop (issue 15 §2); nothing trained."""
+    from neckhead.bench.eyes import run_eyes_bench
+    from neckhead.biomech.model import builtin_model
+
+    check_out_file(args.out, "--out")
+    loop = _loop_settings(args)
+    print("bench eyes: main sequence, pursuit, gaze error with the oracle on pursuit_10/20/40, gaze_steps_40 ...")
+    result = run_eyes_bench(args.out, builtin_model(), loop)
+    write_json(args.out, result, allow_nan=False)
+    _print_checks(result["acceptance"])
+    print(f"wrote {args.out} and {result['plot']} ({result['wall_s']:.0f} s)")
+    return 0

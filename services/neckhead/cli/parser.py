@@ -55,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_console_parser(sub)
     add_up_parser(sub)
     add_bench_stack_parser(bench_sub)
+    add_bench_tone_parser(bench_sub)
     add_demo_parser(sub)
     return parser
 
@@ -351,6 +352,23 @@ def add_bench_console_parser(bench_sub: Sub) -> None:
     p.add_argument("--train-repeats", type=_count, default=2)
     p.add_argument("--data", type=Path, help="a dataset for the training-speed phase (default: a tiny one)")
     p.set_defaults(func=bench.cmd_bench_console)
+
+
+def add_bench_tone_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser(
+        "tone", help="a standard push on the skull at muscle tone 0 / 0.5 / 1: peak deflection, recovery, effort"
+    )
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--impulse-ns", type=_positive, default=2.0, help="the push's impulse (N·s) on the skull")
+    p.add_argument("--push-ms", type=_positive, default=20.0, help="how long the push's force acts (ms)")
+    p.add_argument(
+        "--controller",
+        action="append",
+        help="a network (run/model directory, model.onnx or API URL) pushed beside the oracle (repeatable)",
+    )
+    eval_cmd._add_loop_args(p)
+    _add_model_args(p)
+    p.set_defaults(func=bench.cmd_bench_tone)
 
 
 def add_bench_stream_parser(bench_sub: Sub) -> None:

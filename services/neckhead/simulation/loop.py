@@ -6,7 +6,9 @@ Every control tick (e.g. 100 Hz):
      (whose orientation the body senses) it gives, through the IK, the desired pose and its muscle lengths;
   3. the voluntary controller maps its observation (the network's inputs) to 72 activations.
 Every physics step (e.g. 1 ms) the stretch reflex adds its length/velocity term against the desired lengths,
-MuJoCo steps with activation dynamics on, and the kinematic eyes follow the target.
+MuJoCo steps with activation dynamics on, and the kinematic eyes follow the target. The muscle tone τ (the
+scenario's `tone.keys`, or a live command) goes into the static optimum of the desired pose (the oracle's answer
+and the starting activations; `neckhead.biomech.tone`) and into the observation, for networks that take it.
 
 A run stops early, reported as collapsed with its time and reason, when the state turns non-finite, a neck joint
 sits at its limit for over `collapse_joint_limit_s`, or the head error exceeds `collapse_head_error_deg` for over
@@ -31,6 +33,7 @@ from neckhead.biomech.ik import PoseRangeError
 from neckhead.biomech.model import JNT_BALL, NeckModel
 from neckhead.biomech.reflex import ReflexGains, StretchReflex
 from neckhead.biomech.statics import StaticOptimizer, StaticProblem
+from neckhead.biomech.tone import check_tone
 from neckhead.simulation.face import EXPRESSIONS, FaceExpression
 from neckhead.simulation.gaze import Eyes, clamp_error, egocentric_error
 from neckhead.simulation.scenario import Scenario
@@ -113,10 +116,13 @@ class Observation:
     shoulder_roll_rad: float
     desired_lengths: np.ndarray
     """Muscle lengths of the desired pose: the reflex setpoint."""
+    tone: float = 0.0
+    """Muscle tone τ ∈ [0, 1] asked for at this tick (`neckhead.biomech.tone`)."""
     _optimum: Callable[[], np.ndarray] = field(repr=False, default=lambda: np.zeros(0))
 
     def static_optimum(self) -> np.ndarray:
-        """The minimum-||a||² activations that hold the desired pose at the sensed tilt (the oracle; cached)."""
+        """The minimum-||a − τā||² activations that hold the desired pose at the sensed tilt and this tick's tone
+        (the oracle; cached)."""
         return self._optimum()
 
 
@@ -172,6 +178,7 @@ class World:
         self.scenario = scenario
         self.target_override_m: np.ndarray | None = None
         self.shoulders_override_rad: tuple[float, float] | None = None
+        self.tone_override: float | None = None
 
     def command_target(self, position_m: np.ndarray | None) -> None:
         """Move the doll to a live position (None: back to the scripted path)."""
@@ -179,6 +186,13 @@ class World:
 
     def command_shoulders(self, pitch_rad: float | None, roll_rad: float | None = 0.0) -> None:
         self.shoulders_override_rad = None if pitch_rad is None else (float(pitch_rad), float(roll_rad or 0.0))
+
+    def command_tone(self, tone: float | None) -> None:
+        """Set a live muscle tone in [0, 1] (None: back to the scenario's tone path)."""
+        self.tone_override = None if tone is None else check_tone(tone)
+
+    def tone(self, t_s: float) -> float:
+        return self.tone_override if self.tone_override is not None else self.scenario.tone(t_s)
 
     def target_m(self, t_s: float) -> np.ndarray:
         return self.target_override_m if self.target_override_m is not None else self.scenario.target_m(t_s)
@@ -222,6 +236,8 @@ class TickState:
     """The muscles' activation state (MuJoCo `act`) after the tick, in the model's muscle order."""
     target_base_deg: tuple[float, float] = (math.nan, math.nan)
     """The doll's yaw and pitch seen from the eyes, in the shoulder base's frame (what the recording keeps)."""
+    tone: float = 0.0
+    """The muscle tone at the end of the tick."""
 
 
 @dataclass
@@ -295,6 +311,9 @@ class ClosedLoop:
         self._at_limit_s = 0.0
         self._last_qpos_d: np.ndarray | None = None
         self._level_desired: tuple[float, float] | None = None
+        self.step_hook: Callable[[mujoco.MjData, float], None] | None = None
+        """Called after every physics step with the data and its time (e.g. `bench tone` pushes the skull and
+        samples the head there); None in normal runs."""
 
     # --- frames ---
     def base_frame(self) -> np.ndarray:
@@ -335,7 +354,7 @@ class ClosedLoop:
         yaw, pitch = self._clamp_range(*direction_angles(base.T @ (target - self.eyes.eye_point(d))))
         qpos = self.optimizer.pose_qpos(yaw, pitch)
         prob = self.optimizer.problem(qpos, *tilt)
-        act, _res, _ok, _it = self.optimizer.solve_problem(prob)
+        act, _res, _ok, _it = self.optimizer.solve_problem(prob, world.tone(0.0))
         d.qpos[:] = qpos
         d.qvel[:] = 0.0
         d.act[self._act_adr] = act
@@ -368,10 +387,11 @@ class ClosedLoop:
             prob = self._pose(yaw_d, pitch_d, (0.0, 0.0))
         head_yaw, head_pitch = direction_angles(base.T @ head[:, 0])
         cache: list[np.ndarray] = []
+        tone = self.world.tone(t)
 
         def optimum() -> np.ndarray:
             if not cache:
-                cache.append(self.optimizer.solve_problem(prob)[0])
+                cache.append(self.optimizer.solve_problem(prob, tone)[0])
             return cache[0]
 
         obs = Observation(
@@ -387,6 +407,7 @@ class ClosedLoop:
             shoulder_pitch_rad=tilt[0],
             shoulder_roll_rad=tilt[1],
             desired_lengths=prob.muscle_lengths,
+            tone=tone,
             _optimum=optimum,
         )
         return obs
@@ -423,6 +444,8 @@ class ClosedLoop:
             d.ctrl[ids] = self.reflex.control(d)
             mujoco.mj_step2(m, d)
             saccade = self.eyes.track(d, targets[k]) or saccade
+            if self.step_hook is not None:
+                self.step_hook(d, float(step_times[k + 1]))
         self.t_s = float(step_times[-1])
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act))):
             return self._collapse("non-finite state")
@@ -496,6 +519,7 @@ class ClosedLoop:
             face=face,
             activations=d.act[self._act_adr].copy(),
             target_base_deg=(math.degrees(yaw_t), math.degrees(pitch_t)),
+            tone=self.world.tone(self.t_s) if self.world is not None else 0.0,
         )
 
     def run(
