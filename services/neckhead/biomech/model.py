@@ -1,9 +1,17 @@
 """A loaded neck model with every id resolved once: the built-in neck72 or a third-party MJCF.
 
-Whatever the model, the rest of the core sees the same things: a base body (the shoulders, a mocap body
-whose orientation sets the shoulder tilt), a head body, the chain of joints between them, the muscle
-actuators, and a coupling map from the chain's independent coordinates to its qpos (identity for neck72;
-joint equality constraints such as neck6d's vertebral couplers make some coordinates dependent).
+Whatever the model, the rest of the core sees the same things: a base body (the shoulders), a head body, the
+chain of joints between them, the muscle actuators, and a coupling map from the chain's independent coordinates to
+its qpos (identity for neck72; joint equality constraints such as neck6d's vertebral couplers make some coordinates
+dependent).
+
+The base comes in two forms (docs/model.md, "The shoulder base"). In the loaded model it is a mocap body whose
+orientation sets the shoulder tilt: the statics and the data farm hold the base fixed by definition, and their
+qpos (recorded in every shard) stays what it always was. `NeckModel.driven_base()` derives, for any model, the
+variant the closed loop simulates: the same bodies, masses and muscles, with the base on five joints
+(`names.BASE_JOINTS`: slides x, y, z, hinges pitch and roll) that `neckhead.biomech.base_drive` moves along the
+scenario's path, so the wagon's accelerations reach the neck through the dynamics, and an accelerometer at the
+base's pivot (`names.BASE_ACCELEROMETER`) that senses them.
 """
 
 from __future__ import annotations
@@ -63,6 +71,10 @@ class NeckModel:
     source: str = "builtin"
     head_forward_local: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     """The head body's axis that points forward (world +x) in the neutral posture."""
+    base_joint_ids: tuple[int, ...] = ()
+    """The driven base's joints in `names.BASE_JOINTS` order; empty for a mocap base."""
+    identity_hash: str | None = None
+    """The anatomy hash of the model this one was derived from (a driven-base variant is the same anatomy)."""
     # derived
     _dep: np.ndarray = field(init=False, repr=False)
     _ind: np.ndarray = field(init=False, repr=False)
@@ -71,6 +83,8 @@ class NeckModel:
     neck_dofs: np.ndarray = field(init=False)
     independent_qadr: np.ndarray = field(init=False)
     chain_qadr: np.ndarray = field(init=False)
+    base_dofs: np.ndarray = field(init=False)
+    """dof (= qpos) addresses of the driven base's joints, in `names.BASE_JOINTS` order (empty for a mocap base)."""
 
     def __post_init__(self) -> None:
         m = self.mj
@@ -91,12 +105,30 @@ class NeckModel:
         self._poly = np.array([c.polycoef for c in self.couplings], dtype=np.float64).reshape(-1, 5)
         linear = not np.any(self._poly[:, 2:])
         self._constant_coupling = self._build_coupling_matrix(self.mj.qpos0) if linear else None
+        self.base_dofs = np.array([int(m.jnt_dofadr[j]) for j in self.base_joint_ids], dtype=np.int64)
 
     @property
     def anatomy_hash(self) -> str:
+        if self.identity_hash is not None:
+            return self.identity_hash
         if self.anatomy is not None:
             return self.anatomy.digest()
         return hashlib.sha256(self.xml.encode()).hexdigest()
+
+    @property
+    def is_driven(self) -> bool:
+        """True for the driven-base variant (base on joints), False for the mocap base."""
+        return bool(self.base_joint_ids)
+
+    def driven_base(self) -> NeckModel:
+        """The variant the closed loop simulates: the base on `names.BASE_JOINTS` (built once, then cached)."""
+        if self.is_driven:
+            return self
+        cached = self.__dict__.get("_driven_variant")
+        if cached is None:
+            cached = _driven_variant(self)
+            self.__dict__["_driven_variant"] = cached
+        return cached
 
     @functools.cached_property
     def eye_midpoint_neutral_m(self) -> np.ndarray:
@@ -167,11 +199,17 @@ class NeckModel:
         return mat
 
     def set_shoulder_tilt(self, data: mujoco.MjData, pitch_rad: float, roll_rad: float) -> None:
-        """Orient the mocap shoulder base: pitch about +y (top forward), then roll about +x (left up).
+        """Orient the shoulder base: pitch about +y (top forward), then roll about +x (left up).
 
         The tilt is applied in the world on top of the base's neutral orientation (neck6d's base frame is the
-        OpenSim y-up frame, rotated 90° in the world), so level shoulders keep the model's neutral posture.
+        OpenSim y-up frame, rotated 90° in the world), so level shoulders keep the model's neutral posture. A
+        driven base gets the angles on its pitch and roll hinges (whose axes were built so that this is the same
+        orientation); its position is left as it is.
         """
+        if self.is_driven:
+            data.qpos[self.base_dofs[3]] = pitch_rad
+            data.qpos[self.base_dofs[4]] = roll_rad
+            return
         mocap = self.mj.body_mocapid[self.base_body_id]
         mujoco.mju_mulQuat(data.mocap_quat[mocap], base_quat(pitch_rad, roll_rad), self.mj.body_quat[self.base_body_id])
 
@@ -269,6 +307,7 @@ def _finish(
     anatomy: Anatomy | None = None,
     compat_fixes: tuple[str, ...] = (),
     source: str = "builtin",
+    identity_hash: str | None = None,
 ) -> NeckModel:
     ids = {}
     for role, body in (("head", head), ("base", base)):
@@ -277,8 +316,7 @@ def _finish(
             known = ", ".join(mj.body(b).name for b in range(1, mj.nbody))
             raise ModelError(f"{role} body {body!r} not found in the model; bodies: {known}")
         ids[role] = bid
-    if mj.body_mocapid[ids["base"]] < 0:
-        raise ModelError(f"base body {base!r} must be a mocap body")
+    base_joints = _base_joints(mj, ids["base"], base)
     chain = _chain(mj, ids["base"], ids["head"])
     muscles = _muscle_actuators(mj)
     if len(muscles) == 0:
@@ -301,6 +339,81 @@ def _finish(
         compat_fixes=compat_fixes,
         source=source,
         head_forward_local=head_rot.T @ np.array([1.0, 0.0, 0.0]),
+        base_joint_ids=base_joints,
+        identity_hash=identity_hash,
+    )
+
+
+def _base_joints(mj: mujoco.MjModel, base_id: int, base: str) -> tuple[int, ...]:
+    """The driven base's joints (`names.BASE_JOINTS`, in order), or () for a mocap base; anything else is refused."""
+    first, count = int(mj.body_jntadr[base_id]), int(mj.body_jntnum[base_id])
+    if mj.body_mocapid[base_id] >= 0:
+        return ()
+    joint_names = tuple(mj.joint(j).name for j in range(first, first + count))
+    if joint_names != names.BASE_JOINTS:
+        raise ModelError(
+            f"base body {base!r} must be a mocap body or carry exactly the joints {names.BASE_JOINTS}, "
+            f"has {joint_names}"
+        )
+    return tuple(range(first, first + count))
+
+
+BASE_ARMATURE = 1.0e4
+"""Inertia added to each base joint (kg on the slides, kg·m² on the hinges): the wagon is heavy next to the head, so
+the neck's reaction barely moves it and the drive's one-step-old coupling term converges (with the thorax's own
+~10 kg it would not: the carried neck and head outweigh it); its mass never reaches the neck, the drive imposes the
+path whatever it is."""
+
+_SLIDE_AXES = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+_HINGE_AXES = ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0))
+"""World axes of the base joints at the neutral posture: slides x, y, z, then pitch about y and roll about x."""
+
+
+def _driven_variant(model: NeckModel) -> NeckModel:
+    """`model` with its mocap base on the five `names.BASE_JOINTS` and an accelerometer at the base's pivot.
+
+    MuJoCo applies a body's joints in order, each in the frame the previous ones left, on top of the body's neutral
+    orientation R0; a joint axis a (body frame) therefore turns about R0·a in the world. Axes R0ᵀ·e give slides
+    along world x, y, z and hinges R0·R_{R0ᵀe_y}(p)·R_{R0ᵀe_x}(r) = R_y(p)·R_x(r)·R0: exactly the mocap tilt of
+    `set_shoulder_tilt`. Each base joint gets BASE_ARMATURE; the base body keeps whatever mass MuJoCo gives it.
+    """
+    spec = mujoco.MjSpec.from_string(model.xml)
+    base_name = model.mj.body(model.base_body_id).name
+    base = spec.body(base_name)
+    rot0 = np.zeros(9)
+    mujoco.mju_quat2Mat(rot0, model.mj.body_quat[model.base_body_id])
+    r0 = rot0.reshape(3, 3)
+    base.mocap = False
+    kinds = [mujoco.mjtJoint.mjJNT_SLIDE] * 3 + [mujoco.mjtJoint.mjJNT_HINGE] * 2
+    for name, kind, axis in zip(names.BASE_JOINTS, kinds, (*_SLIDE_AXES, *_HINGE_AXES), strict=True):
+        joint = base.add_joint(name=name, type=kind, axis=r0.T @ np.array(axis), pos=[0.0, 0.0, 0.0])
+        joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE  # a model's joint defaults (neck6d's) must not apply
+        joint.armature, joint.frictionloss = BASE_ARMATURE, 0.0
+        joint.stiffness, joint.damping = np.zeros(3), np.zeros(3)  # 3-vectors in MuJoCo 4
+    inv = np.zeros(4)
+    mujoco.mju_negQuat(inv, model.mj.body_quat[model.base_body_id])
+    base.add_site(name=names.BASE_IMU_SITE, pos=[0.0, 0.0, 0.0], quat=inv)
+    spec.add_sensor(
+        name=names.BASE_ACCELEROMETER,
+        type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+        objtype=mujoco.mjtObj.mjOBJ_SITE,
+        objname=names.BASE_IMU_SITE,
+    )
+    try:
+        mj = spec.compile()
+    except ValueError as exc:
+        raise ModelError(f"model {model.name!r}: the driven-base variant does not compile: {exc}") from exc
+    head = model.mj.body(model.head_body_id).name
+    return _finish(
+        mj,
+        model.name,
+        spec.to_xml(),
+        head,
+        base_name,
+        anatomy=model.anatomy,
+        compat_fixes=model.compat_fixes,
+        source=model.source,
+        identity_hash=model.anatomy_hash,
     )
 
 

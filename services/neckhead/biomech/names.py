@@ -10,6 +10,10 @@ MODEL_NAME: Final = "neck72"
 
 BASE_BODY: Final = "thorax"
 HEAD_BODY: Final = "skull"
+HEAD_IMU_SITE: Final = "skull_imu"
+"""Site at the skull's origin, aligned with the skull's frame: where the head senses its own rotation."""
+HEAD_GYRO: Final = "skull_gyro"
+"""Gyro on HEAD_IMU_SITE: the head's angular velocity in the skull frame (the semicircular canals), read by the VOR."""
 VERTEBRAE: Final = ("c7", "c6", "c5", "c4", "c3", "c2", "c1")
 """Cervical vertebrae from the bottom (on the thorax) to the top (under the skull)."""
 
@@ -22,6 +26,15 @@ EYES: Final = ("eye_l", "eye_r")
 EYE_JOINTS: Final = ("eye_l_yaw", "eye_l_pitch", "eye_r_yaw", "eye_r_pitch")
 """Eye joints (hinges): yaw about the skull's z axis (positive = left), pitch about -y (positive = up)."""
 EYE_ACTUATORS: Final = EYE_JOINTS
+
+BASE_JOINTS: Final = ("base_x", "base_y", "base_z", "base_pitch", "base_roll")
+"""Joints that drive the shoulder base in the simulated (driven-base) variant of every model, in kinematic order:
+slides along world x, y, z, then a hinge about world y (pitch, top forward) and one about the pitched x (roll, left
+up), so the base's orientation is R_y(pitch) · R_x(roll) as in `neckhead.biomech.frames`."""
+BASE_IMU_SITE: Final = "base_imu"
+"""Site at the base's pivot, aligned with its anatomical frame (x forward, z up): where the body senses motion."""
+BASE_ACCELEROMETER: Final = "base_accelerometer"
+"""Accelerometer on BASE_IMU_SITE: the specific force (acceleration minus gravity) the vestibular system senses."""
 
 LAYERS: Final = ("superficial", "intermediate", "deep")
 LAYER_COUNTS: Final = {"superficial": 12, "intermediate": 12, "deep": 48}

@@ -4,15 +4,25 @@ A grid is four axes in degrees: head yaw and pitch relative to the shoulder base
 *head pose* is one (pitch, yaw) pair, numbered pitch-major; a *tilt* is one (shoulder pitch, roll) pair, numbered
 pitch-major. Sample number = head_index * n_tilts + tilt_index. A shard is a contiguous run of head poses at every
 tilt, so the statics can reuse each head pose's IK and moment arms across its tilts.
+
+Beyond the pose, a grid may list *load axes* (`LOAD_AXES`): conditions every head pose is solved at, given as a
+list of values, each axis with a default. `gravity_g` is the effective-gravity magnitude |g − a| in g, the base's
+acceleration a seen by the neck as a change of gravity (issue 15; the tilt gives the direction). A *condition* is
+one tilt at one combination of load values: condition_index = load_index * n_tilts + tilt_index (the first load
+axis slowest), sample number = head_index * n_conditions + condition_index. An axis left at its default (one value,
+the default) is not part of the grid's record and adds no field to the samples, so every grid without load axes
+(and its datasets, shard layout and job id) is byte-identical to one from before load axes existed. To add a load
+axis: a `LoadAxis` in `LOAD_AXES` and a field of that name on `GridSpec` (default: the axis's default, alone).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -25,6 +35,32 @@ MAX_POSES = 100_000_000
 
 class GridError(NeckheadError, ValueError):
     """An invalid or unknown grid specification."""
+
+
+@dataclass(frozen=True)
+class LoadAxis:
+    """A grid axis beyond the pose: a load condition each head pose is solved at, listed as values."""
+
+    name: str
+    """The `GridSpec` field, the grid record's key, the inline spec's key and the samples' record field."""
+    default: float
+    lo: float
+    hi: float
+    unit: str
+    doc: str
+
+
+LOAD_AXES: Final = (
+    LoadAxis(
+        "gravity_g",
+        1.0,
+        0.2,
+        2.0,
+        "g",
+        "effective-gravity magnitude |g - a| in g: the load of a pose held on an accelerating base (issue 15)",
+    ),
+)
+"""Every load axis, in condition order (the first one slowest)."""
 
 
 @dataclass(frozen=True)
@@ -85,8 +121,12 @@ class GridSpec:
     shoulder_pitch: Axis
     shoulder_roll: Axis
     shard_head_poses: int
+    gravity_g: tuple[float, ...] = (1.0,)
+    """Effective-gravity magnitudes (in g) of the `gravity_g` load axis; (1.0,): plain gravity, not an axis."""
 
     def __post_init__(self) -> None:
+        for load in LOAD_AXES:
+            object.__setattr__(self, load.name, _load_values(load, getattr(self, load.name)))
         for label, axis, bound in (
             ("yaw", self.yaw, MAX_HEAD_DEG),
             ("pitch", self.pitch, MAX_HEAD_DEG),
@@ -109,8 +149,32 @@ class GridSpec:
         return self.shoulder_pitch.count * self.shoulder_roll.count
 
     @property
+    def n_loads(self) -> int:
+        """Combinations of load-axis values (1 when every load axis is at its default)."""
+        return math.prod(len(getattr(self, axis.name)) for axis in LOAD_AXES)
+
+    @property
+    def n_conditions(self) -> int:
+        """Samples per head pose: every tilt at every load combination."""
+        return self.n_tilts * self.n_loads
+
+    @property
     def n_poses(self) -> int:
-        return self.n_head * self.n_tilts
+        return self.n_head * self.n_conditions
+
+    def load_axes(self) -> tuple[LoadAxis, ...]:
+        """The load axes that are part of this grid (those not left at their default)."""
+        return tuple(axis for axis in LOAD_AXES if getattr(self, axis.name) != (axis.default,))
+
+    def loads(self) -> np.ndarray:
+        """(n_loads, len(LOAD_AXES)) every combination of load values, in condition order (first axis slowest)."""
+        combos = itertools.product(*(getattr(self, axis.name) for axis in LOAD_AXES))
+        return np.array(list(combos), dtype=np.float64).reshape(self.n_loads, len(LOAD_AXES))
+
+    def conditions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per condition (n_conditions,): its tilt index, and its load values (n_conditions, len(LOAD_AXES))."""
+        tilt = np.tile(np.arange(self.n_tilts), self.n_loads)
+        return tilt, np.repeat(self.loads(), self.n_tilts, axis=0)
 
     def head_angles_rad(self, head_index: np.ndarray | int) -> tuple[np.ndarray, np.ndarray]:
         """(yaw, pitch) radians of head poses, relative to the base."""
@@ -128,7 +192,7 @@ class GridSpec:
     def shards(self) -> list[ShardPlan]:
         k = self.shard_head_poses
         return [
-            ShardPlan(i, start, min(start + k, self.n_head), self.n_tilts)
+            ShardPlan(i, start, min(start + k, self.n_head), self.n_conditions)
             for i, start in enumerate(range(0, self.n_head, k))
         ]
 
@@ -139,7 +203,13 @@ class GridSpec:
         return plans[shard_id]
 
     def to_dict(self) -> dict[str, Any]:
+        """The grid record; a load axis at its default is left out, so older grids keep their record (and job id)."""
         out = asdict(self)
+        for axis in LOAD_AXES:
+            if getattr(self, axis.name) == (axis.default,):
+                del out[axis.name]
+            else:
+                out[axis.name] = list(getattr(self, axis.name))
         out["n_poses"] = self.n_poses
         out["n_head_poses"] = self.n_head
         out["n_tilts"] = self.n_tilts
@@ -153,11 +223,30 @@ class GridSpec:
             shard = d["shard_head_poses"]
             if not isinstance(shard, int) or isinstance(shard, bool):
                 raise GridError(f"shard_head_poses must be an integer, got {shard!r}")
-            return cls(name=str(d["name"]), shard_head_poses=shard, **axes)
+            loads = {axis.name: tuple(d[axis.name]) for axis in LOAD_AXES if axis.name in d}
+            return cls(name=str(d["name"]), shard_head_poses=shard, **axes, **loads)  # type: ignore[arg-type]
         except GridError:
             raise
         except (KeyError, TypeError, ValueError) as exc:
             raise GridError(f"invalid grid record: {exc}") from exc
+
+
+def _load_values(axis: LoadAxis, values: Any) -> tuple[float, ...]:
+    """A load axis's values as floats: non-empty, finite, strictly increasing, within the axis's bounds."""
+    if isinstance(values, str | bytes) or not hasattr(values, "__iter__"):
+        raise GridError(f"{axis.name} must be a list of numbers, got {values!r}")
+    out: list[float] = []
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise GridError(f"{axis.name} values must be finite numbers, got {v!r}")
+        out.append(float(v))
+    if not out:
+        raise GridError(f"{axis.name} needs at least one value")
+    if any(b <= a for a, b in itertools.pairwise(out)):
+        raise GridError(f"{axis.name} values must increase, got {out}")
+    if out[0] < axis.lo or out[-1] > axis.hi:
+        raise GridError(f"{axis.name} values must lie in [{axis.lo:g}, {axis.hi:g}] {axis.unit}, got {out}")
+    return tuple(out)
 
 
 def _grid(name: str, head: tuple[float, float, float], shoulders: tuple[float, float, float], shard: int) -> GridSpec:
@@ -178,14 +267,17 @@ GRIDS: dict[str, GridSpec] = {
     "wide": _grid("wide", (-50.0, 50.0, 2.0), (-35.0, 35.0, 5.0), 17),
 }
 
-_KEYS = {"yaw", "pitch", "shoulder_pitch", "shoulder_roll", "shoulders", "head", "shard"}
+_POSE_KEYS = {"yaw", "pitch", "shoulder_pitch", "shoulder_roll", "shoulders", "head", "shard"}
+_KEYS = _POSE_KEYS | {a.name for a in LOAD_AXES}
+_KEYS_HELP = ", ".join([*sorted(_POSE_KEYS), *(a.name for a in LOAD_AXES)])
 
 
 def parse_grid(text: str) -> GridSpec:
     """A named grid, a JSON file holding a grid record, or inline `head=-30:30:5,shoulders=-20:20:10,shard=20`.
 
     Inline keys: yaw, pitch (or head for both), shoulder_pitch, shoulder_roll (or shoulders for both), each
-    start:stop:step in degrees, and shard (head poses per shard). Unset axes default to the `paper` grid.
+    start:stop:step in degrees, shard (head poses per shard), and each load axis (`LOAD_AXES`, e.g.
+    gravity_g=0.6:1.4:0.2, in its own unit). Unset axes default to the `paper` grid (load axes: their default).
     """
     if text in GRIDS:
         return GRIDS[text]
@@ -218,21 +310,26 @@ def _inline_grid(text: str) -> GridSpec:
         "shoulder_roll": base.shoulder_roll,
     }
     shard = base.shard_head_poses
+    loads: dict[str, tuple[float, ...]] = {}
     for item in text.split(","):
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or key not in _KEYS:
-            raise GridError(f"bad grid item {item!r}; keys: {', '.join(sorted(_KEYS))}")
+            raise GridError(f"bad grid item {item!r}; keys: {_KEYS_HELP}")
         if key == "shard":
             try:
                 shard = int(value)
             except ValueError as exc:
                 raise GridError(f"shard must be an integer, got {value!r}") from exc
             continue
+        load = next((a for a in LOAD_AXES if a.name == key), None)
+        if load is not None:
+            loads[key] = tuple(round(float(v), 9) for v in _inline_axis(key, value).values_deg())
+            continue
         axis = _inline_axis(key, value)
         for name in {"head": ("yaw", "pitch"), "shoulders": ("shoulder_pitch", "shoulder_roll")}.get(key, (key,)):
             axes[name] = axis
-    return GridSpec(name="custom", shard_head_poses=shard, **axes)
+    return GridSpec(name="custom", shard_head_poses=shard, **axes, **loads)  # type: ignore[arg-type]
 
 
 def _inline_axis(key: str, value: str) -> Axis:

@@ -1,14 +1,17 @@
 """Training pairs (Nakada & Terzopoulos 2015, docs/architecture.md §3): (current pose i, target pose j) at one
 shoulder tilt.
 
-A pair joins two feasible poses with the same tilt (same `tilt_index`, so the same shoulder base). The network's
-output is the 72 activations that hold pose j; its input is one of three variants (`PairInputs`):
+A pair joins two feasible poses with the same condition: the same tilt (same `tilt_index`, so the same shoulder
+base) and the same load values (`neckhead.data.grid.LOAD_AXES`, e.g. the effective-gravity magnitude `gravity_g`;
+a dataset without a load axis has every sample at the axis's default). The network's output is the 72 activations
+that hold pose j; its input is one of three variants (`PairInputs`):
 
 * ``"activations"`` (archs sda, mlp): [θe, φe, a_i], the egocentric angular error of target j seen from the
   head frame of pose i, v = R_rel(i)^T · R_rel(j) · e_x, θe = atan2(v_y, v_x), φe = atan2(v_z, hypot(v_x, v_y)),
   then the current activations a_i.
-* ``"state"`` (arch state): [θe, φe, yaw_i, pitch_i, g_base], with g_base = R_tilt^T · (0, 0, -1) the unit
-  gravity direction in the base frame.
+* ``"state"`` (arch state): [θe, φe, yaw_i, pitch_i, g_base], with g_base = gravity_g · R_tilt^T · (0, 0, -1) the
+  effective gravity in the base frame, in g (a unit vector at 1 g): what the closed loop's base accelerometer senses
+  (the specific force, negated), so the network knows the load as well as its direction.
 * ``"target"`` (arch shallow, Lee & Terzopoulos 2006): R_rel(j) · e_x, the target's forward vector relative to the
   base; it carries no shoulder-tilt information, deliberately.
 
@@ -30,6 +33,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from neckhead.data.grid import LOAD_AXES
 from neckhead.data.reader import Dataset
 
 PairInputs = Literal["activations", "state", "target"]
@@ -39,7 +43,7 @@ N_MUSCLES = 72
 """Activations per pose in the built-in model (the width of a_i and of the targets)."""
 
 FIELDS = ("yaw_rad", "pitch_rad", "shoulder_pitch_rad", "shoulder_roll_rad", "tilt_index", "head_index", "activations")
-"""The dataset fields a `PoseTable` holds."""
+"""The dataset fields a `PoseTable` needs; the load-axis fields (`LOAD_AXES`) are read too when a dataset has them."""
 
 INPUT_NAMES: dict[str, list[str]] = {
     "activations": ["ego_yaw_error_rad", "ego_pitch_error_rad"],
@@ -157,6 +161,14 @@ class PoseTable:
         self.head_index = np.ascontiguousarray(arrays["head_index"], dtype=np.int64)
         self.activations = np.ascontiguousarray(arrays["activations"], dtype=np.float32)
         """(n, n_muscles) float32: the network's targets, so stored at the width it trains on."""
+        self.loads = {
+            axis.name: np.ascontiguousarray(arrays[axis.name], dtype=np.float64)
+            if axis.name in arrays
+            else np.full(n, axis.default)
+            for axis in LOAD_AXES
+        }
+        """Each load axis's value per row (the axis's default for a dataset without it)."""
+        self.gravity_g = self.loads["gravity_g"]
         if self.activations.shape[1] == 0:
             raise ValueError("pose table has no activation columns")
         for name in ("yaw_rad", "pitch_rad", "shoulder_pitch_rad", "shoulder_roll_rad", "activations"):
@@ -166,12 +178,14 @@ class PoseTable:
             raise ValueError(f"{len(muscle_names)} muscle names for {self.n_muscles} activation columns")
         self.muscle_names: list[str] | None = None if muscle_names is None else list(muscle_names)
 
-        self.order: np.ndarray = np.argsort(self.tilt_index, kind="stable")
-        """Row numbers sorted by tilt; group g holds order[group_start[g]:group_start[g] + group_size[g]]."""
-        sorted_tilts = self.tilt_index[self.order]
-        self.tilts, self.group_start, self.group_size = np.unique(sorted_tilts, return_index=True, return_counts=True)
-        self.group_of: np.ndarray = np.searchsorted(self.tilts, self.tilt_index)
-        """Each row's group number (position of its tilt in `tilts`)."""
+        self.condition = _condition_keys(self.tilt_index, self.loads)
+        """Each row's condition (tilt and load values) as one integer: pairs are drawn within one condition."""
+        self.order: np.ndarray = np.argsort(self.condition, kind="stable")
+        """Row numbers sorted by condition; group g holds order[group_start[g]:group_start[g] + group_size[g]]."""
+        sorted_keys = self.condition[self.order]
+        self.tilts, self.group_start, self.group_size = np.unique(sorted_keys, return_index=True, return_counts=True)
+        self.group_of: np.ndarray = np.searchsorted(self.tilts, self.condition)
+        """Each row's group number (position of its condition in `tilts`)."""
         first = self.order[self.group_start[self.group_of]]
         if not (
             np.array_equal(self.shoulder_pitch_rad, self.shoulder_pitch_rad[first])
@@ -184,7 +198,9 @@ class PoseTable:
     @classmethod
     def from_dataset(cls, dataset: Dataset, split: str | None) -> PoseTable:
         """The feasible poses of a split ("train", "val", "test", or None for all); infeasible ones are left out."""
-        arrays = dataset.load(FIELDS, split=split, statuses=("feasible",))
+        present = {name for name, *_ in dataset.manifest["record"]["fields"]}
+        fields = FIELDS + tuple(axis.name for axis in LOAD_AXES if axis.name in present)
+        arrays = dataset.load(fields, split=split, statuses=("feasible",))
         if not arrays:
             raise ValueError(f"dataset has no shards to read poses from (split {split!r})")
         return cls(arrays, muscle_names=dataset.muscle_names)
@@ -199,6 +215,16 @@ class PoseTable:
     @property
     def n_tilts(self) -> int:
         return len(self.tilts)
+
+
+def _condition_keys(tilt_index: np.ndarray, loads: dict[str, np.ndarray]) -> np.ndarray:
+    """One integer per row for (tilt, load values): the tilt index alone when no load axis varies (today's groups)."""
+    key = tilt_index.astype(np.int64)
+    for values in loads.values():
+        levels, rank = np.unique(values, return_inverse=True)
+        if len(levels) > 1:
+            key = key * len(levels) + rank.astype(np.int64)
+    return key
 
 
 class PairSampler:
@@ -266,8 +292,8 @@ class PairSampler:
         i, j = i.astype(np.int64), j.astype(np.int64)
         if len(i) and (min(i.min(), j.min()) < 0 or max(i.max(), j.max()) >= len(t)):
             raise ValueError(f"pair indices must lie in [0, {len(t)})")
-        if not np.array_equal(t.tilt_index[i], t.tilt_index[j]):
-            raise ValueError("a pair's two poses must share their shoulder tilt (tilt_index)")
+        if not np.array_equal(t.condition[i], t.condition[j]):
+            raise ValueError("a pair's two poses must share their shoulder tilt (tilt_index) and load values")
         y = np.take(t.activations, j, axis=0)
         x = np.empty((len(i), self.n_inputs), dtype=np.float32)
         inputs = self.spec.inputs
@@ -280,7 +306,7 @@ class PairSampler:
             x[:, 2:] = np.take(t.activations, i, axis=0)
         else:
             x[:, 2], x[:, 3] = yaw_i, pitch_i
-            x[:, 4:] = gravity_in_base(t.shoulder_pitch_rad[i], t.shoulder_roll_rad[i])
+            x[:, 4:] = gravity_in_base(t.shoulder_pitch_rad[i], t.shoulder_roll_rad[i]) * t.gravity_g[i, None]
         return x, y
 
     def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

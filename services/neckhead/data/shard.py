@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -23,8 +24,9 @@ STATUS_UNREACHABLE = 2
 STATUS_NAMES = {STATUS_FEASIBLE: "feasible", STATUS_INFEASIBLE: "infeasible", STATUS_UNREACHABLE: "unreachable"}
 
 
-def record_dtype(n_muscles: int, nq: int) -> np.dtype[Any]:
-    """One sample: grid indices, angles (radians), status, residual, activations, muscle lengths, qpos."""
+def record_dtype(n_muscles: int, nq: int, load_fields: Sequence[str] = ()) -> np.dtype[Any]:
+    """One sample: grid indices, angles (radians), status, residual, activations, muscle lengths, qpos; then one
+    float64 per load axis of the grid (`neckhead.data.grid.LOAD_AXES`, e.g. gravity_g), none for a grid without."""
     return np.dtype(
         [
             ("sample", "<i8"),
@@ -41,6 +43,7 @@ def record_dtype(n_muscles: int, nq: int) -> np.dtype[Any]:
             ("activations", "<f8", (n_muscles,)),
             ("muscle_lengths_m", "<f8", (n_muscles,)),
             ("qpos", "<f8", (nq,)),
+            *((name, "<f8") for name in load_fields),
         ]
     )
 

@@ -24,7 +24,7 @@ from neckhead.biomech.statics import StaticOptimizer, StaticsSettings
 from neckhead.data import manifest as mf
 from neckhead.data import shard as shard_format
 from neckhead.data import split
-from neckhead.data.grid import GridSpec, ShardPlan
+from neckhead.data.grid import LOAD_AXES, GridSpec, ShardPlan
 from neckhead.data.storage import Storage, StorageError
 from neckhead.errors import NeckheadError
 
@@ -104,8 +104,13 @@ class JobSpec:
         return cls(GridSpec.from_dict(manifest["grid"]), ref, StaticsSettings(**manifest["solver"]))
 
 
+def load_fields(grid: GridSpec) -> tuple[str, ...]:
+    """The record fields of the grid's load axes (none for a grid without: its shards keep today's layout)."""
+    return tuple(axis.name for axis in grid.load_axes())
+
+
 def plan_manifest(spec: JobSpec, model: NeckModel) -> dict[str, Any]:
-    dtype = shard_format.record_dtype(model.n_muscles, model.mj.nq)
+    dtype = shard_format.record_dtype(model.n_muscles, model.mj.nq, load_fields(spec.grid))
     return {
         "format": mf.FORMAT,
         "job_id": spec.job_id,
@@ -157,27 +162,34 @@ def prepare_output(storage: Storage, spec: JobSpec, model: NeckModel) -> tuple[d
 
 def record_bytes(manifest: dict[str, Any]) -> int:
     model = manifest["model"]
-    return int(shard_format.record_dtype(model["n_muscles"], model["nq"]).itemsize)
+    grid = GridSpec.from_dict(manifest["grid"])
+    return int(shard_format.record_dtype(model["n_muscles"], model["nq"], load_fields(grid)).itemsize)
 
 
 def compute_shard(opt: StaticOptimizer, grid: GridSpec, plan: ShardPlan) -> np.ndarray:
-    """Every sample of the shard: IK + statics of each head pose at each tilt, in sample order."""
+    """Every sample of the shard: IK + statics of each head pose at each condition (tilt x loads), in sample order."""
     model = opt.model
-    records = np.zeros(plan.poses, dtype=shard_format.record_dtype(model.n_muscles, model.mj.nq))
+    fields = load_fields(grid)
+    records = np.zeros(plan.poses, dtype=shard_format.record_dtype(model.n_muscles, model.mj.nq, fields))
     tilts = grid.tilts_rad()
-    k = len(tilts)
+    tilt_of, loads = grid.conditions()
+    gravity_g = None if "gravity_g" not in fields else np.asarray(grid.gravity_g)
+    k = grid.n_conditions
     for offset, head in enumerate(range(plan.head_start, plan.head_stop)):
         rows = records[offset * k : (offset + 1) * k]
         yaw, pitch = (float(v) for v in grid.head_angles_rad(head))
         rows["sample"] = head * k + np.arange(k)
         rows["head_index"] = head
-        rows["tilt_index"] = np.arange(k)
+        rows["tilt_index"] = tilt_of
         rows["yaw_rad"] = yaw
         rows["pitch_rad"] = pitch
-        rows["shoulder_pitch_rad"] = tilts[:, 0]
-        rows["shoulder_roll_rad"] = tilts[:, 1]
+        rows["shoulder_pitch_rad"] = tilts[tilt_of, 0]
+        rows["shoulder_roll_rad"] = tilts[tilt_of, 1]
+        for column, axis in enumerate(LOAD_AXES):
+            if axis.name in fields:
+                rows[axis.name] = loads[:, column]
         try:
-            sweep = opt.solve_tilt_sweep(yaw, pitch, tilts)
+            sweep = opt.solve_tilt_sweep(yaw, pitch, tilts, gravity_g)
         except PoseRangeError:
             rows["status"] = shard_format.STATUS_UNREACHABLE
             for name in (

@@ -11,6 +11,11 @@ A scenario file (docs/architecture.md §4) is JSON::
 An optional ``"tone": {"keys": [[t_s, tone], ...]}`` sets the muscle tone τ ∈ [0, 1] along the run (co-contraction
 in the static optimum, `neckhead.biomech.tone`); without it the tone is 0 throughout.
 
+An optional ``"base": {"keys": [[t_s, x_m, y_m, z_m], ...]}`` translates the shoulder base (the wagon: bumps,
+braking, sway) in the world, each coordinate within ±MAX_BASE_TRAVEL_M; without it the base stays at the origin.
+The doll's keys stay in the world frame, so a doll carried on the wagon moves with it; the rules below judge the
+doll relative to the translated base (its eyes carried along).
+
 Every path is interpolated linearly and held before the first and after the last key. Parsing is strict
 (unknown keys, wrong types, non-finite numbers, duplicate keys are refused) and every error names the file and
 the JSON path of the field. Beyond the format, a scenario must be physically sensible for the neck: the doll
@@ -47,12 +52,14 @@ rules need no compiled model; the model's own value (`NeckModel.eye_midpoint_neu
 0.2 mm (a test keeps it so), and the library was generated with these numbers."""
 EYE_MIDPOINT_NEUTRAL_M.setflags(write=False)
 
-TAGS: Final = ("level", "fixed_tilt", "varying_shoulders", "gaze_steps", "face")
+TAGS: Final = ("level", "fixed_tilt", "varying_shoulders", "gaze_steps", "face", "pursuit", "wagon")
 NAME_PATTERN: Final = re.compile(r"[a-z0-9][a-z0-9_-]{0,63}")
 MAX_DURATION_S: Final = 3600.0
 DT_RANGE_S: Final = (0.0002, 0.005)
 MIN_EYE_DISTANCE_M: Final = 0.25
 """Closer than this to the eye midpoint the doll would be inside the head."""
+MAX_BASE_TRAVEL_M: Final = 50.0
+"""Largest base translation along any world axis (a wagon ride, not a journey)."""
 MAX_SHOULDER_DEG: Final = 35.0
 """Up to the `wide` grid's ±35° (issue 15 §3); the `paper` grid and the ±25° library stay inside ±25°."""
 RELATIVE_RANGE_DEG: Final = 50.0
@@ -64,7 +71,18 @@ STEP_RAMP_MAX_S: Final = 0.05
 """A gaze step is a ramp whose consecutive keys are at most this far apart (see `Scenario.gaze_steps_s`)."""
 _TIME_EPS_S: Final = 1e-9
 
-_TOP_KEYS: Final = ("name", "duration_s", "dt_s", "description", "tags", "expect", "target", "shoulders", "tone")
+_TOP_KEYS: Final = (
+    "name",
+    "duration_s",
+    "dt_s",
+    "description",
+    "tags",
+    "expect",
+    "target",
+    "shoulders",
+    "tone",
+    "base",
+)
 _TOP_REQUIRED: Final = ("name", "duration_s", "target", "shoulders")
 
 
@@ -93,10 +111,16 @@ def interp_columns(t_s: np.ndarray, keys: np.ndarray) -> np.ndarray:
 
 
 def sample_times(
-    duration_s: float, target_keys: np.ndarray, shoulder_keys: np.ndarray, rate_hz: float = CHECK_RATE_HZ
+    duration_s: float,
+    target_keys: np.ndarray,
+    shoulder_keys: np.ndarray,
+    rate_hz: float = CHECK_RATE_HZ,
+    base_keys: np.ndarray | None = None,
 ) -> np.ndarray:
     grid = np.arange(0.0, duration_s + _TIME_EPS_S, 1.0 / rate_hz)
     keys = np.concatenate([target_keys[:, 0], shoulder_keys[:, 0]])
+    if base_keys is not None:
+        keys = np.concatenate([keys, base_keys[:, 0]])
     return np.union1d(np.minimum(grid, duration_s), keys[keys <= duration_s])
 
 
@@ -106,16 +130,21 @@ def relative_angles(
     t: np.ndarray,
     eyes: Literal["neutral", "carried"] = "neutral",
     eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M,
+    base_keys: np.ndarray | None = None,
 ) -> np.ndarray:
     """(n, 2) yaw, pitch (deg) of the doll relative to the base at times t, seen from the neutral eye midpoint
-    `eye_m` (a model's own: `NeckModel.eye_midpoint_neutral_m`) or from it carried by the tilted base."""
+    `eye_m` (a model's own: `NeckModel.eye_midpoint_neutral_m`) or from it carried by the tilted base; with
+    `base_keys`, from the eyes carried by the base's translation too."""
     sh = np.radians(interp_columns(t, shoulder_keys))
     eye = np.broadcast_to(np.asarray(eye_m, dtype=np.float64), (len(t), 3))
     if eyes == "carried":
         eye = base_to_world(eye, sh[:, 0], sh[:, 1])
     elif eyes != "neutral":
         raise ValueError(f"eyes must be 'neutral' or 'carried', got {eyes!r}")
-    yaw, pitch = directions_angles(world_to_base(interp_columns(t, target_keys) - eye, sh[:, 0], sh[:, 1]))
+    target = interp_columns(t, target_keys)
+    if base_keys is not None:
+        target = target - interp_columns(t, base_keys)
+    yaw, pitch = directions_angles(world_to_base(target - eye, sh[:, 0], sh[:, 1]))
     return np.column_stack([np.degrees(yaw), np.degrees(pitch)])
 
 
@@ -162,6 +191,8 @@ class Scenario:
     """(t0_s, t1_s, expression): the dominant face expression expected in that window."""
     tone_keys: np.ndarray | None = None
     """(k, 2) float64: t_s, tone in [0, 1] (muscle tone, `neckhead.biomech.tone`); None: tone 0 throughout."""
+    base_keys: np.ndarray | None = None
+    """(b, 4) float64: t_s, x_m, y_m, z_m, the base's translation (the wagon); None: at the origin throughout."""
 
     def __post_init__(self) -> None:
         target = np.array(self.target_keys, dtype=np.float64)
@@ -174,6 +205,10 @@ class Scenario:
             tone = np.array(self.tone_keys, dtype=np.float64)
             tone.setflags(write=False)
             object.__setattr__(self, "tone_keys", tone)
+        if self.base_keys is not None:
+            wagon = np.array(self.base_keys, dtype=np.float64)
+            wagon.setflags(write=False)
+            object.__setattr__(self, "base_keys", wagon)
         object.__setattr__(self, "duration_s", float(self.duration_s))
         if self.dt_s is not None:
             object.__setattr__(self, "dt_s", float(self.dt_s))
@@ -195,6 +230,7 @@ class Scenario:
             and np.array_equal(self.target_keys, other.target_keys)
             and np.array_equal(self.shoulder_keys, other.shoulder_keys)
             and _same_optional(self.tone_keys, other.tone_keys)
+            and _same_optional(self.base_keys, other.base_keys)
         )
 
     def __hash__(self) -> int:
@@ -209,6 +245,7 @@ class Scenario:
                 self.target_keys.tobytes(),
                 self.shoulder_keys.tobytes(),
                 None if self.tone_keys is None else self.tone_keys.tobytes(),
+                None if self.base_keys is None else self.base_keys.tobytes(),
             )
         )
 
@@ -246,9 +283,16 @@ class Scenario:
             return np.zeros(len(t))
         return np.asarray(np.interp(t, self.tone_keys[:, 0], self.tone_keys[:, 1]))
 
+    def base_path_m(self, t_s: np.ndarray) -> np.ndarray:
+        """(n, 3) the base's translation (the wagon) at the times t_s (n,); zeros without base keys."""
+        t = np.asarray(t_s, dtype=np.float64)
+        if self.base_keys is None:
+            return np.zeros((len(t), 3))
+        return interp_columns(t, self.base_keys)
+
     def sample_times_s(self, rate_hz: float = CHECK_RATE_HZ) -> np.ndarray:
         """Times 0, 1/rate, ... up to duration_s, plus every key time (where a linear path turns)."""
-        return sample_times(self.duration_s, self.target_keys, self.shoulder_keys, rate_hz)
+        return sample_times(self.duration_s, self.target_keys, self.shoulder_keys, rate_hz, self.base_keys)
 
     def relative_angles_deg(
         self,
@@ -261,7 +305,9 @@ class Scenario:
         "neutral": from eye_m, the neutral eye midpoint (EYE_MIDPOINT_NEUTRAL_M: the validation rule); "carried":
         from it carried by the tilted base (where the eyes are when the neck is straight on a tilted base).
         """
-        return relative_angles(self.target_keys, self.shoulder_keys, np.asarray(t_s, dtype=np.float64), eyes, eye_m)
+        return relative_angles(
+            self.target_keys, self.shoulder_keys, np.asarray(t_s, dtype=np.float64), eyes, eye_m, self.base_keys
+        )
 
     def gaze_steps_s(
         self, eye_m: np.ndarray = EYE_MIDPOINT_NEUTRAL_M, threshold_deg: float = 20.0
@@ -290,15 +336,17 @@ class Scenario:
         out["shoulders"] = {"keys": self.shoulder_keys.tolist()}
         if self.tone_keys is not None:
             out["tone"] = {"keys": self.tone_keys.tolist()}
+        if self.base_keys is not None:
+            out["base"] = {"keys": self.base_keys.tolist()}
         return out
 
 
 def dumps_scenario(scenario: Scenario) -> str:
     """The scenario as JSON text, one key per line (how the library files are written)."""
     d = scenario.to_dict()
-    head = {k: v for k, v in d.items() if k not in ("target", "shoulders", "tone")}
+    head = {k: v for k, v in d.items() if k not in ("target", "shoulders", "tone", "base")}
     lines = ["{"] + [f"  {json.dumps(k)}: {json.dumps(v, ensure_ascii=False)}," for k, v in head.items()]
-    sections = [k for k in ("target", "shoulders", "tone") if k in d]
+    sections = [k for k in ("target", "shoulders", "tone", "base") if k in d]
     for section in sections:
         rows = [json.dumps(row) for row in d[section]["keys"]]
         lines.append(f'  "{section}": {{"keys": [')
@@ -334,6 +382,7 @@ def _validate(s: Scenario) -> None:
             f"shoulder {('pitch', 'roll')[col - 1]} {s.shoulder_keys[i, col]:g}° is beyond ±{MAX_SHOULDER_DEG:g}°",
         )
     _validate_tone(s.tone_keys, s.duration_s)
+    _validate_base(s)
     _validate_head_clearance(s.target_keys)
     _validate_expect(s)
     _validate_relative_range(s)
@@ -367,6 +416,32 @@ def _validate_tone(keys: np.ndarray | None, duration_s: float) -> None:
     if bad.size:
         i = int(bad[0])
         raise _fail(f"tone.keys[{i}][1]", f"tone must be in [0, 1], got {keys[i, 1]:g}")
+
+
+def _validate_base(s: Scenario) -> None:
+    """base.keys: rows [t_s, x_m, y_m, z_m] within ±MAX_BASE_TRAVEL_M, and the doll clear of the head carried by the
+    wagon at every CHECK_RATE_HZ sample (the key check below judges the doll against the eyes at the origin)."""
+    keys = s.base_keys
+    if keys is None:
+        return
+    _validate_keys(keys, "base.keys", 4, s.duration_s)
+    far = np.argwhere(np.abs(keys[:, 1:]) > MAX_BASE_TRAVEL_M)
+    if far.size:
+        i, col = int(far[0][0]), int(far[0][1]) + 1
+        raise _fail(
+            f"base.keys[{i}][{col}]",
+            f"base {'xyz'[col - 1]} {keys[i, col]:g} m is beyond ±{MAX_BASE_TRAVEL_M:g} m",
+        )
+    t = s.sample_times_s()
+    dist = np.linalg.norm(s.target_path_m(t) - s.base_path_m(t) - EYE_MIDPOINT_NEUTRAL_M, axis=1)
+    close = np.flatnonzero(dist < MIN_EYE_DISTANCE_M)
+    if close.size:
+        i = int(close[0])
+        raise _fail(
+            "base.keys",
+            f"at t={t[i]:.2f} s the target is {dist[i]:.3f} m from the eye midpoint carried by the base, inside "
+            f"the head (targets must stay >= {MIN_EYE_DISTANCE_M:g} m away)",
+        )
 
 
 def _same_optional(a: np.ndarray | None, b: np.ndarray | None) -> bool:
@@ -582,6 +657,7 @@ def parse_scenario(obj: Any, source: str = "<scenario>") -> Scenario:
         target = _keys(top["target"], "target", 4, "t_s, x_m, y_m, z_m")
         shoulders = _keys(top["shoulders"], "shoulders", 3, "t_s, pitch_deg, roll_deg")
         tone = _keys(top["tone"], "tone", 2, "t_s, tone") if "tone" in top else None
+        wagon = _keys(top["base"], "base", 4, "t_s, x_m, y_m, z_m") if "base" in top else None
         return Scenario(
             name=name,
             duration_s=duration_s,
@@ -592,6 +668,7 @@ def parse_scenario(obj: Any, source: str = "<scenario>") -> Scenario:
             tags=tags,
             expect_expressions=tuple(expect),
             tone_keys=tone,
+            base_keys=wagon,
         )
     except ScenarioError as exc:
         raise exc.with_source(source) from None
@@ -666,9 +743,10 @@ def scale_scenario(scenario: Scenario, factor: float, eye_m: np.ndarray = EYE_MI
     eye = np.asarray(eye_m, dtype=np.float64).reshape(3)
     if factor == 1.0 and np.array_equal(eye, EYE_MIDPOINT_NEUTRAL_M):
         return scenario
-    rel = scenario.target_keys[:, 1:] - EYE_MIDPOINT_NEUTRAL_M
+    wagon = scenario.base_path_m(scenario.target_keys[:, 0])  # a doll carried on the wagon is scaled about its eyes
+    rel = scenario.target_keys[:, 1:] - wagon - EYE_MIDPOINT_NEUTRAL_M
     yaw, pitch = directions_angles(rel)
-    target = eye + directions(factor * yaw, factor * pitch) * np.linalg.norm(rel, axis=1, keepdims=True)
+    target = wagon + eye + directions(factor * yaw, factor * pitch) * np.linalg.norm(rel, axis=1, keepdims=True)
     shoulders = np.column_stack([scenario.shoulder_keys[:, :1], factor * scenario.shoulder_keys[:, 1:]])
     note = f" Scaled by {factor:g} about the model's eye midpoint ({', '.join(f'{v:.3f}' for v in eye)} m)."
     return replace(

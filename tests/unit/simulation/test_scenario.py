@@ -43,6 +43,9 @@ EXPECTED_TAGS = {
     "varying_shoulders_35": ("varying_shoulders",),
     "gaze_steps_40": ("gaze_steps",),
     "gaze_steps_40_tilted": ("gaze_steps",),
+    "pursuit_10": ("pursuit",),
+    "pursuit_20": ("pursuit",),
+    "pursuit_40": ("pursuit",),
     "doll_face": ("face",),
 }
 FIXED_TILTS_DEG = {
@@ -91,7 +94,8 @@ def test_library_holds_at_least_the_listed_scenarios() -> None:
 @pytest.mark.parametrize("name", scenario_names())
 def test_library_scenario_file_parses_and_round_trips(name: str) -> None:
     path = LIBRARY_DIR / f"{name}.json"
-    assert path.stat().st_size < 100_000
+    # a wagon's base path needs a key every 10 ms (a linear path accelerates only at its keys)
+    assert path.stat().st_size < (300_000 if "wagon" in load_scenario(name).tags else 100_000)
     from_file = loads_scenario(path.read_text(), path.name)
     assert from_file == load_scenario(name) == load_scenario(path)
     assert from_file.name == name
