@@ -19,7 +19,6 @@ from e2e_support import (
     OUT,
     ROOT,
     SHALLOW,
-    SMALL,
     VIEWPORT,
     WEB_DIST,
     Inference,
@@ -36,30 +35,11 @@ from e2e_support import (
 
 @pytest.fixture(scope="session")
 def e2e_registry(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """sda-tiny and shallow-tiny, trained on the tiny dataset (1,089 poses) and registered."""
-    from neckhead.biomech.model import builtin_model
-    from neckhead.biomech.statics import StaticsSettings
-    from neckhead.data.grid import GRIDS
-    from neckhead.data.storage import Storage
-    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
-    from neckhead.modelcard.registry import Registry
-    from neckhead.trainer.config import preset_config
-    from neckhead.trainer.run import train_run
+    """sda-tiny and shallow-tiny, trained on the tiny dataset (1,089 poses) and registered (the benches' helper)."""
+    from neckhead.bench.tiny_model import tiny_registry
 
-    base = tmp_path_factory.mktemp("e2e-models")
-    data = base / "data"
-    model = builtin_model()
-    storage = Storage(str(data))
-    manifest, _ = prepare_output(
-        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
-    )
-    serial_run(storage, manifest, model)
-    registry = Registry(base / "registry")
-    for arch, name in (("sda", DEEP), ("shallow", SHALLOW)):
-        cfg = preset_config(arch, "fast", **SMALL)  # type: ignore[arg-type]
-        run = train_run(str(data), base / "runs" / arch, cfg, progress=False, verify_data=False)
-        registry.register(run.run_dir, name)
-    return base / "registry"
+    models = tiny_registry(tmp_path_factory.mktemp("e2e-models"), {DEEP: "sda", SHALLOW: "shallow"})
+    return Path(models.registry)
 
 
 @pytest.fixture(scope="session")

@@ -11,14 +11,15 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "datagen"))
 
 from farm_helpers import RedisServer
-from stack_helpers import tiny_registry
 
+from neckhead.bench.tiny_model import tiny_registry
 from neckhead.stack.supervisor import free_port
 
 
 @pytest.fixture(scope="module")
 def registry(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tiny_registry(tmp_path_factory.mktemp("stack-models"))
+    """sda-tiny, trained on the tiny grid and registered (the benches' helper)."""
+    return Path(tiny_registry(tmp_path_factory.mktemp("stack-models")).registry)
 
 
 @pytest.fixture

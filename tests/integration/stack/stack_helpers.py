@@ -1,5 +1,5 @@
-"""Helpers of the stack tests: a tiny trained model in a registry, the process tree from /proc, `neckhead up` as a
-subprocess that is read line by line."""
+"""Helpers of the stack tests: the process tree from /proc, `neckhead up` as a subprocess that is read line by line
+(the tiny trained model comes from neckhead.bench.tiny_model, through conftest.py's `registry` fixture)."""
 
 from __future__ import annotations
 
@@ -13,41 +13,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[3]
-TINY = {
-    "hidden": (48, 48),
-    "pairs_per_epoch": 8192,
-    "batch_size": 256,
-    "pretrain_epochs_per_layer": 1,
-    "finetune_max_epochs": 4,
-    "finetune_lr": 1e-2,
-    "val_pairs": 2000,
-    "test_pairs": 2000,
-    "threads": 1,
-}
-
-
-def tiny_registry(base: Path, name: str = "sda-tiny") -> Path:
-    """The tiny grid solved serially and a small SdA trained on it (as tests/e2e/conftest.py), registered."""
-    from neckhead.biomech.model import builtin_model
-    from neckhead.biomech.statics import StaticsSettings
-    from neckhead.data.grid import GRIDS
-    from neckhead.data.storage import Storage
-    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
-    from neckhead.modelcard.registry import Registry
-    from neckhead.trainer.config import preset_config
-    from neckhead.trainer.run import train_run
-
-    data = base / "data"
-    model = builtin_model()
-    storage = Storage(str(data))
-    manifest, _ = prepare_output(
-        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
-    )
-    serial_run(storage, manifest, model)
-    cfg = preset_config("sda", "fast", **TINY)
-    run = train_run(str(data), base / "runs" / "sda", cfg, progress=False, verify_data=False)
-    Registry(base / "registry").register(run.run_dir, name)
-    return base / "registry"
 
 
 def descendants(pid: int) -> set[int]:

@@ -32,19 +32,10 @@ class ModelSet:
 
 
 def make_tiny_data(root: Path) -> Path:
-    from neckhead.biomech.model import builtin_model
-    from neckhead.biomech.statics import StaticsSettings
-    from neckhead.data.grid import GRIDS
-    from neckhead.data.storage import Storage
-    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
+    """The tiny grid solved serially (the benches' helper, neckhead.bench.tiny_model)."""
+    from neckhead.bench.tiny_model import tiny_dataset
 
-    model = builtin_model()
-    storage = Storage(str(root))
-    manifest, _ = prepare_output(
-        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
-    )
-    serial_run(storage, manifest, model)
-    return root
+    return tiny_dataset(root)
 
 
 def _train(data: Path, out: Path, arch: str, seed: int) -> Path:
