@@ -257,17 +257,23 @@ class StaticOptimizer:
         return self.problem(qpos, pitch, roll, scale)
 
     def solve_tilt_sweep(
-        self, yaw_rad: float, pitch_rad: float, tilts_rad: np.ndarray, gravity_g: np.ndarray | None = None
+        self,
+        yaw_rad: float,
+        pitch_rad: float,
+        tilts_rad: np.ndarray,
+        gravity_g: np.ndarray | None = None,
+        tone: float = 0.0,
     ) -> TiltSweep:
         """One head pose (relative to the base) at each (shoulder pitch, roll) row of `tilts_rad` (k, 2).
 
         With `gravity_g` (m,), every tilt at every effective-gravity magnitude (in g): k·m rows, magnitude-major
         (row = g_index·k + tilt_index); the load is linear in the gravity vector, so a magnitude costs one QP per
         tilt and nothing else. None is exactly the one magnitude 1 g (today's sweep, bit-identical).
+        `tone` τ: every row at that muscle tone (`neckhead.biomech.tone`; 0 is today's sweep, bit-identical).
         Deterministic: every call starts from a cold QP workspace, so the result depends only on the arguments.
         Raises PoseRangeError when the IK cannot reach the head pose.
         """
-        return _tilt_sweep(self, yaw_rad, pitch_rad, tilts_rad, gravity_g)
+        return _tilt_sweep(self, yaw_rad, pitch_rad, tilts_rad, gravity_g, tone)
 
 
 def gravity_load(gravity_base: np.ndarray) -> tuple[float, float, float]:
@@ -306,7 +312,12 @@ def snake_order(tilts_rad: np.ndarray) -> np.ndarray:
 
 
 def _tilt_sweep(
-    opt: StaticOptimizer, yaw_rad: float, pitch_rad: float, tilts_rad: np.ndarray, gravity_g: np.ndarray | None
+    opt: StaticOptimizer,
+    yaw_rad: float,
+    pitch_rad: float,
+    tilts_rad: np.ndarray,
+    gravity_g: np.ndarray | None,
+    tone: float = 0.0,
 ) -> TiltSweep:
     model, m, d = opt.model, opt.model.mj, opt.data
     tilts_rad = np.asarray(tilts_rad, dtype=np.float64).reshape(-1, 2)
@@ -346,7 +357,7 @@ def _tilt_sweep(
         order = np.concatenate(
             [g * len(tilts_rad) + (order if g % 2 == 0 else order[::-1]) for g in range(len(magnitudes))]
         )
-    _solve_tilts(opt, level, E, rhs, order, out)
+    _solve_tilts(opt, level, E, rhs, order, out, tone_linear_term(tone, E.shape[1]))
     out.feasible[:] = out.residual_nm <= opt.settings.feasibility_tol_nm
     return out
 
@@ -370,7 +381,13 @@ def _unit_gravity_forces(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
 
 
 def _solve_tilts(
-    opt: StaticOptimizer, level: StaticProblem, E: np.ndarray, rhs: np.ndarray, order: np.ndarray, out: TiltSweep
+    opt: StaticOptimizer,
+    level: StaticProblem,
+    E: np.ndarray,
+    rhs: np.ndarray,
+    order: np.ndarray,
+    out: TiltSweep,
+    f: np.ndarray,
 ) -> None:
     """Solve the QP of each tilt (row of `rhs`) in `order` into `out`, warm-starting each from the last.
 
@@ -391,7 +408,7 @@ def _solve_tilts(
             settings = qp.settings
             settings["primal_tol"] = 1e-9
             qp.settings = settings
-            qp.setup(opt._hessian, np.zeros(n), E, upper, lower, sense)
+            qp.setup(opt._hessian, f, E, upper, lower, sense)
         else:
             qp.update(bupper=upper, blower=lower)
         x, _fval, exitflag, _info = qp.solve()
@@ -401,7 +418,7 @@ def _solve_tilts(
         residual = float(np.abs(E @ act - r).max()) if n_eq else 0.0
         if exitflag != 1 or not residual <= tol:
             act = opt._solve_penalized(
-                StaticProblem(E=E, r=r, muscle_lengths=level.muscle_lengths, gain=level.gain, bias=level.bias)
+                StaticProblem(E=E, r=r, muscle_lengths=level.muscle_lengths, gain=level.gain, bias=level.bias), f
             )
             residual = float(np.abs(E @ act - r).max())
             qp = None  # the next tilt starts from a fresh workspace

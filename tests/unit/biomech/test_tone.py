@@ -113,3 +113,23 @@ def test_a_tone_outside_zero_to_one_is_refused(neck72: NeckModel, bad: object) -
         check_tone(bad)  # type: ignore[arg-type]
     with pytest.raises(ToneError):
         StaticOptimizer(neck72).solve_pose(0.0, 0.0, tone=bad)  # type: ignore[arg-type]
+
+
+SWEEP_TILTS_RAD = np.radians([[0.0, 0.0], [10.0, -15.0], [-20.0, 20.0], [25.0, 5.0]])
+
+
+def test_the_tilt_sweep_at_tone_zero_is_todays_sweep_bit_for_bit(neck72: NeckModel) -> None:
+    today = StaticOptimizer(neck72).solve_tilt_sweep(0.3, -0.2, SWEEP_TILTS_RAD)
+    toned = StaticOptimizer(neck72).solve_tilt_sweep(0.3, -0.2, SWEEP_TILTS_RAD, tone=0.0)
+    assert np.array_equal(today.activations, toned.activations)
+    assert np.array_equal(today.residual_nm, toned.residual_nm)
+
+
+@pytest.mark.parametrize("tone", [0.5, 1.0])
+def test_the_toned_tilt_sweep_agrees_with_solving_each_pose_alone(neck72: NeckModel, tone: float) -> None:
+    sweep = StaticOptimizer(neck72).solve_tilt_sweep(0.3, -0.2, SWEEP_TILTS_RAD, tone=tone)
+    opt = StaticOptimizer(neck72)
+    for row, (pitch, roll) in zip(sweep.activations, SWEEP_TILTS_RAD, strict=True):
+        alone = opt.solve_pose(0.3, -0.2, float(pitch), float(roll), tone=tone)
+        assert np.max(np.abs(row - alone.activations)) < 1e-8
+    assert np.all(sweep.feasible) and np.max(sweep.residual_nm) <= SOLVER_TOL_NM
