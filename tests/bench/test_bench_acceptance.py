@@ -9,12 +9,13 @@ from typing import Any
 import pytest
 
 from neckhead.bench.datagen import acceptance as datagen_acceptance
+from neckhead.bench.eyes import acceptance as eyes_acceptance
 from neckhead.bench.report import FAIL, NOT_MEASURED, PASS, check, fmt, spread, verdict
 from neckhead.bench.sim import acceptance as sim_acceptance
 from neckhead.bench.sim import controller_specs
 from neckhead.bench.tone import acceptance as tone_acceptance
 from neckhead.bench.train import acceptance as train_acceptance
-from neckhead.simulation.scenario import Scenario, library_scenarios
+from neckhead.simulation.scenario import Scenario, library_scenarios, load_scenario
 
 SIM_CHECKS = (
     "deep_never_collapses",
@@ -149,6 +150,26 @@ def test_sim_acceptance_fails_when_sda_exceeds_the_absolute_limit() -> None:
         for r in _good_run()
     ]
     assert sim_acceptance(rows, SCENARIOS)["deep_head_rms_vs_oracle"]["status"] == FAIL  # 2.6 > 2.0 on a fixed tilt
+
+
+def _wide_run(sda_rms: float) -> tuple[list[dict[str, Any]], list[Scenario]]:
+    """A ±35° fixed tilt (the wide grid's scenarios) where the oracle holds 2.5° RMS."""
+    wide = replace(load_scenario("tilt_forward_35"), name="tilted_35")
+    rows = [
+        _row("oracle", "tilted_35", head_rms_deg=2.5),
+        _row("sda_aggregated", "tilted_35", head_rms_deg=sda_rms),
+        _row("shallow_level_setpoint", "tilted_35", head_rms_deg=30.0),
+    ]
+    return rows, [wide]
+
+
+def test_sim_acceptance_holds_wide_shoulder_scenarios_to_1_2x_the_oracle_without_the_absolute_limit() -> None:
+    rows, scenarios = _wide_run(2.9)  # 1.16x the oracle, above the 2° limit of the ±25° tilts
+    result = sim_acceptance(rows, scenarios)["deep_head_rms_vs_oracle"]
+    assert result["status"] == PASS
+    assert result["rows"][0]["ratio_limit"] == 1.2 and result["rows"][0]["limit_deg"] is None
+    rows, scenarios = _wide_run(3.1)  # 1.24x: within the 1.5x of the ±25° scenarios, not within 1.2x
+    assert sim_acceptance(rows, scenarios)["deep_head_rms_vs_oracle"]["status"] == FAIL
 
 
 def test_sim_acceptance_fails_when_the_deep_controller_collapses() -> None:
@@ -300,3 +321,87 @@ def test_tone_acceptance_without_the_tone_one_push_or_any_row_measures_nothing()
     empty = tone_acceptance([])
     assert {c["status"] for k, c in empty.items() if k != "verdict"} == {NOT_MEASURED}
     assert empty["verdict"] == NOT_MEASURED
+
+
+# ---- bench eyes -----------------------------------------------------------------------------------------------
+EYES_CHECKS = (
+    "main_sequence_within_10_percent",
+    "pursuit_gain_and_lag_match_the_settings",
+    "loop_pursuit_gain_near_the_setting",
+    "pursuit_gaze_rms",
+    "pursuit_saturates_at_40_with_catch_up_saccades",
+    "gaze_on_target_within_0_5_s_of_a_40_deg_step",
+    "coordinated_head_share_grows_with_amplitude",
+)
+
+
+def _eyes_run(rms_40: float = 2.0, step_s: float = 0.45, peak_error: float = 0.01) -> dict[str, Any]:
+    def loop(name: str, gain: float, saccades: int, rms: float, mode: str = "align") -> dict[str, Any]:
+        row: dict[str, Any] = {
+            "scenario": name,
+            "head_eye": mode,
+            "gaze_error_deg": {"rms": rms, "p95": 2 * rms, "max": 3 * rms},
+            "saccades": saccades,
+        }
+        if name.startswith("pursuit"):
+            row["pursuit"] = {"gain": gain, "lag_s": 0.12}
+        return row
+
+    steps = loop("gaze_steps_40", 0.0, 12, 10.0)
+    steps["steps"] = {"times_s": [1.5, 3.0], "gaze_within_2_deg_s": [step_s, 0.4]}
+    return {
+        "loop": {"pursuit_gain": 0.9, "pursuit_linear_deg_s": 30.0},
+        "eye_comfort_deg": 20.0,
+        "main_sequence": [
+            {"amplitude_deg": a, "duration_rel_error": 0.0, "peak_rel_error": peak_error} for a in (2.0, 5.0, 40.0)
+        ],
+        "pursuit_sinusoids": [
+            {
+                "peak_deg_s": v,
+                "gain": 0.9,
+                "expected_gain_linear": 0.9,
+                "lag_s": 0.12,
+                "expected_lag_s": 0.12,
+                "linear_range": v <= 30,
+            }
+            for v in (10, 20, 40)
+        ],
+        "loop_runs": [
+            loop("pursuit_10", 0.9, 5, 0.5),
+            loop("pursuit_20", 0.89, 10, 0.9),
+            loop("pursuit_40", 0.8, 30, rms_40),
+            steps,
+        ],
+        "head_share": {
+            "coordinate": [
+                {"amplitude_deg": 10.0, "head_deg": 0.1},
+                {"amplitude_deg": 30.0, "head_deg": 9.5},
+                {"amplitude_deg": 40.0, "head_deg": 19.0},
+            ]
+        },
+    }
+
+
+def test_eyes_acceptance_passes_on_a_good_run() -> None:
+    checks = eyes_acceptance(_eyes_run())
+    assert {checks[c]["status"] for c in EYES_CHECKS} == {PASS}
+    assert checks["verdict"] == PASS
+
+
+def test_eyes_acceptance_fails_off_the_main_sequence_slow_gaze_steps_or_poor_fast_pursuit() -> None:
+    assert eyes_acceptance(_eyes_run(peak_error=0.12))["main_sequence_within_10_percent"]["status"] == FAIL
+    assert eyes_acceptance(_eyes_run(step_s=0.7))["gaze_on_target_within_0_5_s_of_a_40_deg_step"]["status"] == FAIL
+    checks = eyes_acceptance(_eyes_run(rms_40=6.0))
+    assert checks["pursuit_gaze_rms"]["status"] == FAIL and checks["verdict"] == FAIL
+
+
+def test_eyes_acceptance_fails_when_the_coordinated_head_moves_for_a_small_shift() -> None:
+    run = _eyes_run()
+    run["head_share"]["coordinate"][0]["head_deg"] = 4.0
+    assert eyes_acceptance(run)["coordinated_head_share_grows_with_amplitude"]["status"] == FAIL
+
+
+def test_eyes_acceptance_with_nothing_measured_is_not_measured() -> None:
+    checks = eyes_acceptance({})
+    assert {checks[c]["status"] for c in EYES_CHECKS} == {NOT_MEASURED}
+    assert checks["verdict"] == NOT_MEASURED

@@ -22,18 +22,29 @@ import numpy as np
 
 from neckhead.bench.report import check, check_all, fmt, verdict
 from neckhead.simulation.loop import LoopSettings
-from neckhead.simulation.scenario import Scenario, library_scenarios, load_scenario
+from neckhead.simulation.scenario import Scenario, library_scenarios, load_scenario, scale_scenario
 
 _MODEL: Any = None
+_SCENARIO_FACTOR = 1.0
+
+ModelArgs = tuple[Path | None, str | None, str | None]
+"""(--mjcf, --head-body, --base-body); (None, None, None): the built-in neck72."""
 
 
-def _init_worker() -> None:
-    global _MODEL
+def _init_worker(model_args: ModelArgs = (None, None, None)) -> None:
+    global _MODEL, _SCENARIO_FACTOR
     import onnxruntime  # noqa: F401  (load once per worker)
 
-    from neckhead.biomech.model import builtin_model
+    from neckhead.biomech.model import load_model
+    from neckhead.biomech.registry import model_range
 
-    _MODEL = builtin_model()
+    _MODEL = load_model(*model_args)
+    _SCENARIO_FACTOR = model_range(_MODEL).scenario_factor
+
+
+def fitted_scenario(scenario: Scenario, model: Any, factor: float) -> Scenario:
+    """The scenario in the model's range: scaled about its eyes by its declared factor (as is for neck72)."""
+    return scenario if factor == 1.0 else scale_scenario(scenario, factor, model.eye_midpoint_neutral_m)
 
 
 def _run_one(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
@@ -41,7 +52,7 @@ def _run_one(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
     from neckhead.control.controllers import build_controller
     from neckhead.control.evaluate import evaluate, loop_settings_for
 
-    scenario = load_scenario(scenario_ref)
+    scenario = fitted_scenario(load_scenario(scenario_ref), _MODEL, _SCENARIO_FACTOR)
     controller = build_controller(spec, _MODEL)
     settings = loop_settings_for(controller, LoopSettings(**loop_kw), scenario)
     if "physics_dt_s" in loop_kw:
@@ -118,6 +129,7 @@ def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario]) -> dict[st
     scenarios); `verdict` is pass only when every check passed."""
     by = {(r["controller"], r["scenario"]): r for r in rows}
     tags = {s.name: set(s.tags) for s in scenarios}
+    wide_scenarios = {s.name: bool(np.max(np.abs(s.shoulder_keys[:, 1:])) > 25.0 + 1e-9) for s in scenarios}
     deep = "sda_aggregated"
     checks: dict[str, Any] = {}
     deep_rows = [r for r in rows if r["controller"] == deep]
@@ -132,16 +144,19 @@ def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario]) -> dict[st
         oracle = by.get(("oracle", r["scenario"]))
         if not ({"varying_shoulders", "fixed_tilt"} & sc_tags) or oracle is None:
             continue
-        limit = 3.0 if "varying_shoulders" in sc_tags else 2.0
+        wide = wide_scenarios.get(r["scenario"], False)
+        limit = math.inf if wide else 3.0 if "varying_shoulders" in sc_tags else 2.0
+        ratio_limit = 1.2 if wide else 1.5  # issue 15 §3 on the ±35° scenarios
         rms, floor = r["head_rms_deg"], oracle["head_rms_deg"]
-        ok = rms is not None and floor is not None and rms <= 1.5 * floor and rms <= limit
+        ok = rms is not None and floor is not None and rms <= ratio_limit * floor and rms <= limit
         ratio_checks.append(
             {
                 "scenario": r["scenario"],
                 "head_rms_deg": rms,
                 "oracle_rms_deg": floor,
                 "ratio": (rms / floor) if rms is not None and floor else None,
-                "limit_deg": limit,
+                "ratio_limit": ratio_limit,
+                "limit_deg": None if math.isinf(limit) else limit,
                 "pass": bool(ok),
             }
         )
@@ -199,9 +214,18 @@ def run_bench(
     workers: int = 2,
     dt2ms: bool = True,
     loop: LoopSettings | None = None,
+    model_args: ModelArgs = (None, None, None),
 ) -> dict[str, Any]:
-    loop = loop or LoopSettings()
+    """A third-party model (`model_args`) runs the scenarios scaled into its declared range, its desired head
+    directions clamped to it (`biomech.registry.ModelRange`); the report says which model and range."""
+    from neckhead.biomech.model import load_model
+    from neckhead.biomech.registry import model_range
+
+    model = load_model(*model_args)
+    fit = model_range(model)
+    loop = replace(loop or LoopSettings(), head_range_deg=fit.head_deg)
     scenarios = [load_scenario(s) for s in scenario_refs] if scenario_refs else list(library_scenarios())
+    scenarios = [fitted_scenario(s, model, fit.scenario_factor) for s in scenarios]
     refs = scenario_refs or [s.name for s in scenarios]
     loop_kw = {k: v for k, v in loop.to_dict().items() if k != "setpoint"}
     jobs: list[tuple[str, str, str, dict[str, Any]]] = []
@@ -215,7 +239,7 @@ def run_bench(
             jobs.append(("sda_aggregated@2ms", spec, ref, {**loop_kw, "physics_dt_s": 0.002}))
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=max(1, workers), initializer=_init_worker) as pool:
+    with ProcessPoolExecutor(max_workers=max(1, workers), initializer=_init_worker, initargs=(model_args,)) as pool:
         for i, res in enumerate(pool.map(_run_one, jobs), start=1):
             results.append(res)
             r = _row(res)
@@ -234,6 +258,12 @@ def run_bench(
             "workers": workers,
         },
         "loop": loop.to_dict(),
+        "model": {
+            "name": model.name,
+            "source": model.source,
+            "anatomy_hash": model.anatomy_hash,
+            "range": fit.to_dict(),
+        },
         "controllers": [{"label": label, "spec": spec} for label, spec in specs],
         "scenarios": [
             {"name": s.name, "duration_s": s.duration_s, "tags": list(s.tags), "description": s.description}

@@ -162,17 +162,17 @@ def _fig4(data: str, pairs_per_epoch: int, epochs: int, plot: Path) -> Any:
 def _check_bench_sim(args: argparse.Namespace) -> None:
     """Every controller loads and fits the model, every scenario parses, before the worker pool starts."""
     from neckhead.bench.sim import controller_specs
-    from neckhead.biomech.model import builtin_model
     from neckhead.control.controllers import build_controller
     from neckhead.simulation.scenario import load_scenario
 
     check_out_file(args.out, "--out")
+    _check_model_args(args)
     for flag, run in (("--sda", args.sda), ("--state", args.state), ("--shallow", args.shallow)):
         if run is not None:
             check_model_dir(run, flag)
     for ref in args.scenario or []:
         load_scenario(ref)
-    model = builtin_model()
+    model = _model(args)
     for _label, spec in controller_specs(args.sda, args.state, args.shallow):
         build_controller(spec, model)
     if args.dt2ms:
@@ -193,6 +193,7 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
         workers=args.workers,
         dt2ms=args.dt2ms,
         loop=loop,
+        model_args=(args.mjcf, args.head_body, args.base_body),
     )
     write_json(args.out, report, allow_nan=False)
     print(report["table_markdown"])

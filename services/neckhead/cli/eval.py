@@ -39,6 +39,8 @@ def _loop_settings(args: argparse.Namespace, **changes: Any) -> LoopSettings:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    from neckhead.bench.sim import fitted_scenario
+    from neckhead.biomech.registry import model_range
     from neckhead.control.controllers import build_controller
     from neckhead.control.evaluate import evaluate, loop_settings_for, plot_rollout
     from neckhead.simulation.scenario import load_scenario
@@ -56,9 +58,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
     _check_model_args(args)
     scenario = load_scenario(args.scenario)
     model = _model(args)
+    fit = model_range(model)  # a registered third-party model: its scenario factor and its head range
+    scenario = fitted_scenario(scenario, model, fit.scenario_factor)
     controller = build_controller(args.controller, model)
     try:
-        settings = loop_settings_for(controller, _loop_settings(args), scenario, args.setpoint)
+        loop = _loop_settings(args, head_range_deg=fit.head_deg)
+        settings = loop_settings_for(controller, loop, scenario, args.setpoint)
     except ValueError as exc:
         raise CliError(f"loop settings for {scenario.name}: {exc}") from exc
     metrics, rollout = evaluate(model, controller, scenario, settings)

@@ -279,6 +279,7 @@ def add_bench_sim_parser(bench_sub: Sub) -> None:
         help="also run the aggregated SdA at 2 ms physics steps",
     )
     eval_cmd._add_loop_args(p)
+    _add_model_args(p)
     p.set_defaults(func=bench.cmd_bench_sim)
 
 

@@ -27,9 +27,17 @@ from typing import Any, ClassVar, Generic, TypeVar
 import numpy as np
 
 from neckhead.biomech.model import NeckModel
+from neckhead.biomech.registry import model_range
 from neckhead.simulation.loop import ClosedLoop, LoopSettings, Observation, VoluntaryController, World
 from neckhead.simulation.recording import RecordingRing, encode_recording, tick_row
-from neckhead.simulation.scenario import Scenario, ScenarioError, load_scenario, loads_scenario, scenario_names
+from neckhead.simulation.scenario import (
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    loads_scenario,
+    scale_scenario,
+    scenario_names,
+)
 from neckhead.simulation.service import stream
 from neckhead.simulation.wire import sim_pb2 as pb
 
@@ -269,12 +277,16 @@ class Session:
     ) -> None:
         self.config = config
         self.model = model if model is not None else load_session_model(config.model)
-        self.base_settings = settings
+        # a registered third-party model plays the library scaled into its range, its desired head clamped to it
+        self.fit = model_range(self.model)
+        self.base_settings = replace(settings, head_range_deg=min(settings.head_range_deg, self.fit.head_deg))
         self.notices: deque[bytes] = deque(maxlen=64)
         self._factory = factory or default_factory(config.api_timeout_s)
         self.layout = stream.ModelLayout.of(self.model)
         scenario = (
-            loads_scenario(config.scenario_json, "scenario") if config.scenario_json else load_scenario(config.scenario)
+            loads_scenario(config.scenario_json, "scenario")
+            if config.scenario_json
+            else self._fitted(load_scenario(config.scenario))
         )
         self.slot = self._make_slot(config.controller)
         self.scenario: Scenario = scenario
@@ -314,6 +326,11 @@ class Session:
         return ControllerSlot(
             name, self.config.spec_of(name), self.model, self._factory, retry_s=self.config.retry_s, notice=self.notice
         )
+
+    def _fitted(self, scenario: Scenario) -> Scenario:
+        """A library scenario scaled into the model's declared range (as is for neck72; uploaded JSON never)."""
+        factor = self.fit.scenario_factor
+        return scenario if factor == 1.0 else scale_scenario(scenario, factor, self.model.eye_midpoint_neutral_m)
 
     def _world(self, scenario: Scenario) -> World:
         return LoopingWorld(scenario) if self.config.loop_scenario else World(scenario)
@@ -433,6 +450,7 @@ class Session:
             "collapsed": self.collapsed,
             "collapse_reason": self.collapse_reason,
             "last_command_seq": self.last_command_seq,
+            "tone": s.tone,
         }
 
     def frame_bytes(self) -> bytes:
@@ -497,8 +515,15 @@ class Session:
         )
         self.world.command_shoulders(math.radians(pitch), math.radians(roll))
 
+    def _set_tone(self, msg: pb.ClientMessage) -> None:
+        tone = float(msg.set_tone.tone)
+        if not (math.isfinite(tone) and 0.0 <= tone <= 1.0):
+            raise CommandError("set_tone.tone", f"must be from 0 (relaxed) to 1 (tense), got {tone}")
+        self.world.command_tone(tone)
+
     def _play_scenario(self, msg: pb.ClientMessage) -> None:
-        self._start(self._check_scenario(msg.play_scenario))
+        scenario = self._check_scenario(msg.play_scenario)
+        self._start(self._fitted(scenario) if msg.play_scenario.WhichOneof("source") == "name" else scenario)
 
     def _pause(self, msg: pb.ClientMessage) -> None:
         self.paused, self.anchor_dirty = True, True
@@ -545,6 +570,7 @@ class Session:
         "move_target": _move_target,
         "release_target": _release_target,
         "set_shoulders": _set_shoulders,
+        "set_tone": _set_tone,
         "play_scenario": _play_scenario,
         "pause": _pause,
         "resume": _resume,

@@ -16,8 +16,9 @@ Wire protocol (proto/neckhead/v1/sim.proto; Python: `neckhead.simulation.wire.si
    Latest frame wins: a client that reads slowly gets fewer, newer frames; nothing queues; the simulation never
    waits for a client.
 4. Commands (`ClientMessage` with `seq` > 0): MoveTarget (overrides the doll until ReleaseTarget or a scenario),
-   SetShoulders, PlayScenario (library name or scenario JSON), Pause, Resume, Reset, Step (while paused),
-   SetTimeScale (0.1-2), SwitchController (a name of Scene.controllers), SetStreamRate, ReleaseTarget. A frame's
+   SetShoulders, SetTone (muscle tone 0-1), PlayScenario (library name or scenario JSON), Pause, Resume, Reset,
+   Step (while paused), SetTimeScale (0.1-2), SwitchController (a name of Scene.controllers), SetStreamRate,
+   ReleaseTarget. A frame's
    `last_command_seq` is the last command applied before it. A refused command gets `Error{command_seq, field,
    message}` (e.g. field "set_shoulders.pitch_deg") and the session goes on.
 5. `Notice{level, message}`: the controller was lost (the reflex alone holds the head; frames say
@@ -135,6 +136,9 @@ def build_scene(
             )
     if has_mesh:
         scene.meshes_url = meshes_url
+        for i in range(m.nmesh):  # in the scene itself: a viewer draws a third-party model from one message
+            verts, faces = mesh_bytes(model, i)
+            scene.meshes.add(name=m.mesh(i).name, vertices_f32=verts, faces_u32=faces)
     layer_of = {mu.name: mu.layer for mu in model.anatomy.muscles} if model.anatomy is not None else {}
     for a in model.muscle_ids:
         name = m.actuator(int(a)).name
@@ -232,6 +236,7 @@ def build_frame(
         "realtime_factor",
         "controller_latency_ms",
         "time_scale",
+        "tone",
     ):
         setattr(frame, key, _finite(float(state[key])))
     c = state["controller"]
@@ -253,6 +258,14 @@ def notice_message(level: str, message: str) -> bytes:
     return pb.ServerMessage(notice=pb.Notice(level=level, message=message)).SerializeToString()
 
 
+def mesh_bytes(model: NeckModel, i: int) -> tuple[bytes, bytes]:
+    """Mesh i as MuJoCo compiled it (in its geom's frame): float32 vertices and uint32 faces, little-endian."""
+    m = model.mj
+    va, vn = int(m.mesh_vertadr[i]), int(m.mesh_vertnum[i])
+    fa, fn = int(m.mesh_faceadr[i]), int(m.mesh_facenum[i])
+    return m.mesh_vert[va : va + vn].astype("<f4").tobytes(), m.mesh_face[fa : fa + fn].astype("<u4").tobytes()
+
+
 def mesh_data(model: NeckModel) -> list[dict[str, Any]]:
     """The model's meshes (index = Geom.mesh): float32 vertices and uint32 faces, little-endian, base64."""
     import base64
@@ -260,10 +273,8 @@ def mesh_data(model: NeckModel) -> list[dict[str, Any]]:
     m = model.mj
     out = []
     for i in range(m.nmesh):
-        va, vn = int(m.mesh_vertadr[i]), int(m.mesh_vertnum[i])
-        fa, fn = int(m.mesh_faceadr[i]), int(m.mesh_facenum[i])
-        verts = m.mesh_vert[va : va + vn].astype("<f4").tobytes()
-        faces = m.mesh_face[fa : fa + fn].astype("<u4").tobytes()
+        vn, fn = int(m.mesh_vertnum[i]), int(m.mesh_facenum[i])
+        verts, faces = mesh_bytes(model, i)
         out.append(
             {
                 "index": i,
