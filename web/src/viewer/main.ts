@@ -9,7 +9,7 @@ import type { Command } from "../shared/decode";
 import { SessionStream, type ConnectionState } from "../shared/socket";
 import { Character } from "./character";
 import { ErrorCharts } from "./charts";
-import { controllerLabel } from "./labels";
+import { controllerLabel, toneLabel } from "./labels";
 import { View } from "./view";
 
 const $ = <T extends HTMLElement = HTMLElement>(id: string): T => {
@@ -121,6 +121,13 @@ function shoulders(): void {
 }
 pitch.addEventListener("input", shoulders);
 roll.addEventListener("input", shoulders);
+
+const tone = $<HTMLInputElement>("tone");
+tone.addEventListener("input", () => {
+  lastTouched.set(tone, performance.now());
+  $("tone-out").textContent = toneLabel(Number(tone.value));
+  send({ case: "setTone", value: { tone: Number(tone.value) } });
+});
 
 const timeScale = $<HTMLInputElement>("time-scale");
 timeScale.addEventListener("input", () => {
@@ -285,6 +292,10 @@ function updateHud(f: Frame): void {
   if (!touched(roll)) {
     roll.value = String(Math.round(f.shoulderRollDeg));
     $("roll-out").textContent = `${roll.value}°`;
+  }
+  if (!touched(tone)) {
+    tone.value = String(f.tone);
+    $("tone-out").textContent = toneLabel(f.tone);
   }
   const requested = c?.requested ?? "";
   if (!touched(controllerSel) && requested && state.scene?.controllers.includes(requested)) controllerSel.value = requested;
