@@ -9,8 +9,14 @@ from neckhead.cli.common import _check_model_args, _model, _write_atomic, check_
 
 
 def cmd_model_info(args: argparse.Namespace) -> int:
+    from neckhead.biomech.registry import model_range, registered_for
+
     _check_model_args(args)
-    info = _model(args).info()
+    model = _model(args)
+    info = model.info()
+    entry = registered_for(model)
+    info["registered_as"] = entry.name if entry is not None else None
+    info["range"] = model_range(model).to_dict()  # the grid and scenario factor every stage fits it with
     if args.json:
         print(json.dumps(info, indent=2))
     else:
@@ -20,6 +26,11 @@ def cmd_model_info(args: argparse.Namespace) -> int:
             f"{info['neck_dofs']} neck DOF ({info['independent_dofs']} independent), eyes {info['eyes']['dofs']} DOF"
         )
         print(f"anatomy hash {info['anatomy_hash']}")
+        r = info["range"]
+        print(
+            f"range: head ±{r['head_deg']:g}°, shoulders ±{r['shoulders_deg']:g}°, grid {r['grid']}, scenarios "
+            f"x{r['scenario_factor']:g}" + ("" if entry is not None else " (unregistered: neck72's range assumed)")
+        )
         for fix in info["compat_fixes"]:
             print(f"compat: {fix}")
     return 0

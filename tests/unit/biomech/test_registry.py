@@ -8,8 +8,17 @@ import mujoco
 import numpy as np
 import pytest
 
-from neckhead.biomech.model import ModelError, NeckModel
-from neckhead.biomech.registry import REGISTRY, CoreSettings, load_registered, neck6d_path
+from neckhead.biomech.model import ModelError, NeckModel, load_mjcf
+from neckhead.biomech.registry import (
+    DEFAULT_RANGE,
+    REGISTRY,
+    CoreSettings,
+    ModelRange,
+    load_registered,
+    model_range,
+    neck6d_path,
+    registered_for,
+)
 
 
 def test_registry_holds_the_builtin_and_the_reference_model() -> None:
@@ -56,3 +65,32 @@ def test_core_settings_read_the_neck6d_path_from_the_environment(
     assert neck6d_path(CoreSettings()).parts[-4:] == ("shared", "reference-models", "neck6d", "neck6d.xml")
     monkeypatch.setenv("NECKHEAD_NECK6D_MJCF", str(tmp_path / "env.xml"))
     assert neck6d_path() == tmp_path / "env.xml"  # read when asked, as before
+
+
+def test_a_loaded_model_finds_its_registry_entry_and_range(registered_model: NeckModel) -> None:
+    entry = registered_for(registered_model)
+    assert entry is not None and entry.name == registered_model.name
+    assert model_range(registered_model) == entry.range
+
+
+def test_a_model_loaded_from_its_file_finds_its_entry(neck6d: NeckModel) -> None:
+    again = load_mjcf(neck6d_path(), "skull", "spine")
+    assert registered_for(again) is REGISTRY["neck6d"]
+    assert model_range(again).head_deg < DEFAULT_RANGE.head_deg
+
+
+def test_an_unregistered_file_gets_the_papers_range(neck72: NeckModel, tmp_path: Path) -> None:
+    path = tmp_path / "mine.xml"
+    path.write_text(neck72.xml)
+    mine = load_mjcf(path, "skull", "thorax")
+    assert registered_for(mine) is None and model_range(mine) == DEFAULT_RANGE
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"head_deg": 0.0}, {"head_deg": 95.0}, {"shoulders_deg": 50.0}, {"scenario_factor": 0.0}, {"scenario_factor": 2}],
+)
+def test_a_model_range_outside_what_the_pipeline_can_use_is_refused(kwargs: dict[str, float]) -> None:
+    fields = {"head_deg": 25.0, "shoulders_deg": 15.0, "grid": "tiny", "scenario_factor": 0.5, **kwargs}
+    with pytest.raises(ModelError, match="model range"):
+        ModelRange(**fields)  # type: ignore[arg-type]
