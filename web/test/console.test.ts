@@ -2,7 +2,7 @@
 import { describe, expect, it } from "vitest";
 import { consolePrefix, fieldFor, toProblem, viewerLink, absoluteInference } from "../src/console/api";
 import { AlignedSeries, ema, Ema, epochPoints, fig4Data, LogEma, logSafe, RunCursor } from "../src/console/series";
-import { countStates, jobProgress, shardStates } from "../src/console/shards";
+import { countStates, jobProgress, mergeShardIds, shardStates } from "../src/console/shards";
 
 describe("EMA", () => {
   it("weight 0 is the raw series", () => {
@@ -160,6 +160,24 @@ describe("shard map", () => {
     expect(shardStates({ shards: 2, shards_committed: 5, dead_letters: [{ shard_id: 9 }], farm: { running: 3 } }))
       .toEqual(["done", "done"]);
     expect(shardStates({ shards: 0 })).toEqual([]);
+  });
+  it("with the listed ids draws each cell at its id, out of order too", () => {
+    const states = shardStates({ shards: 6, shards_committed: 3, farm: { shards_done: 3, running: 1 },
+      shard_ids: { done: [5, 0, 3], running: [2], dead: [4] } });
+    expect(states).toEqual(["done", "queued", "running", "done", "dead", "done"]);
+  });
+  it("a committed shard wins over its older dead letter; ids out of range are ignored", () => {
+    expect(shardStates({ shards: 3, shards_committed: 1, shard_ids: { done: [1, 7], dead: [1, -2], running: [1] } }))
+      .toEqual(["queued", "done", "queued"]);
+  });
+  it("pushed counts ahead of the ids fill the lowest queued cells until the ids arrive", () => {
+    const states = shardStates({ shards: 5, farm: { shards_done: 3 }, shard_ids: { done: [4], dead: [0], running: [] } });
+    expect(states).toEqual(["dead", "done", "done", "queued", "done"]);
+  });
+  it("merging pushed ids: done and dead only grow, running is the farm's current set", () => {
+    const merged = mergeShardIds({ done: [0, 1], dead: [3], running: [2] }, { done: [2, 3], running: [4], dead: [] });
+    expect(merged).toEqual({ done: [0, 1, 2, 3], dead: [], running: [4] });
+    expect(mergeShardIds({ done: [1] }, null)).toEqual({ done: [1] });
   });
   it("progress: poses committed over poses, 100 % once the manifest is complete", () => {
     expect(jobProgress({ poses: 1089, poses_committed: 99 })).toBeCloseTo(99 / 1089);

@@ -5,8 +5,11 @@ Against a real `neckhead console` subprocess on a private redis-server (a free p
 1. event latency: a trainer's ProgressLog publishes (trainer/events.py) -> the console -> an SSE client, p50/p95;
 2. soak: an hour of 1 Hz training events simulated at 100x (36,000 events in 6 min by default; `--events` scales it
    down, and the report says how far): the console's RSS and CPU before, during and after, every event delivered;
-3. training speed with and without the console attached (its SSE stream followed, the run's file tailed): samples/s
-   of the same tiny run (after a discarded warm-up run), in ABBA order `--train-repeats` times, medians compared.
+3. the job list on a paper-sized job (301 shard records): GET /v1/jobs against the per-job path it took before
+   (GET /v1/jobs/{id}, every record read), medians of `--listing-repeats`;
+4. training speed with and without the console attached (its SSE stream followed, the run's file tailed): samples/s
+   of the same tiny run (after a discarded warm-up run), `--train-repeats` pairs interleaved AB, BA, ...; the figure
+   is the median of the per-pair slowdowns with their spread, and the machine's load is recorded beside it.
 
 Every acceptance check is judged on measured figures only; with none it is "not measured" (never a pass).
 """
@@ -222,13 +225,124 @@ def _tiny_dataset(root: Path) -> Path:
     return root
 
 
+SETTLE_S = 3.0
+"""After the console starts or stops, this long before the next training run: its start-up (imports, first scans)
+is not the steady cost of being attached that the figure is about."""
+
+
+def _stop(console: _Console, sse: _Sse) -> None:
+    sse.stopped.set()
+    console.stop()
+
+
+def _training_pairs(dataset: Path, runs_root: Path, env: dict[str, str], tmp: Path, pairs: int) -> dict[str, Any]:
+    """Training speed with and without the console, as `pairs` interleaved pairs (AB, BA, AB, ...: a drift in the
+    machine's load cancels out), each pair's ratio taken on its own: on a shared, loaded machine the load changes
+    between pairs far more than within one, so the median of the paired ratios (with its spread) is the figure, not
+    a ratio of medians."""
+    _train_speed(dataset, runs_root, "warm-up")  # torch's first run in a process is slower: not measured
+    rows: list[dict[str, Any]] = []
+    console: _Console | None = None
+    sse: _Sse | None = None
+    try:
+        for k in range(pairs):
+            rates: dict[bool, float] = {}
+            load = os.getloadavg()[0]
+            console_cpu_s = None
+            for attached in (True, False) if k % 2 == 0 else (False, True):
+                if attached and console is None:
+                    console = _Console(env, tmp / "console.log")
+                    sse = _Sse(console.url)
+                    time.sleep(SETTLE_S)
+                elif not attached and console is not None and sse is not None:
+                    _stop(console, sse)
+                    console = None
+                    time.sleep(SETTLE_S)
+                cpu0 = console.cpu_s() if console is not None else 0.0
+                rates[attached] = _train_speed(dataset, runs_root, f"{'with' if attached else 'without'}-{k}")
+                if console is not None:
+                    console_cpu_s = round(console.cpu_s() - cpu0, 2)
+            rows.append(
+                {
+                    "pair": k,
+                    "order": "with first" if k % 2 == 0 else "without first",
+                    "with": round(rates[True]),
+                    "without": round(rates[False]),
+                    "slowdown_percent": round(100.0 * (1.0 - rates[True] / rates[False]), 2),
+                    "load_1m": round(load, 2),
+                    "console_cpu_s_during_the_run_with": console_cpu_s,
+                }
+            )
+    finally:
+        if console is not None and sse is not None:
+            _stop(console, sse)
+    slow = [r["slowdown_percent"] for r in rows]
+    return {
+        "pairs": rows,
+        "slowdown_percent": round(float(np.median(slow)), 2) if slow else None,
+        "slowdown_percent_iqr": [_pct(slow, 25), _pct(slow, 75)],
+        "slowdown_percent_range": [min(slow), max(slow)] if slow else None,
+        "median_with": round(float(np.median([r["with"] for r in rows]))) if rows else None,
+        "median_without": round(float(np.median([r["without"] for r in rows]))) if rows else None,
+        "method": "median of per-pair slowdowns, pairs interleaved AB/BA",
+        "config": {k: list(v) if isinstance(v, tuple) else v for k, v in TRAIN.items()},
+    }
+
+
+def _paper_sized_job(template: Path, root: Path) -> Path:
+    """A dataset laid out like a paper-grid job (its manifest's grid, 301 shard records like the template's, the
+    data files empty: the console never opens them), from a real tiny dataset's records."""
+    from neckhead.data.grid import GRIDS
+
+    manifest = json.loads((template / "manifest.json").read_text())
+    grid = GRIDS["paper"]
+    manifest.update({"grid": grid.to_dict(), "job_id": "paper-sized-bench", "status": "complete"})
+    out = root / "paper-sized"
+    (out / "shards").mkdir(parents=True)
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    record = json.loads(next((template / "shards").glob("*.json")).read_text())
+    for plan in grid.shards():
+        name = f"shard-{plan.shard_id:06d}"
+        rec = {**record, "job_id": "paper-sized-bench", "shard_id": plan.shard_id}
+        (out / "shards" / f"{name}.json").write_text(json.dumps(rec, indent=2))
+        (out / "shards" / f"{name}.npy").write_bytes(b"")
+    return out
+
+
+def _job_listing(url: str, template: Path, data_root: Path, repeats: int) -> dict[str, Any]:
+    """GET /v1/jobs on a paper-sized job (now: the manifest, two listings, the farm's counters) against what it
+    cost before this change, which the detail endpoint still does per job (every shard record read)."""
+    job = _paper_sized_job(template, data_root)
+    times: dict[str, list[float]] = {"list": [], "detail": []}
+    with httpx.Client(base_url=url, timeout=30) as client:
+        for path in ("/v1/jobs", f"/v1/jobs/{job.name}"):  # warm both (page cache, imports)
+            client.get(path).raise_for_status()
+        for _ in range(repeats):
+            for key, path in (("list", "/v1/jobs"), ("detail", f"/v1/jobs/{job.name}")):
+                t0 = time.perf_counter()
+                client.get(path).raise_for_status()
+                times[key].append(1000.0 * (time.perf_counter() - t0))
+        listed = client.get("/v1/jobs").json()["jobs"]
+    shards = next((j.get("shards") for j in listed if j.get("id") == job.name), None)
+    return {
+        "shards": shards,
+        "repeats": repeats,
+        "list_ms_median": _pct(times["list"], 50),
+        "list_ms_iqr": [_pct(times["list"], 25), _pct(times["list"], 75)],
+        "before_ms_median": _pct(times["detail"], 50),
+        "before_ms_iqr": [_pct(times["detail"], 25), _pct(times["detail"], 75)],
+        "before_is": "GET /v1/jobs/{id}: the per-job path GET /v1/jobs took before (every shard record read)",
+    }
+
+
 def run_console_bench(
     out: Path,
     events: int = 36_000,
     rate_hz: float = 100.0,
     latency_events: int = 300,
-    train_repeats: int = 2,
+    train_repeats: int = 6,
     data: Path | None = None,
+    listing_repeats: int = 15,
 ) -> dict[str, Any]:
     from neckhead.trainer.events import ProgressLog
 
@@ -254,6 +368,7 @@ def run_console_bench(
         "host": platform.node(),
         "cpus": os.cpu_count(),
         "python": platform.python_version(),
+        "load_at_start": [round(x, 2) for x in os.getloadavg()],
     }
     console: _Console | None = None
     old_broker = os.environ.get("NECKHEAD_BROKER_URL")
@@ -264,32 +379,12 @@ def run_console_bench(
         report["latency"] = _latency(ProgressLog, runs_root, redis_server.url, sse, latency_events)
         report["soak"] = _soak(ProgressLog, runs_root, redis_server.url, sse, console, events, rate_hz)
         dataset = data or _tiny_dataset(tmp / "tiny")
+        report["job_listing"] = _job_listing(console.url, dataset, tmp / "data", listing_repeats)
         os.environ["NECKHEAD_BROKER_URL"] = redis_server.url  # the trainer publishes its events, as on a farm
-        with_console: list[float] = []
-        without: list[float] = []
-        _train_speed(dataset, runs_root, "warm-up")  # torch's first run in a process is slower: not measured
-        order = [
-            attached for k in range(train_repeats) for attached in ((True, False) if k % 2 == 0 else (False, True))
-        ]
-        for k, attached in enumerate(order):
-            if attached and console is None:
-                console = _Console(env, tmp / "console.log")
-                sse = _Sse(console.url)
-            elif not attached and console is not None:
-                sse.stopped.set()
-                console.stop()
-                console = None
-            rate = _train_speed(dataset, runs_root, f"{'with' if attached else 'without'}-{k}")
-            (with_console if attached else without).append(rate)
-        a, b = float(np.median(with_console)), float(np.median(without))
-        report["training"] = {
-            "samples_per_s_with_console": [round(x) for x in with_console],
-            "samples_per_s_without_console": [round(x) for x in without],
-            "median_with": round(a),
-            "median_without": round(b),
-            "slowdown_percent": round(100.0 * (b - a) / b, 2) if b > 0 else None,
-            "config": {k: list(v) if isinstance(v, tuple) else v for k, v in TRAIN.items()},
-        }
+        if console is not None:
+            _stop(console, sse)
+            console = None
+        report["training"] = _training_pairs(dataset, runs_root, env, tmp, train_repeats)
     finally:
         if old_broker is None:
             os.environ.pop("NECKHEAD_BROKER_URL", None)
@@ -298,6 +393,7 @@ def run_console_bench(
         if console is not None:
             console.stop()
         redis_server.stop()
+    report["load_at_end"] = [round(x, 2) for x in os.getloadavg()]
     report["acceptance"] = acceptance(report)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=2))
@@ -357,9 +453,14 @@ def plot(report: dict[str, Any], path: Path) -> None:
     axes[1].set_xlabel("s")
     axes[1].set_ylabel("RSS (MB)")
     train = report.get("training") or {}
-    if train:
-        axes[2].bar(["with console", "without"], [train["median_with"], train["median_without"]])
-    axes[2].set_title(f"training samples/s (slowdown {train.get('slowdown_percent')} %)")
+    pairs = train.get("pairs") or []
+    if pairs:
+        axes[2].plot([r["pair"] for r in pairs], [r["slowdown_percent"] for r in pairs], "o", label="pair")
+        axes[2].axhline(train["slowdown_percent"], color="tab:red", label="median")
+        axes[2].axhline(2.0, color="grey", linestyle="--", label="target 2 %")
+        axes[2].set_xlabel("pair (AB, BA, ...)")
+        axes[2].legend()
+    axes[2].set_title(f"training slowdown with the console (median {train.get('slowdown_percent')} %)")
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -373,11 +474,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--events", type=int, default=36_000, help="soak events (36,000 = an hour at 1 Hz)")
     parser.add_argument("--rate", type=float, default=100.0, help="soak events per second (100 = 100x)")
     parser.add_argument("--latency-events", type=int, default=300)
-    parser.add_argument("--train-repeats", type=int, default=2)
+    parser.add_argument(
+        "--train-repeats", type=int, default=6, help="with/without pairs of training runs (AB, BA, ...)"
+    )
+    parser.add_argument("--listing-repeats", type=int, default=15)
     parser.add_argument("--data", type=Path, help="a dataset for the training-speed phase (default: a tiny one)")
     args = parser.parse_args(argv)
-    if args.events < 1 or args.rate <= 0 or args.latency_events < 1 or args.train_repeats < 1:
-        parser.error("--events, --latency-events and --train-repeats must be >= 1, --rate > 0")
+    if (
+        args.events < 1
+        or args.rate <= 0
+        or args.latency_events < 1
+        or args.train_repeats < 1
+        or args.listing_repeats < 1
+    ):
+        parser.error("--events, --latency-events, --train-repeats and --listing-repeats must be >= 1, --rate > 0")
     report = run_console_bench(
         args.out,
         events=args.events,
@@ -385,6 +495,7 @@ def main(argv: list[str] | None = None) -> int:
         latency_events=args.latency_events,
         train_repeats=args.train_repeats,
         data=args.data,
+        listing_repeats=args.listing_repeats,
     )
     print(json.dumps(report["acceptance"], indent=2))
     return 0 if report["acceptance"]["verdict"] == "pass" else 1

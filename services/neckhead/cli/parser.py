@@ -56,6 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_up_parser(sub)
     add_bench_stack_parser(bench_sub)
     add_bench_tone_parser(bench_sub)
+    add_bench_eyes_parser(bench_sub)
+    add_bench_base_parser(bench_sub)
     add_demo_parser(sub)
     return parser
 
@@ -350,7 +352,9 @@ def add_bench_console_parser(bench_sub: Sub) -> None:
     p.add_argument("--events", type=_count, default=36_000, help="soak events (36,000: ten hours of 1 Hz events)")
     p.add_argument("--rate", type=_positive, default=100.0, help="soak events per second")
     p.add_argument("--latency-events", type=_count, default=300)
-    p.add_argument("--train-repeats", type=_count, default=2)
+    p.add_argument(
+        "--train-repeats", type=_count, default=6, help="with/without pairs of training runs, interleaved AB, BA, ..."
+    )
     p.add_argument("--data", type=Path, help="a dataset for the training-speed phase (default: a tiny one)")
     p.set_defaults(func=bench.cmd_bench_console)
 
@@ -501,3 +505,22 @@ def add_demo_parser(sub: Sub) -> None:
     )
     p.add_argument("--no-viewer", action="store_true", help="stop after the closed-loop table")
     p.set_defaults(func=demo.cmd_demo)
+
+
+def add_bench_base_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser(
+        "base", help="driving the shoulder base along the wagon paths: computed torque vs servos vs a mocap weld"
+    )
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seconds", type=_positive, default=6.0, help="of each wagon scenario's path")
+    p.add_argument("--repeats", type=_count, default=3)
+    p.set_defaults(func=bench.cmd_bench_base)
+
+
+def add_bench_eyes_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser(
+        "eyes", help="saccades' main sequence, pursuit gain and lag, gaze error in the loop (oracle; nothing trained)"
+    )
+    p.add_argument("--out", type=Path, required=True)
+    eval_cmd._add_loop_args(p)
+    p.set_defaults(func=bench.cmd_bench_eyes)

@@ -1,6 +1,7 @@
 """The console's HTTP API: `create_app(settings)`; `neckhead console` serves it (docs/architecture.md §4).
 
-Reads: `GET /v1/health`, `/v1/jobs`, `/v1/jobs/{id}`, `/v1/runs`, `/v1/runs/{id}`, `/v1/models`, `/v1/workers`, and
+Reads: `GET /v1/health`, `/v1/jobs` (cheap: manifests, record names, the farm's counters), `/v1/jobs/{id}` (the
+shard records: dead letters with reasons), `/v1/runs`, `/v1/runs/{id}`, `/v1/models`, `/v1/workers`, and
 the server push `GET /v1/events` (SSE). Actions (the admin key outside NECKHEAD_ENV=dev): `POST /v1/jobs`,
 `POST /v1/jobs/{id}/resume`, `POST /v1/runs`, `POST /v1/runs/{id}/cancel`, `POST /v1/models/{name}/promote` (through
 the inference API). Every error is problem+json naming the field at fault; a refused action changes nothing.
@@ -30,7 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from neckhead import __version__
 from neckhead.console.errors import ApiError, install_error_handlers
-from neckhead.console.farm import FarmReader, dataset_summary, job_view
+from neckhead.console.farm import FarmReader, dataset_listing, dataset_summary, job_view
 from neckhead.console.hub import Hub, Subscriber
 from neckhead.console.jobs import JobLauncher
 from neckhead.console.settings import ConsoleSettings
@@ -167,22 +168,37 @@ class Console:
                 "poses_per_s": meta.get("poses_per_s"),
                 "eta_s": meta.get("eta_s"),
                 "workers_alive": meta.get("workers_alive"),
+                "shard_ids": live.get("ids"),
             }
         return out
 
     # --- views ---
-    def job(self, path: Path) -> dict[str, Any]:
-        summary = dataset_summary(path)
+    def job(self, path: Path, detail: bool = True, workers: int | None = None) -> dict[str, Any]:
+        """A job's view: with `detail`, from its shard records (dead letters with their reasons); without, from the
+        manifest and the record names (the list: no per-shard read). Either way with the farm's live figures."""
+        summary = dataset_summary(path) if detail else dataset_listing(path)
         if summary is None:
             raise ApiError(404, f"no dataset {path.name!r} under {self.settings.data_root}", field="id")
-        live, workers = None, None
+        live = None
         if self.broker_up():
             with contextlib.suppress(redis.RedisError, OSError):
                 live = self.farm.live(summary["job_id"])
-                workers = len(self.farm.workers())
+                if workers is None:
+                    workers = len(self.farm.workers())
         view = job_view(summary, live, workers)
         view["process"] = self.launcher.view(path.name)
         return view
+
+    def jobs(self) -> list[dict[str, Any]]:
+        workers = None
+        if self.broker_up():
+            with contextlib.suppress(redis.RedisError, OSError):
+                workers = len(self.farm.workers())
+        out = []
+        for path in self.dataset_dirs():
+            with contextlib.suppress(ApiError):  # removed meanwhile
+                out.append(self.job(path, detail=False, workers=workers))
+        return out
 
     def run_dir_of(self, run_id: str, record: dict[str, Any] | None) -> Path:
         if record is not None and record.get("run_dir"):
@@ -198,7 +214,8 @@ class Console:
             return None
 
     def run_summary(self, run_id: str, run_dir: Path, record: dict[str, Any] | None) -> dict[str, Any]:
-        metrics = _read_json(run_dir / "metrics.json")
+        aggregated = (run_dir / "aggregated" / "metrics.json").is_file()
+        metrics = _read_json(run_dir / ("aggregated" if aggregated else ".") / "metrics.json")
         status = (record or {}).get("status")
         if status is None:
             status = (
@@ -216,6 +233,7 @@ class Console:
             "registered": (record or {}).get("registered"),
             "cancel_requested": (record or {}).get("cancel_requested", False),
             "test_rmse": metrics.get("test_rmse") if isinstance(metrics, dict) else None,
+            "aggregated": aggregated,
             "last_event": last,
         }
 
@@ -331,7 +349,7 @@ def _add_job_routes(app: FastAPI, console: Console, guard: list[Any]) -> None:
 
     @app.get("/v1/jobs", tags=["jobs"])
     def list_jobs() -> dict[str, Any]:
-        jobs = [console.job(p) for p in console.dataset_dirs()]
+        jobs = console.jobs()
         known = {j["id"] for j in jobs}
         starting = [
             {"id": name, "process": console.launcher.view(name), "manifest_status": None}

@@ -43,44 +43,32 @@ class FarmReader:
         return sqlite3.connect(f"file:{self.sqlite_path}?mode=ro", uri=True, timeout=5.0)
 
     def live(self, job_id: str) -> dict[str, Any]:
-        """{shards_done, shards_dead, running, poses_done, errors, meta} as the farm's bookkeeping holds them."""
+        """{shards_done, shards_dead, running, poses_done, errors, meta, ids: {done, dead, running}} as the farm's
+        bookkeeping holds them (the ids are a few hundred small ints for the paper grid: one pipeline)."""
         now = time.time()
         if self.r is not None:
             pipe = self.r.pipeline()
-            pipe.scard(_k(job_id, "done"))
-            pipe.scard(_k(job_id, "dead"))
-            pipe.zcount(_k(job_id, "inflight"), now, "+inf")
+            pipe.smembers(_k(job_id, "done"))
+            pipe.smembers(_k(job_id, "dead"))
+            pipe.zrangebyscore(_k(job_id, "inflight"), now, "+inf")
             pipe.get(_k(job_id, "poses"))
             pipe.hgetall(_k(job_id, "errors"))
             pipe.hgetall(_k(job_id, "meta"))
             done, dead, running, poses, errors, meta = pipe.execute()
-            return {
-                "shards_done": int(done),
-                "shards_dead": int(dead),
-                "running": int(running),
-                "poses_done": int(poses or 0),
-                "errors": dict(errors),
-                "meta": dict(meta),
-            }
+            return _live(_ids(done), _ids(dead), _ids(running), int(poses or 0), dict(errors), dict(meta))
         db = self._db()
         if db is None:
-            return {"shards_done": 0, "shards_dead": 0, "running": 0, "poses_done": 0, "errors": {}, "meta": {}}
+            return _live([], [], [], 0, {}, {})
         with db:
             q = db.execute
-            done, poses = q("SELECT COUNT(*), COALESCE(SUM(poses), 0) FROM done WHERE job = ?", (job_id,)).fetchone()
-            dead = q("SELECT COUNT(*) FROM dead WHERE job = ?", (job_id,)).fetchone()[0]
-            running = q("SELECT COUNT(*) FROM inflight WHERE job = ? AND expires > ?", (job_id, now)).fetchone()[0]
+            done = [r[0] for r in q("SELECT shard FROM done WHERE job = ?", (job_id,))]
+            poses = q("SELECT COALESCE(SUM(poses), 0) FROM done WHERE job = ?", (job_id,)).fetchone()[0]
+            dead = [r[0] for r in q("SELECT shard FROM dead WHERE job = ?", (job_id,))]
+            running = [r[0] for r in q("SELECT shard FROM inflight WHERE job = ? AND expires > ?", (job_id, now))]
             errors = {str(s): e for s, e in q("SELECT shard, error FROM errors WHERE job = ?", (job_id,))}
             meta = {str(k): str(v) for k, v in q("SELECT key, value FROM meta WHERE job = ?", (job_id,))}
         db.close()
-        return {
-            "shards_done": int(done),
-            "shards_dead": int(dead),
-            "running": int(running),
-            "poses_done": int(poses),
-            "errors": errors,
-            "meta": meta,
-        }
+        return _live(_ids(done), _ids(dead), _ids(running), int(poses), errors, meta)
 
     def workers(self) -> list[str]:
         """The data farm's pool processes that heartbeat (host:pid)."""
@@ -94,6 +82,80 @@ class FarmReader:
             names = [r[0] for r in db.execute("SELECT name FROM workers WHERE expires > ? ORDER BY name", (now,))]
         db.close()
         return names
+
+
+def _ids(values: Any) -> list[int]:
+    out: set[int] = set()
+    for v in values:
+        try:
+            out.add(int(v))
+        except (TypeError, ValueError):
+            continue
+    return sorted(out)
+
+
+def _live(
+    done: list[int], dead: list[int], running: list[int], poses: int, errors: dict[str, Any], meta: dict[str, Any]
+) -> dict[str, Any]:
+    return {
+        "shards_done": len(done),
+        "shards_dead": len(dead),
+        "running": len(running),
+        "poses_done": poses,
+        "errors": errors,
+        "meta": meta,
+        "ids": {"done": done, "dead": dead, "running": running},
+    }
+
+
+def _name_ids(names: list[str]) -> set[int]:
+    """Shard ids from record file names (shard-00042.json), without reading them."""
+    out: set[int] = set()
+    for name in names:
+        if name.startswith("shard-") and name.endswith(".json"):
+            try:
+                out.add(int(name[6:-5]))
+            except ValueError:
+                continue
+    return out
+
+
+def _shard_poses(grid: dict[str, Any], ids: set[int]) -> int | None:
+    """Poses in these shards, from the manifest's grid (head poses per shard x load conditions), or None."""
+    try:
+        k, n_head = int(grid["shard_head_poses"]), int(grid["n_head_poses"])
+        conditions = int(grid["n_poses"]) // n_head
+        return sum(max(0, min((i + 1) * k, n_head) - i * k) * conditions for i in ids)
+    except (KeyError, TypeError, ValueError, ZeroDivisionError):
+        return None
+
+
+def dataset_listing(path: Path) -> dict[str, Any] | None:
+    """What storage holds for the dataset in `path`, cheaply (the job list): the manifest and two directory
+    listings, no shard record read. Committed and dead shards are known by their record names; poses committed come
+    from the grid's shard sizes. `dataset_summary` reads the records (the job detail)."""
+    storage = Storage(str(path))
+    try:
+        manifest = mf.read_manifest(storage)
+    except Exception:
+        return None
+    grid = manifest.get("grid", {})
+    done = _name_ids(storage.list(mf.SHARDS))
+    dead = _name_ids(storage.list(mf.DEAD_LETTERS)) - done
+    return {
+        "id": path.name,
+        "job_id": str(manifest["job_id"]),
+        "out": str(path),
+        "grid": grid.get("name"),
+        "manifest_status": manifest.get("status"),
+        "shards": grid.get("n_shards"),
+        "shards_committed": len(done),
+        "poses": grid.get("n_poses"),
+        "poses_committed": grid.get("n_poses") if manifest.get("status") == "complete" else _shard_poses(grid, done),
+        "dead_letters": [{"shard_id": s} for s in sorted(dead)],
+        "detail": False,
+        "shard_ids": {"done": sorted(done), "dead": sorted(dead), "running": []},
+    }
 
 
 def _number(value: Any) -> float | None:
@@ -128,6 +190,8 @@ def dataset_summary(path: Path) -> dict[str, Any] | None:
             {"shard_id": s, "reason": d.get("reason"), "error": d.get("error"), "attempts": d.get("attempts")}
             for s, d in sorted(dead.items())
         ],
+        "detail": True,
+        "shard_ids": {"done": sorted(committed), "dead": sorted(dead), "running": []},
     }
 
 
@@ -138,6 +202,14 @@ def job_view(summary: dict[str, Any], live: dict[str, Any] | None, workers_alive
         out["farm"] = None
         return out
     meta = live.get("meta", {})
+    ids = live.get("ids") or {}
+    stored = summary.get("shard_ids") or {}
+    done = set(stored.get("done", [])) | set(ids.get("done", []))
+    out["shard_ids"] = {
+        "done": sorted(done),
+        "dead": sorted((set(stored.get("dead", [])) | set(ids.get("dead", []))) - done),
+        "running": sorted(set(ids.get("running", [])) - done),
+    }
     out["farm"] = {
         "state": meta.get("state") or ("complete" if summary.get("manifest_status") == "complete" else "idle"),
         "shards_done": live["shards_done"],

@@ -97,6 +97,30 @@ def test_jobs_list_the_dataset_in_storage_with_the_farm_figures(client: TestClie
     assert client.get("/v1/jobs/tiny").json()["job_id"] == job["job_id"]
 
 
+def test_jobs_list_and_detail_name_the_shard_ids_done_running_and_dead(client: TestClient) -> None:
+    (listed,) = client.get("/v1/jobs").json()["jobs"]
+    detail = client.get("/v1/jobs/tiny").json()
+    every = list(range(listed["shards"]))
+    for view in (listed, detail):
+        assert view["shard_ids"] == {"done": every, "running": [], "dead": []}
+    assert listed["detail"] is False and detail["detail"] is True
+
+
+def test_the_jobs_list_reads_no_shard_record_the_detail_does(roots: Path, tiny_data: Path) -> None:
+    """The list counts a shard by its record's name (cheap on the 301-shard paper grid); only the detail reads the
+    records, so a record made unreadable still counts in the list and not in the detail."""
+    import shutil
+
+    (roots / "data" / "tiny").unlink()
+    shutil.copytree(tiny_data, roots / "data" / "tiny")
+    (roots / "data" / "tiny" / "shards" / "shard-000001.json").write_text("{not json")
+    with TestClient(create_app(_settings(roots))) as c:
+        (listed,) = c.get("/v1/jobs").json()["jobs"]
+        detail = c.get("/v1/jobs/tiny").json()
+    assert 1 in listed["shard_ids"]["done"] and listed["shards_committed"] == listed["shards"]
+    assert 1 not in detail["shard_ids"]["done"] and detail["shards_committed"] == detail["shards"] - 1
+
+
 def test_unknown_job_run_and_endpoint_are_404_problems(client: TestClient) -> None:
     _problem(client.get("/v1/jobs/nope"), 404, "id")
     _problem(client.get("/v1/runs/nope"), 404, "id")

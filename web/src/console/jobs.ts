@@ -2,7 +2,7 @@
 import type { ConsoleApi } from "./api";
 import { checkName, FormView, type Errors } from "./forms";
 import { fmtDuration, fmtPercent, fmtRate, h } from "./format";
-import { countStates, jobProgress, shardStates, type JobFigures } from "./shards";
+import { countStates, jobProgress, mergeShardIds, shardStates, type JobFigures, type ShardIds } from "./shards";
 
 export interface Job extends JobFigures {
   id: string;
@@ -11,6 +11,7 @@ export interface Job extends JobFigures {
   poses?: number | null;
   poses_committed?: number | null;
   manifest_status?: string | null;
+  detail?: boolean; // false: from the list (dead letters by id only); the detail brings their reasons
   process?: { state?: string; returncode?: number | null; log?: string } | null;
   farm?: (JobFigures["farm"] & { state?: string; poses_done?: number; poses_per_s?: number | null;
     eta_s?: number | null; workers_alive?: number | null }) | null;
@@ -19,7 +20,7 @@ export interface Job extends JobFigures {
 export interface JobEvent {
   id: string; manifest_status?: string | null; state?: string | null; shards_done?: number; shards_dead?: number;
   running?: number; queued?: string | number | null; poses_done?: number; poses_per_s?: string | number | null;
-  eta_s?: string | number | null; workers_alive?: string | number | null;
+  eta_s?: string | number | null; workers_alive?: string | number | null; shard_ids?: ShardIds | null;
 }
 
 function num(v: unknown): number | null {
@@ -95,7 +96,10 @@ export class JobsView {
 
   async refresh(): Promise<void> {
     const out = await this.api.get<{ jobs: Job[] }>("/v1/jobs");
-    for (const job of out.jobs) this.upsert(job);
+    for (const job of out.jobs) {
+      this.upsert(job);
+      if (job.detail === false && (job.dead_letters ?? []).length) void this.refreshOne(job.id); // their reasons
+    }
   }
 
   async refreshOne(id: string): Promise<void> {
@@ -127,14 +131,18 @@ export class JobsView {
     farm.workers_alive = num(ev.workers_alive) ?? farm.workers_alive;
     const statusChanged = ev.manifest_status !== undefined && ev.manifest_status !== job.manifest_status;
     const next: Job = { ...job, farm, shards_committed: Math.max(job.shards_committed ?? 0, farm.shards_done ?? 0),
-      manifest_status: ev.manifest_status ?? job.manifest_status };
+      manifest_status: ev.manifest_status ?? job.manifest_status, shard_ids: mergeShardIds(job.shard_ids, ev.shard_ids) };
     this.upsert(next);
     if (statusChanged || (farm.shards_dead ?? 0) !== deadBefore) void this.refreshOne(ev.id);
   }
 
   upsert(job: Job): void {
     const prev = this.jobs.get(job.id);
-    const merged: Job = { ...prev, ...job, shards: job.shards ?? prev?.shards, poses: job.poses ?? prev?.poses };
+    const known = prev?.dead_letters ?? [];
+    const deadLetters = job.detail === false // the list's dead letters carry no reason: keep the ones fetched
+      ? (job.dead_letters ?? []).map((d) => known.find((k) => k.shard_id === d.shard_id) ?? d) : job.dead_letters;
+    const merged: Job = { ...prev, ...job, shards: job.shards ?? prev?.shards, poses: job.poses ?? prev?.poses,
+      dead_letters: deadLetters };
     this.jobs.set(job.id, merged);
     const card = this.render(merged);
     const old = this.cards.get(job.id);

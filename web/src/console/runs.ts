@@ -80,6 +80,16 @@ export class RunsView {
     if (lr !== undefined) config.finetune_lr = lr;
     const body: Record<string, unknown> = { id: f.value("id"), data: f.value("data"), config };
     if (f.value("register.name")) body.register = { name: f.value("register.name") };
+    const rounds = intField(f.value("aggregate.rounds"), errors, "aggregate.rounds", 0);
+    if (rounds) {
+      const aggregate: Record<string, unknown> = { rounds };
+      const per = intField(f.value("aggregate.scenarios_per_round"), errors, "aggregate.scenarios_per_round");
+      if (per !== undefined) aggregate.scenarios_per_round = per;
+      const len = floatField(f.value("aggregate.scenario_duration_s"), errors, "aggregate.scenario_duration_s");
+      if (len !== undefined) aggregate.scenario_duration_s = len;
+      body.aggregate = aggregate;
+    }
+    if ((f.input("resume") as HTMLInputElement).checked) body.resume = true;
     return body;
   }
 
@@ -239,7 +249,8 @@ export class RunsView {
     const swatch = h("span", { class: "swatch" });
     swatch.style.background = this.selected.has(run.id) ? this.color(run.id) : "transparent";
     const phase = run.phase ?? (typeof last.phase === "string" ? last.phase : null);
-    const layer = typeof last.layer === "number" && phase === "pretrain" ? ` L${last.layer}` : "";
+    const layer = typeof last.layer === "number" && phase === "pretrain" ? ` L${last.layer}`
+      : phase === "aggregate" && typeof last.round === "number" ? ` ${last.round}/${String(last.rounds ?? "?")}` : "";
     const status = run.cancel_requested && live ? "cancelling" : (run.status ?? "unknown");
     const row = h("tr", { "data-run": run.id, title: run.error ?? "" },
       h("td", {}, box),
