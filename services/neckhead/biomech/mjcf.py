@@ -88,6 +88,7 @@ def _add_body(parent_el: ET.Element, anatomy: Anatomy, body: Body, parent_origin
                     },
                 )
     if body.name == names.HEAD_BODY:
+        ET.SubElement(el, "site", {"name": names.HEAD_IMU_SITE, "pos": "0 0 0", "size": "0.004", "group": "3"})
         for eye in anatomy.eyes:
             _add_eye(
                 el,
@@ -238,6 +239,8 @@ def mjcf_xml(anatomy: Anatomy, length_ranges: np.ndarray | None = None) -> str:
             "position",
             {"name": joint, "joint": joint, "kp": "0.05", "dampratio": "1", "ctrlrange": "-1 1", "group": "1"},
         )
+    sensors = ET.SubElement(root, "sensor")
+    ET.SubElement(sensors, "gyro", {"name": names.HEAD_GYRO, "site": names.HEAD_IMU_SITE})
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
 

@@ -5,9 +5,12 @@ direction from the eyes to the target expressed in the head frame, so no world k
 the head body's orientation relative to its neutral one (identity when the head faces world +x, upright), which is
 the frame the training pairs use (`neckhead.data.pairs.egocentric_error`).
 
-The eyes are kinematic: each physics step they turn toward the target in the skull frame within their range, at
-most at saccade speed; as the head moves they counter-rotate (the vestibulo-ocular reflex), so gaze stays on the
-target while the slower head catches up.
+The eyes are driven by an oculomotor model (`neckhead.simulation.oculomotor`): saccades on the human main sequence
+after a reaction time, smooth pursuit with its latency and gain, and the vestibulo-ocular reflex from the skull's
+gyro (`names.HEAD_GYRO`), never from the head's true orientation. What the model sees of the target is vision: its
+direction from the eyes in the skull frame. The model moves one cyclopean eye; each eye adds its own geometric
+vergence (the small angle between its line to the target and the midpoint's), and is clamped to its joint range.
+Their joint angles are set each physics step (kinematically: the eye muscles are not simulated).
 """
 
 from __future__ import annotations
@@ -18,8 +21,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from neckhead.biomech import names
 from neckhead.biomech.frames import angle_between, direction_angles
 from neckhead.biomech.model import NeckModel
+from neckhead.simulation.oculomotor import Oculomotor, OculomotorSettings, Saccade
 
 
 def egocentric_error(head_rot: np.ndarray, eye_point_m: np.ndarray, target_m: np.ndarray) -> tuple[float, float]:
@@ -73,23 +78,47 @@ def find_eyes(model: NeckModel) -> tuple[Eye, ...]:
 
 
 class Eyes:
-    """Kinematic eyes that saccade to and fixate a target; also where gaze error is measured."""
+    """The eyes of a model, moved by the oculomotor model toward a target; also where gaze error is measured."""
 
-    def __init__(self, model: NeckModel, saccade_speed_deg_s: float = 600.0, step_s: float | None = None) -> None:
+    def __init__(
+        self, model: NeckModel, settings: OculomotorSettings | None = None, step_s: float | None = None
+    ) -> None:
         self.model = model
         self.eyes = find_eyes(model)
-        self.max_step_rad = math.radians(saccade_speed_deg_s) * (step_s or model.mj.opt.timestep)
-        d = mujoco.MjData(model.mj)
-        mujoco.mj_kinematics(model.mj, d)
+        self.settings = settings or OculomotorSettings()
+        self.step_s = step_s or float(model.mj.opt.timestep)
+        m = model.mj
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
         self._head_rot0 = d.xmat[model.head_body_id].reshape(3, 3).copy()
         # eye centre offsets in the skull frame (the eyes sit on the skull)
         head_pos, head_rot = d.xpos[model.head_body_id], d.xmat[model.head_body_id].reshape(3, 3)
         self._eye_offsets = [head_rot.T @ (d.xpos[e.body_id] - head_pos) for e in self.eyes]
         self._eye_offset_mid = np.mean(self._eye_offsets, axis=0) if self.eyes else np.zeros(3)
+        # the cyclopean eye's range: where both eyes can go
+        yaw_range = (
+            max((e.yaw.low_rad for e in self.eyes), default=0.0),
+            min((e.yaw.high_rad for e in self.eyes), default=0.0),
+        )
+        pitch_range = (
+            max((e.pitch.low_rad for e in self.eyes), default=0.0),
+            min((e.pitch.high_rad for e in self.eyes), default=0.0),
+        )
+        self.oculomotor = Oculomotor(self.settings, self.step_s, yaw_range, pitch_range)
+        gyro = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, names.HEAD_GYRO)
+        self._gyro_adr = int(m.sensor_adr[gyro]) if gyro >= 0 else -1
+        self._omega = np.zeros(6)
+        self.gyro_source = "gyro" if gyro >= 0 else "head body velocity (the model has no gyro)"
+        """Where the VOR's head velocity comes from: the skull's gyro, or for a model without one its true velocity."""
 
     @property
     def has_eyes(self) -> bool:
         return bool(self.eyes)
+
+    @property
+    def saccades(self) -> list[Saccade]:
+        """The saccades launched since the last `aim_at`."""
+        return self.oculomotor.saccades
 
     def head_frame(self, data: mujoco.MjData) -> np.ndarray:
         """The head's anatomical frame in the world (identity at the neutral posture)."""
@@ -102,31 +131,47 @@ class Eyes:
         out: np.ndarray = data.xpos[self.model.head_body_id] + head_rot @ self._eye_offset_mid
         return out
 
-    def track(self, data: mujoco.MjData, target_m: np.ndarray) -> bool:
-        """Turn each eye toward the target (joint limits, saccade speed); True while any eye is still moving."""
+    def head_angular_velocity(self, data: mujoco.MjData) -> np.ndarray:
+        """The head's angular velocity (rad/s) in the skull frame as sensed: the gyro's last reading."""
+        if self._gyro_adr >= 0:
+            out: np.ndarray = data.sensordata[self._gyro_adr : self._gyro_adr + 3]
+            return out
+        mujoco.mj_objectVelocity(self.model.mj, data, mujoco.mjtObj.mjOBJ_BODY, self.model.head_body_id, self._omega, 1)
+        return self._omega[:3]
+
+    def _target_local(self, data: mujoco.MjData, target_m: np.ndarray) -> np.ndarray:
         head_pos, head_rot = data.xpos[self.model.head_body_id], data.xmat[self.model.head_body_id].reshape(3, 3)
-        moving = False
+        out: np.ndarray = head_rot.T @ (np.asarray(target_m) - head_pos)
+        return out
+
+    def _write(self, data: mujoco.MjData, local: np.ndarray) -> None:
+        """Each eye: the cyclopean angles plus its own vergence toward the target, within its range."""
+        om = self.oculomotor
+        yaw_mid, pitch_mid = direction_angles(local - self._eye_offset_mid)
         for eye, offset in zip(self.eyes, self._eye_offsets, strict=True):
-            local = head_rot.T @ (target_m - head_pos) - offset
-            yaw, pitch = direction_angles(local)
-            for joint, want in ((eye.yaw, yaw), (eye.pitch, pitch)):
-                want = min(max(want, joint.low_rad), joint.high_rad)
-                now = float(data.qpos[joint.qpos_adr])
-                step = want - now
-                if abs(step) > self.max_step_rad:
-                    step = math.copysign(self.max_step_rad, step)
-                    moving = True
-                data.qpos[joint.qpos_adr] = now + step
+            yaw_i, pitch_i = direction_angles(local - offset)
+            for joint, want in ((eye.yaw, om.yaw + yaw_i - yaw_mid), (eye.pitch, om.pitch + pitch_i - pitch_mid)):
+                data.qpos[joint.qpos_adr] = min(max(want, joint.low_rad), joint.high_rad)
                 data.qvel[joint.dof_adr] = 0.0
-        return moving
+
+    def track(self, data: mujoco.MjData, target_m: np.ndarray) -> bool:
+        """One physics step of the oculomotor model toward the target; True while a gaze shift is under way (a
+        saccade programmed within its latency, or in flight)."""
+        if not self.eyes:
+            return False
+        local = self._target_local(data, target_m)
+        self.oculomotor.step(direction_angles(local - self._eye_offset_mid), self.head_angular_velocity(data))
+        self._write(data, local)
+        return self.oculomotor.gaze_shift
 
     def aim_at(self, data: mujoco.MjData, target_m: np.ndarray) -> None:
-        """Put the eyes on the target at once (initial condition)."""
-        saved, self.max_step_rad = self.max_step_rad, math.inf
-        try:
-            self.track(data, target_m)
-        finally:
-            self.max_step_rad = saved
+        """Put the eyes on the target at once, at rest, with a still past (initial condition)."""
+        if not self.eyes:
+            return
+        local = self._target_local(data, target_m)
+        yaw, pitch = direction_angles(local - self._eye_offset_mid)
+        self.oculomotor.reset(yaw, pitch)
+        self._write(data, local)
 
     def gaze_error_rad(self, data: mujoco.MjData, target_m: np.ndarray) -> float:
         """Mean over the eyes of the angle between each eye's axis and its line to the target (head axis if none)."""

@@ -6,7 +6,8 @@ Every control tick (e.g. 100 Hz):
      (whose orientation the body senses) it gives, through the IK, the desired pose and its muscle lengths;
   3. the voluntary controller maps its observation (the network's inputs) to 72 activations.
 Every physics step (e.g. 1 ms) the stretch reflex adds its length/velocity term against the desired lengths,
-MuJoCo steps with activation dynamics on, and the kinematic eyes follow the target. The muscle tone τ (the
+MuJoCo steps with activation dynamics on, and the eyes (`neckhead.simulation.gaze`: saccades, pursuit, the VOR
+from the skull's gyro) follow the target. The muscle tone τ (the
 scenario's `tone.keys`, or a live command) goes into the static optimum of the desired pose (the oracle's answer
 and the starting activations; `neckhead.biomech.tone`) and into the observation, for networks that take it.
 
@@ -36,12 +37,14 @@ from neckhead.biomech.statics import StaticOptimizer, StaticProblem
 from neckhead.biomech.tone import check_tone
 from neckhead.simulation.face import EXPRESSIONS, FaceExpression
 from neckhead.simulation.gaze import Eyes, clamp_error, egocentric_error
+from neckhead.simulation.oculomotor import OculomotorSettings
 from neckhead.simulation.scenario import Scenario
 
 _GRAVITY_WORLD = np.array([0.0, 0.0, -1.0])
 _BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 Setpoint = Literal["sensed", "level"]
+HeadEye = Literal["align", "coordinate"]
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,22 @@ class LoopSettings:
     kp: float = 50.0
     kd: float = 2.0
     look_ahead_deg: float = 10.0
-    saccade_speed_deg_s: float = 600.0
+    saccade_latency_s: float = 0.2
+    """The eyes (`neckhead.simulation.oculomotor`, docs/closed-loop.md "Eyes"): reaction time of a saccade."""
+    pursuit_latency_s: float = 0.1
+    pursuit_gain: float = 0.9
+    """Smooth pursuit's gain up to pursuit_linear_deg_s of target speed; beyond, it saturates (catch-up saccades)."""
+    pursuit_linear_deg_s: float = 30.0
+    vor_gain: float = 1.0
+    """The vestibulo-ocular reflex, driven by the skull's gyro."""
+    vor_latency_s: float = 0.008
+    head_eye: HeadEye = "align"
+    """"align": the desired head direction turns toward the target however small the gaze shift (the paper's
+    behaviour, what the training pairs and the head-error metric assume). "coordinate": head-eye coordination as in
+    humans (Guitton & Volle 1987; Freedman & Sparks 1997): the eyes make small gaze shifts alone and the head takes
+    only what lies beyond eye_comfort_deg, so the head's share grows with the shift's amplitude and the head ends
+    up to eye_comfort_deg off the target (the eyes make up the rest)."""
+    eye_comfort_deg: float = 20.0
     head_range_deg: float = 50.0
     """Desired head directions relative to the base are kept within this (the training grid's range)."""
     setpoint: Setpoint = "sensed"
@@ -68,7 +86,7 @@ class LoopSettings:
     joint_limit_margin_deg: float = 0.25
 
     def __post_init__(self) -> None:
-        numbers = {k: v for k, v in asdict(self).items() if k != "setpoint"}
+        numbers = {k: v for k, v in asdict(self).items() if k not in ("setpoint", "head_eye")}
         for name, value in numbers.items():
             if not (isinstance(value, int | float) and math.isfinite(value)) or value < 0:
                 raise ValueError(f"loop setting {name} must be a finite number >= 0, got {value!r}")
@@ -82,6 +100,26 @@ class LoopSettings:
             raise ValueError(f"head_range_deg must be in (0, 90], got {self.head_range_deg}")
         if self.setpoint not in ("sensed", "level"):
             raise ValueError(f"setpoint must be 'sensed' or 'level', got {self.setpoint!r}")
+        if self.head_eye not in ("align", "coordinate"):
+            raise ValueError(f"head_eye must be 'align' or 'coordinate', got {self.head_eye!r}")
+        if not self.eye_comfort_deg < 45.0:
+            raise ValueError(f"eye_comfort_deg must be in [0, 45), got {self.eye_comfort_deg}")
+        self.oculomotor()  # its own checks
+
+    def oculomotor(self) -> OculomotorSettings:
+        """The eyes' settings: these fields over the oculomotor model's defaults."""
+        d = OculomotorSettings
+        return OculomotorSettings(
+            saccade_latency_s=self.saccade_latency_s,
+            saccade_corrective_latency_s=min(d.saccade_corrective_latency_s, self.saccade_latency_s),
+            saccade_dead_time_s=min(d.saccade_dead_time_s, self.saccade_latency_s),
+            pursuit_latency_s=self.pursuit_latency_s,
+            pursuit_gain=self.pursuit_gain,
+            pursuit_linear_deg_s=self.pursuit_linear_deg_s,
+            pursuit_max_deg_s=max(d.pursuit_max_deg_s, 1.1 * self.pursuit_gain * self.pursuit_linear_deg_s),
+            vor_gain=self.vor_gain,
+            vor_latency_s=self.vor_latency_s,
+        )
 
     @property
     def steps_per_tick(self) -> int:
@@ -283,7 +321,7 @@ class ClosedLoop:
         self.data = mujoco.MjData(self.mj)
         self.optimizer = StaticOptimizer(model)
         self.reflex = StretchReflex(model, self.settings.gains)
-        self.eyes = Eyes(model, self.settings.saccade_speed_deg_s, self.settings.physics_dt_s)
+        self.eyes = Eyes(model, self.settings.oculomotor(), self.settings.physics_dt_s)
         self.face = FaceExpression()
         self.world: World | None = None
         self._bound_rad = math.radians(self.settings.look_ahead_deg)
@@ -376,7 +414,8 @@ class ClosedLoop:
         tilt = self.world.shoulders_rad(t)
         head = self.eyes.head_frame(d)
         base = self.base_frame()
-        theta, phi = clamp_error(*egocentric_error(head, self.eyes.eye_point(d), target), self._bound_rad)
+        ego = self._head_share(*egocentric_error(head, self.eyes.eye_point(d), target))
+        theta, phi = clamp_error(*ego, self._bound_rad)
         desired_world = head @ direction(theta, phi)
         if self.settings.setpoint == "sensed":
             yaw_d, pitch_d = self._clamp_range(*direction_angles(base.T @ desired_world))
@@ -411,6 +450,18 @@ class ClosedLoop:
             _optimum=optimum,
         )
         return obs
+
+    def _head_share(self, theta: float, phi: float) -> tuple[float, float]:
+        """The part of the target's eccentricity the head should take: all of it ("align"), or with head-eye
+        coordination only what lies beyond the eyes' comfortable range (the eyes keep the rest)."""
+        if self.settings.head_eye == "align":
+            return theta, phi
+        ecc = math.hypot(theta, phi)
+        comfort = math.radians(self.settings.eye_comfort_deg)
+        if ecc <= comfort:
+            return 0.0, 0.0
+        scale = (ecc - comfort) / ecc
+        return theta * scale, phi * scale
 
     def _advance_level_desired(self, target: np.ndarray) -> tuple[float, float]:
         """The "level" setpoint: move the desired orientation toward the target by at most the look-ahead bound."""
