@@ -7,6 +7,7 @@ a port in use, an explicit broker that does not answer, no nginx, no built web a
 
 An empty registry gets a small model first (`bootstrap_steps`): a tiny dataset on the farm (or out/demo-data when
 `make demo` left one) and a short SdA run, registered; both are one-shot commands with their progress in the log.
+How small is `neckhead.stack.settings.BootstrapSettings` (NECKHEAD_UP_BOOTSTRAP_*: the grid, the time cap, ...).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from neckhead.errors import NeckheadError
 from neckhead.stack.nginx import INSTALL_HINT, Upstreams, find_nginx, nginx_argv, render_config, write_prefix
+from neckhead.stack.settings import BootstrapSettings
 from neckhead.stack.supervisor import ServiceSpec, free_port, http_probe, port_free
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
@@ -31,23 +33,6 @@ WEB_DIST = REPO_ROOT / "web" / "dist"
 CELERY_READY = r"\S+@\S+ ready\.$"
 ARCH_CONTROLLERS = ("sda", "shallow", "state")
 """Named controllers of the viewer's switch, each the newest registered model of that architecture."""
-BOOTSTRAP_TRAIN_FLAGS = (
-    "--arch",
-    "sda",
-    "--preset",
-    "fast",
-    "--pairs-per-epoch",
-    "8192",
-    "--batch-size",
-    "256",
-    "--pretrain-epochs-per-layer",
-    "1",
-    "--finetune-max-epochs",
-    "4",
-    "--time-cap-min",
-    "3",
-)
-"""The bootstrap model: the fast preset's SdA on a one-minute schedule (a demo model, not an accurate one)."""
 
 
 class StackError(NeckheadError):
@@ -65,7 +50,6 @@ class UpConfig:
     runs_root: Path = Path("out/runs")
     state_dir: Path = Path("out/stack")
     web_dir: Path = WEB_DIST
-    demo_data: Path = Path("out/demo-data")
     datagen_concurrency: int = 1
     restart: bool = True
     env: Mapping[str, str] = field(default_factory=lambda: dict(os.environ))
@@ -213,11 +197,11 @@ def plan(cfg: UpConfig) -> Plan:
         raise StackError(f"--registry: {cfg.registry} is not a directory")
     broker = resolve_broker(cfg)
     with _settings_checked():
-        _check_settings(cfg, broker)
+        boot = _check_settings(cfg, broker)
     env = child_env(cfg, broker)
     ports = {"inference": free_port(), "sim": free_port(), "console": free_port()}
     models = choose_models(cfg.registry)
-    bootstrap = [] if models is not None else bootstrap_steps(cfg, env)
+    bootstrap = [] if models is not None else bootstrap_steps(cfg, env, boot)
     return Plan(cfg, broker, nginx, ports, env, bootstrap)
 
 
@@ -236,8 +220,9 @@ def _settings_checked() -> Iterator[None]:
         ) from exc
 
 
-def _check_settings(cfg: UpConfig, broker: Broker) -> None:
-    """The services' own settings from the same environment, so a bad NECKHEAD_* value fails here, not mid-start."""
+def _check_settings(cfg: UpConfig, broker: Broker) -> BootstrapSettings:
+    """The services' own settings from the same environment, so a bad NECKHEAD_* value fails here, not mid-start;
+    the bootstrap's settings."""
     from neckhead.datagen.settings import DatagenSettings
     from neckhead.trainer_service.settings import TrainServiceSettings
 
@@ -248,6 +233,7 @@ def _check_settings(cfg: UpConfig, broker: Broker) -> None:
         os.environ.update(env)
         DatagenSettings()
         TrainServiceSettings()
+        return BootstrapSettings()
     finally:
         os.environ.clear()
         os.environ.update(saved)
@@ -260,19 +246,20 @@ def _neckhead(*args: str) -> list[str]:
     return [sys.executable, "-m", "neckhead.cli", *args]
 
 
-def bootstrap_steps(cfg: UpConfig, env: dict[str, str]) -> list[ServiceSpec]:
-    """A small model for an empty registry: a dataset (out/demo-data if complete, else the tiny grid on the farm)
-    and a short SdA run registered as sda-fast."""
+def bootstrap_steps(cfg: UpConfig, env: dict[str, str], boot: BootstrapSettings | None = None) -> list[ServiceSpec]:
+    """A small model for an empty registry: a dataset (out/demo-data if complete, else the bootstrap grid on the
+    farm) and a short SdA run registered as `boot.name` (sda-fast)."""
+    boot = boot or BootstrapSettings()
     steps = []
-    if dataset_complete(cfg.demo_data):
-        data = cfg.demo_data
+    if dataset_complete(boot.demo_data):
+        data = boot.demo_data
     else:
-        data = cfg.data_root / "stack-tiny"
+        data = cfg.data_root / ("stack-tiny" if boot.grid == "tiny" else "stack-bootstrap")
         steps.append(
             ServiceSpec(
                 "datagen",
                 _neckhead(
-                    "datagen", "--grid", "tiny", "--out", str(data), "--workers", str(max(1, os.cpu_count() or 1))
+                    "datagen", "--grid", boot.grid, "--out", str(data), "--workers", str(max(1, os.cpu_count() or 1))
                 ),
                 env=env,
                 stop_timeout_s=30.0,
@@ -288,11 +275,11 @@ def bootstrap_steps(cfg: UpConfig, env: dict[str, str]) -> list[ServiceSpec]:
                 str(data),
                 "--out",
                 str(run),
-                *BOOTSTRAP_TRAIN_FLAGS,
+                *boot.train_flags(),
                 "--register",
                 str(cfg.registry),
                 "--name",
-                "sda-fast",
+                boot.name,
             ),
             env=env,
             stop_timeout_s=15.0,
