@@ -385,7 +385,9 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
             "phase_s": cfg.phase_s,
             "grid": cfg.grid,
             "cpus": os.cpu_count(),
-        }
+        },
+        # The machine's 1/5/15-minute load averages: before the bench, when the load starts, at the end.
+        "load_avg": {"start": list(os.getloadavg())},
     }
     t_setup = time.perf_counter()
     print(
@@ -469,6 +471,7 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
         parent, child = ctx.Pipe(duplex=False)
         loadgen = ctx.Process(target=_loadgen, args=(port, request, cfg.rate, stop_load, child), daemon=True)
         t0 = time.perf_counter()
+        result["load_avg"]["load_started"] = list(os.getloadavg())
         loadgen.start()
         sessions = [_Session(base, t0, stop_sessions) for _ in range(cfg.sessions)]
         for s in sessions:
@@ -546,6 +549,7 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
                 break
             time.sleep(1.0)
         end = now()
+        result["load_avg"]["end"] = list(os.getloadavg())
     finally:
         stop_load.set()
         stop_sessions.set()
