@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -299,6 +300,19 @@ def cmd_bench_tone(args: argparse.Namespace) -> int:
     print(result["table_markdown"])
     _print_checks(result["acceptance"])
     print(f"wrote {args.out} and {result['plot']} ({result['wall_s']:.0f} s)")
+    return 0
+
+
+def cmd_bench_base(args: argparse.Namespace) -> int:
+    """Three ways to drive the shoulder base, measured on the wagon paths (issue 15 §1); nothing trained."""
+    from neckhead.bench.base_drive import run_base_drive_bench
+
+    check_out_file(args.out, "--out")
+    t0 = time.perf_counter()
+    result = run_base_drive_bench(args.out, duration_s=args.seconds, repeats=args.repeats)
+    write_json(args.out, result, allow_nan=False)
+    _print_checks(result["acceptance"])
+    print(f"wrote {args.out} and {result['plot']} ({time.perf_counter() - t0:.0f} s)")
     return 0
 
 
