@@ -30,7 +30,9 @@ def test_every_registered_model_gets_a_driven_variant_with_the_same_neck(registe
     m, dm = registered_model.mj, driven.mj
     assert [dm.joint(j).name for j in driven.base_joint_ids] == list(names.BASE_JOINTS)
     assert dm.nq == m.nq + 5 and dm.nbody == m.nbody and dm.nmocap == m.nmocap - 1
-    assert [dm.joint(j).name for j in driven.chain_joint_ids] == [m.joint(j).name for j in registered_model.chain_joint_ids]
+    assert [dm.joint(j).name for j in driven.chain_joint_ids] == [
+        m.joint(j).name for j in registered_model.chain_joint_ids
+    ]
     assert driven.muscle_names == registered_model.muscle_names
     assert driven.anatomy_hash == registered_model.anatomy_hash
     assert registered_model.driven_base() is driven and driven.driven_base() is driven
@@ -65,7 +67,7 @@ def test_the_effective_gravity_load_is_the_tilt_and_the_magnitude(neck72: NeckMo
 
 
 def test_the_drive_holds_the_base_at_rest_and_its_accelerometer_reads_1_g(registered_model: NeckModel) -> None:
-    driven, mj, d, drive = _drive(registered_model)
+    driven, _mj, d, drive = _drive(registered_model)
     drive.hold(d, np.array([0.0, 0.0, 0.0, 0.1, -0.05]))
     g = drive.gravity_m_s2
     sensed = drive.specific_force_base(d) / g

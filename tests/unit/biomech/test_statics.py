@@ -308,3 +308,25 @@ def test_tilt_sweep_is_deterministic(neck72: NeckModel) -> None:
 def test_tilt_sweep_rejects_out_of_range_tilts(neck72: NeckModel) -> None:
     with pytest.raises(PoseRangeError):
         StaticOptimizer(neck72).solve_tilt_sweep(0.0, 0.0, np.array([[math.radians(50.0), 0.0]]))
+
+
+# --- effective gravity (issue 15: the load on an accelerating base) ---------------------------------------------
+
+
+def test_a_sweep_over_gravity_magnitudes_balances_each_row_at_its_own_load(neck72: NeckModel) -> None:
+    opt = StaticOptimizer(neck72)
+    tilts = np.radians([[0.0, 0.0], [20.0, -10.0]])
+    magnitudes = np.array([0.6, 1.0, 1.4])
+    sweep = opt.solve_tilt_sweep(0.3, -0.2, tilts, magnitudes)
+    assert sweep.activations.shape == (6, neck72.n_muscles) and sweep.feasible.all()
+    for row, (g, tilt) in enumerate((g, t) for g in magnitudes for t in tilts):  # magnitude-major
+        prob = opt.problem(sweep.qpos, float(tilt[0]), float(tilt[1]), float(g))
+        assert np.max(np.abs(prob.E @ sweep.activations[row] - prob.r)) < TOL_NM
+    assert np.sum(sweep.activations[4:]) > np.sum(sweep.activations[:2])  # more load, more effort
+
+
+def test_a_sweep_without_magnitudes_is_the_one_g_sweep_bit_for_bit(neck72: NeckModel) -> None:
+    tilts = np.radians([[0.0, 0.0], [20.0, -10.0], [-25.0, 25.0]])
+    plain = StaticOptimizer(neck72).solve_tilt_sweep(0.1, 0.2, tilts)
+    again = StaticOptimizer(neck72).solve_tilt_sweep(0.1, 0.2, tilts, None)
+    assert np.array_equal(plain.activations, again.activations) and np.array_equal(plain.residual_nm, again.residual_nm)

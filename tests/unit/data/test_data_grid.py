@@ -217,3 +217,33 @@ def test_parse_grid_json_file_with_non_integer_shard_size_raises_grid_error(tmp_
     path.write_text(json.dumps(d))
     with pytest.raises(GridError):
         parse_grid(str(path))
+
+
+# --- load axes (issue 15: the effective-gravity magnitude) ---------------------------------------------------
+
+
+def test_grids_without_a_load_axis_keep_their_record_and_sample_count() -> None:
+    for grid in GRIDS.values():
+        assert "gravity_g" not in grid.to_dict() and grid.gravity_g == (1.0,)
+        assert grid.n_conditions == grid.n_tilts and grid.n_poses == grid.n_head * grid.n_tilts
+        assert GridSpec.from_dict(grid.to_dict()) == grid
+
+
+def test_a_gravity_axis_multiplies_the_conditions_and_round_trips() -> None:
+    grid = parse_grid("head=-50:50:10,shoulders=-25:25:25,shard=11,gravity_g=0.6:1.4:0.2")
+    assert grid.gravity_g == (0.6, 0.8, 1.0, 1.2, 1.4)
+    assert grid.n_conditions == 9 * 5 and grid.n_poses == 121 * 45 and grid.shards()[0].poses == 11 * 45
+    assert grid.to_dict()["gravity_g"] == [0.6, 0.8, 1.0, 1.2, 1.4]
+    assert GridSpec.from_dict(json.loads(json.dumps(grid.to_dict()))) == grid
+    tilt, loads = grid.conditions()
+    assert list(tilt[:10]) == [0, 1, 2, 3, 4, 5, 6, 7, 8, 0] and list(loads[[0, 8, 9, 44], 0]) == [0.6, 0.6, 0.8, 1.4]
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [((), "at least one"), ((1.0, 0.8), "increase"), ((0.1, 1.0), r"\[0.2, 2\]"), ((float("nan"),), "finite")],
+)
+def test_bad_gravity_values_are_refused_naming_the_axis(values: tuple[float, ...], message: str) -> None:
+    record = {**GRIDS["tiny"].to_dict(), "gravity_g": list(values)}
+    with pytest.raises(GridError, match=rf"gravity_g.*{message}|{message}.*gravity_g"):
+        GridSpec.from_dict(record)

@@ -297,3 +297,40 @@ def test_negative_pair_count_is_rejected(table: PoseTable) -> None:
         sampler(table).sample(-1, np.random.default_rng(0))
     x, y = sampler(table).sample(0, np.random.default_rng(0))
     assert x.shape == (0, 74) and y.shape == (0, 72)
+
+
+# --- a dataset with an effective-gravity axis (issue 15) --------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def gravity_table(tmp_path_factory: pytest.TempPathFactory) -> PoseTable:
+    from neckhead.biomech.model import builtin_model
+    from neckhead.biomech.statics import StaticsSettings
+    from neckhead.data.grid import parse_grid
+    from neckhead.data.storage import Storage
+    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
+
+    model = builtin_model()
+    storage = Storage(str(tmp_path_factory.mktemp("gravity-data")))
+    grid = parse_grid("head=-50:50:10,shoulders=-25:25:25,shard=11,gravity_g=0.8:1.2:0.4")
+    manifest, _ = prepare_output(storage, JobSpec(grid, ModelRef.of(model, None, None, None), StaticsSettings()), model)
+    serial_run(storage, manifest, model)
+    return PoseTable.from_dataset(Dataset(storage.url), None)
+
+
+def test_pairs_share_their_tilt_and_their_gravity_magnitude(gravity_table: PoseTable) -> None:
+    assert sorted(set(gravity_table.gravity_g)) == [0.8, 1.2] and gravity_table.n_tilts == 9 * 2
+    i, j = sampler(gravity_table).sample_indices(5_000, np.random.default_rng(3))
+    assert np.array_equal(gravity_table.tilt_index[i], gravity_table.tilt_index[j])
+    assert np.array_equal(gravity_table.gravity_g[i], gravity_table.gravity_g[j])
+
+
+def test_the_state_input_is_the_effective_gravity_in_g(gravity_table: PoseTable) -> None:
+    s = sampler(gravity_table, "state")
+    i, j = s.sample_indices(2_000, np.random.default_rng(4))
+    x, _ = s.make_inputs(i, j)
+    assert np.allclose(np.linalg.norm(x[:, 4:7], axis=1), gravity_table.gravity_g[i], atol=1e-6)
+
+
+def test_a_dataset_without_a_gravity_axis_is_at_1_g(table: PoseTable) -> None:
+    assert np.all(table.gravity_g == 1.0) and np.array_equal(table.condition, table.tilt_index)

@@ -189,3 +189,22 @@ def test_bring_your_own_model_generates_a_dataset(tmp_path: Path) -> None:
     assert totals["feasible"] + totals["infeasible"] + totals["unreachable"] == spec.grid.n_poses
     data = Dataset(str(tmp_path / "ds")).load(["activations", "yaw_rad"], statuses=("feasible",))
     assert data["activations"].shape[1] == 72 and np.isfinite(data["activations"]).all()
+
+
+def test_a_gravity_axis_adds_its_field_and_solves_every_magnitude(model: NeckModel) -> None:
+    grid = parse_grid("head=-50:50:25,shoulders=-25:25:25,shard=5,gravity_g=0.8:1.2:0.2")
+    records = compute_shard(StaticOptimizer(model), grid, grid.shard(2))
+    assert records.dtype.names is not None and records.dtype.names[-1] == "gravity_g"
+    assert list(records["sample"]) == list(range(10 * 27, 15 * 27))
+    assert sorted(set(records["gravity_g"])) == [0.8, 1.0, 1.2]
+    one = records[records["gravity_g"] == 1.0]
+    level = replace(grid, gravity_g=(1.0,))
+    plain = compute_shard(StaticOptimizer(model), level, level.shard(2))
+    assert "gravity_g" not in (plain.dtype.names or ()) and np.array_equal(one["tilt_index"], plain["tilt_index"])
+    assert np.allclose(one["activations"], plain["activations"], atol=1e-5)
+
+
+def test_a_grid_without_load_axes_keeps_the_shard_layout(model: NeckModel) -> None:
+    assert sf.record_dtype(model.n_muscles, model.mj.nq, ()) == sf.record_dtype(model.n_muscles, model.mj.nq)
+    records = compute_shard(StaticOptimizer(model), GRIDS["tiny"], GRIDS["tiny"].shard(0))
+    assert records.dtype == sf.record_dtype(model.n_muscles, model.mj.nq)
