@@ -8,7 +8,7 @@ WEB_STAMP := web/node_modules/.setup-stamp
 WEB_SOURCES := $(shell find web/src web/console web/index.html web/vite.config.ts web/tsconfig.json -type f 2>/dev/null)
 
 .PHONY: setup demo test lint typecheck unit integration generated web-test chromium nginx proto clean \
-	bench bench-statics bench-datagen bench-train bench-sim bench-api bench-stream bench-console bench-tone
+	bench bench-statics bench-datagen bench-train bench-sim bench-api bench-stream bench-console bench-tone bench-eyes
 
 setup: $(STAMP) web/dist/index.html chromium nginx
 
@@ -70,7 +70,7 @@ test: lint typecheck generated web-test
 	$(BIN)/python -m pytest -q
 
 # Benchmarks (JSON + PNG in out/). Each needs what its line names; `make bench` runs those that need nothing trained.
-bench: bench-statics bench-datagen bench-stream bench-console bench-tone
+bench: bench-statics bench-datagen bench-stream bench-console bench-tone bench-eyes
 
 bench-statics: setup
 	mkdir -p out
@@ -114,6 +114,11 @@ bench-console: setup
 bench-tone: setup
 	mkdir -p out/bench
 	$(BIN)/neckhead bench tone --out out/bench/tone.json
+
+# The eyes (issue 15 §2): main sequence, pursuit gain and lag, gaze error with the oracle (nothing trained).
+bench-eyes: setup
+	mkdir -p out/bench
+	$(BIN)/neckhead bench eyes --out out/bench/eyes.json
 
 # Regenerate the Python protobuf code of proto/neckhead/v1/sim.proto (committed; a unit test checks it is current).
 proto: setup

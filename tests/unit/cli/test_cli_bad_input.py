@@ -372,6 +372,11 @@ CASES = [
         needle="invalid choice",
     ),
     case("bench-datagen-out-is-a-directory", "bench", "datagen", "--out", "{outdir}", needle="is a directory"),
+    # bench eyes
+    case("bench-eyes-out-is-a-directory", "bench", "eyes", "--out", "{outdir}", needle="is a directory"),
+    case(
+        "bench-eyes-bad-physics-step", "bench", "eyes", "--out", "{tmp}/e.json", "--dt-s", "0.01", needle="physics_dt_s"
+    ),
     # bench train
     case(
         "bench-train-not-a-dataset",
