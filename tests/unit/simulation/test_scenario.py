@@ -170,8 +170,9 @@ def test_scaled_library_scenario_shrinks_directions_and_tilts_about_the_models_e
     assert np.max(np.abs(rel_scaled)) <= 0.55 * np.max(np.abs(rel)) + 3.0
     assert np.max(np.abs(rel_scaled)) <= 0.55 * LIBRARY_RANGE_DEG + 3.0
     assert np.array_equal(scaled.shoulder_keys[:, 1:], 0.55 * s.shoulder_keys[:, 1:])
-    far = np.linalg.norm(s.target_keys[:, 1:] - EYE_MIDPOINT_NEUTRAL_M, axis=1)
-    assert np.allclose(np.linalg.norm(scaled.target_keys[:, 1:] - eye, axis=1), far)
+    wagon = s.base_path_m(s.target_keys[:, 0])  # a doll carried on the wagon: distances from the carried eyes
+    far = np.linalg.norm(s.target_keys[:, 1:] - wagon - EYE_MIDPOINT_NEUTRAL_M, axis=1)
+    assert np.allclose(np.linalg.norm(scaled.target_keys[:, 1:] - wagon - eye, axis=1), far)
     assert (scaled.name, scaled.tags, len(scaled.gaze_steps_s(eye))) == (s.name, s.tags, len(s.gaze_steps_s()))
 
 
@@ -426,6 +427,22 @@ BAD_INPUTS: list[tuple[str, Callable[[dict[str, Any]], Any], str, str]] = [
         "expect.expressions[1]",
         "overlaps expect.expressions[0]",
     ),
+    ("base row of 3", _set(("base",), {"keys": [[0.0, 0.0, 0.0]]}), "base.keys[0]", "t_s, x_m, y_m, z_m"),
+    (
+        "base times back",
+        _set(("base",), {"keys": [[0.0, 0, 0, 0], [0.2, 0, 0, 0.01], [0.1, 0, 0, 0]]}),
+        "base.keys[2][0]",
+        "times must increase (0.1 after 0.2)",
+    ),
+    ("base NaN", _set(("base",), {"keys": [[0.0, 0, 0, math.nan]]}), "base.keys[0][3]", "finite"),
+    ("base too far", _set(("base",), {"keys": [[0.0, 0, 0, 0], [1.0, 60.0, 0, 0]]}), "base.keys[1][1]", "±50 m"),
+    ("base unknown key", _set(("base",), {"keys": [[0.0, 0, 0, 0]], "rate": 1}), "base.rate", "unknown key"),
+    (
+        "doll inside the carried head",
+        _set(("base",), {"keys": [[0.0, 0, 0, 0], [4.0, 0.9, 0.0, 0.0]]}),
+        "base.keys",
+        "inside the head",
+    ),
 ]
 
 
@@ -547,3 +564,27 @@ def test_relative_angles_can_be_seen_from_a_models_own_eye_midpoint(neck72: Neck
     )
     np.testing.assert_allclose(own, s.relative_angles_deg(t, "carried"), atol=0.05)
     assert not np.array_equal(own, s.relative_angles_deg(t, "carried"))
+
+
+def test_a_base_path_translates_the_base_and_round_trips() -> None:
+    d = {**_base(), "base": {"keys": [[0.0, 0.0, 0.0, 0.0], [2.0, 0.0, 0.0, 0.02], [4.0, 0.1, 0.0, 0.0]]}}
+    s = parse_scenario(d, "wagon.json")
+    assert s.base_keys is not None and np.allclose(
+        s.base_path_m(np.array([1.0, 3.0, 9.0])), [[0, 0, 0.01], [0.05, 0, 0.01], [0.1, 0, 0]]
+    )
+    assert loads_scenario(dumps_scenario(s)) == s and parse_scenario(s.to_dict()) == s
+    assert s != parse_scenario(_base()) and np.array_equal(
+        parse_scenario(_base()).base_path_m(np.zeros(2)), np.zeros((2, 3))
+    )
+
+
+def test_the_range_rule_follows_the_doll_relative_to_the_moving_base() -> None:
+    """A doll carried 1 m ahead of a wagon that travels 5 m stays in range; left behind, it is refused."""
+    wagon = [[0.0, 0.0, 0.0, 0.0], [4.0, 5.0, 0.0, 0.0]]
+    carried = {**_base(), "shoulders": {"keys": [[0.0, 0.0, 0.0]]}, "base": {"keys": wagon}}
+    ahead = np.array(_ahead(0.0, 0.0))
+    carried["target"] = {"keys": [[0.0, *ahead], [4.0, *(ahead + np.array([5.0, 0.0, 0.0]))]]}
+    assert parse_scenario(carried).base_keys is not None
+    behind = {**carried, "target": {"keys": [[0.0, *_ahead(0.0, 0.0)], [4.0, *_ahead(0.0, 0.0)]]}}
+    with pytest.raises(ScenarioError, match=r"inside the head|beyond the neck"):
+        parse_scenario(behind)
