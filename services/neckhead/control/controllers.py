@@ -1,9 +1,12 @@
 """Voluntary controllers for the closed loop: a trainer's ONNX model in-process, or the same model behind the API.
 
 Both build the network's input row from the loop's `Observation` exactly as the training pairs were built
-(`neckhead.data.pairs`): the paper's inputs (θe, φe, 72 activations) for sda/mlp, proprioception for `state`,
+(`neckhead.data.pairs`): the paper's inputs (θe, φe, 72 activations) for sda/mlp, proprioception and the sensed
+effective gravity g − a in the base frame (the base accelerometer, in g: `Observation.gravity_base`) for `state`,
 the target head direction for the 2006 `shallow` baseline (which has no idea of the shoulder tilt: it gets the
 desired direction relative to level shoulders, and its reflex setpoint is level too, `preferred_setpoint`).
+A network trained on a tone axis takes the loop's muscle tone as its last input (`TONE_COLUMN`, 75 inputs for
+the SdA); one without it keeps today's inputs (74), and the card's input columns say which.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from neckhead.biomech.model import NeckModel
-from neckhead.data.pairs import input_columns
+from neckhead.data.pairs import TONE_COLUMN, input_columns
 from neckhead.errors import NeckheadError
 from neckhead.modelcard.card import ModelCard, ModelCardError, read_card, verify_onnx
 from neckhead.simulation.loop import Observation, OracleController, ReflexOnlyController, Setpoint, VoluntaryController
@@ -27,8 +30,9 @@ class ControllerError(NeckheadError, ValueError):
     """A controller that cannot drive this model: unknown spec, missing files, or a card for another anatomy."""
 
 
-def input_row(arch: str, obs: Observation) -> np.ndarray:
-    """The network input (1, n_in) float32 for an observation, in the column order of `input_columns`."""
+def input_row(arch: str, obs: Observation, tone: bool = False) -> np.ndarray:
+    """The network input (1, n_in) float32 for an observation, in the column order of `input_columns`; `tone`:
+    the observation's muscle tone as the last column (a network trained on a tone axis)."""
     variant = PAIR_INPUTS[arch]
     if variant == "activations":
         row = np.concatenate([obs.ego_error_rad, obs.activations])
@@ -36,7 +40,14 @@ def input_row(arch: str, obs: Observation) -> np.ndarray:
         row = np.concatenate([obs.ego_error_rad, [obs.head_yaw_rad, obs.head_pitch_rad], obs.gravity_base])
     else:
         row = obs.desired_forward_world
+    if tone:
+        row = np.concatenate([row, [obs.tone]])
     return np.asarray(row, dtype=np.float32).reshape(1, -1)
+
+
+def takes_tone(facts: NetworkFacts) -> bool:
+    """Whether the network was trained on a tone axis (its last input column is the tone)."""
+    return bool(facts.input_columns) and facts.input_columns[-1] == TONE_COLUMN
 
 
 @dataclass(frozen=True)
@@ -80,7 +91,7 @@ def check_card_fits(card: ModelCard | NetworkFacts, model: NeckModel, source: st
         raise ControllerError(f"{source}: unknown arch {arch!r} in the model card")
     if list(facts.output_columns) != list(model.muscle_names):
         raise ControllerError(f"{source}: the card's output columns are not the model's muscle order")
-    want = input_columns(PAIR_INPUTS[arch], model.muscle_names)  # type: ignore[arg-type]
+    want = input_columns(PAIR_INPUTS[arch], model.muscle_names, takes_tone(facts))  # type: ignore[arg-type]
     if list(facts.input_columns) != want:
         raise ControllerError(f"{source}: the card's input columns are not those of arch {arch!r}")
 
@@ -109,6 +120,7 @@ class NetworkController:
         self.facts = card if isinstance(card, NetworkFacts) else NetworkFacts.from_card(card)
         check_card_fits(self.facts, model, source)
         self.arch: str = self.facts.arch
+        self.takes_tone = takes_tone(self.facts)
         self.name = f"{self.arch}:{self.facts.name}"
         self._infer = infer
         self._source = source
@@ -124,7 +136,7 @@ class NetworkController:
         pass
 
     def network_input(self, obs: Observation) -> np.ndarray:
-        return input_row(self.arch, obs)
+        return input_row(self.arch, obs, self.takes_tone)
 
     def activations(self, obs: Observation) -> np.ndarray:
         out = np.asarray(self._infer(self.network_input(obs)), dtype=np.float64).reshape(-1)
@@ -139,6 +151,7 @@ class NetworkController:
             "onnx_sha256": self.facts.onnx_sha256,
             "dataset": self.facts.dataset_id,
             "aggregation_rounds": self.facts.aggregation_rounds,
+            "tone_input": self.takes_tone,
         }
 
 

@@ -59,6 +59,14 @@ LOAD_AXES: Final = (
         "g",
         "effective-gravity magnitude |g - a| in g: the load of a pose held on an accelerating base (issue 15)",
     ),
+    LoadAxis(
+        "tone",
+        0.0,
+        0.0,
+        1.0,
+        "",
+        "muscle tone: the static optimum's co-contraction, 0 relaxed to 1 tense (neckhead.biomech.tone; issue 16)",
+    ),
 )
 """Every load axis, in condition order (the first one slowest)."""
 
@@ -123,6 +131,8 @@ class GridSpec:
     shard_head_poses: int
     gravity_g: tuple[float, ...] = (1.0,)
     """Effective-gravity magnitudes (in g) of the `gravity_g` load axis; (1.0,): plain gravity, not an axis."""
+    tone: tuple[float, ...] = (0.0,)
+    """Muscle tones of the `tone` load axis, in [0, 1]; (0.0,): today's minimum-effort statics, not an axis."""
 
     def __post_init__(self) -> None:
         for load in LOAD_AXES:

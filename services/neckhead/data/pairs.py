@@ -15,6 +15,11 @@ that hold pose j; its input is one of three variants (`PairInputs`):
 * ``"target"`` (arch shallow, Lee & Terzopoulos 2006): R_rel(j) · e_x, the target's forward vector relative to the
   base; it carries no shoulder-tilt information, deliberately.
 
+A dataset whose grid has the `tone` load axis (muscle tone, `neckhead.biomech.tone`) adds one last input column,
+``tone`` (`TONE_COLUMN`), to every variant: both poses of a pair share it (it is part of the condition), so the
+network learns the co-contracted optimum of the tone it is asked for (the SdA: 75 inputs instead of 74). A dataset
+without the axis keeps today's columns, so older models stay valid.
+
 Conventions (as `neckhead.biomech.frames.head_quat` and `neckhead.biomech.frames.base_rotations`, which this module
 may not import): R_rel(yaw, pitch) = Rz(yaw) · Ry(-pitch), forward axis +x, yaw positive to the left, pitch
 positive up; R_tilt = R_y(shoulder_pitch) · R_x(shoulder_roll). Angles in radians.
@@ -60,6 +65,9 @@ INPUT_NAMES: dict[str, list[str]] = {
 }
 """The named input columns of each variant; "activations" continues with one ``act_i:<muscle>`` per muscle."""
 
+TONE_COLUMN = "tone"
+"""The last input column of a network trained on a tone axis (absent otherwise)."""
+
 _MAX_BATCH = 1 << 20
 _PROBE = 1 << 14
 _ANGLE_SLACK = 1e-12
@@ -70,19 +78,20 @@ def _check_inputs(inputs: str) -> None:
         raise ValueError(f"unknown pair inputs {inputs!r}; choose one of {', '.join(INPUT_VARIANTS)}")
 
 
-def input_columns(inputs: PairInputs, muscle_names: Sequence[str]) -> list[str]:
-    """A name for every input column of a variant (the activation columns need the model's muscle names)."""
+def input_columns(inputs: PairInputs, muscle_names: Sequence[str], tone: bool = False) -> list[str]:
+    """A name for every input column of a variant (the activation columns need the model's muscle names); `tone`:
+    the tone column last (a dataset with the tone axis)."""
     _check_inputs(inputs)
     names = list(INPUT_NAMES[inputs])
     if inputs == "activations":
         names += [f"act_i:{name}" for name in muscle_names]
-    return names
+    return names + ([TONE_COLUMN] if tone else [])
 
 
-def n_inputs(inputs: PairInputs, n_muscles: int = N_MUSCLES) -> int:
-    """Input width of a variant: 2 + n_muscles (activations), 7 (state) or 3 (target)."""
+def n_inputs(inputs: PairInputs, n_muscles: int = N_MUSCLES, tone: bool = False) -> int:
+    """Input width of a variant: 2 + n_muscles (activations), 7 (state) or 3 (target); one more with `tone`."""
     _check_inputs(inputs)
-    return len(INPUT_NAMES[inputs]) + (n_muscles if inputs == "activations" else 0)
+    return len(INPUT_NAMES[inputs]) + (n_muscles if inputs == "activations" else 0) + int(tone)
 
 
 def forward_vectors(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
@@ -169,6 +178,8 @@ class PoseTable:
         }
         """Each load axis's value per row (the axis's default for a dataset without it)."""
         self.gravity_g = self.loads["gravity_g"]
+        self.has_tone = "tone" in arrays
+        """The dataset has the tone axis: its pairs carry the tone as their last input column."""
         if self.activations.shape[1] == 0:
             raise ValueError("pose table has no activation columns")
         for name in ("yaw_rad", "pitch_rad", "shoulder_pitch_rad", "shoulder_roll_rad", "activations"):
@@ -240,13 +251,13 @@ class PairSampler:
 
     @property
     def n_inputs(self) -> int:
-        return n_inputs(self.spec.inputs, self.table.n_muscles)
+        return n_inputs(self.spec.inputs, self.table.n_muscles, self.table.has_tone)
 
     def input_columns(self) -> list[str]:
         names = self.table.muscle_names
         if names is None:
             names = [str(k) for k in range(self.table.n_muscles)]
-        return input_columns(self.spec.inputs, names)
+        return input_columns(self.spec.inputs, names, self.table.has_tone)
 
     def _draw(self, m: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """m same-tilt pairs: i uniform over all rows, j uniform over i's tilt group."""
@@ -297,16 +308,18 @@ class PairSampler:
         y = np.take(t.activations, j, axis=0)
         x = np.empty((len(i), self.n_inputs), dtype=np.float32)
         inputs = self.spec.inputs
+        if t.has_tone:
+            x[:, -1] = t.loads["tone"][i]
         if inputs == "target":
-            x[:] = np.take(t.forward, j, axis=0)
+            x[:, :3] = np.take(t.forward, j, axis=0)
             return x, y
         yaw_i, pitch_i = t.yaw_rad[i], t.pitch_rad[i]
         x[:, 0], x[:, 1] = egocentric_error(yaw_i, pitch_i, t.yaw_rad[j], t.pitch_rad[j])
         if inputs == "activations":
-            x[:, 2:] = np.take(t.activations, i, axis=0)
+            x[:, 2 : 2 + t.n_muscles] = np.take(t.activations, i, axis=0)
         else:
             x[:, 2], x[:, 3] = yaw_i, pitch_i
-            x[:, 4:] = gravity_in_base(t.shoulder_pitch_rad[i], t.shoulder_roll_rad[i]) * t.gravity_g[i, None]
+            x[:, 4:7] = gravity_in_base(t.shoulder_pitch_rad[i], t.shoulder_roll_rad[i]) * t.gravity_g[i, None]
         return x, y
 
     def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ import numpy as np
 from neckhead import __version__
 from neckhead.biomech.ik import PoseRangeError
 from neckhead.biomech.model import NeckModel, load_model
-from neckhead.biomech.statics import StaticOptimizer, StaticsSettings
+from neckhead.biomech.statics import StaticOptimizer, StaticsSettings, TiltSweep
 from neckhead.data import manifest as mf
 from neckhead.data import shard as shard_format
 from neckhead.data import split
@@ -189,7 +189,7 @@ def compute_shard(opt: StaticOptimizer, grid: GridSpec, plan: ShardPlan) -> np.n
             if axis.name in fields:
                 rows[axis.name] = loads[:, column]
         try:
-            sweep = opt.solve_tilt_sweep(yaw, pitch, tilts, gravity_g)
+            sweep = _sweep_conditions(opt, yaw, pitch, tilts, gravity_g, grid.tone)
         except PoseRangeError:
             rows["status"] = shard_format.STATUS_UNREACHABLE
             for name in (
@@ -210,6 +210,40 @@ def compute_shard(opt: StaticOptimizer, grid: GridSpec, plan: ShardPlan) -> np.n
         rows["muscle_lengths_m"] = sweep.muscle_lengths
         rows["qpos"] = sweep.qpos
     return records
+
+
+def _sweep_conditions(
+    opt: StaticOptimizer,
+    yaw: float,
+    pitch: float,
+    tilts: np.ndarray,
+    gravity_g: np.ndarray | None,
+    tones: tuple[float, ...],
+) -> TiltSweep:
+    """One head pose at every condition, in the grid's order (gravity magnitude, tone, tilt; the first slowest): one
+    tilt sweep per tone, since a tone changes the QPs' cost and nothing else. A grid without the tone axis is the
+    one sweep at tone 0, today's (bit-identical)."""
+    if tones == (0.0,):
+        return opt.solve_tilt_sweep(yaw, pitch, tilts, gravity_g)
+    sweeps = [opt.solve_tilt_sweep(yaw, pitch, tilts, gravity_g, tone=tone) for tone in tones]
+    n_g, n_tilts = 1 if gravity_g is None else len(gravity_g), len(tilts)
+
+    def merged(name: str) -> np.ndarray:
+        parts = [np.asarray(getattr(s, name)) for s in sweeps]
+        rest = parts[0].shape[1:]
+        stacked = np.stack([a.reshape(n_g, n_tilts, *rest) for a in parts], axis=1)  # (n_g, n_tones, n_tilts, ...)
+        return stacked.reshape(n_g * len(tones) * n_tilts, *rest)
+
+    first = sweeps[0]
+    return TiltSweep(
+        qpos=first.qpos,
+        muscle_lengths=first.muscle_lengths,
+        activations=merged("activations"),
+        residual_nm=merged("residual_nm"),
+        feasible=merged("feasible"),
+        head_yaw_world_rad=merged("head_yaw_world_rad"),
+        head_pitch_world_rad=merged("head_pitch_world_rad"),
+    )
 
 
 def commit_shard(storage: Storage, job_id: str, plan: ShardPlan, records: np.ndarray) -> dict[str, Any]:

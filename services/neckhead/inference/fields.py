@@ -11,12 +11,17 @@ field                     columns                                            uni
 ``head_direction_deg`` [2] yaw_i_rad, pitch_i_rad                            degrees; yaw ±180, pitch ±90
 ``gravity_base`` [3]      gravity_base_x/_y/_z                               unit vector (norm 1 ± 0.01)
 ``target_forward`` [3]    target_forward_x/_y/_z                             unit vector (norm 1 ± 0.01)
+``tone`` [1], optional     tone (last; networks trained on a tone axis)       0 relaxed .. 1 tense
 ========================  =================================================  ==========================
 
 So the paper's SdA (and the mlp) take ``gaze_error_deg`` + ``activations``, the proprioceptive ``state`` net takes
 ``gaze_error_deg`` + ``head_direction_deg`` + ``gravity_base``, the shallow baseline ``target_forward``. A value is
 one state ([w]) or a batch ([B, w]); all fields of a request agree. Values are checked (numbers, not booleans or
 strings; finite; in bounds) before anything runs, so bad input is an error, never a silently wrong answer.
+
+``tone`` (muscle tone, `neckhead.biomech.tone`) is optional: a model trained on a tone axis (75 inputs for the SdA)
+takes it as [τ] per state, [[τ], ...] per batch, or one number for every state, and tone 0 when it is left out; a
+model trained without one (74 inputs) refuses it, since it cannot honour it.
 """
 
 from __future__ import annotations
@@ -29,6 +34,8 @@ from typing import Any
 import numpy as np
 
 ACT_PREFIX = "act_i:"
+TONE = "tone"
+"""The optional field (and input column, `neckhead.data.pairs.TONE_COLUMN`) of muscle tone."""
 UNIT_NORM_TOLERANCE = 0.01
 _NUMBER_TYPES = frozenset({int, float})
 
@@ -100,6 +107,14 @@ KNOWN_FIELDS: tuple[FieldSpec, ...] = (
         (1.0, 1.0, 1.0),
         unit_norm=True,
         description="the target head's forward vector relative to the shoulder base",
+    ),
+    FieldSpec(
+        TONE,
+        (TONE,),
+        "tone 0..1",
+        (0.0,),
+        (1.0,),
+        description="muscle tone, 0 relaxed to 1 tense (optional; 0 when left out; only models with a tone input)",
     ),
 )
 _BY_NAME = {spec.name: spec for spec in KNOWN_FIELDS}
@@ -264,6 +279,7 @@ def assemble(plan: InputPlan, body: dict[str, Any], model_label: str, max_batch:
     Raises FieldError (unknown or missing fields, wrong shapes, non-numbers, out-of-range or non-finite values,
     rows disagreeing) or BatchTooLargeError.
     """
+    body = _with_tone(plan, body, model_label)
     given = set(body) - CONTROL_KEYS
     names = set(plan.names)
     if given != names:
@@ -285,6 +301,26 @@ def assemble(plan: InputPlan, body: dict[str, Any], model_label: str, max_batch:
         _check_unit_norm(x, bound, batched)
     x *= plan.scale
     return x.astype(np.float32), batched
+
+
+def _with_tone(plan: InputPlan, body: dict[str, Any], model_label: str) -> dict[str, Any]:
+    """The optional tone made explicit: 0 when left out, one number spread over every state of a batch; refused
+    by a model without a tone input."""
+    if TONE not in plan.names:
+        if TONE in body:
+            raise FieldError(
+                f"model {model_label} has no tone input (it was trained without a tone axis): leave tone out, "
+                "or serve a model trained on a tone grid"
+            )
+        return body
+    value = body.get(TONE, 0.0)
+    if type(value) not in _NUMBER_TYPES:
+        return body
+    others = [body.get(f.spec.name) for f in plan.fields if f.spec.name != TONE]
+    ref = next((v for v in others if v is not None), None)
+    if isinstance(ref, list) and ref and isinstance(ref[0], list):  # a batch: the same tone for every state
+        return {**body, TONE: [[value]] * len(ref)}
+    return {**body, TONE: [value]}
 
 
 def _one_state(plan: InputPlan, body: dict[str, Any]) -> np.ndarray | None:

@@ -7,7 +7,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from neckhead.inference.fields import KNOWN_FIELDS
+from neckhead.inference.fields import KNOWN_FIELDS, TONE
 
 
 def _field_schema(name: str) -> dict[str, Any]:
@@ -29,10 +29,11 @@ def _field_schema(name: str) -> dict[str, Any]:
             "minItems": 1,
             "items": {"type": "number", "minimum": spec.lo[0], "maximum": spec.hi[0]},
         }
+    one_number = [{"type": "number", "minimum": spec.lo[0], "maximum": spec.hi[0]}] if name == TONE else []
     return {
         "description": f"{spec.description} ({spec.units}{', norm 1' if spec.unit_norm else ''}); one state, or "
         "a batch of them",
-        "anyOf": [items, {"type": "array", "minItems": 1, "items": items}],
+        "anyOf": [*one_number, items, {"type": "array", "minItems": 1, "items": items}],
     }
 
 
@@ -40,7 +41,8 @@ ACTIVATIONS_REQUEST: dict[str, Any] = {
     "title": "ActivationsRequest",
     "description": "One state or a batch. The fields a model takes follow from its input columns (GET /v1/models: "
     "v1_fields): the SdA and mlp take gaze_error_deg + activations (72, in output muscle order), "
-    "state takes gaze_error_deg + head_direction_deg + gravity_base, shallow takes target_forward.",
+    "state takes gaze_error_deg + head_direction_deg + gravity_base, shallow takes target_forward; a model trained "
+    "on a tone axis also takes an optional tone (0 relaxed .. 1 tense; 0 when left out).",
     "type": "object",
     "properties": {
         "model": {"type": "string", "description": "a served model name (default: the first one)"},

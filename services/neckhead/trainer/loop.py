@@ -122,7 +122,7 @@ def load_data(data_url: str, cfg: TrainConfig, verify: bool = True) -> Data:
         PairSampler(tables["val"], spec).fixed(cfg.val_pairs, cfg.seed + 1),
         (tx, ty),
         tilted,
-        input_columns(spec.inputs, dataset.muscle_names),
+        input_columns(spec.inputs, dataset.muscle_names, tables["train"].has_tone),
     )
 
 

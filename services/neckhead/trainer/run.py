@@ -96,7 +96,8 @@ def export_run(trainer: Trainer, metrics: dict[str, Any], data_url: str, wall_s:
                 "name": INPUT_NAME,
                 "shape": [None, data.n_in],
                 "dtype": "float32",
-                "units": "radians (angles), activation 0..1 (activations), unit vector (directions)",
+                "units": "radians (angles), activation 0..1 (activations), unit vector (directions)"
+                + (", muscle tone 0..1 (tone, last: trained on a tone axis)" if data.columns[-1:] == ["tone"] else ""),
                 "columns": data.columns,
             }
         ],
