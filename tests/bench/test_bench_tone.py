@@ -40,3 +40,20 @@ def test_bad_push_flags_fail_in_one_line_before_any_push(
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and err.startswith("neckhead: error: ") and needle in err, err
     assert not (tmp_path / "t.json").exists()
+
+
+def test_a_second_controller_is_pushed_beside_the_oracle_and_judged_on_its_own(
+    neck72: NeckModel, tmp_path: Path
+) -> None:
+    cfg = ToneBenchConfig(
+        directions=("forward",),
+        hold_s=0.2,
+        after_s=0.3,
+        controllers=(("oracle", "oracle"), ("reflex", "reflex")),
+        plot=tmp_path / "two.png",
+    )
+    result = run_tone_bench(neck72, cfg, progress=lambda _line: None)
+    assert {r["controller"] for r in result["rows"]} == {"oracle", "reflex"}
+    judged = {row["controller"] for row in result["acceptance"]["tone1_halves_peak_deflection"]["rows"]}
+    assert judged == {"oracle", "reflex"}
+    assert (tmp_path / "two.png").is_file()

@@ -126,20 +126,29 @@ def plot_tone(result: dict[str, Any], series: dict[str, Any], out: Path) -> None
     import matplotlib.pyplot as plt
 
     cfg = result["config"]
-    controller = result["rows"][0]["controller"]
+    labels = list(dict.fromkeys(r["controller"] for r in result["rows"]))
+    controller = labels[0]
     rows = [r for r in result["rows"] if r["tone_keys"] and r["controller"] == controller]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.5, 4.5))
     cmap = plt.get_cmap("viridis")
     tones = cfg["tones"]
-    for i, tone in enumerate(tones):
-        t, defl, _act = series[f"{controller}|forward|{tone:g}"]
-        ax1.plot(np.asarray(t) * 1e3, defl, color=cmap(i / max(1, len(tones) - 1)), label=f"tone {tone:g}")
+    for k, label in enumerate(labels):  # the oracle solid, a network dashed
+        for i, tone in enumerate(tones):
+            t, defl, _act = series[f"{label}|forward|{tone:g}"]
+            ax1.plot(
+                np.asarray(t) * 1e3,
+                defl,
+                color=cmap(i / max(1, len(tones) - 1)),
+                ls="-" if k == 0 else "--",
+                label=f"{label}, tone {tone:g}" if len(labels) > 1 else f"tone {tone:g}",
+            )
     ax1.axhline(cfg["recover_deg"], color="0.5", ls=":", lw=1)
     ax1.set_xlim(-20, 600)
     ax1.set_xlabel("ms after the push's onset")
     ax1.set_ylabel("skull deflection from its pre-push pose (deg)")
-    ax1.set_title(f"{controller} + reflex: {cfg['impulse_ns']:g} N·s forward push in {cfg['push_s'] * 1e3:g} ms")
-    ax1.legend(fontsize=8)
+    who = " / ".join(labels) if len(labels) > 1 else controller
+    ax1.set_title(f"{who} + reflex: {cfg['impulse_ns']:g} N·s forward push in {cfg['push_s'] * 1e3:g} ms", fontsize=9)
+    ax1.legend(fontsize=7)
     ax3 = ax2.twinx()
     for j, direction in enumerate(cfg["directions"]):
         pts = sorted((r["tone"], r["peak_deflection_deg"]) for r in rows if r["direction"] == direction)

@@ -277,7 +277,7 @@ def cmd_bench_tone(args: argparse.Namespace) -> int:
     check_out_file(args.out, "--out")
     _check_model_args(args)
     loop = _loop_settings(args)
-    controllers = [("oracle", "oracle"), *((spec, spec) for spec in args.controller or [])]
+    controllers = [("oracle", "oracle"), *((_short_label(spec), spec) for spec in args.controller or [])]
     try:
         cfg = ToneBenchConfig(
             impulse_ns=args.impulse_ns,
@@ -329,3 +329,13 @@ def cmd_bench_eyes(args: argparse.Namespace) -> int:
     _print_checks(result["acceptance"])
     print(f"wrote {args.out} and {result['plot']} ({result['wall_s']:.0f} s)")
     return 0
+
+
+def _short_label(spec: str) -> str:
+    """A network's label in the tone table: its run directory's name (the model name of an API URL)."""
+    if spec.startswith(("http://", "https://")):
+        return spec.rstrip("/").rpartition("/")[2]
+    path = Path(spec)
+    if path.name == "model.onnx":
+        path = path.parent
+    return f"{path.parent.name}/{path.name}" if path.name == "aggregated" else path.name
