@@ -240,6 +240,8 @@ def test_console_datagen_job_progress_reaches_100_percent(
     assert page.inner_text(f"{card} [role=progressbar] .label") == "100 %"
     cells = page.eval_on_selector_all(f"{card} .shard[data-state]", "els => els.map(e => e.dataset.state)")
     assert cells == ["done"] * 11
+    ids = page.evaluate(f"() => window.__console.job({DATASET!r}).shard_ids")
+    assert ids["done"] == list(range(11)) and ids["dead"] == [], "the map is drawn from the listed shard ids"
     assert "1,089 / 1,089" in page.inner_text(f"{card} .poses")
     assert page.inner_text(f"{card} .workers").split()[-1] not in ("", "–")
     p.screenshot("test_console_datagen_job_progress_reaches_100_percent")
@@ -343,6 +345,33 @@ def test_console_promote_makes_the_inference_api_serve_the_new_version(
     href = page.get_attribute(f"{row} a", "href") or ""
     assert href == f"/?controller=http%3A%2F%2F127.0.0.1%3A{stack['serve'].port}%2F{MODEL}", href
     p.screenshot("test_console_promote_makes_the_inference_api_serve_the_new_version")
+
+
+def test_console_aggregation_run_from_the_form(dashboard: Callable[..., Page], stack: dict[str, Any]) -> None:
+    _ensure_dataset(stack)
+    p = dashboard(tab="runs")
+    page = p.page
+    page.fill("#run-form [name='aggregate.rounds']", "1")
+    page.fill("#run-form [name='aggregate.scenarios_per_round']", "1")
+    page.fill("#run-form [name='aggregate.scenario_duration_s']", "0.5")  # below the 1 s the server accepts
+    _fill_run_form(p, "agg-a", {**RUN_CONFIG, "finetune_max_epochs": 3})
+    page.wait_for_selector('#run-form [data-field="aggregate.scenario_duration_s"] .field-error:not([hidden])')
+    assert not (stack["roots"]["runs"] / "agg-a").exists(), "a refused run creates nothing"
+    page.fill("#run-form [name='aggregate.scenario_duration_s']", "1")
+    page.fill("#run-form [name=id]", "agg-a")
+    page.click("#run-form button[type=submit]")
+    row = 'tr[data-run="agg-a"]'
+    page.wait_for_function(
+        f"() => (document.querySelector('{row} td:nth-child(4)')?.textContent ?? '').startsWith('aggregate')",
+        timeout=240_000,
+    )
+    page.wait_for_selector(f"{row} .state.done", timeout=240_000)
+    detail = httpx.get(f"{stack['url']}/v1/runs/agg-a", timeout=10).json()
+    assert [e["round"] for e in detail["aggregation"]] == [1]
+    assert (stack["roots"]["runs"] / "agg-a" / "aggregated" / "model.onnx").is_file()
+    assert page.query_selector_all("#runs tr[data-run^='round-']") == [], "a round's fine-tuning is not a run"
+    page.evaluate("window.scrollTo(0, 0)")
+    p.screenshot("test_console_aggregation_run_from_the_form")
 
 
 def test_console_cancel_a_run(dashboard: Callable[..., Page], stack: dict[str, Any]) -> None:

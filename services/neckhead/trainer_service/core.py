@@ -16,8 +16,10 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import os
 import statistics
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -221,16 +223,17 @@ def execute_aggregation(
 
     events.emit("aggregate_start", phase="aggregate", rounds=settings.rounds, settings=fields)
     try:
-        result = aggregate(
-            run_dir,
-            request.data,
-            model,
-            settings,
-            log.info,
-            resume=True,
-            should_stop=lambda: _cancel_asked(store, run_id),
-            on_round=on_round,
-        )
+        with _rounds_off_the_channel():
+            result = aggregate(
+                run_dir,
+                request.data,
+                model,
+                settings,
+                log.info,
+                resume=True,
+                should_stop=lambda: _cancel_asked(store, run_id),
+                on_round=on_round,
+            )
     except AggregationCancelledError as exc:
         events.emit("cancelled", phase="aggregate", note=str(exc))
         store.update(run_id, status="cancelled", error=None, note=str(exc))
@@ -242,6 +245,19 @@ def execute_aggregation(
     write_text_atomic(final / DONE_FILE, json.dumps({"aggregate": fields, "rounds": len(result.rounds)}) + "\n")
     events.emit("aggregated", phase="aggregate", rounds=len(result.rounds), wall_s=round(result.wall_s, 2))
     return _aggregated(request, store, final, result, trained or {})
+
+
+@contextlib.contextmanager
+def _rounds_off_the_channel() -> Iterator[None]:
+    """Each round's fine-tuning logs its epochs under the round's directory name (round-k); on the broker's channel
+    they would look like runs of their own to the console. This run's aggregate_round events say what a round did;
+    the rounds' epochs stay in RUN/aggregate/round-k/progress.jsonl. (A pool process runs one task at a time.)"""
+    saved = os.environ.pop("NECKHEAD_BROKER_URL", None)
+    try:
+        yield
+    finally:
+        if saved is not None:
+            os.environ["NECKHEAD_BROKER_URL"] = saved
 
 
 def _aggregate_inputs(fields: dict[str, Any]) -> tuple[Any, Any]:

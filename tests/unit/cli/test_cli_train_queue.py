@@ -108,3 +108,24 @@ def test_submit_with_aggregate_sends_the_rounds_with_the_run(
     aggregate = record["aggregate"]
     assert (aggregate["rounds"], aggregate["scenarios_per_round"], aggregate["scenario_duration_s"]) == (2, 3, 4.0)
     assert aggregate["seed"] == 5 and aggregate["model"] is None
+
+
+def test_following_a_run_prints_each_aggregation_round_in_one_line() -> None:
+    from neckhead.cli.train import _round_line
+
+    event = {
+        "event": "aggregate_round",
+        "round": 2,
+        "rounds": 3,
+        "reloaded": True,
+        "new_states": 100,
+        "total_states": 200,
+        "rollout_head_error_rms_deg": 0.5512,
+        "heldout_states_mse": None,
+        "eta_s": 12.3,
+    }
+    line = _round_line("r1", event)
+    assert line == (
+        "run r1 aggregate round 2/3 (reloaded): 100 new states (200 in all), rollout head error RMS 0.55 deg, "
+        "held-out states MSE n/a, eta<=12s"
+    )
