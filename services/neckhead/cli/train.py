@@ -437,6 +437,9 @@ def _run_summary(run_id: str, run_dir: Path, record: dict[str, Any] | None) -> d
     for key in ("error", "registered", "attempts", "aggregation", "model"):
         if record and record.get(key) is not None:
             out[key] = record[key]
+    aggregated = run_dir / "aggregated" / "metrics.json"
+    if status == "done" and "aggregation" in out and aggregated.is_file():
+        out["aggregated_test_rmse"] = json.loads(aggregated.read_text()).get("test_rmse")
     return out
 
 

@@ -129,3 +129,16 @@ def test_following_a_run_prints_each_aggregation_round_in_one_line() -> None:
         "run r1 aggregate round 2/3 (reloaded): 100 new states (200 in all), rollout head error RMS 0.55 deg, "
         "held-out states MSE n/a, eta<=12s"
     )
+
+
+def test_the_summary_of_an_aggregated_run_gives_both_test_rmses(tmp_path: Path) -> None:
+    import json
+
+    from neckhead.cli.train import _run_summary
+
+    (tmp_path / "aggregated").mkdir()
+    (tmp_path / "metrics.json").write_text(json.dumps({"test_rmse": 0.12}))
+    (tmp_path / "aggregated" / "metrics.json").write_text(json.dumps({"test_rmse": 0.11}))
+    record = {"status": "done", "aggregation": {"rounds": 2}, "model": str(tmp_path / "aggregated")}
+    out = _run_summary("r1", tmp_path, record)
+    assert (out["test_rmse"], out["aggregated_test_rmse"], out["aggregation"]) == (0.12, 0.11, {"rounds": 2})
