@@ -24,6 +24,8 @@ SIM_CHECKS = (
     "deep_gaze_rms_outside_saccades_le_1_deg",
     "shallow_collapses_or_3x_worse",
     "realtime_factor_ge_5",
+    "base_follows_path_within_0_1_mm_0_05_deg",
+    "deep_wagon_head_rms_le_2_deg_and_1_3x_oracle",
 )
 
 
@@ -37,6 +39,8 @@ SCENARIOS = [
     _scenario("moving", "varying_shoulders"),
     _scenario("tilted", "fixed_tilt"),
     _scenario("steps", "gaze_steps"),
+    _scenario("wagon_bumps", "wagon"),
+    _scenario("wagon_braking", "wagon"),
 ]
 
 
@@ -59,6 +63,8 @@ def _row(controller: str, scenario: str, **kw: Any) -> dict[str, Any]:
         "physics_dt_s": 0.001,
         "setpoint": "sensed",
         "face": None,
+        "base_error_max_mm": 2e-5,
+        "base_error_max_deg": 1e-7,
     }
     row.update(kw)
     return row
@@ -113,10 +119,33 @@ def test_sim_acceptance_without_shallow_rows_is_not_measured() -> None:
     assert checks["verdict"] == NOT_MEASURED
 
 
+def test_sim_acceptance_fails_when_the_base_strays_from_its_path() -> None:
+    rows = _good_run()
+    rows[0]["base_error_max_mm"] = 0.2
+    checks = sim_acceptance(rows, SCENARIOS)
+    assert checks["base_follows_path_within_0_1_mm_0_05_deg"]["status"] == FAIL
+    assert checks["base_follows_path_within_0_1_mm_0_05_deg"]["max_error_mm"] == 0.2
+
+
+def test_sim_acceptance_holds_the_wagon_targets_to_2_deg_and_1_3x_the_oracle() -> None:
+    rows = [r for r in _good_run() if not (r["controller"] == "sda_aggregated" and r["scenario"] == "wagon_braking")]
+    rows.append(_row("sda_aggregated", "wagon_braking", head_rms_deg=1.2))  # 1.33x the oracle's 0.9
+    checks = sim_acceptance(rows, SCENARIOS)
+    wagon = checks["deep_wagon_head_rms_le_2_deg_and_1_3x_oracle"]
+    assert wagon["status"] == FAIL and [r["pass"] for r in wagon["rows"]] == [True, False]
+
+
+def test_sim_acceptance_without_wagon_scenarios_does_not_pass_the_wagon_check() -> None:
+    level = [s for s in SCENARIOS if "wagon" not in s.tags]
+    rows = [r for r in _good_run() if r["scenario"] in {s.name for s in level}]
+    assert sim_acceptance(rows, level)["deep_wagon_head_rms_le_2_deg_and_1_3x_oracle"]["status"] == NOT_MEASURED
+
+
 def test_sim_acceptance_without_the_aggregated_sda_measures_nothing() -> None:
     rows = [r for r in _good_run() if r["controller"] != "sda_aggregated"]
     checks = sim_acceptance(rows, SCENARIOS)
-    assert set(_statuses(checks).values()) == {NOT_MEASURED}
+    base = "base_follows_path_within_0_1_mm_0_05_deg"  # judged on every controller's rows, the oracle's here
+    assert {v for k, v in _statuses(checks).items() if k != base} == {NOT_MEASURED} and checks[base]["status"] == PASS
     assert checks["verdict"] == NOT_MEASURED
 
 

@@ -60,6 +60,10 @@ def _run_one(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
     metrics, rollout = evaluate(_MODEL, controller, scenario, settings)
     metrics["label"] = label
     metrics["model_dir"] = spec if spec not in ("oracle", "reflex") else None
+    metrics["base_tracking"] = {
+        "max_error_mm": float(np.max(rollout.base_error[:, 0])) * 1e3 if len(rollout.base_error) else None,
+        "max_error_deg": float(np.max(rollout.base_error[:, 1])) if len(rollout.base_error) else None,
+    }
     metrics["series"] = {
         "t_s": rollout.t_s[::5].round(3).tolist(),
         "head_error_deg": np.nan_to_num(rollout.head_error_deg[::5]).round(3).tolist(),
@@ -105,20 +109,25 @@ def _row(m: dict[str, Any]) -> dict[str, Any]:
         "physics_dt_s": m["loop"]["physics_dt_s"],
         "setpoint": m["loop"]["setpoint"],
         "face": m["face"],
+        "base_error_max_mm": m.get("base_tracking", {}).get("max_error_mm"),
+        "base_error_max_deg": m.get("base_tracking", {}).get("max_error_deg"),
     }
 
 
 def table(rows: list[dict[str, Any]]) -> str:
     lines = [
-        "| controller | scenario | head RMS° | p95° | max° | hold RMS° | gaze RMS° | max settle s | collapsed | RTF |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| controller | scenario | head RMS° | p95° | max° | hold RMS° | gaze RMS° | max settle s | collapsed | RTF "
+        "| base err mm / ° |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         coll = f"at {r['collapse_time_s']:.1f} s" if r["collapsed"] else "no"
+        base = r.get("base_error_max_mm"), r.get("base_error_max_deg")
         lines.append(
             f"| {r['controller']} | {r['scenario']} | {fmt(r['head_rms_deg'])} | {fmt(r['head_p95_deg'])} | "
             f"{fmt(r['head_max_deg'])} | {fmt(r['hold_rms_deg'])} | {fmt(r['gaze_rms_deg'])} | "
-            f"{fmt(r['max_settle_s'])} | {coll} | {fmt(r['realtime_factor'], 1)} |"
+            f"{fmt(r['max_settle_s'])} | {coll} | {fmt(r['realtime_factor'], 1)} | "
+            f"{'n/a' if base[0] is None else f'{base[0]:.1e}'} / {'n/a' if base[1] is None else f'{base[1]:.1e}'} |"
         )
     return "\n".join(lines)
 
@@ -196,12 +205,56 @@ def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario]) -> dict[st
             }
         )
     checks["shallow_collapses_or_3x_worse"] = check_all(shallow_checks, rows=shallow_checks)
+    checks.update(wagon_checks(rows, tags))
     one_ms = [r["realtime_factor"] for r in deep_rows if math.isclose(r["physics_dt_s"], 0.001)]
     checks["realtime_factor_ge_5"] = check(
         min(one_ms) >= 5.0 if one_ms else None, min_at_1ms=min(one_ms) if one_ms else None
     )
     checks["verdict"] = verdict(checks.values())
     return checks
+
+
+BASE_TOLERANCE_MM = 0.1
+BASE_TOLERANCE_DEG = 0.05
+"""Issue 15 §1: the driven base follows the scenario's path within these, at every physics step of every run."""
+WAGON_TARGETS = ("wagon_bumps", "wagon_braking")
+"""The wagon scenarios with a head-error target for the aggregated SdA (≤ 2° RMS and ≤ 1.3× the oracle)."""
+
+
+def wagon_checks(rows: list[dict[str, Any]], tags: dict[str, set[str]]) -> dict[str, Any]:
+    """Issue 15 §1's checks: the base tracks its path in every run; the aggregated SdA on the wagon targets."""
+    tracked = [r for r in rows if r.get("base_error_max_mm") is not None]
+    worst_mm = max((r["base_error_max_mm"] for r in tracked), default=None)
+    worst_deg = max((r["base_error_max_deg"] for r in tracked), default=None)
+    out: dict[str, Any] = {
+        "base_follows_path_within_0_1_mm_0_05_deg": check(
+            worst_mm <= BASE_TOLERANCE_MM and worst_deg <= BASE_TOLERANCE_DEG
+            if worst_mm is not None and worst_deg is not None
+            else None,
+            rows=len(tracked),
+            max_error_mm=worst_mm,
+            max_error_deg=worst_deg,
+        )
+    }
+    by = {(r["controller"], r["scenario"]): r for r in rows}
+    wagon = []
+    for name in WAGON_TARGETS:
+        deep, oracle = by.get(("sda_aggregated", name)), by.get(("oracle", name))
+        if deep is None or oracle is None or "wagon" not in tags.get(name, set()):
+            continue
+        rms, floor = deep["head_rms_deg"], oracle["head_rms_deg"]
+        ok = not deep["collapsed"] and rms is not None and floor is not None and rms <= 2.0 and rms <= 1.3 * floor
+        wagon.append(
+            {
+                "scenario": name,
+                "head_rms_deg": rms,
+                "oracle_rms_deg": floor,
+                "ratio": (rms / floor) if rms is not None and floor else None,
+                "pass": bool(ok),
+            }
+        )
+    out["deep_wagon_head_rms_le_2_deg_and_1_3x_oracle"] = check_all(wagon, rows=wagon)
+    return out
 
 
 def run_bench(

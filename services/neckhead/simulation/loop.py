@@ -11,6 +11,11 @@ from the skull's gyro) follow the target. The muscle tone τ (the
 scenario's `tone.keys`, or a live command) goes into the static optimum of the desired pose (the oracle's answer
 and the starting activations; `neckhead.biomech.tone`) and into the observation, for networks that take it.
 
+The shoulder base is driven along the scenario's path (`neckhead.biomech.base_drive`: the loop simulates the
+model's driven-base variant, so the wagon's accelerations reach the neck through the dynamics). The body senses
+the base's motion through an accelerometer at its pivot: the specific force averaged over a tick, as effective
+gravity g − a in the base frame (in g), is the `state` network's gravity input and the load the oracle holds.
+
 A run stops early, reported as collapsed with its time and reason, when the state turns non-finite, a neck joint
 sits at its limit for over `collapse_joint_limit_s`, or the head error exceeds `collapse_head_error_deg` for over
 `collapse_head_error_s` (docs/architecture.md §4). Nothing here knows about networks: controllers implement
@@ -29,6 +34,7 @@ from typing import Any, Literal, Protocol
 import mujoco
 import numpy as np
 
+from neckhead.biomech.base_drive import BaseDrive
 from neckhead.biomech.frames import angle_between, direction, direction_angles, rotation_angle
 from neckhead.biomech.ik import PoseRangeError
 from neckhead.biomech.model import JNT_BALL, NeckModel
@@ -40,7 +46,6 @@ from neckhead.simulation.gaze import Eyes, clamp_error, egocentric_error
 from neckhead.simulation.oculomotor import OculomotorSettings
 from neckhead.simulation.scenario import Scenario
 
-_GRAVITY_WORLD = np.array([0.0, 0.0, -1.0])
 _BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 Setpoint = Literal["sensed", "level"]
@@ -145,7 +150,8 @@ class Observation:
     head_yaw_rad: float
     head_pitch_rad: float
     gravity_base: np.ndarray
-    """Unit gravity direction in the shoulder base's frame (the vestibular sense)."""
+    """Sensed effective gravity g − a in the shoulder base's frame, in g (the vestibular sense: the base
+    accelerometer's specific force over the last tick, negated and divided by |g|); a unit vector at rest."""
     desired_yaw_rad: float
     desired_pitch_rad: float
     desired_forward_world: np.ndarray
@@ -217,6 +223,7 @@ class World:
         self.target_override_m: np.ndarray | None = None
         self.shoulders_override_rad: tuple[float, float] | None = None
         self.tone_override: float | None = None
+        self.base_override_m: np.ndarray | None = None
 
     def command_target(self, position_m: np.ndarray | None) -> None:
         """Move the doll to a live position (None: back to the scripted path)."""
@@ -232,8 +239,20 @@ class World:
     def tone(self, t_s: float) -> float:
         return self.tone_override if self.tone_override is not None else self.scenario.tone(t_s)
 
+    def command_base(self, position_m: np.ndarray | None) -> None:
+        """Move the wagon (the base's translation) to a live position (None: back to the scripted path)."""
+        self.base_override_m = None if position_m is None else np.asarray(position_m, dtype=np.float64).copy()
+
     def target_m(self, t_s: float) -> np.ndarray:
         return self.target_override_m if self.target_override_m is not None else self.scenario.target_m(t_s)
+
+    def base_poses(self, t_s: np.ndarray) -> np.ndarray:
+        """(n, 5) the base's joint path at many times: x, y, z (m), pitch, roll (rad), as `names.BASE_JOINTS`."""
+        if self.base_override_m is not None:
+            translation = np.broadcast_to(self.base_override_m, (len(t_s), 3))
+        else:
+            translation = self.scenario.base_path_m(t_s)
+        return np.column_stack([translation, self.shoulders_path_rad(t_s)])
 
     def shoulders_rad(self, t_s: float) -> tuple[float, float]:
         if self.shoulders_override_rad is not None:
@@ -276,6 +295,14 @@ class TickState:
     """The doll's yaw and pitch seen from the eyes, in the shoulder base's frame (what the recording keeps)."""
     tone: float = 0.0
     """The muscle tone at the end of the tick."""
+    base_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """The shoulder base's translation (the wagon) at the end of the tick, world frame."""
+    base_error_m: float = 0.0
+    """Largest distance of the base from its path at any physics step of the tick."""
+    base_error_deg: float = 0.0
+    """Largest angle between the base's orientation and its path's at any physics step of the tick."""
+    specific_force_world: tuple[float, float, float] = (0.0, 0.0, 9.81)
+    """The base accelerometer's specific force a − g averaged over the tick, in the world frame (m/s²)."""
 
 
 @dataclass
@@ -300,6 +327,12 @@ class Rollout:
     """(n, n_muscles) activation state after each tick."""
     target_base_deg: np.ndarray
     """(n, 2) the doll's yaw, pitch from the eyes in the shoulder base's frame."""
+    base_m: np.ndarray
+    """(n, 3) the base's translation after each tick."""
+    base_error: np.ndarray
+    """(n, 2) the base's largest tracking error within each tick: distance (m), angle (deg)."""
+    specific_force_world: np.ndarray
+    """(n, 3) the base accelerometer's specific force a − g over each tick, world frame (m/s²)."""
     collapsed: bool
     collapse_time_s: float | None
     collapse_reason: str
@@ -313,12 +346,17 @@ class ClosedLoop:
     """One model, one controller, one world: reset, then tick (or run a whole scenario)."""
 
     def __init__(self, model: NeckModel, controller: VoluntaryController, settings: LoopSettings | None = None) -> None:
+        model = model.driven_base()  # the base on joints, so that the wagon's accelerations reach the neck
         self.model = model
         self.controller = controller
         self.settings = settings or LoopSettings()
         self.mj = copy.deepcopy(model.mj)  # a private copy: the loop's time step must not leak into the shared model
         self.mj.opt.timestep = self.settings.physics_dt_s
         self.data = mujoco.MjData(self.mj)
+        self.drive = BaseDrive(model, self.mj, self.settings.physics_dt_s)
+        self._sensed_sum = np.zeros(3)
+        self._sensed = np.zeros(3)
+        self._base_error = (0.0, 0.0)
         self.optimizer = StaticOptimizer(model)
         self.reflex = StretchReflex(model, self.settings.gains)
         self.eyes = Eyes(model, self.settings.oculomotor(), self.settings.physics_dt_s)
@@ -362,8 +400,9 @@ class ClosedLoop:
     def _clamp_range(self, yaw: float, pitch: float) -> tuple[float, float]:
         return min(max(yaw, -self._yaw_lim), self._yaw_lim), min(max(pitch, self._pitch_lo), self._pitch_hi)
 
-    def _pose(self, yaw: float, pitch: float, tilt: tuple[float, float]) -> StaticProblem:
-        """IK + moment balance of a head direction relative to the base (the last good pose if IK refuses)."""
+    def _pose(self, yaw: float, pitch: float, gravity_base: np.ndarray | None) -> StaticProblem:
+        """IK + moment balance of a head direction relative to the base (the last good pose if IK refuses), under
+        the sensed effective gravity (None: 1 g on level shoulders, what the 2006 system assumed)."""
         try:
             qpos = self.optimizer.pose_qpos(yaw, pitch)
             self._last_qpos_d = qpos
@@ -371,7 +410,9 @@ class ClosedLoop:
             if self._last_qpos_d is None:
                 raise
             qpos = self._last_qpos_d
-        return self.optimizer.problem(qpos, *tilt)
+        if gravity_base is None:
+            return self.optimizer.problem(qpos, 0.0, 0.0)
+        return self.optimizer.problem_under(qpos, gravity_base)
 
     # --- run ---
     def reset(self, world: World) -> TickState:
@@ -385,7 +426,8 @@ class ClosedLoop:
         self._level_desired = None
         mujoco.mj_resetData(m, d)
         tilt = world.shoulders_rad(0.0)
-        model.set_shoulder_tilt(d, *tilt)
+        pose0 = world.base_poses(np.zeros(1))[0]
+        d.qpos[self.drive.qadr] = pose0
         mujoco.mj_kinematics(m, d)
         target = world.target_m(0.0)
         base = self.base_frame()
@@ -398,9 +440,12 @@ class ClosedLoop:
         d.act[self._act_adr] = act
         d.ctrl[model.muscle_ids] = act
         self.reflex.set_target(act, prob.muscle_lengths)
+        d.qpos[self.drive.qadr] = pose0
         mujoco.mj_kinematics(m, d)
         self.eyes.aim_at(d, target)
-        mujoco.mj_forward(m, d)
+        self.drive.hold(d, pose0)
+        self._sensed = self.drive.specific_force_base(d)
+        self._base_error = (0.0, 0.0)
         self.controller.reset()
         self.face.reset()
         return self._state(target, tilt, (0.0, 0.0), saccade=False)
@@ -417,13 +462,14 @@ class ClosedLoop:
         ego = self._head_share(*egocentric_error(head, self.eyes.eye_point(d), target))
         theta, phi = clamp_error(*ego, self._bound_rad)
         desired_world = head @ direction(theta, phi)
+        gravity_base = self._sensed / -self.drive.gravity_m_s2
         if self.settings.setpoint == "sensed":
             yaw_d, pitch_d = self._clamp_range(*direction_angles(base.T @ desired_world))
-            prob = self._pose(yaw_d, pitch_d, tilt)
+            prob = self._pose(yaw_d, pitch_d, gravity_base)
         else:
             yaw_d, pitch_d = self._advance_level_desired(target)
             desired_world = direction(yaw_d, pitch_d)
-            prob = self._pose(yaw_d, pitch_d, (0.0, 0.0))
+            prob = self._pose(yaw_d, pitch_d, None)
         head_yaw, head_pitch = direction_angles(base.T @ head[:, 0])
         cache: list[np.ndarray] = []
         tone = self.world.tone(t)
@@ -439,7 +485,7 @@ class ClosedLoop:
             activations=d.act[self._act_adr].copy(),
             head_yaw_rad=head_yaw,
             head_pitch_rad=head_pitch,
-            gravity_base=base.T @ _GRAVITY_WORLD,
+            gravity_base=gravity_base,
             desired_yaw_rad=yaw_d,
             desired_pitch_rad=pitch_d,
             desired_forward_world=desired_world,
@@ -487,17 +533,27 @@ class ClosedLoop:
         ids = model.muscle_ids
         n = s.steps_per_tick
         step_times = self.t_s + s.physics_dt_s * np.arange(n + 1)
-        tilts = self.world.shoulders_path_rad(step_times[:-1])
+        poses = self.world.base_poses(self.t_s + s.physics_dt_s * np.arange(-1, n + 2))  # one step either side
         targets = self.world.target_path_m(step_times[1:])
+        sensed = self._sensed_sum
+        sensed[:] = 0.0
+        err_m = err_rad = 0.0
+        drive = self.drive
         for k in range(n):
-            model.set_shoulder_tilt(d, float(tilts[k, 0]), float(tilts[k, 1]))
             mujoco.mj_step1(m, d)
+            drive.apply(d, poses[k], poses[k + 1], poses[k + 2])
             d.ctrl[ids] = self.reflex.control(d)
             mujoco.mj_step2(m, d)
+            sensed += d.sensordata[drive.accel_adr : drive.accel_adr + 3]
+            miss = d.qpos[drive.qadr] - poses[k + 2]
+            err_m = max(err_m, math.sqrt(miss[0] ** 2 + miss[1] ** 2 + miss[2] ** 2))
+            err_rad = max(err_rad, math.hypot(miss[3], miss[4]))
             saccade = self.eyes.track(d, targets[k]) or saccade
             if self.step_hook is not None:
                 self.step_hook(d, float(step_times[k + 1]))
         self.t_s = float(step_times[-1])
+        self._sensed = sensed / n
+        self._base_error = (err_m, math.degrees(err_rad))
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act))):
             return self._collapse("non-finite state")
         if d.warning[_BAD_QACC].number > 0:  # MuJoCo resets a diverged simulation to qpos0 by itself: report it
@@ -522,6 +578,10 @@ class ClosedLoop:
                 (f"a neck joint at its limit for over {s.collapse_joint_limit_s:g} s"),
             )
         return state
+
+    def _base_translation(self) -> tuple[float, float, float]:
+        x, y, z = (float(self.data.qpos[a]) for a in self.drive.qadr[:3])
+        return x, y, z
 
     def _joint_at_limit(self) -> bool:
         q = self.data.qpos
@@ -571,6 +631,10 @@ class ClosedLoop:
             activations=d.act[self._act_adr].copy(),
             target_base_deg=(math.degrees(yaw_t), math.degrees(pitch_t)),
             tone=self.world.tone(self.t_s) if self.world is not None else 0.0,
+            base_m=self._base_translation(),
+            base_error_m=self._base_error[0],
+            base_error_deg=self._base_error[1],
+            specific_force_world=tuple(float(v) for v in self.base_frame() @ self._sensed),  # type: ignore[arg-type]
         )
 
     def run(
@@ -647,6 +711,9 @@ def _rollout(
         face=np.array([[s.face[e] for e in EXPRESSIONS] for s in states]).reshape(-1, len(EXPRESSIONS)),
         activations=np.array([s.activations for s in states]).reshape(len(states), -1),
         target_base_deg=np.array([s.target_base_deg for s in states]).reshape(-1, 2),
+        base_m=np.array([s.base_m for s in states]).reshape(-1, 3),
+        base_error=np.array([[s.base_error_m, s.base_error_deg] for s in states]).reshape(-1, 2),
+        specific_force_world=np.array([s.specific_force_world for s in states]).reshape(-1, 3),
         collapsed=collapsed,
         collapse_time_s=collapse_time,
         collapse_reason=reason,
