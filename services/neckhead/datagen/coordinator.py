@@ -404,6 +404,11 @@ class _Follow:
             return None
         return snap, queued
 
+    def _note(self, text: str) -> None:
+        """A notice (a re-enqueue, a restart) on stderr above the bar: stdout carries only `--json`'s report, which
+        tqdm.write's default (stdout) broke in `bench stack`."""
+        self.bar.write(text, file=sys.stderr)
+
     def _live(self, records: dict[int, str], workers: list[str]) -> list[int]:
         """The in-flight records that are a shard really running: one storage has not settled (neither committed nor
         dead-lettered), on a worker process that still heartbeats ("" = a worker that did not say: trusted).
@@ -424,12 +429,12 @@ class _Follow:
         """Warn once when no worker is alive after 10 s; restart the local worker if it exited."""
         if not snap.workers and not self.warned_no_workers and now - self.t0 > 10.0:
             self.warned_no_workers = True
-            self.bar.write(
+            self._note(
                 f"no worker process is alive: start one with `neckhead worker --broker "
                 f"{self.report.broker}` (same storage path), or rerun with --workers N"
             )
         if self.local is not None and self.local.supervise():
-            self.bar.write(f"local worker exited; restarted it ({self.local.restarts} restart(s))")
+            self._note(f"local worker exited; restarted it ({self.local.restarts} restart(s))")
 
     def _count_storage(self, snap: Snapshot, queued: int, now: float) -> bool:
         """Count committed shards and dead letters in storage, show and publish progress; True when all settled."""
@@ -477,7 +482,7 @@ class _Follow:
         dead_ids = set(mf.dead_letters(self.storage, self.job_id))
         lost = [p for s, p in self.plans.items() if s not in self.done_map and s not in dead_ids]
         if lost:
-            self.bar.write(
+            self._note(
                 f"{len(lost)} shard(s) neither queued, running nor committed for "
                 f"{self.settings.stall_timeout_s:g} s: re-enqueued"
             )
