@@ -226,8 +226,9 @@ def _tiny_dataset(root: Path) -> Path:
 
 
 SETTLE_S = 3.0
-"""After the console starts or stops, this long before the next training run: its start-up (imports, first scans)
-is not the steady cost of being attached that the figure is about."""
+"""This long before every measured training run, with the console or without: its start-up (imports, first scans)
+is not the steady cost of being attached that the figure is about, and the previous run's writes (checkpoints,
+ONNX) settle alike for both (a pause before one kind of run only biased the first version of this bench)."""
 
 
 def _stop(console: _Console, sse: _Sse) -> None:
@@ -248,20 +249,23 @@ def _training_pairs(dataset: Path, runs_root: Path, env: dict[str, str], tmp: Pa
         for k in range(pairs):
             rates: dict[bool, float] = {}
             load = os.getloadavg()[0]
-            console_cpu_s = None
+            console_cpu_s: float | None = None
+            console_share: float | None = None
             for attached in (True, False) if k % 2 == 0 else (False, True):
                 if attached and console is None:
                     console = _Console(env, tmp / "console.log")
                     sse = _Sse(console.url)
-                    time.sleep(SETTLE_S)
                 elif not attached and console is not None and sse is not None:
                     _stop(console, sse)
                     console = None
-                    time.sleep(SETTLE_S)
+                time.sleep(SETTLE_S)  # before every run alike: the previous run's file writes settle too
                 cpu0 = console.cpu_s() if console is not None else 0.0
+                t0 = time.perf_counter()
                 rates[attached] = _train_speed(dataset, runs_root, f"{'with' if attached else 'without'}-{k}")
                 if console is not None:
-                    console_cpu_s = round(console.cpu_s() - cpu0, 2)
+                    used = console.cpu_s() - cpu0
+                    console_cpu_s = round(used, 2)
+                    console_share = round(100.0 * used / (time.perf_counter() - t0), 2)
             rows.append(
                 {
                     "pair": k,
@@ -271,6 +275,7 @@ def _training_pairs(dataset: Path, runs_root: Path, env: dict[str, str], tmp: Pa
                     "slowdown_percent": round(100.0 * (1.0 - rates[True] / rates[False]), 2),
                     "load_1m": round(load, 2),
                     "console_cpu_s_during_the_run_with": console_cpu_s,
+                    "console_cpu_percent_of_a_core_during_it": console_share,
                 }
             )
     finally:

@@ -75,3 +75,10 @@ def run_training(self: Task, request: dict[str, Any]) -> dict[str, Any]:
         # The attempt's time is up: its checkpoint is on disk; run again (a fresh attempt resumes from it).
         logger.warning("run %s: soft time limit; requeued to resume from its checkpoint", spec.run_id)
         raise self.retry(countdown=1, exc=exc) from exc
+    except redis.ConnectionError:
+        raise  # retried (autoretry_for)
+    except Exception as exc:
+        # Anything else ends the task (acknowledged, not redelivered): the record must not say "running" forever.
+        with contextlib.suppress(Exception):
+            _store().update(spec.run_id, status="failed", error=f"{type(exc).__name__}: {exc}")
+        raise
