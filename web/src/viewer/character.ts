@@ -85,6 +85,7 @@ export function geomMesh(g: Geom, scene: Scene, bone: boolean): THREE.Mesh | und
   });
   const mesh = new THREE.Mesh(geometry, material);
   mesh.name = g.name;
+  mesh.userData.sceneMesh = g.type === GeomType.MESH; // drawn from Scene.meshes (a third-party model's bones)
   mesh.scale.copy(scale);
   if (g.pos.length >= 3) mesh.position.set(g.pos[0]!, g.pos[1]!, g.pos[2]!);
   if (g.quat.length >= 4) mesh.quaternion.copy(q3(g.quat[0]!, g.quat[1]!, g.quat[2]!, g.quat[3]!));

@@ -370,6 +370,9 @@ const hooks = {
       layers: [...s.layers],
       expressions: [...(s.face?.expressions ?? [])],
       eyes: [...(s.eyes?.bodies ?? [])],
+      meshes: s.meshes.length,
+      meshGeomsDrawn: character.bodies.reduce(
+        (n, b) => n + b.children.filter((c) => c instanceof THREE.Mesh && c.userData.sceneMesh === true).length, 0),
     };
   },
   get renders() { return view?.rendersDone ?? 0; },
