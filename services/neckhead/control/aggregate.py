@@ -105,7 +105,9 @@ def collect(
     ys: list[np.ndarray] = []
     runs: list[dict[str, Any]] = []
     for seed in seeds:
-        scenario = random_scenario(seed, settings.scenario_duration_s, max_tilt_deg=settings.max_tilt_deg)
+        scenario = random_scenario(
+            seed, settings.scenario_duration_s, max_tilt_deg=settings.max_tilt_deg, tone=controller.takes_tone
+        )
         if settings.range_factor != 1.0:
             scenario = scale_scenario(scenario, settings.range_factor, model.eye_midpoint_neutral_m)
         rollout = loop.run(scenario, label=True)

@@ -43,14 +43,15 @@ def _key_grid(duration_s: float, step_s: float) -> np.ndarray:
     return np.append(np.arange(n) * step_s, duration_s)
 
 
-def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float = 25.0) -> Scenario:
+def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float = 25.0, tone: bool = False) -> Scenario:
     """A randomized training scenario for DAgger rollouts, deterministic for a seed and always valid.
 
     Shoulders: level (20 %), a fixed random tilt (40 %) or both axes varying smoothly (40 %), within
     ±max_tilt_deg. Doll: a sum of three random-phase sinusoids per axis in direction space relative to the
     base (seen from the eyes carried by the base), 0.7–1.2 m from the eyes, and in half of the scenarios gaze
     steps (keys 1 ms apart) of 25–40° every 1.5–4 s. Amplitudes are shrunk until the path keeps
-    LIBRARY_RANGE_DEG seen both from the neutral and from the carried eye midpoint.
+    LIBRARY_RANGE_DEG seen both from the neutral and from the carried eye midpoint. With `tone` (a network with a
+    tone input), a muscle-tone path too (`random_tone_keys`); without it the scenario is exactly as before.
     """
     _check_arguments(seed, duration_s, max_tilt_deg)
     rng = np.random.default_rng(seed)
@@ -82,8 +83,24 @@ def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float 
                 shoulder_keys=shoulder_keys,
                 description=description,
                 tags=(str(mode), "gaze_steps") if found else (str(mode),),
+                tone_keys=random_tone_keys(seed, float(duration_s)) if tone else None,
             )
     raise AssertionError(f"random_scenario({seed}) found no path within ±{LIBRARY_RANGE_DEG}°")  # pragma: no cover
+
+
+def random_tone_keys(seed: int, duration_s: float) -> np.ndarray:
+    """(k, 2) muscle-tone keys: a uniform random tone in [0, 1] held for 1-3 s, then a 0.3 s ramp to the next.
+    Its own generator (seeded from `seed`), so the shoulder and doll paths stay those of the scenario without tone."""
+    rng = np.random.default_rng([seed, 16])
+    keys, t, tone = [[0.0, float(rng.uniform())]], 0.0, 0.0
+    while True:
+        tone = keys[-1][1]
+        t += float(rng.uniform(1.0, 3.0))
+        if t + 0.3 >= duration_s:
+            break
+        keys += [[t, tone], [t + 0.3, float(rng.uniform())]]
+        t += 0.3
+    return np.round(np.array(keys), 5)
 
 
 def _check_arguments(seed: int, duration_s: float, max_tilt_deg: float) -> None:
