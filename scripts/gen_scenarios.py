@@ -150,11 +150,12 @@ def wide_shoulders() -> list[Scenario]:
             Scenario(
                 name=name,
                 duration_s=20.0,
-                target_keys=lissajous(20.0, ya, pa, pitch_c=pc),
+                target_keys=lissajous(20.0, ya, pa, pitch_c=pc, f_yaw=0.15, f_pitch=0.25),
                 shoulder_keys=fixed(pitch, roll),
                 description=f"Shoulders fixed {what}, the wide grid's edge; the doll circles in front of the eyes "
-                f"{'at eye level' if not pc else f'{-pc:g}° below eye level'} (Lissajous ±{ya:g}° yaw, ±{pa:g}° "
-                "pitch in the world, 0.8-1.0 m), within the library's ±42° of the tilted base.",
+                f"{'at eye level' if not pc else f'{-pc:g}° below eye level'} (Lissajous ±{ya:g}° yaw at 0.15 Hz, "
+                f"±{pa:g}° pitch at 0.25 Hz in the world, 0.8-1.0 m: faster than at ±25°, so that the smaller swing "
+                "still reads as moving, not held), within the library's ±42° of the tilted base.",
                 tags=("fixed_tilt",),
             )
         )
@@ -164,11 +165,11 @@ def wide_shoulders() -> list[Scenario]:
         Scenario(
             name="varying_shoulders_35",
             duration_s=30.0,
-            target_keys=lissajous(30.0, 12.0, 3.0, pitch_c=-4.0, f_yaw=0.1, f_pitch=0.17, dist=(0.95, 0.1, 0.04)),
+            target_keys=lissajous(30.0, 12.0, 3.0, pitch_c=-4.0, f_yaw=0.25, f_pitch=0.4, dist=(0.95, 0.1, 0.04)),
             shoulder_keys=sh,
             description="Both shoulder axes sway continuously within ±35° (pitch at 0.13 Hz, roll at 0.21 Hz, as in "
             "varying_shoulders) while the doll moves in front of the eyes, 4° below eye level (±12° yaw at "
-            "0.1 Hz, ±3° pitch at 0.17 Hz, 0.85-1.05 m).",
+            "0.25 Hz, ±3° pitch at 0.4 Hz, 0.85-1.05 m).",
             tags=("varying_shoulders",),
         )
     )
