@@ -202,7 +202,9 @@ def add_train_parser(sub: Sub) -> None:
     p.add_argument("--threads", type=_count0, default=0, help="torch CPU threads (0: one per core)")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="auto")
     p.add_argument("--no-verify", action="store_true", help="skip the dataset's sha256 check")
-    p.add_argument("--register", type=Path, help="also add the model to this registry directory")
+    p.add_argument(
+        "--register", type=_registry_location, help="also add the model to this registry (a directory or an s3:// URL)"
+    )
     p.add_argument("--name", help="registry name (default: ARCH-PRESET)")
     p.add_argument("--quiet", action="store_true")
     p.add_argument(
@@ -387,6 +389,11 @@ def add_bench_stream_parser(bench_sub: Sub) -> None:
         "speed depends on the architecture, not the training)",
     )
     p.set_defaults(func=bench.cmd_bench_stream)
+
+
+def _registry_location(text: str) -> Path | str:
+    """A registry directory (a Path) or an fsspec URL such as s3://bucket/models (kept as text)."""
+    return text if "://" in text else Path(text)
 
 
 def _json_object(text: str) -> dict[str, str]:

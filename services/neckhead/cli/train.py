@@ -30,6 +30,27 @@ if TYPE_CHECKING:
     from neckhead.trainer_service.runs import Runs
     from neckhead.trainer_service.settings import TrainServiceSettings
 
+
+def _check_registry(location: Path | str) -> None:
+    """--register: a writable directory, or a registry URL whose store answers (bucket, credentials) now."""
+    if isinstance(location, Path):
+        check_out_dir(location, "--register")
+        return
+    from neckhead.modelcard.registry import Registry, RegistryError
+
+    try:
+        Registry(location).check()
+    except RegistryError as exc:
+        raise CliError(f"--register: {exc}") from exc
+
+
+def _registry_ref(location: Path | str | None) -> str | None:
+    """The registry as the train queue's worker sees it: an absolute directory or the URL as given."""
+    if location is None:
+        return None
+    return str(location.resolve()) if isinstance(location, Path) else location
+
+
 SUBMIT_EPILOG = """\
 the train queue:
   neckhead worker --queue train [--broker URL]          run submitted runs (torch; one at a time)
@@ -104,7 +125,7 @@ def _check(args: argparse.Namespace) -> TrainConfig:
         from neckhead.modelcard.registry import check_name
 
         check_name(args.name or f"{cfg.arch}-{cfg.preset}")
-        check_out_dir(args.register, "--register")
+        _check_registry(args.register)
     elif args.name is not None:
         raise CliError("--name is the registry name: it needs --register DIR")
     if args.aggregate:
@@ -269,7 +290,7 @@ def _submit(args: argparse.Namespace) -> int:
         data=data,
         config=cfg.to_dict(),
         verify_data=not args.no_verify,
-        register_dir=str(args.register.resolve()) if args.register is not None else None,
+        register_dir=_registry_ref(args.register),
         register_name=(args.name or f"{cfg.arch}-{cfg.preset}") if args.register else None,
         aggregate=_aggregate_fields(args) if args.aggregate else None,
     )

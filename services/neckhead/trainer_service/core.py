@@ -64,7 +64,7 @@ def _register(request: RunRequest, run_dir: Path) -> str | None:
     from neckhead.modelcard.registry import Registry
 
     name = request.register_name or run_dir.name
-    version = Registry(Path(request.register_dir)).register(run_dir, name)
+    version = Registry(request.register_dir).register(run_dir, name)
     ref = f"{version.name}@v{version.version}"
     write_text_atomic(marker, json.dumps({"ref": ref, "registry": request.register_dir}) + "\n")
     return ref

@@ -323,3 +323,49 @@ def test_serving_with_bad_credentials_is_one_clear_error(tmp_path: Path) -> None
     finally:
         server.stop()
     assert "denied" in last and "AWS_ACCESS_KEY_ID" in last, last
+
+
+TRAIN_SMALL = [
+    "train",
+    "--arch",
+    "shallow",
+    "--batch-size",
+    "256",
+    "--pairs-per-epoch",
+    "2048",
+    "--finetune-max-epochs",
+    "1",
+]
+
+
+def test_neckhead_train_registers_its_model_on_s3(datasets: dict[str, str], s3: dict[str, str], tmp_path: Path) -> None:
+    import s3fs
+
+    run = tmp_path / "run"
+    registry = f"s3://{BUCKET}/registry-cli"
+    proc = _neckhead(
+        [*TRAIN_SMALL, "--data", datasets["s3"], "--out", str(run), "--register", registry, "--quiet"],
+        s3,
+        tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    fs = s3fs.S3FileSystem(
+        key=s3["AWS_ACCESS_KEY_ID"], secret=s3["AWS_SECRET_ACCESS_KEY"], endpoint_url=s3["AWS_ENDPOINT_URL_S3"]
+    )
+    assert fs.cat_file(f"{BUCKET}/registry-cli/shallow-fast/v1/model.onnx") == (run / "model.onnx").read_bytes()
+
+
+def test_neckhead_train_refuses_a_missing_registry_bucket_before_training(
+    datasets: dict[str, str], s3: dict[str, str], tmp_path: Path
+) -> None:
+    run = tmp_path / "run"
+    proc = _neckhead(
+        [*TRAIN_SMALL, "--data", datasets["s3"], "--out", str(run), "--register", "s3://no-such-bucket/registry"],
+        s3,
+        tmp_path,
+        timeout=60,
+    )
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("neckhead: error: --register: ") and "'no-such-bucket' does not exist" in last, last
+    assert not run.exists()  # training never started
