@@ -360,9 +360,9 @@ def _base_joints(mj: mujoco.MjModel, base_id: int, base: str) -> tuple[int, ...]
 
 BASE_ARMATURE = 1.0e4
 """Inertia added to each base joint (kg on the slides, kg·m² on the hinges): the wagon is heavy next to the head, so
-the neck's reaction barely moves it and the drive's one-step-old coupling term converges (with the thorax's own
-~10 kg it would not: the carried neck and head outweigh it); its mass never reaches the neck, the drive imposes the
-path whatever it is."""
+the neck's reaction barely moves it and the drive's one-step-old coupling term converges (with neck72's 3.4 kg
+thorax alone it diverged within 3 ms: the carried neck and head outweigh it); its mass never reaches the neck, the
+drive imposes the path whatever it is."""
 
 _SLIDE_AXES = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 _HINGE_AXES = ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0))
