@@ -9,7 +9,7 @@ field                     columns                                            uni
 ``gaze_error_deg`` [2]    ego_yaw_error_rad, ego_pitch_error_rad             degrees; yaw ±180, pitch ±90
 ``activations`` [72]      act_i:<muscle> for every output muscle, in order   0..1
 ``head_direction_deg`` [2] yaw_i_rad, pitch_i_rad                            degrees; yaw ±180, pitch ±90
-``gravity_base`` [3]      gravity_base_x/_y/_z                               unit vector (norm 1 ± 0.01)
+``gravity_base`` [3]      gravity_base_x/_y/_z                               g; norm 0.25 .. 2 (1 at rest)
 ``target_forward`` [3]    target_forward_x/_y/_z                             unit vector (norm 1 ± 0.01)
 ``tone`` [1], optional     tone (last; networks trained on a tone axis)       0 relaxed .. 1 tense
 ========================  =================================================  ==========================
@@ -37,6 +37,10 @@ ACT_PREFIX = "act_i:"
 TONE = "tone"
 """The optional field (and input column, `neckhead.data.pairs.TONE_COLUMN`) of muscle tone."""
 UNIT_NORM_TOLERANCE = 0.01
+SPECIFIC_FORCE_NORM_G = (0.25, 2.0)
+"""The effective gravity a wagon's shoulder base can sense (gravity minus its acceleration, in g): the farm solves
+0.6-1.4 g (`docs/data-farm.md`); a bump or braking beyond that is still a real state, so only the implausible is
+refused."""
 _NUMBER_TYPES = frozenset({int, float})
 
 
@@ -58,8 +62,16 @@ class FieldSpec:
     hi: tuple[float, ...]
     scale: float = 1.0
     """Multiplier from the field's units to the network's (degrees -> radians)."""
-    unit_norm: bool = False
+    norm_range: tuple[float, float] | None = None
+    """Bounds on the vector's length (a unit vector: 1 ± UNIT_NORM_TOLERANCE); None for no such bound."""
     description: str = ""
+
+    @property
+    def norm_text(self) -> str:
+        if self.norm_range is None:
+            return ""
+        lo, hi = self.norm_range
+        return "norm 1" if math.isclose(lo + hi, 2.0) and hi - lo < 0.1 else f"norm {lo:g} .. {hi:g}"
 
 
 DEG = math.pi / 180.0
@@ -93,11 +105,12 @@ KNOWN_FIELDS: tuple[FieldSpec, ...] = (
     FieldSpec(
         "gravity_base",
         ("gravity_base_x", "gravity_base_y", "gravity_base_z"),
-        "unit vector",
-        (-1.0, -1.0, -1.0),
-        (1.0, 1.0, 1.0),
-        unit_norm=True,
-        description="the direction of gravity in the shoulder-base frame",
+        "g",
+        (-2.0, -2.0, -2.0),
+        (2.0, 2.0, 2.0),
+        norm_range=SPECIFIC_FORCE_NORM_G,
+        description="the effective gravity the base's accelerometer senses (gravity minus the wagon's acceleration) "
+        "in the shoulder-base frame, in g: the direction of gravity, length 1, when the base is still",
     ),
     FieldSpec(
         "target_forward",
@@ -105,7 +118,7 @@ KNOWN_FIELDS: tuple[FieldSpec, ...] = (
         "unit vector",
         (-1.0, -1.0, -1.0),
         (1.0, 1.0, 1.0),
-        unit_norm=True,
+        norm_range=(1.0 - UNIT_NORM_TOLERANCE, 1.0 + UNIT_NORM_TOLERANCE),
         description="the target head's forward vector relative to the shoulder base",
     ),
     FieldSpec(
@@ -145,7 +158,7 @@ class InputPlan:
     lo: np.ndarray = field(init=False, repr=False, compare=False)
     hi: np.ndarray = field(init=False, repr=False, compare=False)
     scale: np.ndarray = field(init=False, repr=False, compare=False)
-    unit_norm: tuple[BoundField, ...] = field(init=False, repr=False, compare=False)
+    normed: tuple[BoundField, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         lo, hi, scale = np.empty(self.n_in), np.empty(self.n_in), np.empty(self.n_in)
@@ -154,7 +167,7 @@ class InputPlan:
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
         object.__setattr__(self, "scale", scale)
-        object.__setattr__(self, "unit_norm", tuple(f for f in self.fields if f.spec.unit_norm))
+        object.__setattr__(self, "normed", tuple(f for f in self.fields if f.spec.norm_range is not None))
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -262,15 +275,19 @@ def _diagnose(x: np.ndarray, plan: InputPlan, batched: bool) -> FieldError:
     return FieldError(f"{where} = {value:g} is out of range: {spec.units}, [{lo:g}, {hi:g}]")
 
 
-def _check_unit_norm(x: np.ndarray, bound: BoundField, batched: bool) -> None:
+def _check_norm(x: np.ndarray, bound: BoundField, batched: bool) -> None:
+    assert bound.spec.norm_range is not None
+    lo, hi = bound.spec.norm_range
     norms = np.linalg.norm(x[:, bound.start : bound.stop], axis=1)
-    off = np.abs(norms - 1.0) > UNIT_NORM_TOLERANCE
+    off = (norms < lo) | (norms > hi)
     if off.any():
         r = int(np.argmax(off))
         where = f"{bound.spec.name}[{r}]" if batched else bound.spec.name
-        raise FieldError(
-            f"{where} must be a unit vector (norm 1 ± {UNIT_NORM_TOLERANCE:g}), its norm is {float(norms[r]):.4g}"
-        )
+        if hi - lo <= 2 * UNIT_NORM_TOLERANCE + 1e-12:
+            need = f"must be a unit vector (norm 1 ± {UNIT_NORM_TOLERANCE:g})"
+        else:
+            need = f"must have a norm within [{lo:g}, {hi:g}] {bound.spec.units}"
+        raise FieldError(f"{where} {need}, its norm is {float(norms[r]):.4g}")
 
 
 def assemble(plan: InputPlan, body: dict[str, Any], model_label: str, max_batch: int) -> tuple[np.ndarray, bool]:
@@ -297,8 +314,8 @@ def assemble(plan: InputPlan, body: dict[str, Any], model_label: str, max_batch:
         x, batched = _rows(plan, body, max_batch)
     if not ((x >= plan.lo) & (x <= plan.hi)).all():  # also false for NaN
         raise _diagnose(x, plan, batched)
-    for bound in plan.unit_norm:
-        _check_unit_norm(x, bound, batched)
+    for bound in plan.normed:
+        _check_norm(x, bound, batched)
     x *= plan.scale
     return x.astype(np.float32), batched
 

@@ -30,9 +30,9 @@ def _field_schema(name: str) -> dict[str, Any]:
             "items": {"type": "number", "minimum": spec.lo[0], "maximum": spec.hi[0]},
         }
     one_number = [{"type": "number", "minimum": spec.lo[0], "maximum": spec.hi[0]}] if name == TONE else []
+    norm = f", {spec.norm_text}" if spec.norm_text else ""
     return {
-        "description": f"{spec.description} ({spec.units}{', norm 1' if spec.unit_norm else ''}); one state, or "
-        "a batch of them",
+        "description": f"{spec.description} ({spec.units}{norm}); one state, or a batch of them",
         "anyOf": [*one_number, items, {"type": "array", "minItems": 1, "items": items}],
     }
 

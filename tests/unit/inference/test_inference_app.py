@@ -135,6 +135,24 @@ def test_v1_activations_for_the_state_model_take_head_direction_and_gravity(
     assert np.array_equal(np.asarray(r.json()["activations"], dtype=np.float32), expected)
 
 
+@pytest.mark.parametrize("norm_g", [0.6, 1.4, 1.9])
+def test_v1_activations_for_the_state_model_take_a_wagon_s_effective_gravity(
+    client: TestClient, models: ModelSet, norm_g: float
+) -> None:
+    """Under a bump or braking the sensed specific force is not 1 g long; the state model must still be served."""
+    body = {"model": STATE, "gaze_error_deg": [0, 0], "head_direction_deg": [0, 0], "gravity_base": [0, 0, -norm_g]}
+    r = client.post("/v1/activations", content=orjson.dumps(body))
+    assert r.status_code == 200, r.text
+
+
+@pytest.mark.parametrize("norm_g", [0.1, 2.5])
+def test_v1_activations_refuse_an_implausible_effective_gravity(client: TestClient, norm_g: float) -> None:
+    vector = [0.0, 0.0, -norm_g] if norm_g <= 2 else [1.5, 0.0, -2.0]
+    body = {"model": STATE, "gaze_error_deg": [0, 0], "head_direction_deg": [0, 0], "gravity_base": vector}
+    r = client.post("/v1/activations", content=orjson.dumps(body))
+    assert r.status_code == 422 and "gravity_base must have a norm within [0.25, 2] g" in r.text, r.text
+
+
 def test_v1_activations_for_a_pinned_version_use_that_version(tmp_path: Path, models: ModelSet) -> None:
     registry = copy_registry(models, tmp_path / "registry")
     settings = make_settings(registry, models=[DEEP])
