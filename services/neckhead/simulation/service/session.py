@@ -213,8 +213,10 @@ class LoopingWorld(World):
     """A scenario's paths repeated after its duration (level_doll_orbit closes on itself after 20 s)."""
 
     def _wrap(self, t: Any) -> Any:
+        """Times past the end start again; times before 0 (the base drive looks one step back at t = 0) stay,
+        held at the first key: wrapping them to the end would jolt the base at the start of a moving-shoulder run."""
         d = self.scenario.duration_s
-        return np.mod(t, d) if d > 0 else t
+        return np.where(np.asarray(t) > d, np.mod(t, d), t) if d > 0 else t
 
     def target_m(self, t_s: float) -> np.ndarray:
         return super().target_m(float(self._wrap(t_s)))

@@ -57,3 +57,26 @@ def test_a_neck6d_session_plays_library_scenarios_scaled_about_its_own_eyes(neck
     for _ in range(20):
         s.tick()
     assert not s.collapsed and s.state.head_error_deg < 10.0
+
+
+def test_a_looping_world_holds_times_before_the_start_and_wraps_those_past_the_end() -> None:
+    from neckhead.simulation.service.session import LoopingWorld
+
+    w = LoopingWorld(load_scenario("varying_shoulders"))
+    d = w.scenario.duration_s
+    assert w.shoulders_rad(-0.001) == w.scenario.shoulders_rad(0.0)
+    assert w.shoulders_rad(d + 1.5) == pytest.approx(w.scenario.shoulders_rad(1.5))
+    np.testing.assert_allclose(
+        w.shoulders_path_rad(np.array([-0.001, d + 1.5])), w.scenario.shoulders_path_rad(np.array([0.0, 1.5]))
+    )
+
+
+@pytest.mark.parametrize("name", ["neck72", "neck6d"])
+def test_a_moving_shoulder_session_starts_without_a_jolt(name: str, request: pytest.FixtureRequest) -> None:
+    model: NeckModel = request.getfixturevalue(name)
+    s = make(model, controller="oracle", scenario="varying_shoulders")
+    worst = 0.0
+    for _ in range(30):
+        s.tick()
+        worst = max(worst, s.state.head_error_deg)
+    assert worst < 5.0
