@@ -21,7 +21,7 @@ SIM_CHECKS = (
     "deep_never_collapses",
     "deep_head_rms_vs_oracle",
     "deep_steps_settle_within_0_4_s",
-    "deep_gaze_rms_outside_saccades_le_1_deg",
+    "deep_gaze_on_pursuit_within_targets",
     "shallow_collapses_or_3x_worse",
     "realtime_factor_ge_5",
     "base_follows_path_within_0_1_mm_0_05_deg",
@@ -41,6 +41,7 @@ SCENARIOS = [
     _scenario("steps", "gaze_steps"),
     _scenario("wagon_bumps", "wagon"),
     _scenario("wagon_braking", "wagon"),
+    _scenario("pursuit_20", "pursuit"),
 ]
 
 
@@ -54,6 +55,7 @@ def _row(controller: str, scenario: str, **kw: Any) -> dict[str, Any]:
         "head_max_deg": 3.0,
         "hold_rms_deg": 0.5,
         "gaze_rms_deg": 0.5,
+        "gaze_all_rms_deg": 1.0,
         "max_settle_s": 0.3,
         "steps": 2,
         "all_settled": True,
@@ -217,13 +219,13 @@ def test_sim_acceptance_fails_on_slow_steps_poor_gaze_slow_physics_and_a_good_sh
     rows = []
     for r in _good_run():
         if r["controller"] == "sda_aggregated":
-            r = {**r, "max_settle_s": 0.5, "gaze_rms_deg": 1.2, "realtime_factor": 4.0}
+            r = {**r, "max_settle_s": 0.5, "gaze_all_rms_deg": 2.5, "realtime_factor": 4.0}
         elif r["controller"] == "shallow_level_setpoint":
             r = {**r, "head_rms_deg": 2.0}  # only 2x the deep controller, not collapsed
         rows.append(r)
     statuses = _statuses(sim_acceptance(rows, SCENARIOS))
     assert statuses["deep_steps_settle_within_0_4_s"] == FAIL
-    assert statuses["deep_gaze_rms_outside_saccades_le_1_deg"] == FAIL
+    assert statuses["deep_gaze_on_pursuit_within_targets"] == FAIL
     assert statuses["realtime_factor_ge_5"] == FAIL
     assert statuses["shallow_collapses_or_3x_worse"] == FAIL
 
@@ -434,3 +436,13 @@ def test_eyes_acceptance_with_nothing_measured_is_not_measured() -> None:
     checks = eyes_acceptance({})
     assert {checks[c]["status"] for c in EYES_CHECKS} == {NOT_MEASURED}
     assert checks["verdict"] == NOT_MEASURED
+
+
+def test_sim_acceptance_has_no_gaze_check_for_a_model_without_eyes() -> None:
+    checks = sim_acceptance(_good_run(), SCENARIOS, has_eyes=False)
+    assert "deep_gaze_on_pursuit_within_targets" not in checks and checks["verdict"] == PASS
+
+
+def test_sim_acceptance_without_a_pursuit_row_does_not_pass_the_gaze_check() -> None:
+    rows = [r for r in _good_run() if r["scenario"] != "pursuit_20"]
+    assert sim_acceptance(rows, SCENARIOS)["deep_gaze_on_pursuit_within_targets"]["status"] == NOT_MEASURED
