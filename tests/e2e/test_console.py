@@ -256,8 +256,8 @@ def test_console_training_run_gains_loss_points_then_appears_in_registry(
     page = p.page
     _fill_run_form(p, "run-a", {**RUN_CONFIG, "finetune_max_epochs": 30}, register=MODEL)
     row = 'tr[data-run="run-a"]'
-    page.wait_for_selector(row)
-    assert p.hook("selected") == ["run-a"], "a run submitted here is ticked for the chart"
+    page.wait_for_selector(row)  # the row may come first from the pushed event; the tick when the POST answers
+    assert p.wait(lambda: p.hook("selected") == ["run-a"], 10, "a run submitted here is ticked for the chart")
     first = p.wait(lambda: p.hook("points('run-a')"), 120, "run-a's first loss points")
     status = page.text_content(f"{row} .state")
     more = p.wait(lambda: (n := p.hook("points('run-a')")) > first and n, 60, "more loss points")
