@@ -3,11 +3,12 @@
 Load, together: a datagen job on the farm (the CLI's coordinator, the stack's worker), a training run submitted to
 the train queue, live simulation sessions through the inference API (WebSocket clients through nginx, counting
 frames), and an open-loop stream of `/v1/activations` through the one origin. Faults, in turn: SIGKILL of the datagen
-worker (mid-shard), a restart of Redis (AOF on: the compose settings), SIGKILL of the inference API (`up` restarts
-crashed services with backoff). Then: the job's shards against a serial run's (sha256), the run's model.onnx
-against an unbroken run's, the sessions' frame rate and real-time factor through the faults, the API's latency and
-errors per second, `up`'s restarts, and a clean stop (exit code, no process left). A check without its figures is
-"not measured", never a pass.
+worker (mid-shard), a restart of Redis (AOF on: the compose settings), SIGKILL of one of the inference API's
+replicas (`up` runs 2 behind nginx, which retries a failed request on the other, and restarts crashed services with
+backoff). Then: the job's shards against a serial run's (sha256), the run's model.onnx against an unbroken run's,
+the sessions' frame rate and real-time factor through the faults, the API's latency and errors per second, `up`'s
+restarts, and a clean stop (exit code, no process left). A check without its figures is "not measured", never a
+pass.
 """
 
 from __future__ import annotations
@@ -519,11 +520,11 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
         rds.start()
         faults[-1]["down_s"] = round(now() - faults[-1]["t"], 2)
         time.sleep(cfg.fault_gap_s)
-        api = _state(work_dir).get("services", {}).get("inference", {}).get("pid")
+        api = _state(work_dir).get("services", {}).get("inference-1", {}).get("pid")
         if api:
             os.kill(int(api), signal.SIGKILL)
-            faults.append({"t": round(now(), 2), "fault": "SIGKILL inference API", "pid": api})
-            print(f"  t={now():5.1f} s: SIGKILL the inference API (pid {api})", flush=True)
+            faults.append({"t": round(now(), 2), "fault": "SIGKILL inference replica 1", "pid": api})
+            print(f"  t={now():5.1f} s: SIGKILL inference replica 1 of the API (pid {api})", flush=True)
         last_fault = now()
         # Until the job and the run are done (and a steady tail after the last fault).
         job_report: dict[str, Any] = {}
@@ -589,7 +590,7 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
         for e in state.get("events", [])
         if e["kind"] in ("exited", "restarted", "ready")
         and e.get("t", 0) > 0
-        and e["service"] in ("datagen", "inference")
+        and (e["service"] == "datagen" or e["service"].startswith("inference"))
     ]
     result.update(
         {

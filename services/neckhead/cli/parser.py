@@ -488,7 +488,7 @@ def add_bench_stack_parser(bench_sub: Sub) -> None:
     p = bench_sub.add_parser(
         "stack",
         help="the whole stack under load and faults: farm job, training run, 4 live "
-        "sessions, 500 req/s; a worker SIGKILLed, Redis restarted, the inference API killed",
+        "sessions, 500 req/s; a worker SIGKILLed, Redis restarted, one inference replica killed",
     )
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--rate", type=_positive, default=500.0, help="open-loop /v1/activations rate (req/s)")

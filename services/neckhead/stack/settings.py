@@ -67,3 +67,22 @@ class BootstrapSettings(BaseSettings):
             "--time-cap-min",
             f"{self.time_cap_min:g}",
         ]
+
+
+MAX_INFERENCE_REPLICAS = 8
+
+
+class UpSettings(BaseSettings):
+    """`neckhead up`'s stack shape (NECKHEAD_UP_*), checked before anything starts."""
+
+    model_config = SettingsConfigDict(env_prefix="NECKHEAD_UP_", extra="ignore", frozen=True)
+
+    inference_replicas: int = 2
+    """Inference API processes behind one nginx upstream: with 2, a crashed one costs no request (k8s runs 2 too)."""
+
+    @field_validator("inference_replicas")
+    @classmethod
+    def _replicas(cls, value: int) -> int:
+        if not 1 <= value <= MAX_INFERENCE_REPLICAS:
+            raise ValueError(f"NECKHEAD_UP_INFERENCE_REPLICAS: need 1 to {MAX_INFERENCE_REPLICAS}, got {value}")
+        return value

@@ -1,8 +1,11 @@
 """`neckhead up`: the whole stack as local processes, specs for the supervisor (`neckhead.stack.supervisor`).
 
 In dependency order: the broker (a reachable Redis, or the embedded farm: nothing to start), the datagen and the
-train workers, the inference API over the registry's newest models, the simulation service with named controllers
-pointing at it, the console, and nginx as the one origin. Everything is checked before anything starts (`plan`):
+train workers, the inference API over the registry's newest models as N replicas (`UpSettings.inference_replicas`,
+NECKHEAD_UP_INFERENCE_REPLICAS, default 2; each health-checked and restarted on its own), the internal nginx that
+balances them (`inference-lb`: the one URL the simulation service and the console use, so a dying replica costs
+them nothing), the simulation service with named controllers pointing at it, the console, and nginx as the one
+origin (its /api/inference/ is the same upstream of replicas). Everything is checked before anything starts (`plan`):
 a port in use, an explicit broker that does not answer, no nginx, no built web app are one `neckhead: error:` line.
 
 An empty registry gets a small model first (`bootstrap_steps`): a tiny dataset on the farm (or out/demo-data when
@@ -24,8 +27,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from neckhead.errors import NeckheadError
-from neckhead.stack.nginx import INSTALL_HINT, Upstreams, find_nginx, nginx_argv, render_config, write_prefix
-from neckhead.stack.settings import BootstrapSettings
+from neckhead.stack.nginx import (
+    FAIL_TIMEOUT_S,
+    INSTALL_HINT,
+    Upstreams,
+    find_nginx,
+    nginx_argv,
+    render_config,
+    render_lb_config,
+    write_prefix,
+)
+from neckhead.stack.settings import BootstrapSettings, UpSettings
 from neckhead.stack.supervisor import ServiceSpec, free_port, http_probe, port_free
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
@@ -84,6 +96,8 @@ class Plan:
     ports: dict[str, int]
     env: dict[str, str]
     bootstrap: list[ServiceSpec]
+    replicas: int = 2
+    """Inference API replicas: ports `inference-1` ... in `ports`; `inference` is their internal balancer's."""
 
     @property
     def url(self) -> str:
@@ -197,12 +211,18 @@ def plan(cfg: UpConfig) -> Plan:
         raise StackError(f"--registry: {cfg.registry} is not a directory")
     broker = resolve_broker(cfg)
     with _settings_checked():
-        boot = _check_settings(cfg, broker)
+        boot, shape = _check_settings(cfg, broker)
     env = child_env(cfg, broker)
     ports = {"inference": free_port(), "sim": free_port(), "console": free_port()}
+    ports.update({replica_name(i): free_port() for i in range(1, shape.inference_replicas + 1)})
     models = choose_models(cfg.registry)
     bootstrap = [] if models is not None else bootstrap_steps(cfg, env, boot)
-    return Plan(cfg, broker, nginx, ports, env, bootstrap)
+    return Plan(cfg, broker, nginx, ports, env, bootstrap, shape.inference_replicas)
+
+
+def replica_name(i: int) -> str:
+    """The service name of inference replica i (1-based): `inference-1`, `inference-2`, ..."""
+    return f"inference-{i}"
 
 
 @contextmanager
@@ -220,9 +240,9 @@ def _settings_checked() -> Iterator[None]:
         ) from exc
 
 
-def _check_settings(cfg: UpConfig, broker: Broker) -> BootstrapSettings:
+def _check_settings(cfg: UpConfig, broker: Broker) -> tuple[BootstrapSettings, UpSettings]:
     """The services' own settings from the same environment, so a bad NECKHEAD_* value fails here, not mid-start;
-    the bootstrap's settings."""
+    the bootstrap's settings and the stack's shape."""
     from neckhead.datagen.settings import DatagenSettings
     from neckhead.trainer_service.settings import TrainServiceSettings
 
@@ -233,7 +253,7 @@ def _check_settings(cfg: UpConfig, broker: Broker) -> BootstrapSettings:
         os.environ.update(env)
         DatagenSettings()
         TrainServiceSettings()
-        return BootstrapSettings()
+        return BootstrapSettings(), UpSettings()
     finally:
         os.environ.clear()
         os.environ.update(saved)
@@ -306,11 +326,8 @@ def service_specs(p: Plan, work: Path) -> tuple[list[ServiceSpec], Models]:
         os.environ.clear()
         os.environ.update(saved)
     loop = "127.0.0.1"
-    inference_url = f"http://{loop}:{ports['inference']}"
+    inference_url = f"http://{loop}:{ports['inference']}"  # the replicas' internal balancer
     broker_flag = p.broker.url if p.broker.url is not None else "embedded"
-    serve_args: list[str] = []
-    for name in models.serve:
-        serve_args += ["--model", name]
     controllers = {arch: f"{inference_url}/{name}" for arch, name in models.controllers.items()}
     default_controller = "sda" if "sda" in controllers else next(iter(controllers), "reflex")
     if not controllers:  # only mlp models: the newest as a named controller
@@ -324,7 +341,7 @@ def service_specs(p: Plan, work: Path) -> tuple[list[ServiceSpec], Models]:
             port=cfg.port,
             web_dir=cfg.web_dir.resolve(),
             prefix=prefix,
-            up=Upstreams(sim=ports["sim"], console=ports["console"], inference=ports["inference"]),
+            up=_upstreams(p),
             user="root" if os.geteuid() == 0 else None,
         ),
     )
@@ -359,26 +376,7 @@ def service_specs(p: Plan, work: Path) -> tuple[list[ServiceSpec], Models]:
             restart=cfg.restart,
             detail=f"queue {train.train_queue}, one run at a time",
         ),
-        ServiceSpec(
-            "inference",
-            _neckhead(
-                "serve",
-                "--host",
-                loop,
-                "--port",
-                str(ports["inference"]),
-                "--registry",
-                str(cfg.registry.resolve()),
-                *serve_args,
-            ),
-            env={"NECKHEAD_ACCESS_LOG": "false", **env},  # one line per request floods the log: opt in
-            probe=http_probe(f"{inference_url}/v2/health/ready"),
-            ready_timeout_s=90.0,
-            stop_timeout_s=40.0,
-            restart=cfg.restart,
-            url=inference_url,
-            detail="models " + ", ".join(models.serve),
-        ),
+        *inference_specs(p, models, work),
         ServiceSpec(
             "sim",
             _neckhead(
@@ -444,6 +442,72 @@ def service_specs(p: Plan, work: Path) -> tuple[list[ServiceSpec], Models]:
         ),
     ]
     return specs, models
+
+
+def _upstreams(p: Plan) -> Upstreams:
+    replicas = tuple(p.ports[replica_name(i)] for i in range(1, p.replicas + 1))
+    return Upstreams(sim=p.ports["sim"], console=p.ports["console"], inference=replicas)
+
+
+def inference_specs(p: Plan, models: Models, work: Path) -> list[ServiceSpec]:
+    """The inference API as `p.replicas` processes (each probed and restarted on its own, as k8s's replicas: 2), then
+    the internal nginx over them (`inference-lb`), ready once a request through it reaches a ready replica."""
+    cfg, loop = p.cfg, "127.0.0.1"
+    serve_args: list[str] = []
+    for name in models.serve:
+        serve_args += ["--model", name]
+    specs = []
+    for i in range(1, p.replicas + 1):
+        url = f"http://{loop}:{p.ports[replica_name(i)]}"
+        specs.append(
+            ServiceSpec(
+                replica_name(i),
+                _neckhead(
+                    "serve",
+                    "--host",
+                    loop,
+                    "--port",
+                    str(p.ports[replica_name(i)]),
+                    "--registry",
+                    str(cfg.registry.resolve()),
+                    *serve_args,
+                ),
+                env={"NECKHEAD_ACCESS_LOG": "false", **p.env},  # one line per request floods the log: opt in
+                probe=http_probe(f"{url}/v2/health/ready"),
+                ready_timeout_s=90.0,
+                stop_timeout_s=40.0,
+                restart=cfg.restart,
+                url=url,
+                detail=f"replica {i}/{p.replicas}, models " + ", ".join(models.serve),
+            )
+        )
+    prefix = work / "inference-lb"
+    lb_url = f"http://{loop}:{p.ports['inference']}"
+    conf = write_prefix(
+        prefix,
+        render_lb_config(
+            port=p.ports["inference"],
+            prefix=prefix,
+            up=_upstreams(p),
+            user="root" if os.geteuid() == 0 else None,
+        ),
+    )
+    specs.append(
+        ServiceSpec(
+            "inference-lb",
+            nginx_argv(p.nginx, prefix, conf),
+            env=p.env,
+            probe=http_probe(f"{lb_url}/v2/health/ready"),
+            ready_timeout_s=20.0,
+            stop_signal=signal.SIGQUIT,
+            stop_timeout_s=10.0,
+            restart=cfg.restart,
+            url=lb_url,
+            detail=f"nginx over {p.replicas} replica(s), max_fails=1 fail_timeout={FAIL_TIMEOUT_S}s, "
+            f"next replica on error/timeout/502/503 ({conf})",
+        )
+    )
+    return specs
 
 
 def _connect_host(host: str) -> str:

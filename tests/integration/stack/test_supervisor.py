@@ -162,7 +162,7 @@ def test_the_generated_nginx_config_is_valid(tmp_path: Path) -> None:
             port=free_port(),
             web_dir=web,
             prefix=prefix,
-            up=nginx_conf.Upstreams(sim=free_port(), console=free_port(), inference=free_port()),
+            up=nginx_conf.Upstreams(sim=free_port(), console=free_port(), inference=(free_port(), free_port())),
             user="root" if os.geteuid() == 0 else None,
         ),
     )
@@ -178,3 +178,27 @@ def test_the_generated_nginx_config_is_valid(tmp_path: Path) -> None:
         "return 302 /?api=/api/sim",
     ):
         assert route in text
+
+
+def test_the_generated_inference_balancer_config_is_valid(tmp_path: Path) -> None:
+    exe = nginx_conf.find_nginx()
+    if exe is None:
+        pytest.fail(f"nginx is not installed: {nginx_conf.INSTALL_HINT}", pytrace=False)
+    prefix = tmp_path / "lb"
+    replicas = (free_port(), free_port())
+    conf = nginx_conf.write_prefix(
+        prefix,
+        nginx_conf.render_lb_config(
+            port=free_port(),
+            prefix=prefix,
+            up=nginx_conf.Upstreams(sim=0, console=0, inference=replicas),
+            user="root" if os.geteuid() == 0 else None,
+        ),
+    )
+    r = subprocess.run([*nginx_conf.nginx_argv(exe, prefix, conf), "-t"], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stderr
+    text = conf.read_text()
+    for port in replicas:
+        assert f"server 127.0.0.1:{port} max_fails=1" in text
+    assert "proxy_next_upstream error timeout http_502 http_503 non_idempotent;" in text
+    assert "keepalive_timeout 4s;" in text

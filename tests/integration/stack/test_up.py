@@ -20,7 +20,7 @@ from neckhead.stack.supervisor import free_port
 
 pytestmark = pytest.mark.slow
 
-SERVICES = ("datagen", "train", "inference", "sim", "console", "web")
+SERVICES = ("datagen", "train", "inference-1", "inference-2", "inference-lb", "sim", "console", "web")
 
 
 def _up_args(tmp_path: Path, registry: Path, port: int) -> list[str]:
@@ -83,7 +83,7 @@ def test_up_serves_the_stack_behind_one_origin_and_stops_clean(
                     frames.append(msg.frame)
         assert frames[-1].sim_time_s > frames[0].sim_time_s
         assert frames[-1].controller.active == "sda" and not frames[-1].controller.fallback
-        assert any(line.startswith("[inference]") for line in up.lines)  # logs prefixed per service
+        assert any(line.startswith("[inference-1]") for line in up.lines)  # logs prefixed per service
         tree = descendants(up.proc.pid)
         assert len(tree) >= len(SERVICES)
         code = up.stop()
@@ -125,6 +125,11 @@ def test_bad_input_is_one_error_line_before_anything_starts(tmp_path: Path, regi
                 [*_up_args(tmp_path, registry, free_port()), "--broker", f"redis://127.0.0.1:{free_port()}/0"],
                 clean_env(),
                 "--broker: no Redis answers",
+            ),
+            "bad replica count": (
+                _up_args(tmp_path, registry, free_port()),
+                clean_env(NECKHEAD_UP_INFERENCE_REPLICAS="0"),
+                "NECKHEAD_UP_INFERENCE_REPLICAS: need 1 to 8, got 0",
             ),
             "no nginx": (
                 _up_args(tmp_path, registry, free_port()),
