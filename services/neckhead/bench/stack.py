@@ -626,6 +626,7 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
             "sessions": sess,
             "api": api,
             "supervisor": {
+                "inference_replicas": sum(1 for k in state.get("services", {}) if k.split("-")[-1].isdigit()),
                 "restarts": {k: v.get("restarts") for k, v in state.get("services", {}).items()},
                 "events": restarts,
             },
