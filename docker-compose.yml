@@ -140,6 +140,10 @@ services:
       start_period: 30s
     stop_signal: SIGTERM
     stop_grace_period: 40s
+    # Two replicas, as infra/k8s and `neckhead up`: the web front's resolver gets both addresses for `inference`
+    # and retries a failed request on the other (proxy_next_upstream in infra/web/default.conf.template).
+    deploy:
+      replicas: 2
     restart: unless-stopped
 
   # The simulation service: sessions of the closed loop streamed to the viewer; its controllers call the inference API.
