@@ -346,7 +346,7 @@ def run_bench(
         ],
         "wall_s": time.perf_counter() - t0,
         "rows": rows,
-        "acceptance": acceptance(rows, scenarios, has_eyes=bool(model.eye_actuator_ids)),
+        "acceptance": acceptance(rows, scenarios, has_eyes=len(model.eye_actuator_ids) > 0),
         "table_markdown": table(rows),
     }
     plot_bench(results, rows, out.with_suffix(".png"))
