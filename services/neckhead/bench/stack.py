@@ -123,6 +123,19 @@ def _dataset_shas(root: Path) -> dict[str, str]:
 # --- the load: an open loop of /v1/activations through nginx (its own process) -----------------------------------
 
 
+def _response_head(head: bytes) -> tuple[int, int, bool]:
+    """Status, Content-Length and whether the server closes the connection after this response. nginx ends a
+    keep-alive connection after `keepalive_requests` (1,000) answers with `Connection: close`: reusing it failed
+    the next request of all 8 connections every 16 s at 500 req/s (a bug of this client, fixed)."""
+    length, closing = 0, False
+    for line in head.split(b"\r\n"):
+        lower = line.lower()
+        if lower.startswith(b"content-length:"):
+            length = int(line.split(b":", 1)[1])
+        closing = closing or lower.replace(b" ", b"") == b"connection:close"
+    return int(head[9:12]), length, closing
+
+
 def _loadgen(port: int, request: bytes, rate: float, stop: Any, conn: Any, connections: int = 8) -> None:
     import asyncio
 
@@ -140,13 +153,12 @@ def _loadgen(port: int, request: bytes, rate: float, stop: Any, conn: Any, conne
                 reader, writer = pair
                 writer.write(request)
                 head = await asyncio.wait_for(reader.readuntil(b"\r\n\r\n"), 5.0)
-                status = int(head[9:12])
-                length = 0
-                for line in head.split(b"\r\n"):
-                    if line.lower().startswith(b"content-length:"):
-                        length = int(line.split(b":", 1)[1])
+                status, length, closing = _response_head(head)
                 await asyncio.wait_for(reader.readexactly(length), 5.0)
                 results.append((intended - t0, time.perf_counter() - intended, status))
+                if closing:
+                    writer.close()
+                    pair = None
                 pool.put_nowait(pair)
             except (TimeoutError, OSError, asyncio.IncompleteReadError, ValueError):
                 results.append((intended - t0, math.nan, 0))
