@@ -28,17 +28,6 @@ ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "out" / "e2e"
 WEB_DIST = ROOT / "web" / "dist"
 DEEP, SHALLOW = "sda-tiny", "shallow-tiny"
-SMALL = {
-    "hidden": (48, 48),
-    "pairs_per_epoch": 8192,
-    "batch_size": 256,
-    "pretrain_epochs_per_layer": 1,
-    "finetune_max_epochs": 4,
-    "finetune_lr": 1e-2,
-    "val_pairs": 2000,
-    "test_pairs": 2000,
-    "threads": 1,
-}
 CHROMIUM_ARGS = [
     "--no-sandbox",
     "--disable-background-networking",

@@ -6,21 +6,10 @@ from pathlib import Path
 
 import pytest
 
+from neckhead.bench.tiny_model import TINY_TRAINING
 from neckhead.biomech.model import NeckModel, builtin_model
 from neckhead.trainer.config import preset_config
 from neckhead.trainer.run import train_run
-
-SMALL = {
-    "hidden": (48, 48),
-    "pairs_per_epoch": 8192,
-    "batch_size": 256,
-    "pretrain_epochs_per_layer": 1,
-    "finetune_max_epochs": 4,
-    "finetune_lr": 1e-2,
-    "val_pairs": 2000,
-    "test_pairs": 2000,
-    "threads": 1,
-}
 
 
 @pytest.fixture(scope="session")
@@ -33,6 +22,6 @@ def tiny_runs(tiny_data: Path, tmp_path_factory: pytest.TempPathFactory) -> dict
     root = tmp_path_factory.mktemp("control-runs")
     runs = {}
     for arch in ("sda", "state", "shallow"):
-        cfg = preset_config(arch, "fast", **SMALL)
+        cfg = preset_config(arch, "fast", **TINY_TRAINING)
         runs[arch] = train_run(str(tiny_data), root / arch, cfg, progress=False, verify_data=False).run_dir
     return runs
