@@ -144,6 +144,8 @@ class Page:
     def screenshot(self, name: str, full_page: bool = False) -> Path:
         OUT.mkdir(parents=True, exist_ok=True)
         path = OUT / f"{name}.png"
+        # from the top: a full-page capture of a scrolled page paints the sticky header mid-page
+        self.page.evaluate("window.scrollTo(0, 0)")
         self.page.screenshot(path=str(path), full_page=full_page)
         return path
 

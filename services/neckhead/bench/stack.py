@@ -245,7 +245,8 @@ class _Session(threading.Thread):
 # --- the bench ---------------------------------------------------------------------------------------------------
 
 
-def _descendants(pid: int) -> set[int]:
+def descendants(pid: int) -> set[int]:
+    """Every process below `pid` (from /proc/PID/task/*/children), recursively: what `up` must leave behind none of."""
     out: set[int] = set()
     todo = [pid]
     while todo:
@@ -262,7 +263,8 @@ def _descendants(pid: int) -> set[int]:
     return out
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """True for a process that exists and is not a zombie."""
     try:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
     except OSError:
@@ -472,7 +474,7 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
         t = time.monotonic()
         _wait_line(up_log, "(Ctrl-C stops)", up, 180.0)
         result["up_ready_s"] = round(time.monotonic() - t, 1)
-        tree = _descendants(up.pid)
+        tree = descendants(up.pid)
         info = httpx.get(f"{base}/api/inference/v1/models", timeout=10).json()["models"][0]
         from neckhead.bench.api.payloads import v1_body
 
@@ -573,7 +575,7 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
                 load_results = parent.recv()
         except (NameError, EOFError, OSError):
             pass
-        tree |= _descendants(up.pid)
+        tree |= descendants(up.pid)
         t_stop = time.monotonic()
         if up.poll() is None:
             up.send_signal(signal.SIGTERM)
@@ -584,7 +586,7 @@ def run_stack_bench(cfg: StackBenchConfig, work_dir: Path) -> dict[str, Any]:  #
             up_code = -9
         stop_s = time.monotonic() - t_stop
         rds.stop(graceful=True)
-    left = sorted(p for p in tree if _alive(p))
+    left = sorted(p for p in tree if alive(p))
     state = _state(work_dir)
     windows = {
         "before": (1.0, faults[0]["t"] if faults else end),

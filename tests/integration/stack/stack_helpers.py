@@ -12,34 +12,11 @@ import threading
 import time
 from pathlib import Path
 
+from neckhead.bench.stack import alive, descendants
+
+__all__ = ["ROOT", "Up", "alive", "clean_env", "descendants"]
+
 ROOT = Path(__file__).resolve().parents[3]
-
-
-def descendants(pid: int) -> set[int]:
-    """Every process below `pid` (from /proc/PID/task/*/children), recursively."""
-    out: set[int] = set()
-    todo = [pid]
-    while todo:
-        p = todo.pop()
-        for task in Path(f"/proc/{p}/task").glob("*"):
-            try:
-                kids = [int(c) for c in (task / "children").read_text().split()]
-            except (OSError, ValueError):
-                continue
-            for kid in kids:
-                if kid not in out:
-                    out.add(kid)
-                    todo.append(kid)
-    return out
-
-
-def alive(pid: int) -> bool:
-    """True for a process that exists and is not a zombie."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
 def clean_env(**extra: str) -> dict[str, str]:
