@@ -43,7 +43,9 @@ def _key_grid(duration_s: float, step_s: float) -> np.ndarray:
     return np.append(np.arange(n) * step_s, duration_s)
 
 
-def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float = 25.0, tone: bool = False) -> Scenario:
+def random_scenario(
+    seed: int, duration_s: float = 10.0, *, max_tilt_deg: float = 25.0, tone: bool = False, wagon: bool = False
+) -> Scenario:
     """A randomized training scenario for DAgger rollouts, deterministic for a seed and always valid.
 
     Shoulders: level (20 %), a fixed random tilt (40 %) or both axes varying smoothly (40 %), within
@@ -51,7 +53,10 @@ def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float 
     base (seen from the eyes carried by the base), 0.7–1.2 m from the eyes, and in half of the scenarios gaze
     steps (keys 1 ms apart) of 25–40° every 1.5–4 s. Amplitudes are shrunk until the path keeps
     LIBRARY_RANGE_DEG seen both from the neutral and from the carried eye midpoint. With `tone` (a network with a
-    tone input), a muscle-tone path too (`random_tone_keys`); without it the scenario is exactly as before.
+    tone input), a muscle-tone path too (`random_tone_keys`). With `wagon`, the base translates too
+    (`random_wagon_keys`: bumps, starts and braking, lateral sway) and the doll is carried with it. Without
+    either, the scenario is exactly as before; each adds its path from its own generator, so the shoulder and
+    doll paths relative to the base stay those of the plain scenario.
     """
     _check_arguments(seed, duration_s, max_tilt_deg)
     rng = np.random.default_rng(seed)
@@ -63,12 +68,16 @@ def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float 
     eye_carried = base_to_world(
         np.broadcast_to(EYE_MIDPOINT_NEUTRAL_M, (len(path.times), 3)), shoulders_at[:, 0], shoulders_at[:, 1]
     )
+    base_keys = random_wagon_keys(seed, float(duration_s)) if wagon else None
+    if base_keys is not None:
+        eye_carried = eye_carried + interp_columns(path.times, base_keys)  # the doll rides on the wagon
     for attempt in range(40):
         target = eye_carried + base_to_world(path.relative_target(attempt), shoulders_at[:, 0], shoulders_at[:, 1])
         keys = np.round(np.column_stack([path.times, target]), 5)
-        t = sample_times(float(duration_s), keys, shoulder_keys)
+        t = sample_times(float(duration_s), keys, shoulder_keys, base_keys=base_keys)
         worst = max(
-            float(np.max(np.abs(relative_angles(keys, shoulder_keys, t, eyes)))) for eyes in ("neutral", "carried")
+            float(np.max(np.abs(relative_angles(keys, shoulder_keys, t, eyes, base_keys=base_keys))))
+            for eyes in ("neutral", "carried")
         )
         if worst <= LIBRARY_RANGE_DEG:
             found = find_gaze_steps(keys, EYE_MIDPOINT_NEUTRAL_M, 20.0)
@@ -76,14 +85,19 @@ def random_scenario(seed: int, duration_s: float = 10.0, *, max_tilt_deg: float 
                 f"random training scenario, seed {seed}: {mode.replace('_', ' ')} shoulders, a smooth "
                 "doll path" + (f", gaze steps at {', '.join(f'{v:g}' for v in found)} s" if found else "")
             )
+            tags: tuple[str, ...] = (str(mode), "gaze_steps") if found else (str(mode),)
+            if base_keys is not None:
+                description += ", on a moving wagon (bumps, starts and braking, sway; the doll carried with it)"
+                tags += ("wagon",)
             return Scenario(
                 name=f"random-{seed}",
                 duration_s=float(duration_s),
                 target_keys=keys,
                 shoulder_keys=shoulder_keys,
                 description=description,
-                tags=(str(mode), "gaze_steps") if found else (str(mode),),
+                tags=tags,
                 tone_keys=random_tone_keys(seed, float(duration_s)) if tone else None,
+                base_keys=base_keys,
             )
     raise AssertionError(f"random_scenario({seed}) found no path within ±{LIBRARY_RANGE_DEG}°")  # pragma: no cover
 
@@ -101,6 +115,105 @@ def random_tone_keys(seed: int, duration_s: float) -> np.ndarray:
         keys += [[t, tone], [t + 0.3, float(rng.uniform())]]
         t += 0.3
     return np.round(np.array(keys), 5)
+
+
+WAGON_DT_S = 0.01
+"""Key step of the random wagon paths, as the library's: linear keys every 10 ms, so each 10 ms control tick feels
+the path's mean acceleration over it (a linear path accelerates only at its keys)."""
+
+WAGON_BUMP_HZ = (1.0, 4.0)
+WAGON_BUMP_PEAK_M_S2 = (2.0, 3.0)
+WAGON_LONGITUDINAL_M_S2 = (2.5, 3.5)
+WAGON_SPEED_M_S = (0.8, 1.6)
+WAGON_SWAY_HZ = (0.5, 1.2)
+WAGON_SWAY_PEAK_M_S2 = (1.5, 2.5)
+_JERK_RAMP_S = 0.1
+
+
+def random_wagon_keys(seed: int, duration_s: float) -> np.ndarray:
+    """(k, 4) base translation keys [t_s, x_m, y_m, z_m] every WAGON_DT_S: a random sequence of wagon events like
+    the library's wagon_bumps, wagon_braking and wagon_sway, 0.3–1.5 s apart from 0.3–1.5 s on (none starts in the
+    last second): vertical bumps (one frequency in 1–4 Hz, peak 2–3 m/s², 1.5–4 s, raised-cosine onsets),
+    starts to 0.8–1.6 m/s and braking to a stop (2.5–3.5 m/s², jerk-limited over 0.1 s; a start is always
+    followed by a braking before the next start), and lateral sway (two frequencies in 0.5–1.2 Hz, peak
+    1.5–2.5 m/s², 2–5 s). The wagon travels forward from the origin (backward once it is over 15 m out, braking
+    again before 5 m), so it stays within a few tens of metres. Its own generator (seeded from `seed`)."""
+    rng = np.random.default_rng([seed, 15])
+    n = math.floor(duration_s / WAGON_DT_S + 1e-9) + 1
+    t = np.arange(n) * WAGON_DT_S
+    acc_x = np.zeros(n)
+    y, z = np.zeros(n), np.zeros(n)
+    v, x_est, t_event = 0.0, 0.0, float(rng.uniform(0.3, 1.5))
+    while t_event < duration_s - 1.0:
+        room = duration_s - t_event
+        must_brake = v != 0.0 and (x_est < 5.0 if v < 0.0 else x_est > 30.0)
+        kind = "longitudinal" if must_brake else str(rng.choice(["bumps", "longitudinal", "sway"]))
+        if kind == "bumps":
+            length = min(float(rng.uniform(1.5, 4.0)), room)
+            z += _windowed(t, t_event, length, [float(rng.uniform(*WAGON_BUMP_HZ))], rng, WAGON_BUMP_PEAK_M_S2)
+        elif kind == "sway":
+            length = min(float(rng.uniform(2.0, 5.0)), room)
+            freqs = list(rng.uniform(*WAGON_SWAY_HZ, 2))
+            y += _windowed(t, t_event, length, freqs, rng, WAGON_SWAY_PEAK_M_S2)
+        else:
+            a = float(rng.uniform(*WAGON_LONGITUDINAL_M_S2))
+            start = float(rng.uniform(*WAGON_SPEED_M_S)) * (-1.0 if x_est > 15.0 else 1.0)
+            dv = start if v == 0.0 else -v  # a start from rest, else braking to a stop
+            length = abs(dv) / a + _JERK_RAMP_S
+            acc_x += math.copysign(a, dv) * _trapezoid(t, t_event, t_event + length)
+            x_est += v * length + 0.5 * dv * length
+            v += dv
+        gap = float(rng.uniform(0.3, 1.5))
+        x_est += v * (length + gap)
+        t_event += length + gap
+    x = _integrate(acc_x)
+    keys = np.column_stack([t, x, y, z])
+    if t[-1] < duration_s - 1e-9:  # the last key at duration_s itself, continuing the last interval's motion
+        tail = keys[-1] + (keys[-1] - keys[-2]) * (duration_s - t[-1]) / WAGON_DT_S
+        keys = np.vstack([keys, np.append(duration_s, tail[1:])])
+    return np.round(keys, 6)
+
+
+def _trapezoid(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    """1 on [t0 + ramp, t1 - ramp], linear ramps over _JERK_RAMP_S to 0 at t0 and t1 (its integral: t1 - t0 - ramp)."""
+    out: np.ndarray = np.clip((t - t0) / _JERK_RAMP_S, 0.0, 1.0) * np.clip((t1 - t) / _JERK_RAMP_S, 0.0, 1.0)
+    return out
+
+
+def _integrate(acc: np.ndarray) -> np.ndarray:
+    """Position from rest at 0 under the acceleration sampled every WAGON_DT_S (constant over each interval)."""
+    dt = WAGON_DT_S
+    v = np.concatenate([[0.0], np.cumsum(acc[:-1]) * dt])
+    out: np.ndarray = np.concatenate([[0.0], np.cumsum(v[:-1] + 0.5 * acc[:-1] * dt) * dt])
+    return out
+
+
+def _windowed(
+    t: np.ndarray,
+    t0: float,
+    length: float,
+    freqs: list[float],
+    rng: np.random.Generator,
+    peak_range: tuple[float, float],
+) -> np.ndarray:
+    """A displacement: random-phase sinusoids at `freqs` under raised-cosine onsets (0.4 s, or a quarter of the
+    length), scaled so that its peak acceleration on the key grid is uniform in peak_range; zero outside."""
+    ramp = min(0.4, 0.25 * length)
+    up = np.clip((t - t0) / ramp, 0.0, 1.0)
+    down = np.clip((t0 + length - t) / ramp, 0.0, 1.0)
+    env = 0.5 - 0.5 * np.cos(np.pi * np.minimum(up, down))
+    weights = rng.uniform(0.4, 1.0, len(freqs))
+    phases = rng.uniform(0.0, 2.0 * math.pi, len(freqs))
+    wave = np.sum(
+        [w * np.sin(2.0 * math.pi * f * (t - t0) + p) / f**2 for w, f, p in zip(weights, freqs, phases, strict=True)],
+        axis=0,
+    )
+    part = env * wave
+    acc = np.zeros_like(part)
+    acc[1:-1] = (part[2:] - 2.0 * part[1:-1] + part[:-2]) / WAGON_DT_S**2
+    peak = float(np.max(np.abs(acc)))
+    out: np.ndarray = part * float(rng.uniform(*peak_range)) / peak if peak > 0.0 else part
+    return out
 
 
 def _check_arguments(seed: int, duration_s: float, max_tilt_deg: float) -> None:
