@@ -9,11 +9,12 @@ from neckhead.cli.common import _check_model_args, _model, _write_atomic, check_
 
 
 def cmd_model_info(args: argparse.Namespace) -> int:
-    from neckhead.biomech.registry import model_range, registered_for
+    from neckhead.biomech.registry import layer_counts, model_range, registered_for
 
     _check_model_args(args)
     model = _model(args)
     info = model.info()
+    info["muscles"]["by_layer"] = layer_counts(model)  # the registry's layers for a model without an anatomy table
     entry = registered_for(model)
     info["registered_as"] = entry.name if entry is not None else None
     info["range"] = model_range(model).to_dict()  # the grid and scenario factor every stage fits it with
