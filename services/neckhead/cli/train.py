@@ -134,8 +134,9 @@ def _check(args: argparse.Namespace) -> TrainConfig:
     return cfg
 
 
-def _aggregate_fields(args: argparse.Namespace) -> dict[str, Any]:
-    """--aggregate N and its flags as the train queue's request carries them (checked: CliError names the flag)."""
+def _aggregate_fields(args: argparse.Namespace, model: Any | None = None) -> dict[str, Any]:
+    """--aggregate N and its flags as the train queue's request carries them (checked: CliError names the flag);
+    with the model, the rollouts fitted to it and to the dataset (`_fitted_rollouts`) as the in-process run has."""
     from neckhead.trainer_service.spec import RunSpecError, check_aggregate
 
     fields: dict[str, Any] = {
@@ -144,6 +145,10 @@ def _aggregate_fields(args: argparse.Namespace) -> dict[str, Any]:
         "scenario_duration_s": args.aggregate_duration_s,
         "seed": args.seed,
     }
+    if model is not None:
+        fitted = _fitted_rollouts(args, model)
+        fields["max_tilt_deg"] = fitted["max_tilt_deg"]
+        fields["range_factor"] = fitted["range_factor"]
     if args.mjcf is not None:
         fields["model"] = {"mjcf": str(args.mjcf.resolve()), "head_body": args.head_body, "base_body": args.base_body}
     try:
@@ -232,18 +237,9 @@ def _fitted_rollouts(args: argparse.Namespace, model: Any) -> dict[str, Any]:
 def _aggregate(args: argparse.Namespace, model: Any, summary: dict[str, Any]) -> Path:
     from neckhead.control.aggregate import AggregateSettings, aggregate
 
-    agg = aggregate(
-        args.out,
-        str(args.data),
-        model,
-        AggregateSettings(
-            rounds=args.aggregate,
-            scenarios_per_round=args.aggregate_scenarios,
-            scenario_duration_s=args.aggregate_duration_s,
-            seed=args.seed,
-            **_fitted_rollouts(args, model),
-        ),
-    )
+    fields = {k: v for k, v in _aggregate_fields(args, model).items() if k != "model"}  # as --submit sends them
+    settings = AggregateSettings(**fields, loop=_fitted_rollouts(args, model)["loop"])
+    agg = aggregate(args.out, str(args.data), model, settings)
     summary["aggregated"] = {
         "model": str(agg.final_dir),
         "rounds": len(agg.rounds),
@@ -292,7 +288,7 @@ def _submit(args: argparse.Namespace) -> int:
         verify_data=not args.no_verify,
         register_dir=_registry_ref(args.register),
         register_name=(args.name or f"{cfg.arch}-{cfg.preset}") if args.register else None,
-        aggregate=_aggregate_fields(args) if args.aggregate else None,
+        aggregate=_aggregate_fields(args, _model(args)) if args.aggregate else None,
     )
     try:
         record = submit_run(settings, request, store)

@@ -1,0 +1,38 @@
+"""`neckhead train --aggregate N --submit` sends the rollouts fitted to the model and the dataset, as the in-process
+run uses them: the model's scenario range factor and the dataset grid's shoulder range."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from neckhead.biomech.model import NeckModel
+from neckhead.biomech.registry import neck6d_path
+from neckhead.cli import main
+from neckhead.trainer_service.runs import SqliteRuns
+
+
+@pytest.fixture(autouse=True)
+def _embedded(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    for name in ("NECKHEAD_BROKER_URL", "NECKHEAD_ENV"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("NECKHEAD_EMBEDDED_DIR", str(tmp_path / "emb"))
+
+
+def _submitted_aggregate(tmp_path: Path, tiny_data: Path, *extra: str) -> dict[str, object]:
+    argv = ["train", "--data", str(tiny_data), "--out", str(tmp_path / "r1"), "--submit", "--detach"]
+    assert main([*argv, "--aggregate", "1", *extra]) == 0
+    record = SqliteRuns(tmp_path / "emb" / "train.sqlite").get("r1")
+    assert record is not None
+    aggregate: dict[str, object] = record["aggregate"]
+    return aggregate
+
+
+def test_a_submitted_aggregation_of_a_smaller_model_carries_its_range_factor(
+    tmp_path: Path, tiny_data: Path, neck6d: NeckModel
+) -> None:
+    model_args = ["--mjcf", str(neck6d_path()), "--head-body", "skull", "--base-body", "spine"]
+    aggregate = _submitted_aggregate(tmp_path, tiny_data, *model_args)
+    assert aggregate["range_factor"] == 0.55  # neck6d's registered scenario factor (was 1.0: the full range)
+    assert aggregate["max_tilt_deg"] == 35.0  # the tiny grid's ±25° over 0.55, capped at the scenarios' ±35° (was 25)
