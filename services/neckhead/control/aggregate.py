@@ -59,6 +59,8 @@ class AggregateSettings:
     range_factor: float = 1.0
     """The random scenarios shrunk by this about the model's eyes (`scale_scenario`): a registered model's
     `ModelRange.scenario_factor`, so a model with a smaller range is rolled out inside it."""
+    wagon: bool = False
+    """Random scenarios move the wagon too (base translation paths)."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.range_factor <= 1.0:
@@ -106,7 +108,11 @@ def collect(
     runs: list[dict[str, Any]] = []
     for seed in seeds:
         scenario = random_scenario(
-            seed, settings.scenario_duration_s, max_tilt_deg=settings.max_tilt_deg, tone=controller.takes_tone
+            seed,
+            settings.scenario_duration_s,
+            max_tilt_deg=settings.max_tilt_deg,
+            tone=controller.takes_tone,
+            wagon=settings.wagon,
         )
         if settings.range_factor != 1.0:
             scenario = scale_scenario(scenario, settings.range_factor, model.eye_midpoint_neutral_m)
