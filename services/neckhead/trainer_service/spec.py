@@ -109,6 +109,8 @@ class AggregateFields(BaseModel):
     seed: int = Field(0, ge=0)
     heldout_scenarios: int = Field(1, ge=0)
     range_factor: float = Field(1.0, gt=0.0, le=1.0)
+    wagon: bool = False
+    """The random scenarios move the wagon too (`random_scenario(..., wagon=True)`: base translation paths)."""
     model: ModelFields | None = None
 
     @model_validator(mode="after")
