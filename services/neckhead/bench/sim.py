@@ -137,6 +137,32 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def matrix(rows: list[dict[str, Any]]) -> str:
+    """Issue 15's table: one line per scenario, one column per controller (head error RMS / p95 / max in degrees,
+    "collapsed at T s" after a collapse), and a last column naming the controllers that collapsed there."""
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    by = {(r["controller"], r["scenario"]): r for r in rows}
+    lines = [
+        "| scenario | " + " | ".join(controllers) + " | collapsed |",
+        "|---|" + "---|" * len(controllers) + "---|",
+    ]
+    for s in scenarios:
+        cells, fell = [], []
+        for c in controllers:
+            r = by.get((c, s))
+            if r is None:
+                cells.append("not run")
+                continue
+            cell = f"{fmt(r['head_rms_deg'])} / {fmt(r['head_p95_deg'])} / {fmt(r['head_max_deg'])}"
+            if r["collapsed"]:
+                fell.append(c)
+                cell += f" (collapsed at {fmt(r['collapse_time_s'], 1)} s)"
+            cells.append(cell)
+        lines.append(f"| {s} | " + " | ".join(cells) + f" | {', '.join(fell) or 'none'} |")
+    return "\n".join(lines)
+
+
 def acceptance(rows: list[dict[str, Any]], scenarios: list[Scenario], *, has_eyes: bool = True) -> dict[str, Any]:
     """The issue's acceptance checks on this run's rows (pure: rows in, checks out). Each check is pass, fail or
     `not measured` (none of the rows it needs ran: e.g. no aggregated SdA, no shallow baseline, only level
@@ -348,6 +374,7 @@ def run_bench(
         "rows": rows,
         "acceptance": acceptance(rows, scenarios, has_eyes=len(model.eye_actuator_ids) > 0),
         "table_markdown": table(rows),
+        "matrix_markdown": matrix(rows),
     }
     plot_bench(results, rows, out.with_suffix(".png"))
     report["plot"] = str(out.with_suffix(".png"))
