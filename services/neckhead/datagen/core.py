@@ -397,7 +397,8 @@ class ShardRunner:
         """Compute and commit one shard; skip it if committed; dead-letter it after too many attempts.
 
         `transient` errors (storage, time limits) propagate so the queue retries; any other error is deterministic
-        for this shard and dead-letters it at once.
+        for this shard and dead-letters it at once, unless the shard was committed already: an error of the
+        bookkeeping after the commit (the broker's `mark_done`) propagates too, and the retry finds the commit.
         """
         storage = Storage(storage_url, fsync=self.fsync)
         try:
@@ -417,6 +418,7 @@ class ShardRunner:
             progress.mark_done(job_id, shard_id, plan.poses)
             return {"shard": plan.name, "status": "already committed"}
         attempt = progress.begin_attempt(job_id, shard_id, self.worker, self.attempt_ttl_s)
+        committed = False
         try:
             if attempt > self.max_attempts:
                 error = progress.last_error(job_id, shard_id) or "the worker process died during every attempt"
@@ -433,6 +435,7 @@ class ShardRunner:
             t0 = time.perf_counter()
             records = compute_shard(job.optimizer, job.spec.grid, plan)
             record = commit_shard(storage, job_id, plan, records)
+            committed = True
             progress.mark_done(job_id, shard_id, plan.poses)
             return {
                 "shard": plan.name,
@@ -446,6 +449,10 @@ class ShardRunner:
             progress.note_error(job_id, shard_id, f"{type(exc).__name__}: {exc}")
             raise
         except Exception as exc:
+            if committed:
+                # The shard is in storage; only the bookkeeping after it failed (Redis went away at mark_done).
+                # Not the shard's fault: back to the queue, whose retry finds the commit and marks it done.
+                raise
             error = f"{type(exc).__name__}: {exc}"
             progress.note_error(job_id, shard_id, error)
             write_dead_letter(storage, job_id, plan, attempt, "error", error)
