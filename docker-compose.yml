@@ -140,10 +140,35 @@ services:
       start_period: 30s
     stop_signal: SIGTERM
     stop_grace_period: 40s
-    # Two replicas, as infra/k8s and `neckhead up`: the web front's resolver gets both addresses for `inference`
-    # and retries a failed request on the other (proxy_next_upstream in infra/web/default.conf.template).
+    # Two replicas, as infra/k8s and `neckhead up`. Nothing calls them by this name but the balancers: the web
+    # front's resolver gets both addresses and retries a failed request on the other (proxy_next_upstream in
+    # infra/web/default.conf.template); the simulation service and the console go through inference-lb.
     deploy:
       replicas: 2
+    restart: unless-stopped
+
+  # The replicas behind one name, as `neckhead up`'s inference-lb (the config is its generator's:
+  # neckhead.stack.nginx.render_compose_lb_template): passive health (max_fails=1 fail_timeout=5s) and
+  # proxy_next_upstream error/timeout/502/503 non_idempotent, so a replica that dies or restarts costs the
+  # simulation's controllers and the console a retry, not a failed call. `resolve` re-reads `inference` every 10 s
+  # (a replica back on a new address, `--scale inference=N`). Not published.
+  inference-lb:
+    image: nginxinc/nginx-unprivileged:1.27-alpine
+    environment:
+      NGINX_ENTRYPOINT_LOCAL_RESOLVERS: "1"
+    volumes:
+      - ./infra/inference-lb/default.conf.template:/etc/nginx/templates/default.conf.template:ro
+    depends_on:
+      inference:
+        condition: service_healthy
+    healthcheck:
+      # Ready once a request through it reaches a ready replica (as `up` probes its inference-lb).
+      test: ["CMD", "wget", "-q", "-O", "/dev/null", "http://127.0.0.1:8000/v2/health/ready"]
+      interval: 5s
+      timeout: 3s
+      retries: 6
+    stop_signal: SIGQUIT
+    stop_grace_period: 10s
     restart: unless-stopped
 
   # The simulation service: sessions of the closed loop streamed to the viewer; its controllers call the inference API.
@@ -156,9 +181,9 @@ services:
     environment:
       NECKHEAD_ENV: ${NECKHEAD_ENV:-prod}
       NECKHEAD_SIM_TOKEN: ${NECKHEAD_SIM_TOKEN:?set NECKHEAD_SIM_TOKEN (openssl rand -hex 24)}
-      NECKHEAD_SIM_CONTROLLERS: '{"sda": "http://inference:8000/sda-fast"}'
+      NECKHEAD_SIM_CONTROLLERS: '{"sda": "http://inference-lb:8000/sda-fast"}'
     depends_on:
-      inference:
+      inference-lb:
         condition: service_healthy
     healthcheck:
       test: ["CMD", "python", "-c", "import sys, urllib.request; sys.exit(urllib.request.urlopen('http://127.0.0.1:8100/v1/health/ready', timeout=3).status != 200)"]
@@ -186,14 +211,14 @@ services:
       NECKHEAD_DATA_ROOT: /data
       NECKHEAD_RUNS_ROOT: /runs
       NECKHEAD_REGISTRY_DIR: /models
-      NECKHEAD_INFERENCE_URL: http://inference:8000
+      NECKHEAD_INFERENCE_URL: http://inference-lb:8000
     volumes:
       - datasets:/data
       - runs:/runs
       - models:/models
     depends_on:
       <<: *redis-healthy
-      inference:
+      inference-lb:
         condition: service_healthy
     healthcheck:
       test: ["CMD", "python", "-c", "import sys, urllib.request; sys.exit(urllib.request.urlopen('http://127.0.0.1:8090/v1/health', timeout=3).status != 200)"]

@@ -140,6 +140,7 @@ def test_every_service_of_the_stack_is_there(compose: dict[str, Any]) -> None:
         "datagen-worker",
         "train-worker",
         "inference",
+        "inference-lb",
         "simulation",
         "console",
         "web",
@@ -281,7 +282,10 @@ def test_one_image_per_service_from_a_slim_base_with_its_own_extras(compose: dic
         service = compose["services"][name]
         assert service["build"]["target"] == target and targets[target] == "python-base", name
     images = {s["image"].split(":")[0] for n, s in compose["services"].items() if "build" in s and n != "datagen"}
-    assert len(images) == len(_long_running(compose)) - 1  # one image per service (redis uses the official one)
+    official = {"redis": "redis:", "inference-lb": "nginxinc/nginx-unprivileged:"}  # config mounted, no code
+    for name, prefix in official.items():
+        assert "build" not in compose["services"][name] and compose["services"][name]["image"].startswith(prefix)
+    assert len(images) == len(_long_running(compose)) - len(official)  # one image per service of ours
     installs = {t: re.findall(r'pip install .*"\.\[([a-z0-9,]+)\]"', body) for t, body in stages.items()}
     assert installs["inference"] == ["inference,s3"]  # no torch, no MuJoCo: tests/integration/infra
     assert installs["datagen"] == ["datagen,s3"] and "trainer" in installs["trainer"][0]
