@@ -26,6 +26,13 @@ from neckhead.biomech import names
 from neckhead.biomech.model import ModelError, NeckModel
 
 
+def _index(adr: np.ndarray) -> slice | np.ndarray:
+    """A run of consecutive addresses as a slice (a view, cheaper to index with than an index array)."""
+    if len(adr) and np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr))):
+        return slice(int(adr[0]), int(adr[0]) + len(adr))
+    return adr
+
+
 class BaseDrive:
     """Computed-torque drive of a driven base on one MjModel copy (the loop's): `hold`, then `apply` every step."""
 
@@ -42,6 +49,12 @@ class BaseDrive:
         self.kp, self.kd = omega * omega, 2.0 * omega
         self._x = np.zeros(mj.nv)
         self._mx = np.zeros(mj.nv)
+        self.q_index = _index(self.qadr)
+        """`qadr` as a slice when consecutive (then `qpos[q_index]` is a view), else the index array."""
+        self._v = _index(self.dofs)
+        self._acc = np.zeros(len(self.dofs))
+        self._tmp = np.zeros(len(self.dofs))
+        self._now = self._ff = self._vref = np.zeros((0, len(self.dofs)))
         sensor = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SENSOR, names.BASE_ACCELEROMETER)
         self.accel_adr = int(mj.sensor_adr[sensor]) if sensor >= 0 else -1
         self.gravity_m_s2 = float(np.linalg.norm(mj.opt.gravity)) or 1.0
@@ -63,18 +76,45 @@ class BaseDrive:
             mujoco.mj_forward(self.mj, d)
 
     def apply(self, d: mujoco.MjData, prev: np.ndarray, now: np.ndarray, nxt: np.ndarray) -> None:
-        """The base force for this step (after `mj_step1`): path poses one step before, at and after now."""
+        """The base force for this step (after `mj_step1`): path poses one step before, at and after now (the
+        loop plans a tick's steps at once instead: `plan`, then `apply_planned` each step, the same floats)."""
         dt = self.dt_s
-        q, v = d.qpos[self.qadr], d.qvel[self.dofs]
+        q, v = d.qpos[self.q_index], d.qvel[self._v]
         acc = (nxt - 2.0 * now + prev) / (dt * dt) + self.kp * (now - q) + self.kd * ((now - prev) / dt - v)
         self._set_force(d, acc)
 
+    def plan(self, poses: np.ndarray) -> None:
+        """Precompute, for a run of steps at once, what `apply_planned` needs of the path: `poses` (n + 2, 5) are
+        the path one step before the first step, at each of the n steps, and one after the last. The path's second
+        difference (the feed-forward acceleration) and backward difference (the reference velocity), elementwise
+        the same arithmetic as per step."""
+        dt = self.dt_s
+        prev, now, nxt = poses[:-2], poses[1:-1], poses[2:]
+        self._now = np.ascontiguousarray(now, dtype=np.float64)
+        self._ff = (nxt - 2.0 * now + prev) / (dt * dt)
+        self._vref = (now - prev) / dt
+
+    def apply_planned(self, d: mujoco.MjData, k: int) -> None:
+        """The base force for step k of the last `plan` (after that step's `mj_step1`).
+
+        q̈* = a_ff + kp (p − q) + kd (v_ref − q̇), in place on preallocated 5-vectors (numpy's per-call cost, not
+        its arithmetic, dominates vectors this small)."""
+        acc, tmp = self._acc, self._tmp
+        np.subtract(self._now[k], d.qpos[self.q_index], out=acc)
+        np.multiply(self.kp, acc, out=acc)
+        np.add(self._ff[k], acc, out=acc)
+        np.subtract(self._vref[k], d.qvel[self._v], out=tmp)
+        np.multiply(self.kd, tmp, out=tmp)
+        np.add(acc, tmp, out=acc)
+        self._set_force(d, acc)
+
     def _set_force(self, d: mujoco.MjData, acc: np.ndarray) -> None:
-        x = self._x
+        x, mx, v = self._x, self._mx, self._v
         x[:] = d.qacc  # the neck's accelerations of the last step: the coupling through M
-        x[self.dofs] = acc
-        mujoco.mj_mulM(self.mj, d, self._mx, x)
-        d.qfrc_applied[self.dofs] = self._mx[self.dofs] + d.qfrc_bias[self.dofs] - d.qfrc_passive[self.dofs]
+        x[v] = acc
+        mujoco.mj_mulM(self.mj, d, mx, x)
+        out = d.qfrc_applied
+        out[v] = mx[v] + d.qfrc_bias[v] - d.qfrc_passive[v]
 
     def pose(self, d: mujoco.MjData) -> np.ndarray:
         """The base's joint coordinates now: x, y, z (m), pitch, roll (rad)."""

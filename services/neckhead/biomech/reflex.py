@@ -61,20 +61,42 @@ class StretchReflex:
         self.inv_l0 = 1.0 / optimal_lengths(model)
         self.setpoint = np.zeros(model.n_muscles)
         self.voluntary = np.zeros(model.n_muscles)
+        ids = np.asarray(model.muscle_ids)
+        consecutive = len(ids) > 0 and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids)))
+        self._ids: slice | np.ndarray = slice(int(ids[0]), int(ids[0]) + len(ids)) if consecutive else ids
+        self._stretch = np.zeros(model.n_muscles)
+        self._rate = np.zeros(model.n_muscles)
 
     def set_target(self, voluntary: np.ndarray, desired_lengths: np.ndarray) -> None:
         self.voluntary = np.asarray(voluntary, dtype=np.float64).copy()
         self.setpoint = np.asarray(desired_lengths, dtype=np.float64) * self.inv_l0
 
     def control(self, data: mujoco.MjData) -> np.ndarray:
-        ids = self.model.muscle_ids
-        stretch = data.actuator_length[ids] * self.inv_l0 - self.setpoint
-        rate = data.actuator_velocity[ids] * self.inv_l0
-        out: np.ndarray = np.clip(self.voluntary + self.gains.kp * stretch + self.gains.kd * rate, 0.0, 1.0)
-        return out
+        """The controls now, a new array (`apply` writes the same floats into `data.ctrl`)."""
+        return self._compute(data, np.empty(len(self.inv_l0)))
 
     def apply(self, data: mujoco.MjData) -> None:
-        data.ctrl[self.model.muscle_ids] = self.control(data)
+        """Write the controls into `data.ctrl` (every physics step, between `mj_step1` and `mj_step2`)."""
+        if isinstance(self._ids, slice):
+            self._compute(data, data.ctrl[self._ids])
+        else:
+            data.ctrl[self._ids] = self.control(data)
+
+    def _compute(self, data: mujoco.MjData, out: np.ndarray) -> np.ndarray:
+        """clip(a_vol + kp·(l·L0⁻¹ − l̃_d) + kd·(v·L0⁻¹), 0, 1) into `out`, one operation at a time in the order
+        the formula reads (the same floats as the plain numpy expression) on preallocated buffers: at 72 muscles
+        numpy's per-call cost and its temporaries, not the arithmetic, are what a physics step pays."""
+        ids, stretch, rate = self._ids, self._stretch, self._rate
+        np.multiply(data.actuator_length[ids], self.inv_l0, out=stretch)
+        np.subtract(stretch, self.setpoint, out=stretch)
+        np.multiply(data.actuator_velocity[ids], self.inv_l0, out=rate)
+        np.multiply(self.gains.kp, stretch, out=stretch)
+        np.add(self.voluntary, stretch, out=stretch)
+        np.multiply(self.gains.kd, rate, out=rate)
+        np.add(stretch, rate, out=stretch)
+        np.maximum(stretch, 0.0, out=stretch)
+        np.minimum(stretch, 1.0, out=out)
+        return out
 
 
 @dataclass

@@ -95,6 +95,9 @@ class Eyes:
         head_pos, head_rot = d.xpos[model.head_body_id], d.xmat[model.head_body_id].reshape(3, 3)
         self._eye_offsets = [head_rot.T @ (d.xpos[e.body_id] - head_pos) for e in self.eyes]
         self._eye_offset_mid = np.mean(self._eye_offsets, axis=0) if self.eyes else np.zeros(3)
+        self._sight_origins = np.array([self._eye_offset_mid, *self._eye_offsets])
+        """The cyclopean eye's and each eye's centre in the skull frame: one subtraction per step gives all lines."""
+        self._joints = [(e.yaw, e.pitch) for e in self.eyes]
         # the cyclopean eye's range: where both eyes can go
         yaw_range = (
             max((e.yaw.low_rad for e in self.eyes), default=0.0),
@@ -144,34 +147,39 @@ class Eyes:
         out: np.ndarray = head_rot.T @ (np.asarray(target_m) - head_pos)
         return out
 
-    def _write(self, data: mujoco.MjData, local: np.ndarray) -> None:
+    def _sight_angles(self, local: np.ndarray) -> list[tuple[float, float]]:
+        """(yaw, pitch) of the target from the cyclopean eye, then from each eye, in the skull frame (what
+        `direction_angles` gives for each line, on plain floats)."""
+        atan2, hypot = math.atan2, math.hypot
+        return [(atan2(y, x), atan2(z, hypot(x, y))) for x, y, z in (local - self._sight_origins).tolist()]
+
+    def _write(self, data: mujoco.MjData, sight: list[tuple[float, float]]) -> None:
         """Each eye: the cyclopean angles plus its own vergence toward the target, within its range."""
         om = self.oculomotor
-        yaw_mid, pitch_mid = direction_angles(local - self._eye_offset_mid)
-        for eye, offset in zip(self.eyes, self._eye_offsets, strict=True):
-            yaw_i, pitch_i = direction_angles(local - offset)
-            for joint, want in ((eye.yaw, om.yaw + yaw_i - yaw_mid), (eye.pitch, om.pitch + pitch_i - pitch_mid)):
-                data.qpos[joint.qpos_adr] = min(max(want, joint.low_rad), joint.high_rad)
-                data.qvel[joint.dof_adr] = 0.0
+        qpos, qvel = data.qpos, data.qvel
+        yaw_mid, pitch_mid = sight[0]
+        for (yaw_j, pitch_j), (yaw_i, pitch_i) in zip(self._joints, sight[1:], strict=True):
+            for joint, want in ((yaw_j, om.yaw + yaw_i - yaw_mid), (pitch_j, om.pitch + pitch_i - pitch_mid)):
+                qpos[joint.qpos_adr] = min(max(want, joint.low_rad), joint.high_rad)
+                qvel[joint.dof_adr] = 0.0
 
     def track(self, data: mujoco.MjData, target_m: np.ndarray) -> bool:
         """One physics step of the oculomotor model toward the target; True while a gaze shift is under way (a
         saccade programmed within its latency, or in flight)."""
         if not self.eyes:
             return False
-        local = self._target_local(data, target_m)
-        self.oculomotor.step(direction_angles(local - self._eye_offset_mid), self.head_angular_velocity(data))
-        self._write(data, local)
+        sight = self._sight_angles(self._target_local(data, target_m))
+        self.oculomotor.step(sight[0], self.head_angular_velocity(data))
+        self._write(data, sight)
         return self.oculomotor.gaze_shift
 
     def aim_at(self, data: mujoco.MjData, target_m: np.ndarray) -> None:
         """Put the eyes on the target at once, at rest, with a still past (initial condition)."""
         if not self.eyes:
             return
-        local = self._target_local(data, target_m)
-        yaw, pitch = direction_angles(local - self._eye_offset_mid)
-        self.oculomotor.reset(yaw, pitch)
-        self._write(data, local)
+        sight = self._sight_angles(self._target_local(data, target_m))
+        self.oculomotor.reset(*sight[0])
+        self._write(data, sight)
 
     def gaze_error_rad(self, data: mujoco.MjData, target_m: np.ndarray) -> float:
         """Mean over the eyes of the angle between each eye's axis and its line to the target (head axis if none)."""

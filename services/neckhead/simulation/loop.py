@@ -354,7 +354,9 @@ class ClosedLoop:
         self.mj.opt.timestep = self.settings.physics_dt_s
         self.data = mujoco.MjData(self.mj)
         self.drive = BaseDrive(model, self.mj, self.settings.physics_dt_s)
-        self._sensed_sum = np.zeros(3)
+        self._accel_rows = np.zeros((self.settings.steps_per_tick, 3))
+        self._base_rows = np.zeros((self.settings.steps_per_tick, len(self.drive.qadr)))
+        self._base_contiguous = isinstance(self.drive.q_index, slice)
         self._sensed = np.zeros(3)
         self._base_error = (0.0, 0.0)
         self.optimizer = StaticOptimizer(model)
@@ -530,30 +532,30 @@ class ClosedLoop:
             return self._collapse(f"controller returned invalid activations (shape {a_vol.shape})")
         self.reflex.set_target(np.clip(a_vol, 0.0, 1.0), obs.desired_lengths)
         saccade = False
-        ids = model.muscle_ids
         n = s.steps_per_tick
         step_times = self.t_s + s.physics_dt_s * np.arange(n + 1)
         poses = self.world.base_poses(self.t_s + s.physics_dt_s * np.arange(-1, n + 2))  # one step either side
         targets = self.world.target_path_m(step_times[1:])
-        sensed = self._sensed_sum
-        sensed[:] = 0.0
-        err_m = err_rad = 0.0
-        drive = self.drive
+        drive, reflex, eyes, hook = self.drive, self.reflex, self.eyes, self.step_hook
+        drive.plan(poses[: n + 2])  # the path's feed-forward and reference velocity for the whole tick at once
+        # per step only what must be: MuJoCo, the base force, the reflex, the eyes; the accelerometer and the base's
+        # pose are recorded into preallocated rows and reduced after the tick (the same sums and maxima)
+        accel, base_q = self._accel_rows, self._base_rows
+        accel_now, base_now = d.sensordata[drive.accel_adr : drive.accel_adr + 3], d.qpos[drive.q_index]
+        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
         for k in range(n):
-            mujoco.mj_step1(m, d)
-            drive.apply(d, poses[k], poses[k + 1], poses[k + 2])
-            d.ctrl[ids] = self.reflex.control(d)
-            mujoco.mj_step2(m, d)
-            sensed += d.sensordata[drive.accel_adr : drive.accel_adr + 3]
-            miss = d.qpos[drive.qadr] - poses[k + 2]
-            err_m = max(err_m, math.sqrt(miss[0] ** 2 + miss[1] ** 2 + miss[2] ** 2))
-            err_rad = max(err_rad, math.hypot(miss[3], miss[4]))
-            saccade = self.eyes.track(d, targets[k]) or saccade
-            if self.step_hook is not None:
-                self.step_hook(d, float(step_times[k + 1]))
+            step1(m, d)
+            drive.apply_planned(d, k)
+            reflex.apply(d)
+            step2(m, d)
+            accel[k] = accel_now
+            base_q[k] = base_now if self._base_contiguous else d.qpos[drive.qadr]
+            saccade = eyes.track(d, targets[k]) or saccade
+            if hook is not None:
+                hook(d, float(step_times[k + 1]))
         self.t_s = float(step_times[-1])
-        self._sensed = sensed / n
-        self._base_error = (err_m, math.degrees(err_rad))
+        self._sensed = accel.sum(axis=0) / n  # row by row, as the running sum was
+        self._base_error = self._tracking_error(base_q, poses[2 : n + 2])
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act))):
             return self._collapse("non-finite state")
         if d.warning[_BAD_QACC].number > 0:  # MuJoCo resets a diverged simulation to qpos0 by itself: report it
@@ -578,6 +580,16 @@ class ClosedLoop:
                 (f"a neck joint at its limit for over {s.collapse_joint_limit_s:g} s"),
             )
         return state
+
+    @staticmethod
+    def _tracking_error(base_q: np.ndarray, path: np.ndarray) -> tuple[float, float]:
+        """The base's largest distance (m) and angle (deg) from its path over a tick's steps (rows: x, y, z, pitch,
+        roll), after the tick: the same floats as computed per step before (`x ** 2` is C's pow, not x·x)."""
+        err_m = err_rad = 0.0
+        for x, y, z, pitch, roll in (base_q - path).tolist():
+            err_m = max(err_m, math.sqrt(x**2 + y**2 + z**2))
+            err_rad = max(err_rad, math.hypot(pitch, roll))
+        return err_m, math.degrees(err_rad)
 
     def _base_translation(self) -> tuple[float, float, float]:
         x, y, z = (float(self.data.qpos[a]) for a in self.drive.qadr[:3])

@@ -124,11 +124,23 @@ def pursuit_speed_deg_s(target_speed_deg_s: float, s: OculomotorSettings) -> flo
 def line_of_sight_rate(yaw: float, pitch: float, omega: np.ndarray | Sequence[float]) -> tuple[float, float]:
     """(yaw, pitch) rates of a world-fixed direction seen in a frame turning at omega (rad/s, that frame's axes):
     ḋ = −ω × d. The eye moving at this rate keeps its line of sight still in the world."""
+    return _line_of_sight_rate(_sight(yaw, pitch), (float(omega[0]), float(omega[1]), float(omega[2])))
+
+
+_Sight = tuple[float, float, float, float, float]
+
+
+def _sight(yaw: float, pitch: float) -> _Sight:
+    """What `line_of_sight_rate` needs of the direction: cos(pitch), the unit vector, its horizontal part²."""
     cp = math.cos(pitch)
     dx, dy, dz = cp * math.cos(yaw), cp * math.sin(yaw), math.sin(pitch)
-    wx, wy, wz = float(omega[0]), float(omega[1]), float(omega[2])
+    return cp, dx, dy, dz, dx * dx + dy * dy
+
+
+def _line_of_sight_rate(sight: _Sight, omega: tuple[float, float, float]) -> tuple[float, float]:
+    cp, dx, dy, dz, horiz = sight
+    wx, wy, wz = omega
     ddx, ddy, ddz = -(wy * dz - wz * dy), -(wz * dx - wx * dz), -(wx * dy - wy * dx)
-    horiz = dx * dx + dy * dy
     yaw_rate = (dx * ddy - dy * ddx) / horiz if horiz > 1e-12 else 0.0
     pitch_rate = ddz / cp if abs(cp) > 1e-6 else 0.0
     return yaw_rate, pitch_rate
@@ -207,6 +219,10 @@ class Oculomotor:
         self._flight: _Flight | None = None
         self.saccades = []
         self.pursuit_rad_s = (0.0, 0.0)
+        # per-step constants of the settings (the same floats `step` computed from them every step before)
+        self._input_limit_rad_s = math.radians(s.pursuit_input_limit_deg_s)
+        self._alpha = self.dt_s / (s.pursuit_time_constant_s + self.dt_s)
+        self._threshold_rad = math.radians(s.saccade_threshold_deg)
 
     def _clamp(self, yaw: float, pitch: float) -> tuple[float, float]:
         (ylo, yhi), (plo, phi) = self.yaw_range_rad, self.pitch_range_rad
@@ -223,23 +239,22 @@ class Oculomotor:
 
     def step(self, target_rad: tuple[float, float], gyro_rad_s: np.ndarray | tuple[float, float, float]) -> None:
         """Advance one step: `target_rad` is the target's (yaw, pitch) in the head frame now, `gyro_rad_s` the
-        head's angular velocity in the head frame as the gyro reads it."""
+        head's angular velocity in the head frame as the gyro reads it.
+
+        Runs every physics step, so it works on plain floats and computes the direction's trigonometry once for
+        the VOR and the self-motion bookkeeping (both at the eye's position before this step's move)."""
         s, dt = self.settings, self.dt_s
         err = (target_rad[0] - self.yaw, target_rad[1] - self.pitch)
         # self-motion's share of the error change during the last step is already in _self_motion: the rest is the
         # target's own motion (Robinson's reconstruction: slip + eye + head velocity)
-        tv_raw = (
-            (err[0] - self._prev_err[0] - self._last_self[0]) / dt,
-            (err[1] - self._prev_err[1] - self._last_self[1]) / dt,
-        )
+        prev, last = self._prev_err, self._last_self
+        tv_raw = ((err[0] - prev[0] - last[0]) / dt, (err[1] - prev[1] - last[1]) / dt)
         self._prev_err = err
-        limit = math.radians(s.pursuit_input_limit_deg_s)
-        speed = math.hypot(*tv_raw)
-        if speed > limit:  # a jump, not motion: it drives a saccade, not pursuit
+        if math.hypot(*tv_raw) > self._input_limit_rad_s:  # a jump, not motion: it drives a saccade, not pursuit
             tv_raw = (0.0, 0.0)
         delayed_tv = self._pursuit_in.push(tv_raw)
         assert isinstance(delayed_tv, tuple)
-        alpha = dt / (s.pursuit_time_constant_s + dt)
+        alpha = self._alpha
         tvx = self._target_vel[0] + alpha * (delayed_tv[0] - self._target_vel[0])
         tvy = self._target_vel[1] + alpha * (delayed_tv[1] - self._target_vel[1])
         self._target_vel = (tvx, tvy)
@@ -250,10 +265,13 @@ class Oculomotor:
         else:
             self.pursuit_rad_s = (0.0, 0.0)
         delayed = self._dead.push((err, self._self_motion))
-        self._saccade_logic(err, delayed)
-        omega_late = self._vor_in.push(tuple(float(w) for w in gyro_rad_s))
+        if self._flight is None:
+            self._saccade_logic(err, delayed)
+        gyro = (float(gyro_rad_s[0]), float(gyro_rad_s[1]), float(gyro_rad_s[2]))
+        omega_late = self._vor_in.push(gyro)
         assert isinstance(omega_late, tuple)
-        vor = line_of_sight_rate(self.yaw, self.pitch, omega_late)
+        sight = _sight(self.yaw, self.pitch)
+        vor = _line_of_sight_rate(sight, omega_late)
         vyaw = self.pursuit_rad_s[0] + s.vor_gain * vor[0]
         vpitch = self.pursuit_rad_s[1] + s.vor_gain * vor[1]
         if self._flight is not None:
@@ -265,17 +283,17 @@ class Oculomotor:
             if f.k >= len(f.speeds):
                 self._flight = None
                 self._landed_s = self.t_s + dt
-        old = (self.yaw, self.pitch)
-        self.yaw, self.pitch = self._clamp(self.yaw + vyaw * dt, self.pitch + vpitch * dt)
+        old_yaw, old_pitch = self.yaw, self.pitch
+        self.yaw, self.pitch = self._clamp(old_yaw + vyaw * dt, old_pitch + vpitch * dt)
         # what the next step's error change owes to the eye's move and the head's turn (as the gyro says)
-        head = line_of_sight_rate(old[0], old[1], tuple(float(w) for w in gyro_rad_s))
-        self._last_self = (head[0] * dt - (self.yaw - old[0]), head[1] * dt - (self.pitch - old[1]))
+        head = _line_of_sight_rate(sight, gyro)
+        self._last_self = (head[0] * dt - (self.yaw - old_yaw), head[1] * dt - (self.pitch - old_pitch))
         self._self_motion = (self._self_motion[0] + self._last_self[0], self._self_motion[1] + self._last_self[1])
         self.t_s += dt
 
     def _saccade_logic(self, err: tuple[float, float], delayed: object) -> None:
         s = self.settings
-        threshold = math.radians(s.saccade_threshold_deg)
+        threshold = self._threshold_rad
         if self._flight is not None:
             return
         if self._pending_launch_s is None:
