@@ -44,7 +44,13 @@ def _key_grid(duration_s: float, step_s: float) -> np.ndarray:
 
 
 def random_scenario(
-    seed: int, duration_s: float = 10.0, *, max_tilt_deg: float = 25.0, tone: bool = False, wagon: bool = False
+    seed: int,
+    duration_s: float = 10.0,
+    *,
+    max_tilt_deg: float = 25.0,
+    tone: bool = False,
+    wagon: bool = False,
+    edge_tilts: bool = False,
 ) -> Scenario:
     """A randomized training scenario for DAgger rollouts, deterministic for a seed and always valid.
 
@@ -54,14 +60,19 @@ def random_scenario(
     steps (keys 1 ms apart) of 25–40° every 1.5–4 s. Amplitudes are shrunk until the path keeps
     LIBRARY_RANGE_DEG seen both from the neutral and from the carried eye midpoint. With `tone` (a network with a
     tone input), a muscle-tone path too (`random_tone_keys`). With `wagon`, the base translates too
-    (`random_wagon_keys`: bumps, starts and braking, lateral sway) and the doll is carried with it. Without
-    either, the scenario is exactly as before; each adds its path from its own generator, so the shoulder and
-    doll paths relative to the base stay those of the plain scenario.
+    (`random_wagon_keys`: bumps, starts and braking, lateral sway) and the doll is carried with it. With
+    `edge_tilts`, half of the fixed tilts lie on the range's edge (`_edge_tilt`: one axis at ±max_tilt_deg), where a
+    uniform draw seldom goes (4 % of the rollout time at |pitch| ≥ 30° of ±35°) though a 35° forward tilt needs
+    twice the effort of any other (docs/closed-loop.md, "The 35° forward tilt"). Without any of them, the scenario
+    is exactly as before; each draws from its own generator, so the doll path stays that of the plain scenario.
     """
     _check_arguments(seed, duration_s, max_tilt_deg)
     rng = np.random.default_rng(seed)
     mode = rng.choice(["level", "fixed_tilt", "varying_shoulders"], p=[0.2, 0.4, 0.4])
     shoulder_keys = _shoulder_keys(rng, mode, duration_s, max_tilt_deg)
+    edge = edge_tilts and mode == "fixed_tilt" and _edge_tilt(seed, max_tilt_deg)
+    if edge:
+        shoulder_keys = np.array([[0.0, *edge]])
     steps = _step_times(rng, duration_s)
     path = _doll_path(rng, _doll_times(duration_s, steps), steps)
     shoulders_at = np.radians(interp_columns(path.times, shoulder_keys))
@@ -86,6 +97,8 @@ def random_scenario(
                 "doll path" + (f", gaze steps at {', '.join(f'{v:g}' for v in found)} s" if found else "")
             )
             tags: tuple[str, ...] = (str(mode), "gaze_steps") if found else (str(mode),)
+            if edge:
+                description += f", the tilt on the range's edge ({edge[0]:g}°, {edge[1]:g}°)"
             if base_keys is not None:
                 description += ", on a moving wagon (bumps, starts and braking, sway; the doll carried with it)"
                 tags += ("wagon",)
@@ -100,6 +113,17 @@ def random_scenario(
                 base_keys=base_keys,
             )
     raise AssertionError(f"random_scenario({seed}) found no path within ±{LIBRARY_RANGE_DEG}°")  # pragma: no cover
+
+
+def _edge_tilt(seed: int, max_tilt_deg: float) -> tuple[float, float] | None:
+    """For half of the seeds, a (pitch, roll) tilt with one axis (either, either sign) at ±max_tilt_deg and the other
+    uniform within it; else None. Its own generator (seeded from `seed`)."""
+    rng = np.random.default_rng([seed, 35])
+    if rng.uniform() >= 0.5:
+        return None
+    tilt = rng.uniform(-max_tilt_deg, max_tilt_deg, 2)
+    tilt[int(rng.integers(2))] = max_tilt_deg * (1.0 if rng.uniform() < 0.5 else -1.0)
+    return float(round(tilt[0], 4)), float(round(tilt[1], 4))
 
 
 def random_tone_keys(seed: int, duration_s: float) -> np.ndarray:
