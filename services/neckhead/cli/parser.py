@@ -58,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_bench_tone_parser(bench_sub)
     add_bench_eyes_parser(bench_sub)
     add_bench_base_parser(bench_sub)
+    add_bench_loop_parser(bench_sub)
     add_demo_parser(sub)
     return parser
 
@@ -531,3 +532,20 @@ def add_bench_eyes_parser(bench_sub: Sub) -> None:
     p.add_argument("--out", type=Path, required=True)
     eval_cmd._add_loop_args(p)
     p.set_defaults(func=bench.cmd_bench_eyes)
+
+
+def add_bench_loop_parser(bench_sub: Sub) -> None:
+    from neckhead.cli import bench_loop
+
+    p = bench_sub.add_parser(
+        "loop", help="the closed loop's real-time factor and where a physics step's time goes (oracle, ONNX SdA)"
+    )
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument(
+        "--scenario", action="append", help="a library scenario (repeatable; default level_doll_orbit, wagon_ride)"
+    )
+    p.add_argument("--onnx", action="append", help="a trained run directory or its model.onnx (repeatable)")
+    p.add_argument("--tiny", type=Path, help="also the tiny SdA, trained under this directory when absent (seconds)")
+    p.add_argument("--repeats", type=_count, default=5)
+    p.add_argument("--seconds", type=_positive, help="of each scenario (default: all of it)")
+    p.set_defaults(func=bench_loop.cmd_bench_loop)
