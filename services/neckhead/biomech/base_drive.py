@@ -52,9 +52,7 @@ class BaseDrive:
         self.q_index = _index(self.qadr)
         """`qadr` as a slice when consecutive (then `qpos[q_index]` is a view), else the index array."""
         self._v = _index(self.dofs)
-        self._acc = np.zeros(len(self.dofs))
-        self._tmp = np.zeros(len(self.dofs))
-        self._now = self._ff = self._vref = np.zeros((0, len(self.dofs)))
+        self._plan: list[tuple[list[float], list[float], list[float]]] = []
         sensor = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SENSOR, names.BASE_ACCELEROMETER)
         self.accel_adr = int(mj.sensor_adr[sensor]) if sensor >= 0 else -1
         self.gravity_m_s2 = float(np.linalg.norm(mj.opt.gravity)) or 1.0
@@ -90,31 +88,30 @@ class BaseDrive:
         the same arithmetic as per step."""
         dt = self.dt_s
         prev, now, nxt = poses[:-2], poses[1:-1], poses[2:]
-        self._now = np.ascontiguousarray(now, dtype=np.float64)
-        self._ff = (nxt - 2.0 * now + prev) / (dt * dt)
-        self._vref = (now - prev) / dt
+        ff = (nxt - 2.0 * now + prev) / (dt * dt)
+        vref = (now - prev) / dt
+        self._plan = list(zip(ff.tolist(), np.asarray(now, dtype=np.float64).tolist(), vref.tolist(), strict=True))
 
     def apply_planned(self, d: mujoco.MjData, k: int) -> None:
         """The base force for step k of the last `plan` (after that step's `mj_step1`).
 
-        q̈* = a_ff + kp (p − q) + kd (v_ref − q̇), in place on preallocated 5-vectors (numpy's per-call cost, not
-        its arithmetic, dominates vectors this small)."""
-        acc, tmp = self._acc, self._tmp
-        np.subtract(self._now[k], d.qpos[self.q_index], out=acc)
-        np.multiply(self.kp, acc, out=acc)
-        np.add(self._ff[k], acc, out=acc)
-        np.subtract(self._vref[k], d.qvel[self._v], out=tmp)
-        np.multiply(self.kd, tmp, out=tmp)
-        np.add(acc, tmp, out=acc)
-        self._set_force(d, acc)
+        q̈* = a_ff + kp (p − q) + kd (v_ref − q̇) on plain floats (five of them: numpy's per-call cost, not its
+        arithmetic, is what vectors this small pay), the same operations in the same order as `apply`."""
+        ff, now, vref = self._plan[k]
+        kp, kd = self.kp, self.kd
+        q, v = d.qpos[self.q_index].tolist(), d.qvel[self._v].tolist()
+        self._set_force(d, [f + kp * (p - a) + kd * (r - b) for f, p, a, r, b in zip(ff, now, q, vref, v, strict=True)])
 
-    def _set_force(self, d: mujoco.MjData, acc: np.ndarray) -> None:
+    def _set_force(self, d: mujoco.MjData, acc: np.ndarray | list[float]) -> None:
         x, mx, v = self._x, self._mx, self._v
         x[:] = d.qacc  # the neck's accelerations of the last step: the coupling through M
         x[v] = acc
         mujoco.mj_mulM(self.mj, d, mx, x)
         out = d.qfrc_applied
-        out[v] = mx[v] + d.qfrc_bias[v] - d.qfrc_passive[v]
+        if isinstance(v, slice):
+            np.subtract(np.add(mx[v], d.qfrc_bias[v], out=out[v]), d.qfrc_passive[v], out=out[v])
+        else:
+            out[v] = mx[v] + d.qfrc_bias[v] - d.qfrc_passive[v]
 
     def pose(self, d: mujoco.MjData) -> np.ndarray:
         """The base's joint coordinates now: x, y, z (m), pitch, roll (rad)."""

@@ -155,23 +155,27 @@ class Eyes:
 
     def _write(self, data: mujoco.MjData, sight: list[tuple[float, float]]) -> None:
         """Each eye: the cyclopean angles plus its own vergence toward the target, within its range."""
-        om = self.oculomotor
+        om_yaw, om_pitch = self.oculomotor.yaw, self.oculomotor.pitch
         qpos, qvel = data.qpos, data.qvel
         yaw_mid, pitch_mid = sight[0]
         for (yaw_j, pitch_j), (yaw_i, pitch_i) in zip(self._joints, sight[1:], strict=True):
-            for joint, want in ((yaw_j, om.yaw + yaw_i - yaw_mid), (pitch_j, om.pitch + pitch_i - pitch_mid)):
-                qpos[joint.qpos_adr] = min(max(want, joint.low_rad), joint.high_rad)
-                qvel[joint.dof_adr] = 0.0
+            qpos[yaw_j.qpos_adr] = min(max(om_yaw + yaw_i - yaw_mid, yaw_j.low_rad), yaw_j.high_rad)
+            qvel[yaw_j.dof_adr] = 0.0
+            qpos[pitch_j.qpos_adr] = min(max(om_pitch + pitch_i - pitch_mid, pitch_j.low_rad), pitch_j.high_rad)
+            qvel[pitch_j.dof_adr] = 0.0
 
     def track(self, data: mujoco.MjData, target_m: np.ndarray) -> bool:
         """One physics step of the oculomotor model toward the target; True while a gaze shift is under way (a
         saccade programmed within its latency, or in flight)."""
         if not self.eyes:
             return False
-        sight = self._sight_angles(self._target_local(data, target_m))
-        self.oculomotor.step(sight[0], self.head_angular_velocity(data))
+        head = self.model.head_body_id
+        local = data.xmat[head].reshape(3, 3).T @ (target_m - data.xpos[head])  # as `_target_local`
+        sight = self._sight_angles(local)
+        om = self.oculomotor
+        om.step(sight[0], self.head_angular_velocity(data))
         self._write(data, sight)
-        return self.oculomotor.gaze_shift
+        return om.gaze_shift
 
     def aim_at(self, data: mujoco.MjData, target_m: np.ndarray) -> None:
         """Put the eyes on the target at once, at rest, with a still past (initial condition)."""
