@@ -8,6 +8,12 @@ One row per control tick, float64, columns in this order:
     head_error_deg, gaze_error_deg
     <muscle name> x n_muscles                    the muscles' activation state, in the model's muscle order
     face_<expression> x len(EXPRESSIONS)         blend weights
+    base_x_m, base_y_m, base_z_m                 the shoulder base's translation (the wagon), world frame
+    base_error_m, base_error_deg                 the base's largest distance / angle from its path within the tick
+    specific_force_x_m_s2, _y_m_s2, _z_m_s2      the base accelerometer's specific force a - g over the tick,
+                                                 world frame (0, 0, 9.81 at rest)
+
+The wagon's columns come last, so that every column before them keeps its place of earlier recordings.
 
 Written as parquet (pyarrow) or CSV. `RecordingRing` keeps the last N rows of a live session in a preallocated
 ring (memory bounded however long the session runs); `rollout_table` turns a loop `Rollout` into the same table.
@@ -42,10 +48,21 @@ LEADING_COLUMNS: tuple[str, ...] = (
     "gaze_error_deg",
 )
 
+BASE_COLUMNS: tuple[str, ...] = (
+    "base_x_m",
+    "base_y_m",
+    "base_z_m",
+    "base_error_m",
+    "base_error_deg",
+    "specific_force_x_m_s2",
+    "specific_force_y_m_s2",
+    "specific_force_z_m_s2",
+)
+
 
 def recording_columns(muscles: Sequence[str]) -> tuple[str, ...]:
     """The table's column names for a model with these muscles (in their order)."""
-    return (*LEADING_COLUMNS, *muscles, *(f"face_{e}" for e in EXPRESSIONS))
+    return (*LEADING_COLUMNS, *muscles, *(f"face_{e}" for e in EXPRESSIONS), *BASE_COLUMNS)
 
 
 @dataclass(frozen=True)
@@ -115,6 +132,10 @@ def tick_row(
     gaze_error_deg: float,
     activations: np.ndarray,
     face: dict[str, float],
+    base_m: Sequence[float],
+    base_error_m: float,
+    base_error_deg: float,
+    specific_force_m_s2: Sequence[float],
 ) -> np.ndarray:
     """One row in the column order of `recording_columns`."""
     lead = [
@@ -133,6 +154,7 @@ def tick_row(
             np.asarray(lead, dtype=np.float64),
             np.asarray(activations, dtype=np.float64),
             np.asarray([face.get(e, math.nan) for e in EXPRESSIONS], dtype=np.float64),
+            np.asarray([*base_m, base_error_m, base_error_deg, *specific_force_m_s2], dtype=np.float64),
         ]
     )
 
@@ -156,6 +178,10 @@ def rollout_table(rollout: Rollout, muscles: Sequence[str] | None = None) -> Rec
         data[:, act0 : act0 + len(names)] = rollout.activations
     face0 = len(LEADING_COLUMNS) + len(names)
     data[:, face0 : face0 + len(EXPRESSIONS)] = rollout.face
+    base0 = face0 + len(EXPRESSIONS)
+    data[:, base0 : base0 + 3] = rollout.base_m.reshape(n, 3)
+    data[:, base0 + 3 : base0 + 5] = rollout.base_error.reshape(n, 2)
+    data[:, base0 + 5 : base0 + 8] = rollout.specific_force_world.reshape(n, 3)
     return RecordingTable(columns, data)
 
 

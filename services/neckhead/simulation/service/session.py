@@ -2,7 +2,8 @@
 frames and recording; and the paced driver that runs it (on a thread or in a worker process: `runner.py`).
 
 The session is single-threaded: only its driver touches the loop. Commands arrive through the driver's inbox and
-are validated here (a refused one yields an Error naming the field; the session goes on). The voluntary controller
+are validated here (a refused one yields an Error naming the field; the session goes on). SetBase moves the wagon
+(`world.py`: along a blend, never a jump). The voluntary controller
 sits in a `ControllerSlot`: when it raises (the inference API refused the connection, timed out, or went away) the
 slot switches to the reflex alone (zero voluntary drive), reports fallback with the reason in every frame, sends a
 Notice, and retries in a background thread every `retry_s`; the driver swaps the rebuilt controller in at the next
@@ -28,7 +29,7 @@ import numpy as np
 
 from neckhead.biomech.model import NeckModel
 from neckhead.biomech.registry import model_range
-from neckhead.simulation.loop import ClosedLoop, LoopSettings, Observation, VoluntaryController, World
+from neckhead.simulation.loop import ClosedLoop, LoopSettings, Observation, VoluntaryController
 from neckhead.simulation.recording import RecordingRing, encode_recording, tick_row
 from neckhead.simulation.scenario import (
     Scenario,
@@ -39,6 +40,7 @@ from neckhead.simulation.scenario import (
     scenario_names,
 )
 from neckhead.simulation.service import stream
+from neckhead.simulation.service.world import BASE_LIMIT_M, LiveWorld
 from neckhead.simulation.wire import sim_pb2 as pb
 
 T = TypeVar("T")
@@ -209,26 +211,8 @@ class ControllerSlot:
 # --- the session ---------------------------------------------------------------------------------------------
 
 
-class LoopingWorld(World):
-    """A scenario's paths repeated after its duration (level_doll_orbit closes on itself after 20 s)."""
-
-    def _wrap(self, t: Any) -> Any:
-        """Times past the end start again; times before 0 (the base drive looks one step back at t = 0) stay,
-        held at the first key: wrapping them to the end would jolt the base at the start of a moving-shoulder run."""
-        d = self.scenario.duration_s
-        return np.where(np.asarray(t) > d, np.mod(t, d), t) if d > 0 else t
-
-    def target_m(self, t_s: float) -> np.ndarray:
-        return super().target_m(float(self._wrap(t_s)))
-
-    def shoulders_rad(self, t_s: float) -> tuple[float, float]:
-        return super().shoulders_rad(float(self._wrap(t_s)))
-
-    def target_path_m(self, t_s: np.ndarray) -> np.ndarray:
-        return super().target_path_m(self._wrap(np.asarray(t_s)))
-
-    def shoulders_path_rad(self, t_s: np.ndarray) -> np.ndarray:
-        return super().shoulders_path_rad(self._wrap(np.asarray(t_s)))
+LoopingWorld = LiveWorld
+"""A scenario's paths repeated after its duration (level_doll_orbit closes on itself after 20 s): `world.py`."""
 
 
 @dataclass(frozen=True)
@@ -293,7 +277,7 @@ class Session:
         self.slot = self._make_slot(config.controller)
         self.scenario: Scenario = scenario
         self.loop = self._new_loop(scenario)
-        self.world: World = self._world(scenario)
+        self.world: LiveWorld = self._world(scenario)
         self.state = self.loop.reset(self.world)
         self.paused = False
         self.collapsed, self.collapse_reason = False, ""
@@ -334,8 +318,8 @@ class Session:
         factor = self.fit.scenario_factor
         return scenario if factor == 1.0 else scale_scenario(scenario, factor, self.model.eye_midpoint_neutral_m)
 
-    def _world(self, scenario: Scenario) -> World:
-        return LoopingWorld(scenario) if self.config.loop_scenario else World(scenario)
+    def _world(self, scenario: Scenario) -> LiveWorld:
+        return LiveWorld(scenario, loop=self.config.loop_scenario)
 
     def _settings_for(self, scenario: Scenario) -> LoopSettings:
         changes: dict[str, Any] = {}
@@ -410,6 +394,7 @@ class Session:
                 self.state = state
             return
         self.state = state
+        self.world.settle(state.t_s)
         self._record()
 
     def _record(self) -> None:
@@ -428,6 +413,10 @@ class Session:
                 gaze_error_deg=s.gaze_error_deg,
                 activations=s.activations,
                 face=s.face,
+                base_m=s.base_m,
+                base_error_m=s.base_error_m,
+                base_error_deg=s.base_error_deg,
+                specific_force_m_s2=s.specific_force_world,
             )
         )
 
@@ -453,6 +442,9 @@ class Session:
             "collapse_reason": self.collapse_reason,
             "last_command_seq": self.last_command_seq,
             "tone": s.tone,
+            "base_m": s.base_m,
+            "base_live": self.world.base_live,
+            "specific_force_m_s2": s.specific_force_world,
         }
 
     def frame_bytes(self) -> bytes:
@@ -517,6 +509,12 @@ class Session:
         )
         self.world.command_shoulders(math.radians(pitch), math.radians(roll))
 
+    def _set_base(self, msg: pb.ClientMessage) -> None:
+        self.world.move_base(self._check_base(list(msg.set_base.position_m)), self.t_s)
+
+    def _release_base(self, msg: pb.ClientMessage) -> None:
+        self.world.move_base(None, self.t_s)
+
     def _set_tone(self, msg: pb.ClientMessage) -> None:
         tone = float(msg.set_tone.tone)
         if not (math.isfinite(tone) and 0.0 <= tone <= 1.0):
@@ -573,6 +571,8 @@ class Session:
         "release_target": _release_target,
         "set_shoulders": _set_shoulders,
         "set_tone": _set_tone,
+        "set_base": _set_base,
+        "release_base": _release_base,
         "play_scenario": _play_scenario,
         "pause": _pause,
         "resume": _resume,
@@ -596,6 +596,21 @@ class Session:
         eye = self.loop.eyes.eye_point(self.loop.data)
         if float(np.linalg.norm(p - eye)) < TARGET_MIN_DISTANCE_M:
             raise CommandError(f, f"the doll must stay at least {TARGET_MIN_DISTANCE_M:g} m from the eyes")
+        return p
+
+    def _check_base(self, pos: list[float]) -> np.ndarray:
+        f = "set_base.position_m"
+        if len(pos) != 3:
+            raise CommandError(f, f"needs 3 numbers (x, y, z in metres), got {len(pos)}")
+        if not all(math.isfinite(v) for v in pos):
+            raise CommandError(f, f"must be finite, got {pos}")
+        p = np.asarray(pos, dtype=np.float64)
+        if np.max(np.abs(p)) > BASE_LIMIT_M:
+            raise CommandError(f, f"each coordinate must be within ±{BASE_LIMIT_M:g} m of the origin, got {pos}")
+        # the eyes ride on the base: the doll (where it is now) must stay clear of where they will be
+        eye = self.loop.eyes.eye_point(self.loop.data) + (p - np.asarray(self.state.base_m, dtype=np.float64))
+        if float(np.linalg.norm(np.asarray(self.state.target_m) - eye)) < TARGET_MIN_DISTANCE_M:
+            raise CommandError(f, f"the eyes would come within {TARGET_MIN_DISTANCE_M:g} m of the doll")
         return p
 
     @staticmethod

@@ -12,11 +12,13 @@ Wire protocol (proto/neckhead/v1/sim.proto; Python: `neckhead.simulation.wire.si
    body poses (xpos, xquat in Scene.bodies order, float32), tendon paths (points per muscle from MuJoCo's wrap
    points), 72 activations (uint8 = round(255 a), or float16), eye angles, face weights, target, shoulders,
    head/gaze error, head yaw/pitch, real-time factor, controller latency and state (requested, active,
-   fallback, reason), paused, time scale, scenario, collapsed, and `last_command_seq`.
+   fallback, reason), paused, time scale, scenario, collapsed, `last_command_seq`, and the wagon: the base's
+   translation `base_m`, `base_live` (SetBase holds it) and the base's specific force.
    Latest frame wins: a client that reads slowly gets fewer, newer frames; nothing queues; the simulation never
    waits for a client.
 4. Commands (`ClientMessage` with `seq` > 0): MoveTarget (overrides the doll until ReleaseTarget or a scenario),
-   SetShoulders, SetTone (muscle tone 0-1), PlayScenario (library name or scenario JSON), Pause, Resume, Reset,
+   SetShoulders, SetTone (muscle tone 0-1), SetBase (the wagon to x, y, z within ±0.3 m, reached smoothly) and
+   ReleaseBase (back to the scenario's base path), PlayScenario (library name or scenario JSON), Pause, Resume, Reset,
    Step (while paused), SetTimeScale (0.1-2), SwitchController (a name of Scene.controllers), SetStreamRate,
    ReleaseTarget. A frame's
    `last_command_seq` is the last command applied before it. A refused command gets `Error{command_seq, field,
@@ -247,6 +249,9 @@ def build_frame(
     frame.collapsed = bool(state["collapsed"])
     frame.collapse_reason = state["collapse_reason"]
     frame.last_command_seq = int(state["last_command_seq"])
+    frame.base_m.extend(_finite(float(v)) for v in state["base_m"])
+    frame.base_live = bool(state["base_live"])
+    frame.specific_force_m_s2.extend(_finite(float(v)) for v in state["specific_force_m_s2"])
     return pb.ServerMessage(frame=frame).SerializeToString()
 
 

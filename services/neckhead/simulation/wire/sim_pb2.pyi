@@ -172,7 +172,7 @@ class Target(_message.Message):
     def __init__(self, position_m: _Optional[_Iterable[float]] = ..., radius_m: _Optional[float] = ...) -> None: ...
 
 class Frame(_message.Message):
-    __slots__ = ("seq", "sim_time_s", "body_pos", "body_quat", "tendon_points", "tendon_point_counts", "activation_encoding", "activations", "eye_angles_deg", "face_weights", "target_m", "shoulder_pitch_deg", "shoulder_roll_deg", "head_error_deg", "gaze_error_deg", "head_yaw_deg", "head_pitch_deg", "realtime_factor", "controller_latency_ms", "controller", "paused", "time_scale", "scenario", "collapsed", "collapse_reason", "last_command_seq", "tone")
+    __slots__ = ("seq", "sim_time_s", "body_pos", "body_quat", "tendon_points", "tendon_point_counts", "activation_encoding", "activations", "eye_angles_deg", "face_weights", "target_m", "shoulder_pitch_deg", "shoulder_roll_deg", "head_error_deg", "gaze_error_deg", "head_yaw_deg", "head_pitch_deg", "realtime_factor", "controller_latency_ms", "controller", "paused", "time_scale", "scenario", "collapsed", "collapse_reason", "last_command_seq", "tone", "base_m", "base_live", "specific_force_m_s2")
     SEQ_FIELD_NUMBER: _ClassVar[int]
     SIM_TIME_S_FIELD_NUMBER: _ClassVar[int]
     BODY_POS_FIELD_NUMBER: _ClassVar[int]
@@ -200,6 +200,9 @@ class Frame(_message.Message):
     COLLAPSE_REASON_FIELD_NUMBER: _ClassVar[int]
     LAST_COMMAND_SEQ_FIELD_NUMBER: _ClassVar[int]
     TONE_FIELD_NUMBER: _ClassVar[int]
+    BASE_M_FIELD_NUMBER: _ClassVar[int]
+    BASE_LIVE_FIELD_NUMBER: _ClassVar[int]
+    SPECIFIC_FORCE_M_S2_FIELD_NUMBER: _ClassVar[int]
     seq: int
     sim_time_s: float
     body_pos: _containers.RepeatedScalarFieldContainer[float]
@@ -227,7 +230,10 @@ class Frame(_message.Message):
     collapse_reason: str
     last_command_seq: int
     tone: float
-    def __init__(self, seq: _Optional[int] = ..., sim_time_s: _Optional[float] = ..., body_pos: _Optional[_Iterable[float]] = ..., body_quat: _Optional[_Iterable[float]] = ..., tendon_points: _Optional[_Iterable[float]] = ..., tendon_point_counts: _Optional[_Iterable[int]] = ..., activation_encoding: _Optional[_Union[ActivationEncoding, str]] = ..., activations: _Optional[bytes] = ..., eye_angles_deg: _Optional[_Iterable[float]] = ..., face_weights: _Optional[_Iterable[float]] = ..., target_m: _Optional[_Iterable[float]] = ..., shoulder_pitch_deg: _Optional[float] = ..., shoulder_roll_deg: _Optional[float] = ..., head_error_deg: _Optional[float] = ..., gaze_error_deg: _Optional[float] = ..., head_yaw_deg: _Optional[float] = ..., head_pitch_deg: _Optional[float] = ..., realtime_factor: _Optional[float] = ..., controller_latency_ms: _Optional[float] = ..., controller: _Optional[_Union[ControllerState, _Mapping]] = ..., paused: _Optional[bool] = ..., time_scale: _Optional[float] = ..., scenario: _Optional[str] = ..., collapsed: _Optional[bool] = ..., collapse_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., tone: _Optional[float] = ...) -> None: ...
+    base_m: _containers.RepeatedScalarFieldContainer[float]
+    base_live: bool
+    specific_force_m_s2: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, seq: _Optional[int] = ..., sim_time_s: _Optional[float] = ..., body_pos: _Optional[_Iterable[float]] = ..., body_quat: _Optional[_Iterable[float]] = ..., tendon_points: _Optional[_Iterable[float]] = ..., tendon_point_counts: _Optional[_Iterable[int]] = ..., activation_encoding: _Optional[_Union[ActivationEncoding, str]] = ..., activations: _Optional[bytes] = ..., eye_angles_deg: _Optional[_Iterable[float]] = ..., face_weights: _Optional[_Iterable[float]] = ..., target_m: _Optional[_Iterable[float]] = ..., shoulder_pitch_deg: _Optional[float] = ..., shoulder_roll_deg: _Optional[float] = ..., head_error_deg: _Optional[float] = ..., gaze_error_deg: _Optional[float] = ..., head_yaw_deg: _Optional[float] = ..., head_pitch_deg: _Optional[float] = ..., realtime_factor: _Optional[float] = ..., controller_latency_ms: _Optional[float] = ..., controller: _Optional[_Union[ControllerState, _Mapping]] = ..., paused: _Optional[bool] = ..., time_scale: _Optional[float] = ..., scenario: _Optional[str] = ..., collapsed: _Optional[bool] = ..., collapse_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., tone: _Optional[float] = ..., base_m: _Optional[_Iterable[float]] = ..., base_live: _Optional[bool] = ..., specific_force_m_s2: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class ControllerState(_message.Message):
     __slots__ = ("requested", "active", "fallback", "reason", "kind")
@@ -262,7 +268,7 @@ class Notice(_message.Message):
     def __init__(self, level: _Optional[str] = ..., message: _Optional[str] = ...) -> None: ...
 
 class ClientMessage(_message.Message):
-    __slots__ = ("seq", "move_target", "set_shoulders", "play_scenario", "pause", "resume", "reset", "step", "set_time_scale", "switch_controller", "set_stream_rate", "release_target", "set_tone")
+    __slots__ = ("seq", "move_target", "set_shoulders", "play_scenario", "pause", "resume", "reset", "step", "set_time_scale", "switch_controller", "set_stream_rate", "release_target", "set_tone", "set_base", "release_base")
     SEQ_FIELD_NUMBER: _ClassVar[int]
     MOVE_TARGET_FIELD_NUMBER: _ClassVar[int]
     SET_SHOULDERS_FIELD_NUMBER: _ClassVar[int]
@@ -276,6 +282,8 @@ class ClientMessage(_message.Message):
     SET_STREAM_RATE_FIELD_NUMBER: _ClassVar[int]
     RELEASE_TARGET_FIELD_NUMBER: _ClassVar[int]
     SET_TONE_FIELD_NUMBER: _ClassVar[int]
+    SET_BASE_FIELD_NUMBER: _ClassVar[int]
+    RELEASE_BASE_FIELD_NUMBER: _ClassVar[int]
     seq: int
     move_target: MoveTarget
     set_shoulders: SetShoulders
@@ -289,7 +297,9 @@ class ClientMessage(_message.Message):
     set_stream_rate: SetStreamRate
     release_target: ReleaseTarget
     set_tone: SetTone
-    def __init__(self, seq: _Optional[int] = ..., move_target: _Optional[_Union[MoveTarget, _Mapping]] = ..., set_shoulders: _Optional[_Union[SetShoulders, _Mapping]] = ..., play_scenario: _Optional[_Union[PlayScenario, _Mapping]] = ..., pause: _Optional[_Union[Pause, _Mapping]] = ..., resume: _Optional[_Union[Resume, _Mapping]] = ..., reset: _Optional[_Union[Reset, _Mapping]] = ..., step: _Optional[_Union[Step, _Mapping]] = ..., set_time_scale: _Optional[_Union[SetTimeScale, _Mapping]] = ..., switch_controller: _Optional[_Union[SwitchController, _Mapping]] = ..., set_stream_rate: _Optional[_Union[SetStreamRate, _Mapping]] = ..., release_target: _Optional[_Union[ReleaseTarget, _Mapping]] = ..., set_tone: _Optional[_Union[SetTone, _Mapping]] = ...) -> None: ...
+    set_base: SetBase
+    release_base: ReleaseBase
+    def __init__(self, seq: _Optional[int] = ..., move_target: _Optional[_Union[MoveTarget, _Mapping]] = ..., set_shoulders: _Optional[_Union[SetShoulders, _Mapping]] = ..., play_scenario: _Optional[_Union[PlayScenario, _Mapping]] = ..., pause: _Optional[_Union[Pause, _Mapping]] = ..., resume: _Optional[_Union[Resume, _Mapping]] = ..., reset: _Optional[_Union[Reset, _Mapping]] = ..., step: _Optional[_Union[Step, _Mapping]] = ..., set_time_scale: _Optional[_Union[SetTimeScale, _Mapping]] = ..., switch_controller: _Optional[_Union[SwitchController, _Mapping]] = ..., set_stream_rate: _Optional[_Union[SetStreamRate, _Mapping]] = ..., release_target: _Optional[_Union[ReleaseTarget, _Mapping]] = ..., set_tone: _Optional[_Union[SetTone, _Mapping]] = ..., set_base: _Optional[_Union[SetBase, _Mapping]] = ..., release_base: _Optional[_Union[ReleaseBase, _Mapping]] = ...) -> None: ...
 
 class MoveTarget(_message.Message):
     __slots__ = ("position_m",)
@@ -306,6 +316,16 @@ class SetTone(_message.Message):
     TONE_FIELD_NUMBER: _ClassVar[int]
     tone: float
     def __init__(self, tone: _Optional[float] = ...) -> None: ...
+
+class SetBase(_message.Message):
+    __slots__ = ("position_m",)
+    POSITION_M_FIELD_NUMBER: _ClassVar[int]
+    position_m: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, position_m: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class ReleaseBase(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
 
 class SetShoulders(_message.Message):
     __slots__ = ("pitch_deg", "roll_deg")

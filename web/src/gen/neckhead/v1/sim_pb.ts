@@ -18,7 +18,7 @@ import type { Message } from "@bufbuild/protobuf";
  * Describes the file neckhead/v1/sim.proto.
  */
 export const file_neckhead_v1_sim: GenFile = /*@__PURE__*/
-  fileDesc("ChVuZWNraGVhZC92MS9zaW0ucHJvdG8SC25lY2toZWFkLnYxIq0BCg1TZXJ2ZXJNZXNzYWdlEiMKBXNjZW5lGAEgASgLMhIubmVja2hlYWQudjEuU2NlbmVIABIjCgVmcmFtZRgCIAEoCzISLm5lY2toZWFkLnYxLkZyYW1lSAASIwoFZXJyb3IYAyABKAsyEi5uZWNraGVhZC52MS5FcnJvckgAEiUKBm5vdGljZRgEIAEoCzITLm5lY2toZWFkLnYxLk5vdGljZUgAQgYKBGtpbmQijwQKBVNjZW5lEhIKCnNlc3Npb25faWQYASABKAkSEgoKbW9kZWxfbmFtZRgCIAEoCRIUCgxhbmF0b215X2hhc2gYAyABKAkSEwoLbGVuZ3RoX3VuaXQYBCABKAkSEgoKYW5nbGVfdW5pdBgFIAEoCRIYChBmcmFtZV9jb252ZW50aW9uGAYgASgJEiEKBmJvZGllcxgHIAMoCzIRLm5lY2toZWFkLnYxLkJvZHkSJAoHbXVzY2xlcxgIIAMoCzITLm5lY2toZWFkLnYxLk11c2NsZRIOCgZsYXllcnMYCSADKAkSIQoEZXllcxgKIAEoCzITLm5lY2toZWFkLnYxLkV5ZVJpZxIiCgRmYWNlGAsgASgLMhQubmVja2hlYWQudjEuRmFjZVJpZxIjCgZ0YXJnZXQYDCABKAsyEy5uZWNraGVhZC52MS5UYXJnZXQSFAoMcGh5c2ljc19kdF9zGA0gASgBEhIKCmNvbnRyb2xfaHoYDiABKAESEQoJc3RyZWFtX2h6GA8gASgBEhEKCXNjZW5hcmlvcxgQIAMoCRITCgtjb250cm9sbGVycxgRIAMoCRISCgptZXNoZXNfdXJsGBIgASgJEiEKBm1lc2hlcxgTIAMoCzIRLm5lY2toZWFkLnYxLk1lc2gSEQoJYmFzZV9ib2R5GBQgASgFEhEKCWhlYWRfYm9keRgVIAEoBSJGCgRCb2R5EgwKBG5hbWUYASABKAkSDgoGcGFyZW50GAIgASgFEiAKBWdlb21zGAMgAygLMhEubmVja2hlYWQudjEuR2VvbSJ+CgRHZW9tEgwKBG5hbWUYASABKAkSIwoEdHlwZRgCIAEoDjIVLm5lY2toZWFkLnYxLkdlb21UeXBlEgwKBHNpemUYAyADKAISCwoDcG9zGAQgAygCEgwKBHF1YXQYBSADKAISDAoEcmdiYRgGIAMoAhIMCgRtZXNoGAcgASgFIj0KBE1lc2gSDAoEbmFtZRgBIAEoCRIUCgx2ZXJ0aWNlc19mMzIYAiABKAwSEQoJZmFjZXNfdTMyGAMgASgMIkIKBk11c2NsZRIMCgRuYW1lGAEgASgJEg0KBWxheWVyGAIgASgJEgwKBHNpZGUYAyABKAkSDQoFc2l0ZXMYBCADKAkiewoGRXllUmlnEg4KBmJvZGllcxgBIAMoBRIQCghyYWRpdXNfbRgCIAEoAhIVCg15YXdfbGltaXRfZGVnGAMgASgCEhwKFHBpdGNoX2Rvd25fbGltaXRfZGVnGAQgASgCEhoKEnBpdGNoX3VwX2xpbWl0X2RlZxgFIAEoAiIeCgdGYWNlUmlnEhMKC2V4cHJlc3Npb25zGAEgAygJIi4KBlRhcmdldBISCgpwb3NpdGlvbl9tGAEgAygCEhAKCHJhZGl1c19tGAIgASgCIp0FCgVGcmFtZRILCgNzZXEYASABKAQSEgoKc2ltX3RpbWVfcxgCIAEoARIQCghib2R5X3BvcxgDIAMoAhIRCglib2R5X3F1YXQYBCADKAISFQoNdGVuZG9uX3BvaW50cxgFIAMoAhIbChN0ZW5kb25fcG9pbnRfY291bnRzGAYgAygNEjwKE2FjdGl2YXRpb25fZW5jb2RpbmcYByABKA4yHy5uZWNraGVhZC52MS5BY3RpdmF0aW9uRW5jb2RpbmcSEwoLYWN0aXZhdGlvbnMYCCABKAwSFgoOZXllX2FuZ2xlc19kZWcYCSADKAISFAoMZmFjZV93ZWlnaHRzGAogAygCEhAKCHRhcmdldF9tGAsgAygCEhoKEnNob3VsZGVyX3BpdGNoX2RlZxgMIAEoAhIZChFzaG91bGRlcl9yb2xsX2RlZxgNIAEoAhIWCg5oZWFkX2Vycm9yX2RlZxgOIAEoAhIWCg5nYXplX2Vycm9yX2RlZxgPIAEoAhIUCgxoZWFkX3lhd19kZWcYECABKAISFgoOaGVhZF9waXRjaF9kZWcYESABKAISFwoPcmVhbHRpbWVfZmFjdG9yGBIgASgCEh0KFWNvbnRyb2xsZXJfbGF0ZW5jeV9tcxgTIAEoAhIwCgpjb250cm9sbGVyGBQgASgLMhwubmVja2hlYWQudjEuQ29udHJvbGxlclN0YXRlEg4KBnBhdXNlZBgVIAEoCBISCgp0aW1lX3NjYWxlGBYgASgCEhAKCHNjZW5hcmlvGBcgASgJEhEKCWNvbGxhcHNlZBgYIAEoCBIXCg9jb2xsYXBzZV9yZWFzb24YGSABKAkSGAoQbGFzdF9jb21tYW5kX3NlcRgaIAEoBBIMCgR0b25lGBsgASgCImQKD0NvbnRyb2xsZXJTdGF0ZRIRCglyZXF1ZXN0ZWQYASABKAkSDgoGYWN0aXZlGAIgASgJEhAKCGZhbGxiYWNrGAMgASgIEg4KBnJlYXNvbhgEIAEoCRIMCgRraW5kGAUgASgJIjwKBUVycm9yEhMKC2NvbW1hbmRfc2VxGAEgASgEEg0KBWZpZWxkGAIgASgJEg8KB21lc3NhZ2UYAyABKAkiKAoGTm90aWNlEg0KBWxldmVsGAEgASgJEg8KB21lc3NhZ2UYAiABKAki2wQKDUNsaWVudE1lc3NhZ2USCwoDc2VxGAEgASgEEi4KC21vdmVfdGFyZ2V0GAIgASgLMhcubmVja2hlYWQudjEuTW92ZVRhcmdldEgAEjIKDXNldF9zaG91bGRlcnMYAyABKAsyGS5uZWNraGVhZC52MS5TZXRTaG91bGRlcnNIABIyCg1wbGF5X3NjZW5hcmlvGAQgASgLMhkubmVja2hlYWQudjEuUGxheVNjZW5hcmlvSAASIwoFcGF1c2UYBSABKAsyEi5uZWNraGVhZC52MS5QYXVzZUgAEiUKBnJlc3VtZRgGIAEoCzITLm5lY2toZWFkLnYxLlJlc3VtZUgAEiMKBXJlc2V0GAcgASgLMhIubmVja2hlYWQudjEuUmVzZXRIABIhCgRzdGVwGAggASgLMhEubmVja2hlYWQudjEuU3RlcEgAEjMKDnNldF90aW1lX3NjYWxlGAkgASgLMhkubmVja2hlYWQudjEuU2V0VGltZVNjYWxlSAASOgoRc3dpdGNoX2NvbnRyb2xsZXIYCiABKAsyHS5uZWNraGVhZC52MS5Td2l0Y2hDb250cm9sbGVySAASNQoPc2V0X3N0cmVhbV9yYXRlGAsgASgLMhoubmVja2hlYWQudjEuU2V0U3RyZWFtUmF0ZUgAEjQKDnJlbGVhc2VfdGFyZ2V0GAwgASgLMhoubmVja2hlYWQudjEuUmVsZWFzZVRhcmdldEgAEigKCHNldF90b25lGA0gASgLMhQubmVja2hlYWQudjEuU2V0VG9uZUgAQgkKB2NvbW1hbmQiIAoKTW92ZVRhcmdldBISCgpwb3NpdGlvbl9tGAEgAygCIg8KDVJlbGVhc2VUYXJnZXQiFwoHU2V0VG9uZRIMCgR0b25lGAEgASgCIjMKDFNldFNob3VsZGVycxIRCglwaXRjaF9kZWcYASABKAISEAoIcm9sbF9kZWcYAiABKAIiOAoMUGxheVNjZW5hcmlvEg4KBG5hbWUYASABKAlIABIOCgRqc29uGAIgASgJSABCCAoGc291cmNlIgcKBVBhdXNlIggKBlJlc3VtZSIHCgVSZXNldCIVCgRTdGVwEg0KBXRpY2tzGAEgASgNIh0KDFNldFRpbWVTY2FsZRINCgVzY2FsZRgBIAEoAiImChBTd2l0Y2hDb250cm9sbGVyEhIKCmNvbnRyb2xsZXIYASABKAkiGwoNU2V0U3RyZWFtUmF0ZRIKCgJoehgBIAEoAiq/AQoIR2VvbVR5cGUSGQoVR0VPTV9UWVBFX1VOU1BFQ0lGSUVEEAASEwoPR0VPTV9UWVBFX1BMQU5FEAESFAoQR0VPTV9UWVBFX1NQSEVSRRACEhUKEUdFT01fVFlQRV9DQVBTVUxFEAMSFwoTR0VPTV9UWVBFX0VMTElQU09JRBAEEhYKEkdFT01fVFlQRV9DWUxJTkRFUhAFEhEKDUdFT01fVFlQRV9CT1gQBhISCg5HRU9NX1RZUEVfTUVTSBAHKnkKEkFjdGl2YXRpb25FbmNvZGluZxIjCh9BQ1RJVkFUSU9OX0VOQ09ESU5HX1VOU1BFQ0lGSUVEEAASHQoZQUNUSVZBVElPTl9FTkNPRElOR19VSU5UOBABEh8KG0FDVElWQVRJT05fRU5DT0RJTkdfRkxPQVQxNhACYgZwcm90bzM");
+  fileDesc("ChVuZWNraGVhZC92MS9zaW0ucHJvdG8SC25lY2toZWFkLnYxIq0BCg1TZXJ2ZXJNZXNzYWdlEiMKBXNjZW5lGAEgASgLMhIubmVja2hlYWQudjEuU2NlbmVIABIjCgVmcmFtZRgCIAEoCzISLm5lY2toZWFkLnYxLkZyYW1lSAASIwoFZXJyb3IYAyABKAsyEi5uZWNraGVhZC52MS5FcnJvckgAEiUKBm5vdGljZRgEIAEoCzITLm5lY2toZWFkLnYxLk5vdGljZUgAQgYKBGtpbmQijwQKBVNjZW5lEhIKCnNlc3Npb25faWQYASABKAkSEgoKbW9kZWxfbmFtZRgCIAEoCRIUCgxhbmF0b215X2hhc2gYAyABKAkSEwoLbGVuZ3RoX3VuaXQYBCABKAkSEgoKYW5nbGVfdW5pdBgFIAEoCRIYChBmcmFtZV9jb252ZW50aW9uGAYgASgJEiEKBmJvZGllcxgHIAMoCzIRLm5lY2toZWFkLnYxLkJvZHkSJAoHbXVzY2xlcxgIIAMoCzITLm5lY2toZWFkLnYxLk11c2NsZRIOCgZsYXllcnMYCSADKAkSIQoEZXllcxgKIAEoCzITLm5lY2toZWFkLnYxLkV5ZVJpZxIiCgRmYWNlGAsgASgLMhQubmVja2hlYWQudjEuRmFjZVJpZxIjCgZ0YXJnZXQYDCABKAsyEy5uZWNraGVhZC52MS5UYXJnZXQSFAoMcGh5c2ljc19kdF9zGA0gASgBEhIKCmNvbnRyb2xfaHoYDiABKAESEQoJc3RyZWFtX2h6GA8gASgBEhEKCXNjZW5hcmlvcxgQIAMoCRITCgtjb250cm9sbGVycxgRIAMoCRISCgptZXNoZXNfdXJsGBIgASgJEiEKBm1lc2hlcxgTIAMoCzIRLm5lY2toZWFkLnYxLk1lc2gSEQoJYmFzZV9ib2R5GBQgASgFEhEKCWhlYWRfYm9keRgVIAEoBSJGCgRCb2R5EgwKBG5hbWUYASABKAkSDgoGcGFyZW50GAIgASgFEiAKBWdlb21zGAMgAygLMhEubmVja2hlYWQudjEuR2VvbSJ+CgRHZW9tEgwKBG5hbWUYASABKAkSIwoEdHlwZRgCIAEoDjIVLm5lY2toZWFkLnYxLkdlb21UeXBlEgwKBHNpemUYAyADKAISCwoDcG9zGAQgAygCEgwKBHF1YXQYBSADKAISDAoEcmdiYRgGIAMoAhIMCgRtZXNoGAcgASgFIj0KBE1lc2gSDAoEbmFtZRgBIAEoCRIUCgx2ZXJ0aWNlc19mMzIYAiABKAwSEQoJZmFjZXNfdTMyGAMgASgMIkIKBk11c2NsZRIMCgRuYW1lGAEgASgJEg0KBWxheWVyGAIgASgJEgwKBHNpZGUYAyABKAkSDQoFc2l0ZXMYBCADKAkiewoGRXllUmlnEg4KBmJvZGllcxgBIAMoBRIQCghyYWRpdXNfbRgCIAEoAhIVCg15YXdfbGltaXRfZGVnGAMgASgCEhwKFHBpdGNoX2Rvd25fbGltaXRfZGVnGAQgASgCEhoKEnBpdGNoX3VwX2xpbWl0X2RlZxgFIAEoAiIeCgdGYWNlUmlnEhMKC2V4cHJlc3Npb25zGAEgAygJIi4KBlRhcmdldBISCgpwb3NpdGlvbl9tGAEgAygCEhAKCHJhZGl1c19tGAIgASgCIt0FCgVGcmFtZRILCgNzZXEYASABKAQSEgoKc2ltX3RpbWVfcxgCIAEoARIQCghib2R5X3BvcxgDIAMoAhIRCglib2R5X3F1YXQYBCADKAISFQoNdGVuZG9uX3BvaW50cxgFIAMoAhIbChN0ZW5kb25fcG9pbnRfY291bnRzGAYgAygNEjwKE2FjdGl2YXRpb25fZW5jb2RpbmcYByABKA4yHy5uZWNraGVhZC52MS5BY3RpdmF0aW9uRW5jb2RpbmcSEwoLYWN0aXZhdGlvbnMYCCABKAwSFgoOZXllX2FuZ2xlc19kZWcYCSADKAISFAoMZmFjZV93ZWlnaHRzGAogAygCEhAKCHRhcmdldF9tGAsgAygCEhoKEnNob3VsZGVyX3BpdGNoX2RlZxgMIAEoAhIZChFzaG91bGRlcl9yb2xsX2RlZxgNIAEoAhIWCg5oZWFkX2Vycm9yX2RlZxgOIAEoAhIWCg5nYXplX2Vycm9yX2RlZxgPIAEoAhIUCgxoZWFkX3lhd19kZWcYECABKAISFgoOaGVhZF9waXRjaF9kZWcYESABKAISFwoPcmVhbHRpbWVfZmFjdG9yGBIgASgCEh0KFWNvbnRyb2xsZXJfbGF0ZW5jeV9tcxgTIAEoAhIwCgpjb250cm9sbGVyGBQgASgLMhwubmVja2hlYWQudjEuQ29udHJvbGxlclN0YXRlEg4KBnBhdXNlZBgVIAEoCBISCgp0aW1lX3NjYWxlGBYgASgCEhAKCHNjZW5hcmlvGBcgASgJEhEKCWNvbGxhcHNlZBgYIAEoCBIXCg9jb2xsYXBzZV9yZWFzb24YGSABKAkSGAoQbGFzdF9jb21tYW5kX3NlcRgaIAEoBBIMCgR0b25lGBsgASgCEg4KBmJhc2VfbRgcIAMoAhIRCgliYXNlX2xpdmUYHSABKAgSGwoTc3BlY2lmaWNfZm9yY2VfbV9zMhgeIAMoAiJkCg9Db250cm9sbGVyU3RhdGUSEQoJcmVxdWVzdGVkGAEgASgJEg4KBmFjdGl2ZRgCIAEoCRIQCghmYWxsYmFjaxgDIAEoCBIOCgZyZWFzb24YBCABKAkSDAoEa2luZBgFIAEoCSI8CgVFcnJvchITCgtjb21tYW5kX3NlcRgBIAEoBBINCgVmaWVsZBgCIAEoCRIPCgdtZXNzYWdlGAMgASgJIigKBk5vdGljZRINCgVsZXZlbBgBIAEoCRIPCgdtZXNzYWdlGAIgASgJIrcFCg1DbGllbnRNZXNzYWdlEgsKA3NlcRgBIAEoBBIuCgttb3ZlX3RhcmdldBgCIAEoCzIXLm5lY2toZWFkLnYxLk1vdmVUYXJnZXRIABIyCg1zZXRfc2hvdWxkZXJzGAMgASgLMhkubmVja2hlYWQudjEuU2V0U2hvdWxkZXJzSAASMgoNcGxheV9zY2VuYXJpbxgEIAEoCzIZLm5lY2toZWFkLnYxLlBsYXlTY2VuYXJpb0gAEiMKBXBhdXNlGAUgASgLMhIubmVja2hlYWQudjEuUGF1c2VIABIlCgZyZXN1bWUYBiABKAsyEy5uZWNraGVhZC52MS5SZXN1bWVIABIjCgVyZXNldBgHIAEoCzISLm5lY2toZWFkLnYxLlJlc2V0SAASIQoEc3RlcBgIIAEoCzIRLm5lY2toZWFkLnYxLlN0ZXBIABIzCg5zZXRfdGltZV9zY2FsZRgJIAEoCzIZLm5lY2toZWFkLnYxLlNldFRpbWVTY2FsZUgAEjoKEXN3aXRjaF9jb250cm9sbGVyGAogASgLMh0ubmVja2hlYWQudjEuU3dpdGNoQ29udHJvbGxlckgAEjUKD3NldF9zdHJlYW1fcmF0ZRgLIAEoCzIaLm5lY2toZWFkLnYxLlNldFN0cmVhbVJhdGVIABI0Cg5yZWxlYXNlX3RhcmdldBgMIAEoCzIaLm5lY2toZWFkLnYxLlJlbGVhc2VUYXJnZXRIABIoCghzZXRfdG9uZRgNIAEoCzIULm5lY2toZWFkLnYxLlNldFRvbmVIABIoCghzZXRfYmFzZRgOIAEoCzIULm5lY2toZWFkLnYxLlNldEJhc2VIABIwCgxyZWxlYXNlX2Jhc2UYDyABKAsyGC5uZWNraGVhZC52MS5SZWxlYXNlQmFzZUgAQgkKB2NvbW1hbmQiIAoKTW92ZVRhcmdldBISCgpwb3NpdGlvbl9tGAEgAygCIg8KDVJlbGVhc2VUYXJnZXQiFwoHU2V0VG9uZRIMCgR0b25lGAEgASgCIh0KB1NldEJhc2USEgoKcG9zaXRpb25fbRgBIAMoAiINCgtSZWxlYXNlQmFzZSIzCgxTZXRTaG91bGRlcnMSEQoJcGl0Y2hfZGVnGAEgASgCEhAKCHJvbGxfZGVnGAIgASgCIjgKDFBsYXlTY2VuYXJpbxIOCgRuYW1lGAEgASgJSAASDgoEanNvbhgCIAEoCUgAQggKBnNvdXJjZSIHCgVQYXVzZSIICgZSZXN1bWUiBwoFUmVzZXQiFQoEU3RlcBINCgV0aWNrcxgBIAEoDSIdCgxTZXRUaW1lU2NhbGUSDQoFc2NhbGUYASABKAIiJgoQU3dpdGNoQ29udHJvbGxlchISCgpjb250cm9sbGVyGAEgASgJIhsKDVNldFN0cmVhbVJhdGUSCgoCaHoYASABKAIqvwEKCEdlb21UeXBlEhkKFUdFT01fVFlQRV9VTlNQRUNJRklFRBAAEhMKD0dFT01fVFlQRV9QTEFORRABEhQKEEdFT01fVFlQRV9TUEhFUkUQAhIVChFHRU9NX1RZUEVfQ0FQU1VMRRADEhcKE0dFT01fVFlQRV9FTExJUFNPSUQQBBIWChJHRU9NX1RZUEVfQ1lMSU5ERVIQBRIRCg1HRU9NX1RZUEVfQk9YEAYSEgoOR0VPTV9UWVBFX01FU0gQByp5ChJBY3RpdmF0aW9uRW5jb2RpbmcSIwofQUNUSVZBVElPTl9FTkNPRElOR19VTlNQRUNJRklFRBAAEh0KGUFDVElWQVRJT05fRU5DT0RJTkdfVUlOVDgQARIfChtBQ1RJVkFUSU9OX0VOQ09ESU5HX0ZMT0FUMTYQAmIGcHJvdG8z");
 
 /**
  * One message from the server.
@@ -578,6 +578,28 @@ export type Frame = Message<"neckhead.v1.Frame"> & {
    * @generated from field: float tone = 27;
    */
   tone: number;
+
+  /**
+   * The shoulder base's translation (the wagon) at this frame, world x, y, z in metres: the scenario's base path,
+   * or SetBase's live position (reached smoothly). The base body's pose in body_pos already includes it.
+   *
+   * @generated from field: repeated float base_m = 28;
+   */
+  baseM: number[];
+
+  /**
+   * True while SetBase holds the base (until ReleaseBase, a scenario or Reset hand it back to the scenario's path).
+   *
+   * @generated from field: bool base_live = 29;
+   */
+  baseLive: boolean;
+
+  /**
+   * The base accelerometer's specific force (a - g) over the last control tick, world frame, m/s² (9.81 up at rest).
+   *
+   * @generated from field: repeated float specific_force_m_s2 = 30;
+   */
+  specificForceMS2: number[];
 };
 
 /**
@@ -777,6 +799,18 @@ export type ClientMessage = Message<"neckhead.v1.ClientMessage"> & {
      */
     value: SetTone;
     case: "setTone";
+  } | {
+    /**
+     * @generated from field: neckhead.v1.SetBase set_base = 14;
+     */
+    value: SetBase;
+    case: "setBase";
+  } | {
+    /**
+     * @generated from field: neckhead.v1.ReleaseBase release_base = 15;
+     */
+    value: ReleaseBase;
+    case: "releaseBase";
   } | { case: undefined; value?: undefined };
 };
 
@@ -841,6 +875,42 @@ export const SetToneSchema: GenMessage<SetTone> = /*@__PURE__*/
   messageDesc(file_neckhead_v1_sim, 16);
 
 /**
+ * Move the wagon: the shoulder base's translation to a world position (x, y, z in metres, each within the
+ * server's declared range, ±0.3 m), reached along a smooth path (acceleration within 3 m/s², as the library's
+ * braking), held until ReleaseBase, a scenario or Reset.
+ *
+ * @generated from message neckhead.v1.SetBase
+ */
+export type SetBase = Message<"neckhead.v1.SetBase"> & {
+  /**
+   * @generated from field: repeated float position_m = 1;
+   */
+  positionM: number[];
+};
+
+/**
+ * Describes the message neckhead.v1.SetBase.
+ * Use `create(SetBaseSchema)` to create a new message.
+ */
+export const SetBaseSchema: GenMessage<SetBase> = /*@__PURE__*/
+  messageDesc(file_neckhead_v1_sim, 17);
+
+/**
+ * Hand the wagon back to the scenario's base path (reached smoothly from where it is).
+ *
+ * @generated from message neckhead.v1.ReleaseBase
+ */
+export type ReleaseBase = Message<"neckhead.v1.ReleaseBase"> & {
+};
+
+/**
+ * Describes the message neckhead.v1.ReleaseBase.
+ * Use `create(ReleaseBaseSchema)` to create a new message.
+ */
+export const ReleaseBaseSchema: GenMessage<ReleaseBase> = /*@__PURE__*/
+  messageDesc(file_neckhead_v1_sim, 18);
+
+/**
  * Tilt the shoulder base (degrees; pitch tips the top forward, roll raises the left shoulder).
  *
  * @generated from message neckhead.v1.SetShoulders
@@ -862,7 +932,7 @@ export type SetShoulders = Message<"neckhead.v1.SetShoulders"> & {
  * Use `create(SetShouldersSchema)` to create a new message.
  */
 export const SetShouldersSchema: GenMessage<SetShoulders> = /*@__PURE__*/
-  messageDesc(file_neckhead_v1_sim, 17);
+  messageDesc(file_neckhead_v1_sim, 19);
 
 /**
  * Play a library scenario by name, or a scenario uploaded as JSON text (the CLI's scenario format).
@@ -893,7 +963,7 @@ export type PlayScenario = Message<"neckhead.v1.PlayScenario"> & {
  * Use `create(PlayScenarioSchema)` to create a new message.
  */
 export const PlayScenarioSchema: GenMessage<PlayScenario> = /*@__PURE__*/
-  messageDesc(file_neckhead_v1_sim, 18);
+  messageDesc(file_neckhead_v1_sim, 20);
 
 /**
  * Stop simulated time.
@@ -908,7 +978,7 @@ export type Pause = Message<"neckhead.v1.Pause"> & {
  * Use `create(PauseSchema)` to create a new message.
  */
 export const PauseSchema: GenMessage<Pause> = /*@__PURE__*/
-  messageDesc(file_neckhead_v1_sim, 19);
+  messageDesc(file_neckhead_v1_sim, 21);
 
 /**
  * Let simulated time run again.
@@ -923,7 +993,7 @@ export type Resume = Message<"neckhead.v1.Resume"> & {
  * Use `create(ResumeSchema)` to create a new message.
  */
 export const ResumeSchema: GenMessage<Resume> = /*@__PURE__*/
-  messageDesc(file_neckhead_v1_sim, 20);
+  messageDesc(file_neckhead_v1_sim, 22);
 
 /**
  * Restart the current scenario from t = 0.
@@ -938,7 +1008,7 @@ export type Reset = Message<"neckhead.v1.Reset"> & {
  * Use `create(ResetSchema)` to create a new message.
  */
 export const ResetSchema: GenMessage<Reset> = /*@__PURE__*/
-  messageDesc(file_neckhead_v1_sim, 21);
+  messageDesc(file_neckhead_v1_sim, 23);
 
 /**
  * While paused, advance this many control ticks (1 when 0).
@@ -957,7 +1027,7 @@ export type Step = Message<"neckhead.v1.Step"> & {
  * Use `create(StepSchema)` to create a new message.
  */
 export const StepSchema: GenMessage<Step> = /*@__PURE__*/
-  messageDesc(file_neckhead_v1_sim, 22);
+  messageDesc(file_neckhead_v1_sim, 24);
 
 /**
  * Simulated seconds per wall-clock second, 0.1 to 2.
@@ -976,7 +1046,7 @@ export type SetTimeScale = Message<"neckhead.v1.SetTimeScale"> & {
  * Use `create(SetTimeScaleSchema)` to create a new message.
  */
 export const SetTimeScaleSchema: GenMessage<SetTimeScale> = /*@__PURE__*/
-  messageDesc(file_neckhead_v1_sim, 23);
+  messageDesc(file_neckhead_v1_sim, 25);
 
 /**
  * Switch the voluntary controller (a name from Scene.controllers, or a controller spec the server accepts).
@@ -995,7 +1065,7 @@ export type SwitchController = Message<"neckhead.v1.SwitchController"> & {
  * Use `create(SwitchControllerSchema)` to create a new message.
  */
 export const SwitchControllerSchema: GenMessage<SwitchController> = /*@__PURE__*/
-  messageDesc(file_neckhead_v1_sim, 24);
+  messageDesc(file_neckhead_v1_sim, 26);
 
 /**
  * Frames per second sent to this client, 10 to 120.
@@ -1014,7 +1084,7 @@ export type SetStreamRate = Message<"neckhead.v1.SetStreamRate"> & {
  * Use `create(SetStreamRateSchema)` to create a new message.
  */
 export const SetStreamRateSchema: GenMessage<SetStreamRate> = /*@__PURE__*/
-  messageDesc(file_neckhead_v1_sim, 25);
+  messageDesc(file_neckhead_v1_sim, 27);
 
 /**
  * The shape of a geom, as MuJoCo defines it.
