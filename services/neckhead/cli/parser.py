@@ -218,6 +218,11 @@ def add_train_parser(sub: Sub) -> None:
     p.add_argument("--aggregate-scenarios", type=_count, default=8, help="random scenarios per aggregation round")
     p.add_argument("--aggregate-duration-s", type=_positive, default=12.0, help="length of each of them")
     p.add_argument(
+        "--aggregate-wagon",
+        action="store_true",
+        help="the random scenarios move the wagon too (bumps, starts and braking, sway; the doll carried)",
+    )
+    p.add_argument(
         "--submit",
         action="store_true",
         help="send the run to the train queue (`neckhead worker --queue "

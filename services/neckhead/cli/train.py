@@ -144,6 +144,7 @@ def _aggregate_fields(args: argparse.Namespace, model: Any | None = None) -> dic
         "scenarios_per_round": args.aggregate_scenarios,
         "scenario_duration_s": args.aggregate_duration_s,
         "seed": args.seed,
+        "wagon": args.aggregate_wagon,
     }
     if model is not None:
         fitted = _fitted_rollouts(args, model)

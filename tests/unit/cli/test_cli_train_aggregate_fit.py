@@ -1,5 +1,5 @@
 """`neckhead train --aggregate N --submit` sends the rollouts fitted to the model and the dataset, as the in-process
-run uses them: the model's scenario range factor and the dataset grid's shoulder range."""
+run uses them: the model's scenario range factor, the dataset grid's shoulder range and --aggregate-wagon."""
 
 from __future__ import annotations
 
@@ -36,3 +36,11 @@ def test_a_submitted_aggregation_of_a_smaller_model_carries_its_range_factor(
     aggregate = _submitted_aggregate(tmp_path, tiny_data, *model_args)
     assert aggregate["range_factor"] == 0.55  # neck6d's registered scenario factor (was 1.0: the full range)
     assert aggregate["max_tilt_deg"] == 35.0  # the tiny grid's ±25° over 0.55, capped at the scenarios' ±35° (was 25)
+
+
+def test_aggregate_wagon_asks_for_rollouts_on_a_moving_wagon(tmp_path: Path, tiny_data: Path) -> None:
+    assert _submitted_aggregate(tmp_path, tiny_data, "--aggregate-wagon")["wagon"] is True
+
+
+def test_without_aggregate_wagon_the_rollouts_keep_the_base_still(tmp_path: Path, tiny_data: Path) -> None:
+    assert _submitted_aggregate(tmp_path, tiny_data)["wagon"] is False
