@@ -99,3 +99,28 @@ def test_the_drive_follows_a_shaking_path_within_0_1_mm_and_0_05_deg(registered_
 def test_a_mocap_base_model_cannot_be_driven(neck72: NeckModel) -> None:
     with pytest.raises(ModelError, match="driven_base"):
         BaseDrive(neck72, neck72.mj, DT_S)
+
+
+def test_a_planned_run_of_steps_applies_the_same_forces_as_step_by_step(neck72: NeckModel) -> None:
+    """`plan` + `apply_planned` (the loop's per-tick path) against `apply`: the same floats, to the last bit."""
+    _, mj, d_step, drive = _drive(neck72)
+    d_plan = mujoco.MjData(mj)
+    t = np.arange(-1, 52) * DT_S
+    w = 2 * math.pi * 3.0
+    path = np.zeros((len(t), 5))
+    path[:, 0] = 0.02 * np.sin(w * t)
+    path[:, 2] = 0.01 * np.sin(w * t) ** 2
+    path[:, 3] = math.radians(5.0) * np.sin(w * t)
+    for d in (d_step, d_plan):
+        drive.hold(d, path[1])
+    drive.plan(path[: 50 + 2])
+    for k in range(50):
+        mujoco.mj_step1(mj, d_step)
+        drive.apply(d_step, path[k], path[k + 1], path[k + 2])
+        mujoco.mj_step1(mj, d_plan)
+        drive.apply_planned(d_plan, k)
+        np.testing.assert_array_equal(d_plan.qfrc_applied, d_step.qfrc_applied)
+        assert np.any(d_plan.qfrc_applied[drive.dofs] != 0.0)
+        mujoco.mj_step2(mj, d_step)
+        mujoco.mj_step2(mj, d_plan)
+    np.testing.assert_array_equal(d_plan.qpos, d_step.qpos)
