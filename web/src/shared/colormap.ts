@@ -43,3 +43,36 @@ export function viridisCss(stops = 16): string {
   const parts = Array.from({ length: stops + 1 }, (_, k) => `${toHex(viridis(k / stops))} ${((k / stops) * 100).toFixed(1)}%`);
   return `linear-gradient(to right, ${parts.join(", ")})`;
 }
+
+// --- activation → colour ---------------------------------------------------------------------------------------
+// Typical activations are 0.0–0.1 (holding the head up takes a few percent of each muscle): on a linear scale they
+// all sit in viridis' darkest tenth. The viewer colours activation on a log scale instead, linear near zero and
+// logarithmic above ACTIVATION_KNEE: t = ln(1 + a/k) / ln(1 + 1/k). With k = 0.02, a = 0.01 → 0.10, 0.05 → 0.32,
+// 0.1 → 0.46, 0.5 → 0.82, 1 → 1, so the 0.0–0.1 range spans half the map (purple → teal) and stays ordered.
+
+/** Where the activation scale turns from linear to logarithmic. */
+export const ACTIVATION_KNEE = 0.02;
+const LOG_SPAN = Math.log1p(1 / ACTIVATION_KNEE);
+
+/** The position in [0, 1] on the colour map of an activation (clamped to [0, 1]; NaN reads as 0). */
+export function activationScale(a: number): number {
+  const x = Number.isFinite(a) ? Math.min(1, Math.max(0, a)) : 0;
+  return Math.log1p(x / ACTIVATION_KNEE) / LOG_SPAN;
+}
+
+/** The activation at a position t in [0, 1] of the map (the inverse of `activationScale`). */
+export function activationAt(t: number): number {
+  const x = Math.min(1, Math.max(0, t));
+  return ACTIVATION_KNEE * Math.expm1(x * LOG_SPAN);
+}
+
+/** The colour of an activation: viridis on the log scale (sRGB 0..1). */
+export function activationColor(a: number): [number, number, number] {
+  return viridis(activationScale(a));
+}
+
+/** The legend's tick labels (activations) and where they sit on the bar (0..100 %). */
+export const LEGEND_ACTIVATIONS: readonly number[] = [0, 0.01, 0.05, 0.1, 0.25, 0.5, 1];
+export function legendTicks(values: readonly number[] = LEGEND_ACTIVATIONS): { label: string; percent: number }[] {
+  return values.map((a) => ({ label: a === 0 || a === 1 ? String(a) : String(a).replace(/^0\./, "."), percent: activationScale(a) * 100 }));
+}

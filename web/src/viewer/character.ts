@@ -7,7 +7,7 @@ import { Line2 } from "three/examples/jsm/lines/Line2.js";
 import { LineGeometry } from "three/examples/jsm/lines/LineGeometry.js";
 import { LineMaterial } from "three/examples/jsm/lines/LineMaterial.js";
 import { GeomType, type Frame, type Geom, type Scene } from "../gen/neckhead/v1/sim_pb";
-import { viridis, toHex } from "../shared/colormap";
+import { activationColor, toHex } from "../shared/colormap";
 import { bodyPose, dequantizeActivations, tendonPaths } from "../shared/decode";
 import { facePose, NEUTRAL_FACE, type FacePose } from "./face";
 
@@ -202,7 +202,7 @@ export class Character {
       const path = paths[k]!;
       if (path.length >= 6) this.setPath(m.line, path);
       const a = this.activations[k] ?? 0;
-      const rgb = viridis(a);
+      const rgb = activationColor(a);
       m.activation = a;
       m.color = toHex(rgb);
       m.material.color.setRGB(rgb[0], rgb[1], rgb[2], THREE.SRGBColorSpace);
@@ -306,6 +306,12 @@ export class Character {
       this.mouthOpen.scale.set(0.35 * r, 0.55 * r + 0.5 * o * r, 0.15 * r + 1.1 * o * r);
     }
     this.lastFace = { ...p };
+  }
+
+  /** The drawn base's world position (metres): the wagon's translation plus the base body's offset. */
+  baseTranslation(): [number, number, number] {
+    const p = (this.base ?? this.root).getWorldPosition(new THREE.Vector3());
+    return [p.x, p.y, p.z];
   }
 
   /** The drawn base's world rotation (w, x, y, z). */

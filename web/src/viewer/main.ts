@@ -4,13 +4,14 @@ import * as THREE from "three";
 import "./style.css";
 import type { Frame, Scene, ServerMessage } from "../gen/neckhead/v1/sim_pb";
 import { ApiError, SimApi, apiPrefix, apiToken } from "../shared/api";
-import { viridisCss } from "../shared/colormap";
+import { legendTicks, viridisCss } from "../shared/colormap";
 import type { Command } from "../shared/decode";
 import { SessionStream, type ConnectionState } from "../shared/socket";
 import { Character } from "./character";
 import { ErrorCharts } from "./charts";
 import { controllerLabel, toneLabel } from "./labels";
 import { View } from "./view";
+import { specificForceG, wagonCommand, wagonLabel } from "./wagon";
 
 const $ = <T extends HTMLElement = HTMLElement>(id: string): T => {
   const el = document.getElementById(id);
@@ -129,6 +130,22 @@ tone.addEventListener("input", () => {
   send({ case: "setTone", value: { tone: Number(tone.value) } });
 });
 
+const wagonSliders = (["x", "y", "z"] as const).map((axis) => $<HTMLInputElement>(`wagon-${axis}`));
+function wagonOut(): void {
+  for (const [k, el] of wagonSliders.entries()) $(`wagon-${"xyz"[k]}-out`).textContent = `${el.value} cm`;
+}
+function wagon(): void {
+  for (const el of wagonSliders) lastTouched.set(el, performance.now());
+  wagonOut();
+  const [x, y, z] = wagonSliders.map((el) => Number(el.value));
+  send(wagonCommand(x!, y!, z!));
+}
+for (const el of wagonSliders) el.addEventListener("input", wagon);
+$("wagon-release").addEventListener("click", () => {
+  for (const el of wagonSliders) lastTouched.delete(el);
+  send({ case: "releaseBase", value: {} });
+});
+
 const timeScale = $<HTMLInputElement>("time-scale");
 timeScale.addEventListener("input", () => {
   lastTouched.set(timeScale, performance.now());
@@ -164,6 +181,18 @@ $<HTMLInputElement>("scenario-file").addEventListener("change", async (e) => {
   input.value = "";
 });
 $("legend-bar").style.background = viridisCss();
+$("legend-ticks").replaceChildren(...legendTicks().map((t) => {
+  const span = document.createElement("span");
+  span.textContent = t.label;
+  span.style.left = `${t.percent.toFixed(1)}%`;
+  return span;
+}));
+$("frame-view").addEventListener("click", () => view?.reframe());
+window.addEventListener("keydown", (e) => {
+  const el = e.target as HTMLElement | null;
+  if (e.ctrlKey || e.metaKey || e.altKey || (el && /^(INPUT|SELECT|TEXTAREA)$/.test(el.tagName))) return;
+  if (e.key === "f" || e.key === "F") view?.reframe();
+});
 
 function fillSelect(sel: HTMLSelectElement, names: readonly string[], label: (n: string) => string): void {
   const current = sel.value;
@@ -293,6 +322,15 @@ function updateHud(f: Frame): void {
     roll.value = String(Math.round(f.shoulderRollDeg));
     $("roll-out").textContent = `${roll.value}°`;
   }
+  $("hud-wagon").textContent = wagonLabel(f.baseM);
+  $("hud-gload").textContent = fmt(specificForceG(f.specificForceMS2), 2, " g");
+  $("wagon-live").hidden = !f.baseLive;
+  if (f.baseM.length >= 3 && !wagonSliders.some(touched)) {
+    wagonSliders.forEach((el, k) => {
+      el.value = String(Math.max(-30, Math.min(30, Math.round(100 * f.baseM[k]!))));
+    });
+    wagonOut();
+  }
   if (!touched(tone)) {
     tone.value = String(f.tone);
     $("tone-out").textContent = toneLabel(f.tone);
@@ -313,6 +351,7 @@ function tick(): void {
     pendingFrame = undefined;
     character.apply(f, view.dragging);
     view.frameOnce();
+    view.follow(character.baseTranslation());
     view.invalidate();
   }
   const now = performance.now();
@@ -348,11 +387,15 @@ const hooks = {
       shoulderRollDeg: f.shoulderRollDeg, targetM: [...f.targetM], eyeAnglesDeg: [...f.eyeAnglesDeg],
       faceWeights: [...f.faceWeights], paused: f.paused, timeScale: f.timeScale, scenario: f.scenario,
       lastCommandSeq: Number(f.lastCommandSeq), realtimeFactor: f.realtimeFactor,
+      baseM: [...f.baseM], baseLive: f.baseLive, specificForceMS2: [...f.specificForceMS2],
       controller: { requested: f.controller?.requested ?? "", active: f.controller?.active ?? "",
         fallback: f.controller?.fallback ?? false, reason: f.controller?.reason ?? "", kind: f.controller?.kind ?? "" },
     };
   },
   get baseQuat() { return character ? character.baseQuat() : null; },
+  /** The drawn base's world position (metres). */
+  get basePosition() { return character ? character.baseTranslation() : null; },
+  get framings() { return view?.framings ?? 0; },
   get notices() { return state.notices.map((n) => ({ ...n })); },
   get webgl() { return view ? { ...view.webgl } : { version: 0, renderer: "", vendor: "", error: webglError }; },
   get connection() { return { ...state.connection }; },
@@ -391,7 +434,8 @@ const hooks = {
   },
   camera() {
     if (!view) return null;
-    return { position: view.camera.position.toArray(), direction: view.camera.getWorldDirection(new THREE.Vector3()).toArray() };
+    return { position: view.camera.position.toArray(), direction: view.camera.getWorldDirection(new THREE.Vector3()).toArray(),
+      target: view.controls.target.toArray() };
   },
   /** The eyes' midpoint in the world (metres), from the drawn eye bodies. */
   eyesWorldPosition(): number[] | null {

@@ -3,6 +3,10 @@
 import * as THREE from "three";
 import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
 import type { Character } from "./character";
+import { WagonFollower } from "./wagon";
+
+/** The floor grid's spacing: the grid moves with the followed wagon in whole cells, so it reads as fixed. */
+export const GRID_CELL_M = 0.1;
 
 export interface WebGLInfo {
   version: number;
@@ -37,6 +41,11 @@ export class View {
   private readonly raycaster = new THREE.Raycaster();
   private readonly plane = new THREE.Plane();
   private framed = false;
+  /** How many times the camera was framed (the first frame, a new scene, the F key or the button). */
+  framings = 0;
+  readonly follower = new WagonFollower();
+  private readonly floor: THREE.Mesh;
+  private readonly grid: THREE.GridHelper;
   rendersDone = 0;
   maxFps = 30;
   /** Frame the head and neck only (?focus=head), not the doll. */
@@ -75,16 +84,19 @@ export class View {
     rim.position.set(-1.2, 0.2, 0.8);
     this.scene.add(key, fill, rim);
 
-    // a soft floor disc under the shoulders
+    // a soft floor disc under the shoulders, with a square grid (the wagon's travel shows against it)
     const floor = new THREE.Mesh(new THREE.CircleGeometry(0.6, 48),
       new THREE.MeshStandardMaterial({ color: 0x9aa4b2, roughness: 0.95, transparent: true, opacity: 0.45 }));
     floor.position.z = -0.13;
     floor.name = "floor";
     this.scene.add(floor);
-    const grid = new THREE.PolarGridHelper(0.6, 8, 4, 48, 0x7c8696, 0x8f99a8);
+    this.floor = floor;
+    const grid = new THREE.GridHelper(1.2, Math.round(1.2 / GRID_CELL_M), 0x7c8696, 0x8f99a8);
     grid.rotation.x = Math.PI / 2;
     grid.position.z = -0.129;
+    grid.name = "grid";
     this.scene.add(grid);
+    this.grid = grid;
 
     // capture: the doll grab runs before OrbitControls sees the press
     canvas.addEventListener("pointerdown", (e) => this.pointerDown(e), { capture: true });
@@ -124,13 +136,44 @@ export class View {
     if (this.character) this.scene.remove(this.character.root);
     this.character = c;
     this.scene.add(c.root);
+    this.framed = false; // a new scene: frame it at its first frame
     this.invalidate();
   }
 
-  /** Point the camera at the head and the doll, once (after the first frame; the user's orbit is kept after). */
+  /** Frame the camera again at the next frame (the F key, the Frame button). */
+  reframe(): void {
+    this.framed = false;
+    this.invalidate();
+  }
+
+  /** Keep the wagon in view: move the camera (and the floor, in whole grid cells) by the follower's step. */
+  follow(base: readonly number[]): void {
+    const [dx, dy, dz] = this.follower.update(base);
+    if (dx !== 0 || dy !== 0 || dz !== 0) {
+      const d = new THREE.Vector3(dx, dy, dz);
+      this.camera.position.add(d);
+      this.controls.target.add(d);
+      this.controls.update();
+    }
+    this.placeFloor();
+  }
+
+  private placeFloor(): void {
+    const a = this.follower.anchor;
+    if (!a) return;
+    const snap = (v: number) => Math.round(v / GRID_CELL_M) * GRID_CELL_M;
+    this.floor.position.set(a[0], a[1], -0.13);
+    this.grid.position.set(snap(a[0]), snap(a[1]), -0.129);
+    this.invalidate();
+  }
+
+  /** Point the camera at the head and the doll, once per framing (the user's orbit is kept after). */
   frameOnce(): void {
     if (this.framed || !this.character) return;
     this.framed = true;
+    this.framings += 1;
+    this.follower.reset(this.character.baseTranslation());
+    this.placeFloor();
     const head = this.character.headCentre();
     // ?focus=head: the head and the neck below it instead of head and doll
     const doll = this.focusHead ? head.clone().add(new THREE.Vector3(0.02, 0, -0.16)) : this.character.doll.position.clone();
