@@ -42,6 +42,7 @@ import numpy as np
 
 from neckhead.biomech import names
 from neckhead.biomech.model import NeckModel
+from neckhead.biomech.registry import muscle_layers
 from neckhead.simulation.face import EXPRESSIONS
 from neckhead.simulation.wire import sim_pb2 as pb
 
@@ -141,7 +142,7 @@ def build_scene(
         for i in range(m.nmesh):  # in the scene itself: a viewer draws a third-party model from one message
             verts, faces = mesh_bytes(model, i)
             scene.meshes.add(name=m.mesh(i).name, vertices_f32=verts, faces_u32=faces)
-    layer_of = {mu.name: mu.layer for mu in model.anatomy.muscles} if model.anatomy is not None else {}
+    layer_of = muscle_layers(model)  # the anatomy table's, or a registered model's entry's (neck6d)
     for a in model.muscle_ids:
         name = m.actuator(int(a)).name
         t = int(m.actuator_trnid[a, 0])

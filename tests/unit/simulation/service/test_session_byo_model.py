@@ -43,6 +43,13 @@ def test_the_built_in_scene_stays_free_of_meshes(neck72: NeckModel) -> None:
     assert len(scene.meshes) == 0
 
 
+def test_a_neck6d_scene_names_a_layer_for_every_muscle(neck6d: NeckModel) -> None:
+    """From its registry entry (the viewer's layer toggles read them); neck72's come from its anatomy table."""
+    layers = [m.layer for m in _scene(neck6d).muscles]
+    assert len(layers) == 72 and all(layers)
+    assert {layer: layers.count(layer) for layer in set(layers)} == {"superficial": 28, "intermediate": 30, "deep": 14}
+
+
 def test_a_neck6d_session_plays_library_scenarios_scaled_about_its_own_eyes(neck6d: NeckModel) -> None:
     s = make(neck6d, controller="oracle", scenario="tilt_forward_25")
     fit = model_range(neck6d)
