@@ -161,15 +161,26 @@ def _drive(session: Session, seconds: float, frames: list[bytes], messages: list
     return driver
 
 
+def _capacity(session: Session, seconds: float = 0.3) -> float:
+    """Simulated seconds per wall-clock second this machine manages right now, ticking flat out."""
+    t0, sim0 = time.perf_counter(), session.t_s
+    while time.perf_counter() - t0 < seconds:
+        session.tick()
+    return (session.t_s - sim0) / (time.perf_counter() - t0)
+
+
 def test_the_driver_paces_at_real_time_times_the_scale(neck72: NeckModel) -> None:
+    """Never ahead of the wall clock × scale; behind it by at most 15 % of what the machine can do at the moment
+    (on a loaded 2-core machine a tick can take longer than its 10 ms: then no pacing keeps real time)."""
+    capacity = _capacity(make(neck72))
     s = make(neck72)
     frames: list[bytes] = []
     _drive(s, 1.0, frames, [])
-    assert 0.85 <= s.t_s <= 1.05, s.t_s
+    assert 0.85 * min(1.0, capacity) <= s.t_s <= 1.05, (s.t_s, capacity)
     assert 45 <= len(frames) <= 62
     s2 = make(neck72, time_scale=0.5)
     _drive(s2, 1.0, [], [])
-    assert 0.4 <= s2.t_s <= 0.53, s2.t_s
+    assert 0.4 * min(1.0, capacity / 0.5) <= s2.t_s <= 0.53, (s2.t_s, capacity)
 
 
 def test_fallback_to_the_reflex_with_notice_and_recovery(neck72: NeckModel) -> None:
