@@ -444,7 +444,11 @@ def add_console_parser(sub: Sub) -> None:
     p.add_argument("--broker", help="redis://host:port/db or 'embedded' (default: $NECKHEAD_BROKER_URL, else embedded)")
     p.add_argument("--data-root", type=Path, help="datasets directory (default: $NECKHEAD_DATA_ROOT, else out/data)")
     p.add_argument("--runs-root", type=Path, help="run directories (default: $NECKHEAD_RUNS_ROOT, else out/runs)")
-    p.add_argument("--registry", type=Path, help="model registry (default: $NECKHEAD_REGISTRY_DIR, else out/registry)")
+    p.add_argument(
+        "--registry",
+        type=_registry_location,
+        help="model registry: a directory or an s3:// URL (default: $NECKHEAD_REGISTRY_DIR, else out/registry)",
+    )
     p.add_argument(
         "--inference-url", help="the inference API (default: $NECKHEAD_INFERENCE_URL, else http://127.0.0.1:8000)"
     )
@@ -468,8 +472,8 @@ def add_up_parser(sub: Sub) -> None:
     )
     p.add_argument(
         "--registry",
-        type=Path,
-        help="model registry (default: $NECKHEAD_REGISTRY_DIR, else out/registry);"
+        type=_registry_location,
+        help="model registry: a directory or an s3:// URL (default: $NECKHEAD_REGISTRY_DIR, else out/registry);"
         " an empty one gets a small trained model first",
     )
     p.add_argument("--data-root", type=Path, help="datasets (default: $NECKHEAD_DATA_ROOT, else out/data)")

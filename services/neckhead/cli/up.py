@@ -17,14 +17,16 @@ from neckhead.atomic import write_text_atomic
 
 
 def _config(args: argparse.Namespace) -> Any:
+    from neckhead.modelcard.registry import is_url
     from neckhead.stack.up import UpConfig
 
     env = dict(os.environ)
+    registry = env.get("NECKHEAD_REGISTRY_DIR") or "out/registry"  # a URL kept whole (a Path folds s3:// to s3:/)
     return UpConfig(
         port=args.port,
         host=args.host,
         broker=args.broker,
-        registry=args.registry or Path(env.get("NECKHEAD_REGISTRY_DIR") or "out/registry"),
+        registry=args.registry or (registry if is_url(registry) else Path(registry)),
         data_root=args.data_root or Path(env.get("NECKHEAD_DATA_ROOT") or "out/data"),
         runs_root=args.runs_root or Path(env.get("NECKHEAD_RUNS_ROOT") or "out/runs"),
         state_dir=args.state_dir,

@@ -528,7 +528,7 @@ def _run_request(console: Console, body: RunIn) -> RunRequest:
         data=str(data.resolve()),
         config=config,
         verify_data=body.verify_data,
-        register_dir=str(settings.registry_dir.resolve()) if body.register_as else None,
+        register_dir=settings.registry_location if body.register_as else None,
         register_name=body.register_as.name if body.register_as else None,
         aggregate=aggregate,
     )

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Literal, Self
 from urllib.parse import urlsplit
 
-from pydantic import Field, SecretStr, model_validator
+from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 MIN_API_KEY_CHARS = 16
@@ -23,7 +23,8 @@ class ConsoleSettings(BaseSettings):
     """Datasets (one directory per datagen job; POST /v1/jobs creates them here)."""
     runs_root: Path = Path("out/runs")
     """Training run directories (POST /v1/runs creates them here; the run id is the directory's name)."""
-    registry_dir: Path = Path("out/registry")
+    registry_dir: Path | str = Path("out/registry")
+    """The model registry: a directory, or an fsspec URL such as s3://bucket/models (kept as text)."""
     broker_url: str | None = None
     """The farm's Redis (both queues); unset = the embedded broker in `embedded_dir`."""
     embedded_dir: Path = Field(default_factory=lambda: Path.home() / ".cache" / "neckhead" / "embedded")
@@ -46,6 +47,21 @@ class ConsoleSettings(BaseSettings):
     """Events buffered per SSE client; a client that falls further behind is disconnected (it reconnects)."""
     sse_replay: int = Field(2_000, ge=0)
     """The last events kept for a reconnecting browser (Last-Event-ID); one further behind gets a reset event."""
+
+    @field_validator("registry_dir", mode="after")
+    @classmethod
+    def _registry_location(cls, value: Path | str) -> Path | str:
+        """A URL stays text (a Path would fold s3://b/k into s3:/b/k), as the inference API's; else a directory."""
+        from neckhead.modelcard.registry import is_url
+
+        return value if isinstance(value, str) and is_url(value) else Path(value)
+
+    @property
+    def registry_location(self) -> str:
+        """The registry as the trainer's --register takes it: the URL, or the directory made absolute."""
+        if isinstance(self.registry_dir, str):
+            return self.registry_dir
+        return str(self.registry_dir.resolve())
 
     @model_validator(mode="after")
     def _check(self) -> Self:

@@ -57,7 +57,8 @@ class UpConfig:
     host: str = "127.0.0.1"
     broker: str | None = None
     """--broker: a redis:// URL or 'embedded'; None: $NECKHEAD_BROKER_URL if set, else embedded."""
-    registry: Path = Path("out/registry")
+    registry: Path | str = Path("out/registry")
+    """A directory, or an fsspec URL (s3://bucket/prefix: credentials from the environment, as `serve` takes)."""
     data_root: Path = Path("out/data")
     runs_root: Path = Path("out/runs")
     state_dir: Path = Path("out/stack")
@@ -138,7 +139,25 @@ def dataset_complete(path: Path) -> bool:
     return isinstance(manifest, dict) and manifest.get("status") == "complete"
 
 
-def choose_models(registry: Path) -> Models | None:
+def registry_arg(registry: Path | str) -> str:
+    """The registry as the services' --registry / NECKHEAD_REGISTRY_DIR: a URL as given, a directory absolute."""
+    from neckhead.modelcard.registry import is_url
+
+    return str(registry) if is_url(registry) else str(Path(registry).resolve())
+
+
+def check_registry(registry: Path | str) -> None:
+    """`Registry.check()` before anything starts: on S3 a missing bucket or refused credentials, locally a path that
+    is not a directory; one StackError line. Nothing is created (an empty registry is bootstrapped later)."""
+    from neckhead.modelcard.registry import Registry, RegistryError
+
+    try:
+        Registry(registry).check()
+    except RegistryError as exc:
+        raise StackError(f"--registry: {exc}") from exc
+
+
+def choose_models(registry: Path | str) -> Models | None:
     """The newest model of the registry (by its card's created_utc), and per architecture the newest of that arch;
     None for an empty registry."""
     from neckhead.modelcard.registry import Registry, RegistryError
@@ -181,7 +200,7 @@ def child_env(cfg: UpConfig, broker: Broker) -> dict[str, str]:
         env["NECKHEAD_BROKER_URL"] = broker.url
     env.update(
         {
-            "NECKHEAD_REGISTRY_DIR": str(cfg.registry.resolve()),
+            "NECKHEAD_REGISTRY_DIR": registry_arg(cfg.registry),
             "NECKHEAD_DATA_ROOT": str(cfg.data_root.resolve()),
             "NECKHEAD_RUNS_ROOT": str(cfg.runs_root.resolve()),
             "PYTHONUNBUFFERED": "1",
@@ -207,17 +226,40 @@ def plan(cfg: UpConfig) -> Plan:
             f"the web app is not built ({cfg.web_dir} lacks index.html or console/index.html): "
             "npm ci --prefix web && npm run --prefix web build (`make setup`)"
         )
-    if cfg.registry.exists() and not cfg.registry.is_dir():
-        raise StackError(f"--registry: {cfg.registry} is not a directory")
     broker = resolve_broker(cfg)
+    with registry_env(cfg.env):
+        check_registry(cfg.registry)
     with _settings_checked():
         boot, shape = _check_settings(cfg, broker)
     env = child_env(cfg, broker)
     ports = {"inference": free_port(), "sim": free_port(), "console": free_port()}
     ports.update({replica_name(i): free_port() for i in range(1, shape.inference_replicas + 1)})
-    models = choose_models(cfg.registry)
+    with registry_env(cfg.env):
+        models = choose_models(cfg.registry)
     bootstrap = [] if models is not None else bootstrap_steps(cfg, env, boot)
     return Plan(cfg, broker, nginx, ports, env, bootstrap, shape.inference_replicas)
+
+
+@contextmanager
+def registry_env(env: Mapping[str, str]) -> Iterator[None]:
+    """This process reads a registry on an object store with the stack's credentials (`cfg.env`'s AWS_*), as the
+    services will: that environment swapped in for the check and the listing, fsspec's cached S3 clients dropped."""
+    saved = dict(os.environ)
+    try:
+        os.environ.clear()
+        os.environ.update(env)
+        _clear_s3_clients()
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+        _clear_s3_clients()
+
+
+def _clear_s3_clients() -> None:
+    s3fs = sys.modules.get("s3fs")  # only when a registry on S3 was opened
+    if s3fs is not None:
+        s3fs.S3FileSystem.clear_instance_cache()
 
 
 def replica_name(i: int) -> str:
@@ -297,7 +339,7 @@ def bootstrap_steps(cfg: UpConfig, env: dict[str, str], boot: BootstrapSettings 
                 str(run),
                 *boot.train_flags(),
                 "--register",
-                str(cfg.registry),
+                registry_arg(cfg.registry),
                 "--name",
                 boot.name,
             ),
@@ -314,7 +356,8 @@ def service_specs(p: Plan, work: Path) -> tuple[list[ServiceSpec], Models]:
     from neckhead.trainer_service.settings import TrainServiceSettings
 
     cfg, env, ports = p.cfg, p.env, p.ports
-    models = choose_models(cfg.registry)
+    with registry_env(env):
+        models = choose_models(cfg.registry)
     if models is None:
         raise StackError(f"--registry: {cfg.registry} holds no model")
     saved = dict(os.environ)
@@ -413,7 +456,7 @@ def service_specs(p: Plan, work: Path) -> tuple[list[ServiceSpec], Models]:
                 "--runs-root",
                 str(cfg.runs_root.resolve()),
                 "--registry",
-                str(cfg.registry.resolve()),
+                registry_arg(cfg.registry),
                 "--inference-url",
                 inference_url,
             ),
@@ -469,7 +512,7 @@ def inference_specs(p: Plan, models: Models, work: Path) -> list[ServiceSpec]:
                     "--port",
                     str(p.ports[replica_name(i)]),
                     "--registry",
-                    str(cfg.registry.resolve()),
+                    registry_arg(cfg.registry),
                     *serve_args,
                 ),
                 env={"NECKHEAD_ACCESS_LOG": "false", **p.env},  # one line per request floods the log: opt in

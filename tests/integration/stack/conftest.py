@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "datagen"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "storage"))  # moto_helpers
 
 from farm_helpers import RedisServer
 

@@ -11,79 +11,26 @@ import os
 import socket
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+from moto_helpers import MotoServer, aws_env
 
 from neckhead.ports import free_port
 
 pytestmark = pytest.mark.slow
 
 NECKHEAD = Path(sys.executable).with_name("neckhead")
-MOTO = Path(sys.executable).with_name("moto_server")
 BUCKET = "neckhead-test"
-
-
-class MotoServer:
-    def __init__(self, workdir: Path, authenticate: bool = False) -> None:
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        env = {**os.environ}
-        if authenticate:
-            env["INITIAL_NO_AUTH_ACTION_COUNT"] = "0"  # every request checked against moto's IAM (no users: denied)
-        self.log = (workdir / f"moto-{self.port}.log").open("wb")
-        self.proc = subprocess.Popen(
-            [str(MOTO), "-H", "127.0.0.1", "-p", str(self.port)], env=env, stdout=self.log, stderr=subprocess.STDOUT
-        )
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", self.port)) == 0:
-                    return
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.1)
-        self.stop()
-        raise RuntimeError(f"moto_server did not start on port {self.port}")
-
-    def stop(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(10)
-        self.log.close()
-
-
-def _aws_env(url: str, key: str = "testing") -> dict[str, str]:
-    return {
-        "AWS_ACCESS_KEY_ID": key,
-        "AWS_SECRET_ACCESS_KEY": key,
-        "AWS_DEFAULT_REGION": "us-east-1",
-        "AWS_ENDPOINT_URL_S3": url,
-        "AWS_EC2_METADATA_DISABLED": "true",
-    }
 
 
 @pytest.fixture(scope="module")
 def s3(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, str]]:
-    if not MOTO.is_file():
-        pytest.fail(f"no moto_server at {MOTO}: install the dev extra (moto[server])", pytrace=False)
     server = MotoServer(tmp_path_factory.mktemp("moto"))
-    env = _aws_env(server.url)
-    import boto3
-
-    boto3.client(
-        "s3",
-        endpoint_url=server.url,
-        region_name="us-east-1",
-        aws_access_key_id="testing",
-        aws_secret_access_key="testing",
-    ).create_bucket(Bucket=BUCKET)
+    env = aws_env(server.url)
+    server.create_bucket(BUCKET)
     yield env
     server.stop()
 
@@ -197,7 +144,7 @@ def test_bad_credentials_are_one_clear_error(tmp_path: Path) -> None:
     try:
         proc = _neckhead(
             ["datagen", "--grid", "tiny", "--out", f"s3://{BUCKET}/tiny", "--broker", "embedded", "--workers", "0"],
-            _aws_env(server.url, key="AKIAWRONGWRONGWRONG1"),
+            aws_env(server.url, key="AKIAWRONGWRONGWRONG1"),
             tmp_path,
             timeout=60,
         )
@@ -319,7 +266,7 @@ def test_serving_from_a_missing_bucket_is_one_clear_error(
 def test_serving_with_bad_credentials_is_one_clear_error(tmp_path: Path) -> None:
     server = MotoServer(tmp_path, authenticate=True)
     try:
-        last = _serve_fails(_aws_env(server.url, key="AKIAWRONGWRONGWRONG1"), tmp_path, REGISTRY)
+        last = _serve_fails(aws_env(server.url, key="AKIAWRONGWRONGWRONG1"), tmp_path, REGISTRY)
     finally:
         server.stop()
     assert "denied" in last and "AWS_ACCESS_KEY_ID" in last, last
