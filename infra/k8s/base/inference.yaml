@@ -52,6 +52,11 @@ spec:
         - name: models
           persistentVolumeClaim: {claimName: models}
 ---
+# The one name the simulation service, the console and the web front call (http://inference:8000): kube-proxy
+# balances its connections over the ready pods only. A pod leaves the endpoints when its container exits (at once)
+# or its readiness probe fails (2 x 5 s for a hung one; 503 while a restarted pod loads its models), so a dead
+# replica gets no new connection; what it had in flight fails once (the Service does not retry), and the simulation's
+# controller falls back to reflex for that tick. tests/integration/infra/test_inference_failover.py holds the shape.
 apiVersion: v1
 kind: Service
 metadata:
