@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import NoReturn, TypeAlias
 
 from neckhead import __version__
-from neckhead.cli import bench, datagen, demo, model, serve, sim, solve, train, up
+from neckhead.cli import bench, bench_s3, datagen, demo, model, serve, sim, solve, train, up
 from neckhead.cli import console as console_cmd
 from neckhead.cli import eval as eval_cmd
 from neckhead.cli.common import _add_model_args, _count, _count0, _finite, _non_negative, _port, _positive
@@ -55,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_console_parser(sub)
     add_up_parser(sub)
     add_bench_stack_parser(bench_sub)
+    add_bench_s3_parser(bench_sub)
     add_bench_tone_parser(bench_sub)
     add_bench_eyes_parser(bench_sub)
     add_bench_base_parser(bench_sub)
@@ -510,6 +511,25 @@ def add_bench_stack_parser(bench_sub: Sub) -> None:
         help="the farm job's grid (default: 53,361 poses in 49 shards; see `datagen --grid`)",
     )
     p.set_defaults(func=up.cmd_bench_stack)
+
+
+def add_bench_s3_parser(bench_sub: Sub) -> None:
+    p = bench_sub.add_parser(
+        "s3",
+        help="the small grid through the farm to a real S3 server (moto) byte-identical to the local one, a training "
+        "run reading it, its model registered and served from S3",
+    )
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--grid", default="small", help="the grid (default small: 203,401 poses in 50 shards)")
+    p.add_argument(
+        "--broker",
+        choices=("redis", "embedded"),
+        default="redis",
+        help="the farm's broker: a private redis-server the bench starts (default), or the embedded one",
+    )
+    p.add_argument("--workers", type=_count, default=1, help="the farm's pool processes (as the S3 tests)")
+    p.add_argument("--repeats", type=_count, default=1, help="runs of the two datagen jobs (median and spread)")
+    p.set_defaults(func=bench_s3.cmd_bench_s3)
 
 
 def add_demo_parser(sub: Sub) -> None:
