@@ -12,6 +12,13 @@ Each round also rolls out `heldout_scenarios` more random scenarios (their own s
 but never trained on, in that round or any later one: the fine-tuned model's MSE on them (`heldout_states_mse`) is
 the round's honest figure; `states_mse` is the MSE on the states it was just trained on, kept beside it.
 
+A network with a tone input is rolled out on scenarios with a tone: a random tone path by default, or, with
+`tones`, one tone held through each scenario, the list cycled over the round's scenarios so that every tone gets
+the same share of the states. `pushes_per_scenario` random pushes on the skull (`random_pushes`, via the loop's
+step hook) take the head off its desired pose the way `bench tone`'s standard push does, so the states a network
+must hold through a perturbation (activations carrying the reflex's response, a sudden egocentric error) are
+labelled too, at the scenario's tone: what the oracle holds, co-contraction included.
+
 Layout: RUN/ is the static run; round k writes RUN/aggregate/round-k/ (its model and its new states, states.npz:
 the round's checkpoint, which `resume` reloads); the final model is also RUN/aggregated/.
 """
@@ -19,26 +26,77 @@ the round's checkpoint, which `resume` reloads); the final model is also RUN/agg
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
+import mujoco
 import numpy as np
 
 from neckhead.biomech.model import NeckModel
+from neckhead.biomech.tone import check_tone
 from neckhead.control.controllers import ControllerError, onnx_controller
 from neckhead.control.evaluate import rollout_metrics
 from neckhead.control.training_scenarios import random_scenario
 from neckhead.errors import NeckheadError
 from neckhead.modelcard.card import AggregationRound, read_card, validate_card, write_card
 from neckhead.simulation.loop import ClosedLoop, LoopSettings
-from neckhead.simulation.scenario import scale_scenario
+from neckhead.simulation.scenario import Scenario, scale_scenario
 
 _SEED_STRIDE = 1_000
 """Seeds of round k: base + k * stride + j (training scenarios first, then the held-out ones)."""
+
+PUSH_S: Final = 0.02
+"""How long each random push's force acts: `bench tone`'s standard push (2 N·s over 20 ms)."""
+PUSH_FIRST_S: Final = 0.5
+"""No push before this (the rollout settles first), none in the last second (its response is rolled out too)."""
+PUSH_SPACING_S: Final = 1.0
+"""Each push gets a slot of at least this long (settings with more pushes than slots are refused)."""
+
+
+def random_pushes(
+    seed: int, duration_s: float, count: int, impulse_ns: tuple[float, float]
+) -> list[tuple[float, np.ndarray]]:
+    """`count` pushes (onset s, force N in the world frame) for one rollout, deterministic for a seed.
+
+    [PUSH_FIRST_S, duration_s − 1 s] is cut into `count` equal slots and each push starts at a uniform time in the
+    first half of its slot (so it has at least half a slot to be recovered from); its direction is uniform in the
+    horizontal plane and its impulse uniform in `impulse_ns`, acting for PUSH_S. Its own generator (seeded from
+    `seed`), so the scenario of the same seed is unchanged.
+    """
+    if count == 0:
+        return []
+    rng = np.random.default_rng([seed, 23])
+    slot = (duration_s - 1.0 - PUSH_FIRST_S) / count
+    pushes = []
+    for k in range(count):
+        t0 = PUSH_FIRST_S + slot * (k + 0.5 * float(rng.uniform()))
+        angle = float(rng.uniform(0.0, 2.0 * np.pi))
+        impulse = float(rng.uniform(*impulse_ns))
+        force = np.array([np.cos(angle), np.sin(angle), 0.0]) * (impulse / PUSH_S)
+        pushes.append((round(t0, 4), force))
+    return pushes
+
+
+class _PushHook:
+    """The loop's step hook: the force of a push on the head body during [t0, t0 + PUSH_S), zero otherwise."""
+
+    def __init__(self, head_body_id: int, pushes: list[tuple[float, np.ndarray]], dt_s: float) -> None:
+        self.head = head_body_id
+        self.pushes = pushes
+        self.eps = 0.25 * dt_s
+
+    def __call__(self, d: mujoco.MjData, t_s: float) -> None:
+        """After the step ending at t_s: set the force of the next step."""
+        force = np.zeros(3)
+        for t0, f in self.pushes:
+            if t0 - self.eps <= t_s < t0 + PUSH_S - self.eps:
+                force = f
+        d.xfrc_applied[self.head, :3] = force
 
 
 @dataclass(frozen=True)
@@ -61,6 +119,13 @@ class AggregateSettings:
     `ModelRange.scenario_factor`, so a model with a smaller range is rolled out inside it."""
     wagon: bool = False
     """Random scenarios move the wagon too (base translation paths)."""
+    tones: tuple[float, ...] = ()
+    """For a network with a tone input: scenario j of a round holds tones[j % len(tones)] throughout (a
+    tone-balanced state mix) instead of a random tone path; empty: the random path. Refused for a network without."""
+    pushes_per_scenario: int = 0
+    """Random pushes on the skull in each rollout (`random_pushes`; 0: none, the rollouts as before)."""
+    push_impulse_ns: tuple[float, float] = (1.0, 3.0)
+    """The pushes' impulse range (N·s over PUSH_S); `bench tone`'s standard push is 2 N·s."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.range_factor <= 1.0:
@@ -75,6 +140,20 @@ class AggregateSettings:
             raise ValueError(f"scenario_duration_s must be in [1, 600], got {self.scenario_duration_s}")
         if not 0.0 < self.lr < 1.0 or not 0.0 <= self.static_fraction < 1.0:
             raise ValueError("lr must be in (0, 1) and static_fraction in [0, 1)")
+        for tone in self.tones:
+            check_tone(tone, "each of tones")
+        slots = int((self.scenario_duration_s - 1.0 - PUSH_FIRST_S) // PUSH_SPACING_S)
+        if not isinstance(self.pushes_per_scenario, int) or not 0 <= self.pushes_per_scenario <= max(0, slots):
+            raise ValueError(
+                f"pushes_per_scenario must be an integer in [0, {max(0, slots)}] for {self.scenario_duration_s:g} s "
+                f"scenarios (one per {PUSH_SPACING_S:g} s after {PUSH_FIRST_S:g} s, none in the last 1 s), "
+                f"got {self.pushes_per_scenario!r}"
+            )
+        lo, hi = self.push_impulse_ns
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi <= 10.0):
+            raise ValueError(
+                f"push_impulse_ns must be (lo, hi) with 0 < lo <= hi <= 10 N·s, got {self.push_impulse_ns}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -106,16 +185,12 @@ def collect(
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     runs: list[dict[str, Any]] = []
-    for seed in seeds:
-        scenario = random_scenario(
-            seed,
-            settings.scenario_duration_s,
-            max_tilt_deg=settings.max_tilt_deg,
-            tone=controller.takes_tone,
-            wagon=settings.wagon,
-        )
-        if settings.range_factor != 1.0:
-            scenario = scale_scenario(scenario, settings.range_factor, model.eye_midpoint_neutral_m)
+    if settings.tones and not controller.takes_tone:
+        raise ControllerError(f"{model_dir}: tones {list(settings.tones)} need a network with a tone input")
+    for j, seed in enumerate(seeds):
+        scenario = rollout_scenario(model, seed, j, settings, tone_input=controller.takes_tone)
+        pushes = random_pushes(seed, scenario.duration_s, settings.pushes_per_scenario, settings.push_impulse_ns)
+        loop.step_hook = _PushHook(model.head_body_id, pushes, loop.settings.physics_dt_s) if pushes else None
         rollout = loop.run(scenario, label=True)
         if rollout.labels is not None and rollout.observations:
             n = min(len(rollout.observations), len(rollout.labels))
@@ -128,6 +203,8 @@ def collect(
                 "head_error_rms_deg": met["head_error_deg"]["rms"],
                 "collapsed": rollout.collapsed,
                 "states": len(rollout.observations),
+                **({"tone": settings.tones[j % len(settings.tones)]} if settings.tones else {}),
+                **({"pushes": len(pushes)} if pushes else {}),
             }
         )
         if log is not None:
@@ -141,6 +218,27 @@ def collect(
             return np.empty((0, 0), np.float32), np.empty((0, 0), np.float32), runs
         raise ControllerError("the rollouts visited no states")
     return np.concatenate(xs), np.concatenate(ys), runs
+
+
+def rollout_scenario(
+    model: NeckModel, seed: int, index: int, settings: AggregateSettings, *, tone_input: bool
+) -> Scenario:
+    """Scenario `index` of a round (seed `seed`): the random scenario, its tone (a random path, or with `tones` the
+    held tone tones[index % len]; none for a network without a tone input), scaled into the model's range."""
+    held = bool(settings.tones) and tone_input
+    scenario = random_scenario(
+        seed,
+        settings.scenario_duration_s,
+        max_tilt_deg=settings.max_tilt_deg,
+        tone=tone_input and not held,
+        wagon=settings.wagon,
+    )
+    if held:
+        tone = settings.tones[index % len(settings.tones)]
+        scenario = replace(scenario, tone_keys=np.array([[0.0, tone]]))
+    if settings.range_factor != 1.0:
+        scenario = scale_scenario(scenario, settings.range_factor, model.eye_midpoint_neutral_m)
+    return scenario
 
 
 class AggregationCancelledError(NeckheadError):
