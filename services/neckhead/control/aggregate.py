@@ -156,7 +156,9 @@ class AggregateSettings:
             )
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """JSON values (the model card records them): tuples as lists."""
+        out: dict[str, Any] = json.loads(json.dumps(asdict(self)))
+        return out
 
 
 @dataclass

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -111,3 +112,9 @@ def test_pushed_rollouts_visit_other_states_deterministically(model72: NeckModel
     before = round(onset * 100)  # 100 Hz ticks: identical up to the push, then the head is knocked off
     assert np.array_equal(x1[:before], x0[:before])
     assert not np.allclose(x1[before + 2 :], x0[before + 2 :])
+
+
+def test_settings_record_as_json_values_for_the_model_card() -> None:
+    recorded = AggregateSettings(scenario_duration_s=12.0, tones=(0.0, 1.0), pushes_per_scenario=2).to_dict()
+    assert recorded["tones"] == [0.0, 1.0] and recorded["push_impulse_ns"] == [1.0, 3.0]
+    assert json.loads(json.dumps(recorded)) == recorded
