@@ -119,6 +119,8 @@ class AggregateSettings:
     `ModelRange.scenario_factor`, so a model with a smaller range is rolled out inside it."""
     wagon: bool = False
     """Random scenarios move the wagon too (base translation paths)."""
+    edge_tilts: bool = False
+    """Half of the random fixed tilts on the range's edge (random_scenario's edge_tilts)."""
     tones: tuple[float, ...] = ()
     """For a network with a tone input: scenario j of a round holds tones[j % len(tones)] throughout (a
     tone-balanced state mix) instead of a random tone path; empty: the random path. Refused for a network without."""
@@ -234,6 +236,7 @@ def rollout_scenario(
         max_tilt_deg=settings.max_tilt_deg,
         tone=tone_input and not held,
         wagon=settings.wagon,
+        edge_tilts=settings.edge_tilts,
     )
     if held:
         tone = settings.tones[index % len(settings.tones)]
