@@ -8,10 +8,11 @@ them equal) so the console, which may not import the trainer, refuses a bad conf
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Literal, Self
+from typing import Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -111,12 +112,25 @@ class AggregateFields(BaseModel):
     range_factor: float = Field(1.0, gt=0.0, le=1.0)
     wagon: bool = False
     """The random scenarios move the wagon too (`random_scenario(..., wagon=True)`: base translation paths)."""
+    edge_tilts: bool = False
+    """Half of the random fixed tilts on the range's edge (`random_scenario(..., edge_tilts=True)`)."""
+    tones: tuple[Annotated[float, Field(ge=0.0, le=1.0)], ...] = ()
+    """A tone network's scenario j holds tones[j % len] throughout (empty: a random tone path)."""
+    pushes_per_scenario: int = Field(0, ge=0)
+    """Random pushes on the skull per rollout (AggregateSettings checks the room the duration leaves)."""
+    push_impulse_ns: tuple[float, float] = (1.0, 3.0)
+    """The pushes' impulse range in N·s (0 < lo <= hi <= 10)."""
     model: ModelFields | None = None
 
     @model_validator(mode="after")
     def _seed_room(self) -> Self:
         if self.scenarios_per_round + self.heldout_scenarios > 1000:
             raise ValueError("scenarios_per_round + heldout_scenarios must be at most 1000")
+        lo, hi = self.push_impulse_ns
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi <= 10.0):
+            raise ValueError(
+                f"push_impulse_ns must be (lo, hi) with 0 < lo <= hi <= 10 N·s, got {self.push_impulse_ns}"
+            )
         return self
 
 
