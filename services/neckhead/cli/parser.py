@@ -224,6 +224,21 @@ def add_train_parser(sub: Sub) -> None:
         help="the random scenarios move the wagon too (bumps, starts and braking, sway; the doll carried)",
     )
     p.add_argument(
+        "--aggregate-edge-tilts",
+        action="store_true",
+        help="half of the random fixed tilts on the dataset range's edge (one axis at its largest tilt)",
+    )
+    p.add_argument(
+        "--aggregate-tones",
+        type=_tones,
+        default=(),
+        metavar="T,T,...",
+        help="a tone network's scenarios hold these tones in turn (each in [0, 1]; default: a random tone path)",
+    )
+    p.add_argument(
+        "--aggregate-pushes", type=_count0, default=0, metavar="N", help="random pushes on the skull per rollout"
+    )
+    p.add_argument(
         "--submit",
         action="store_true",
         help="send the run to the train queue (`neckhead worker --queue "
@@ -396,6 +411,17 @@ def add_bench_stream_parser(bench_sub: Sub) -> None:
         "speed depends on the architecture, not the training)",
     )
     p.set_defaults(func=bench.cmd_bench_stream)
+
+
+def _tones(text: str) -> tuple[float, ...]:
+    """--aggregate-tones 0,0.5,1: a comma list of tones, each a number in [0, 1]."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"want a comma list of tones in [0, 1], got {text!r}") from None
+    if any(not 0.0 <= v <= 1.0 for v in values):  # also refuses nan
+        raise argparse.ArgumentTypeError(f"each tone must be in [0, 1], got {text!r}")
+    return values
 
 
 def _registry_location(text: str) -> Path | str:

@@ -145,6 +145,9 @@ def _aggregate_fields(args: argparse.Namespace, model: Any | None = None) -> dic
         "scenario_duration_s": args.aggregate_duration_s,
         "seed": args.seed,
         "wagon": args.aggregate_wagon,
+        "edge_tilts": args.aggregate_edge_tilts,
+        "tones": list(args.aggregate_tones),
+        "pushes_per_scenario": args.aggregate_pushes,
     }
     if model is not None:
         fitted = _fitted_rollouts(args, model)
@@ -153,12 +156,28 @@ def _aggregate_fields(args: argparse.Namespace, model: Any | None = None) -> dic
     if args.mjcf is not None:
         fields["model"] = {"mjcf": str(args.mjcf.resolve()), "head_body": args.head_body, "base_body": args.base_body}
     try:
-        return check_aggregate(fields)
+        checked = check_aggregate(fields)
     except RunSpecError as exc:
-        flag = {"aggregate.rounds": "--aggregate", "aggregate.scenarios_per_round": "--aggregate-scenarios"}.get(
-            exc.field, "--aggregate-duration-s" if exc.field == "aggregate.scenario_duration_s" else exc.field
-        )
-        raise CliError(f"{flag}: {str(exc).split(': ', 1)[-1]}") from exc
+        field = exc.field.split(".")[1] if exc.field.count(".") else exc.field
+        raise CliError(f"{AGGREGATE_FLAGS.get(field, exc.field)}: {str(exc).split(': ', 1)[-1]}") from exc
+    from neckhead.control.aggregate import AggregateSettings
+
+    try:  # the checks across fields (pushes that fit the duration), before any training
+        AggregateSettings(**{k: v for k, v in checked.items() if k != "model"})
+    except ValueError as exc:
+        flag = "--aggregate-pushes" if "pushes" in str(exc) else "--aggregate"
+        raise CliError(f"{flag}: {exc}") from exc
+    return checked
+
+
+AGGREGATE_FLAGS = {
+    "rounds": "--aggregate",
+    "scenarios_per_round": "--aggregate-scenarios",
+    "scenario_duration_s": "--aggregate-duration-s",
+    "tones": "--aggregate-tones",
+    "pushes_per_scenario": "--aggregate-pushes",
+}
+"""The train flag of each aggregate request field (its error names the flag)."""
 
 
 def cmd_train(args: argparse.Namespace) -> int:

@@ -44,3 +44,29 @@ def test_aggregate_wagon_asks_for_rollouts_on_a_moving_wagon(tmp_path: Path, tin
 
 def test_without_aggregate_wagon_the_rollouts_keep_the_base_still(tmp_path: Path, tiny_data: Path) -> None:
     assert _submitted_aggregate(tmp_path, tiny_data)["wagon"] is False
+
+
+def test_the_edge_tilt_tone_and_push_flags_reach_the_request(tmp_path: Path, tiny_data: Path) -> None:
+    flags = ["--aggregate-edge-tilts", "--aggregate-tones", "0,0.5,1", "--aggregate-pushes", "2"]
+    aggregate = _submitted_aggregate(tmp_path, tiny_data, *flags)
+    assert aggregate["edge_tilts"] is True and aggregate["pushes_per_scenario"] == 2
+    assert list(aggregate["tones"]) == [0.0, 0.5, 1.0]  # type: ignore[call-overload]
+
+
+@pytest.mark.parametrize(
+    ("flags", "needle"),
+    [
+        (["--aggregate-tones", "0,1.5"], "--aggregate-tones: each tone must be in [0, 1]"),
+        (["--aggregate-tones", "low"], "--aggregate-tones: want a comma list"),
+        (["--aggregate-pushes", "9", "--aggregate-duration-s", "4"], "--aggregate-pushes: pushes_per_scenario"),
+    ],
+)
+def test_bad_aggregation_flags_are_one_error_line_before_anything_is_sent(
+    tmp_path: Path, tiny_data: Path, capsys: pytest.CaptureFixture[str], flags: list[str], needle: str
+) -> None:
+    argv = ["train", "--data", str(tiny_data), "--out", str(tmp_path / "r1"), "--submit", "--aggregate", "1"]
+    assert main([*argv, *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("neckhead: error: ") and err.count("\n") == 1 and needle in err, err
+    db = tmp_path / "emb" / "train.sqlite"
+    assert not db.exists() or SqliteRuns(db).records() == []
