@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import base64
 import io
+import itertools
 import json
 import math
 import time
@@ -68,23 +69,33 @@ def test_viewer_gets_a_webgl_context_and_draws_the_character(open_viewer: OpenVi
 
 
 def test_frames_arrive_in_the_browser_as_a_live_stream(open_viewer: OpenViewer) -> None:
-    """Frames received by the page over 5 s, at the stream's 60 Hz. The speed target itself (>= 55 frames/s
-    delivered) is `neckhead bench stream`'s, where the machine's load is recorded: a timed assertion of it here
-    would flake on a busy 2-core machine. This checks the stream is live at its rate's order (>= 40/s), not a
-    trickle, and says what the session published when it is not."""
+    """Frames received by the page over 5 s of the stream's 60 Hz. The speed target itself (>= 55 frames/s
+    delivered) is `neckhead bench stream`'s, where the machine's load is recorded. A fixed rate here (it was
+    >= 40/s) is load-sensitive: a busy 2-core machine can fall under it with nothing wrong with the stream (the
+    session, the browser's software WebGL and other jobs share the cores; latest-frame-wins drops frames a slow
+    page does not read in time). What this checks instead cannot pass for a stalled or trickling stream: frames
+    arrive in every half second of the window (no half-second gap), and their count is at least half the rate's
+    (>= 150 of 300)."""
     # frames received, not drawn: software WebGL says nothing of a user's frame rate, and drawing at full rate
     # would take the CPU the session needs on this 2-core machine, so the page draws 4 times a second meanwhile
     v = open_viewer(fps="4")
+    hz, window_s, slot_s = 60.0, 5.0, 0.5
     n0, seq0, t0 = v.hook("framesReceived"), v.frame["seq"], time.monotonic()
-    time.sleep(5.0)
-    n1, seq1, t1 = v.hook("framesReceived"), v.frame["seq"], time.monotonic()
-    rate = (n1 - n0) / (t1 - t0)
+    counts = [n0]
+    while time.monotonic() - t0 < window_s:
+        time.sleep(slot_s)
+        counts.append(v.hook("framesReceived"))
+    n1, seq1, t1 = counts[-1], v.frame["seq"], time.monotonic()
+    per_slot = [b - a for a, b in itertools.pairwise(counts)]
     v.screenshot("test_frames_arrive_in_the_browser_as_a_live_stream")
     # the diagnosis when it fails: frames the session published (seq) vs received, and the real-time factor
-    assert rate >= 40.0, (
-        f"{rate:.1f} frames/s received; the session published {(seq1 - seq0) / (t1 - t0):.1f}/s "
-        f"(seq), real-time factor {v.frame['realtimeFactor']:.2f}"
+    why = (
+        f"{n1 - n0} frames received in {t1 - t0:.1f} s ({(n1 - n0) / (t1 - t0):.1f}/s; per {slot_s} s: {per_slot}); "
+        f"the session published {(seq1 - seq0) / (t1 - t0):.1f}/s (seq), real-time factor "
+        f"{v.frame['realtimeFactor']:.2f}"
     )
+    assert min(per_slot) > 0, f"the stream stalled: {why}"
+    assert n1 - n0 >= 0.5 * hz * window_s, why
 
 
 def _point_at_azimuth(v: Viewer, degrees_left: float) -> list[float]:
