@@ -507,7 +507,7 @@ class Session:
         pitch, roll = (
             self._check_angle(f"set_shoulders.{f}", getattr(msg.set_shoulders, f)) for f in ("pitch_deg", "roll_deg")
         )
-        self.world.command_shoulders(math.radians(pitch), math.radians(roll))
+        self.world.move_shoulders(math.radians(pitch), math.radians(roll), self.t_s)  # smoothly, never a jump
 
     def _set_base(self, msg: pb.ClientMessage) -> None:
         self.world.move_base(self._check_base(list(msg.set_base.position_m)), self.t_s)

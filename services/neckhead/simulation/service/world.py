@@ -5,7 +5,9 @@ feedforward acceleration (`biomech.base_drive`), so a jump in the commanded tran
 1/dt² (a 1 cm jump in 1 ms: 10,000 m/s²). A live `SetBase` therefore never jumps: the base goes from where it is
 (its position, velocity and acceleration) to the new goal along a quintic blend whose peak acceleration stays
 within `BASE_MAX_ACCEL_M_S2` (the library's braking, 3 m/s²) and which lasts at least `BASE_MIN_BLEND_S`. Releasing
-it blends back onto the scenario's path the same way.
+it blends back onto the scenario's path the same way. A live `SetShoulders` is the same problem in the base's pitch
+and roll hinges (a 10° jump in 1 ms would be a 3,000 rad/s² kick on the neck), so the shoulders blend too, within
+`SHOULDERS_MAX_ACCEL_RAD_S2`.
 
 Looping: times past the scenario's end start again. A base path that does not close on itself (wagon_braking
 ends 9 m ahead) carries on from where the last lap ended: each lap is shifted by the path's end-to-start
@@ -30,6 +32,9 @@ BASE_MAX_ACCEL_M_S2 = 3.0
 """Peak acceleration of a live base move (beyond what the base already had): the library's braking."""
 BASE_MIN_BLEND_S = 0.4
 """The shortest live base move (a small step still takes this long)."""
+SHOULDERS_MAX_ACCEL_RAD_S2 = 10.0
+"""Peak angular acceleration of a live shoulder move (beyond what the shoulders already had): a 20° tilt takes
+0.45 s, 35° 0.59 s, a smaller one `BASE_MIN_BLEND_S` (a person tilting the torso, not a jolt)."""
 _FD_S = 0.01
 """The finite-difference step that reads the base's velocity and acceleration off its path (a control tick)."""
 
@@ -107,6 +112,7 @@ class LiveWorld(World):
         super().__init__(scenario)
         self.loop = loop
         self.base_blend: Blend | None = None
+        self.shoulders_blend: Blend | None = None
         keys = scenario.base_keys
         self._lap_m = (
             np.asarray(scenario.base_path_m(np.array([scenario.duration_s]))[0] - scenario.base_path_m(np.zeros(1))[0])
@@ -151,10 +157,33 @@ class LiveWorld(World):
         return np.asarray(path if shift is None else path + shift)
 
     def shoulders_rad(self, t_s: float) -> tuple[float, float]:
-        return super().shoulders_rad(float(self._wrap(t_s)))
+        if self.shoulders_blend is None:
+            return super().shoulders_rad(float(self._wrap(t_s)))
+        pitch, roll = self.shoulders_path_rad(np.array([float(t_s)]))[0]
+        return float(pitch), float(roll)
 
     def shoulders_path_rad(self, t_s: np.ndarray) -> np.ndarray:
-        return super().shoulders_path_rad(self._wrap(np.asarray(t_s)))
+        """(n, 2) pitch, roll: the live tilt or the looped scenario's, plus the blend that carries them there."""
+        t = np.asarray(t_s, dtype=np.float64)
+        out = super().shoulders_path_rad(self._wrap(t))
+        if self.shoulders_blend is not None:
+            out = out + self.shoulders_blend.offset(t)
+        return np.asarray(out)
+
+    def move_shoulders(self, pitch_rad: float | None, roll_rad: float, t_s: float) -> Blend:
+        """Tilt the shoulders to a live pitch and roll (None: back to the scenario's path) from sim time t_s on,
+        along a blend from where they are now (angle, rate and angular acceleration)."""
+        p, v, a = self._shoulder_kinematics(t_s)
+        self.command_shoulders(pitch_rad, roll_rad)
+        self.shoulders_blend = None
+        q, w, b = self._shoulder_kinematics(t_s)
+        self.shoulders_blend = Blend.plan(t_s, p - q, v - w, a - b, max_accel=SHOULDERS_MAX_ACCEL_RAD_S2)
+        return self.shoulders_blend
+
+    def _shoulder_kinematics(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        h = _FD_S
+        p = self.shoulders_path_rad(np.array([t_s - h, t_s, t_s + h]))
+        return p[1], (p[2] - p[0]) / (2 * h), (p[2] - 2 * p[1] + p[0]) / (h * h)
 
     # --- the wagon ---
     def base_path_m(self, t_s: np.ndarray) -> np.ndarray:
@@ -194,6 +223,8 @@ class LiveWorld(World):
         return self.base_blend
 
     def settle(self, t_s: float) -> None:
-        """Forget a blend that is over (its offset is zero from then on)."""
+        """Forget the blends that are over (their offsets are zero from then on)."""
         if self.base_blend is not None and self.base_blend.over(t_s):
             self.base_blend = None
+        if self.shoulders_blend is not None and self.shoulders_blend.over(t_s):
+            self.shoulders_blend = None

@@ -112,7 +112,8 @@ def test_good_commands_apply_and_set_last_command_seq(neck72: NeckModel) -> None
     s.tick()
     np.testing.assert_allclose(s.state.target_m, [1.0, 0.3, 0.4], atol=1e-6)
     assert s.apply(cmd(2, set_shoulders=pb.SetShoulders(pitch_deg=10.0, roll_deg=-5.0))) is None
-    s.tick()
+    for _ in range(50):  # the shoulders blend there (0.4 s for 10°), never jump
+        s.tick()
     assert s.state.shoulder_pitch_deg == pytest.approx(10.0) and s.state.shoulder_roll_deg == pytest.approx(-5.0)
     assert s.apply(cmd(3, pause=pb.Pause())) is None and s.paused
     t = s.t_s
