@@ -261,16 +261,18 @@ def _rounds_off_the_channel() -> Iterator[None]:
 
 
 def _aggregate_inputs(fields: dict[str, Any]) -> tuple[Any, Any]:
-    """(AggregateSettings, the neck model the rollouts run) from checked request fields."""
+    """(AggregateSettings, the neck model the rollouts run) from checked request fields; the loop's head-range
+    clamp is the model's declared range, as `neckhead train --aggregate` in-process has it (neck6d: ±25°, not the
+    default ±50°)."""
     from neckhead.biomech.model import load_model
+    from neckhead.biomech.registry import model_range
     from neckhead.control.aggregate import AggregateSettings
+    from neckhead.simulation.loop import LoopSettings
 
     fields = dict(fields)
     ref = fields.pop("model", None)
-    settings = AggregateSettings(**fields)
-    if ref is None:
-        return settings, load_model()
-    return settings, load_model(Path(ref["mjcf"]), ref["head_body"], ref["base_body"])
+    model = load_model() if ref is None else load_model(Path(ref["mjcf"]), ref["head_body"], ref["base_body"])
+    return AggregateSettings(**fields, loop=LoopSettings(head_range_deg=model_range(model).head_deg)), model
 
 
 def _progress_log(run_dir: Path, run_id: str) -> Any:
