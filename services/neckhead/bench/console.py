@@ -33,6 +33,7 @@ from typing import Any
 import httpx
 import numpy as np
 
+from neckhead.bench.moto_server import stop_process
 from neckhead.bench.redis_server import RedisServer
 from neckhead.bench.report import check, verdict
 from neckhead.bench.server_process import free_port
@@ -84,12 +85,7 @@ class _Console:
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
     def stop(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(5)
+        stop_process(self.proc)
 
 
 class _Sse:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -26,12 +25,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from neckhead.bench.moto_server import MotoError, MotoServer
 from neckhead.bench.report import check, spread, verdict
 from neckhead.errors import NeckheadError
 from neckhead.ports import free_port
 
 BUCKET = "neckhead-bench"
-MOTO = Path(sys.executable).with_name("moto_server")
 
 
 class S3BenchError(NeckheadError):
@@ -48,45 +47,6 @@ class S3BenchConfig:
     repeats: int = 1
     train_pairs_per_epoch: int = 8192
     train_epochs: int = 2
-
-
-class Moto:
-    """moto_server on a free loopback port, its log in `work`; `env` is what a client needs (AWS_*)."""
-
-    def __init__(self, work: Path) -> None:
-        if not MOTO.is_file():
-            raise S3BenchError(f"no moto_server at {MOTO}: install the dev extra (pip install -e '.[dev]')")
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.log = (work / "moto.log").open("wb")
-        self.proc = subprocess.Popen(
-            [str(MOTO), "-H", "127.0.0.1", "-p", str(self.port)], stdout=self.log, stderr=subprocess.STDOUT
-        )
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and self.proc.poll() is None:
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", self.port)) == 0:
-                    break
-            time.sleep(0.1)
-        else:
-            self.stop()
-            raise S3BenchError(f"moto_server did not start (log {work / 'moto.log'})")
-        self.env = {
-            "AWS_ACCESS_KEY_ID": "testing",
-            "AWS_SECRET_ACCESS_KEY": "testing",
-            "AWS_DEFAULT_REGION": "us-east-1",
-            "AWS_ENDPOINT_URL_S3": self.url,
-            "AWS_EC2_METADATA_DISABLED": "true",
-        }
-
-    def stop(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(10)
-        self.log.close()
 
 
 def _neckhead(args: list[str], env: dict[str, str], work: Path, log: str) -> float:
@@ -150,7 +110,12 @@ def run_s3_bench(cfg: S3BenchConfig, work: Path) -> dict[str, Any]:
     redis_server = RedisServer(free_port(), work / "redis") if cfg.broker == "redis" else None
     if redis_server is not None:
         redis_server.start()
-    moto = Moto(work)
+    try:
+        moto = MotoServer(work)
+    except MotoError as exc:
+        if redis_server is not None:
+            redis_server.stop()
+        raise S3BenchError(str(exc)) from exc
     try:
         with _with_env(moto.env):
             fsspec.filesystem("s3").mkdir(BUCKET)  # a new bucket (neckhead itself never creates one)

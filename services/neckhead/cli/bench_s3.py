@@ -7,7 +7,8 @@ import argparse
 
 
 def cmd_bench_s3(args: argparse.Namespace) -> int:
-    from neckhead.bench.s3 import MOTO, S3BenchConfig, run_s3_bench
+    from neckhead.bench.moto_server import MOTO
+    from neckhead.bench.s3 import S3BenchConfig, run_s3_bench
     from neckhead.cli.bench import _print_checks
     from neckhead.cli.common import CliError, check_out_file, write_json
     from neckhead.data.grid import parse_grid
