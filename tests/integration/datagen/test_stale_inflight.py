@@ -41,9 +41,17 @@ def _committed(out: Path) -> int:
 def test_a_record_left_by_a_redis_restart_does_not_hold_back_a_lost_shard(tmp_path: Path, model: NeckModel) -> None:
     server = RedisServer(free_port(), tmp_path / "redis", aof=True)
     server.start()
-    # A record's TTL is task_time_limit_s + 10 s = 310 s: far beyond what this test waits.
+    # A record's TTL is task_time_limit_s + 10 s = 310 s: far beyond what this test waits. Redis stays down while
+    # the shard in flight finishes plus 1 s (2-3 s on a slow day): the coordinator must ride that out (it gives up
+    # after twice the connect timeout; the helpers' 1 s made its 2 s grace shorter than the outage on a loaded
+    # machine, and the job failed on "lost the broker" instead of testing the stale record).
     settings = farm_settings(
-        tmp_path, server.url, task_soft_time_limit_s=240.0, task_time_limit_s=300.0, visibility_timeout_s=600.0
+        tmp_path,
+        server.url,
+        task_soft_time_limit_s=240.0,
+        task_time_limit_s=300.0,
+        visibility_timeout_s=600.0,
+        broker_connect_timeout_s=10.0,
     )
     spec = job_spec(model, GRID)
     out = tmp_path / "ds"
