@@ -153,10 +153,14 @@ def test_a_slow_client_gets_fewer_frames_while_memory_stays_flat_and_time_runs(s
             time.sleep(1.0)
             seen.append(next_of(ws, "frame"))
         wall, rss1, st1 = time.monotonic() - wall0, _rss_kb(sim.proc.pid), httpx.get(url).json()
-    # the session never waited for this client: simulated time kept pace with the wall clock ...
-    assert st1["sim_time_s"] - st0["sim_time_s"] == pytest.approx(wall, rel=0.1), (st0, st1, wall)
-    # ... and kept publishing ~60 frames/s, while this client took 6 (the socket's buffers hold the rest, bounded)
-    assert st1["frames"] - st0["frames"] > 50 * wall
+    # the session never waited for this client: simulated time ran on with the wall clock (a session that waited
+    # would have simulated about the 6 frames taken, 0.1 s; a loaded 2-core machine may run it below real time,
+    # 0.84x while CI ran beside it, so the bound is half the wall time, not the wall time itself) ...
+    sim_s = st1["sim_time_s"] - st0["sim_time_s"]
+    assert sim_s > 0.5 * wall, (st0, st1, wall)
+    # ... and kept publishing ~60 frames per simulated second, while this client took 6 (the socket's buffers hold
+    # the rest, bounded)
+    assert st1["frames"] - st0["frames"] > 50 * sim_s
     assert [f.seq for f in seen] == sorted(f.seq for f in seen)
     assert rss1 - rss0 < 5_000, (rss0, rss1)  # no queue grows in the server (kB)
     httpx.delete(url)
