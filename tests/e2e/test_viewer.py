@@ -74,8 +74,10 @@ def test_frames_arrive_in_the_browser_as_a_live_stream(open_viewer: OpenViewer) 
     >= 40/s) is load-sensitive: a busy 2-core machine can fall under it with nothing wrong with the stream (the
     session, the browser's software WebGL and other jobs share the cores; latest-frame-wins drops frames a slow
     page does not read in time). What this checks instead cannot pass for a stalled or trickling stream: frames
-    arrive in every half second of the window (no half-second gap), and their count is at least half the rate's
-    (>= 150 of 300)."""
+    arrive in every half second of the window (no half-second gap), the page receives at least half of what the
+    session published (its `seq`), and the session publishes at least a quarter of the 60 Hz. Against the nominal
+    rate alone it failed in a CI check where the session, short of CPU, ran at 0.56x real time and published
+    28.4 frames/s, of which the page received 25.5/s: the stream was fine."""
     # frames received, not drawn: software WebGL says nothing of a user's frame rate, and drawing at full rate
     # would take the CPU the session needs on this 2-core machine, so the page draws 4 times a second meanwhile
     v = open_viewer(fps="4")
@@ -95,7 +97,8 @@ def test_frames_arrive_in_the_browser_as_a_live_stream(open_viewer: OpenViewer) 
         f"{v.frame['realtimeFactor']:.2f}"
     )
     assert min(per_slot) > 0, f"the stream stalled: {why}"
-    assert n1 - n0 >= 0.5 * hz * window_s, why
+    assert n1 - n0 >= 0.5 * (seq1 - seq0), f"the page lost most of what was published: {why}"
+    assert seq1 - seq0 >= 0.25 * hz * (t1 - t0), f"the session trickled: {why}"
 
 
 def _point_at_azimuth(v: Viewer, degrees_left: float) -> list[float]:
