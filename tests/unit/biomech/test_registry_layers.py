@@ -20,38 +20,26 @@ from neckhead.biomech.registry import (
     neck6d_path,
 )
 
-_NECK6D_DIR = Path(__file__).resolve().parents[3].parent / "shared" / "reference-models" / "neck6d"
 
-
-@pytest.fixture(scope="module")
-def shared_neck6d() -> NeckModel:
-    """neck6d read from ../shared/reference-models/neck6d (skipped only when that directory is not there)."""
-    if not _NECK6D_DIR.is_dir():
-        pytest.skip(f"the shared reference models are not here: {_NECK6D_DIR}")
-    return load_mjcf(_NECK6D_DIR / "neck6d.xml", NECK6D_HEAD_BODY, NECK6D_BASE_BODY)
-
-
-def test_every_neck6d_muscle_in_the_shared_file_maps_to_exactly_one_layer(shared_neck6d: NeckModel) -> None:
-    layers = check_layers(shared_neck6d, NECK6D_LAYERS)
-    assert list(layers) == list(shared_neck6d.muscle_names)
+def test_every_neck6d_muscle_in_the_shared_file_maps_to_exactly_one_layer(neck6d: NeckModel) -> None:
+    layers = check_layers(neck6d, NECK6D_LAYERS)
+    assert list(layers) == list(neck6d.muscle_names)
     assert set(layers.values()) == set(names.LAYERS)
 
 
-def test_neck6d_layer_counts_are_its_anatomical_grouping(shared_neck6d: NeckModel) -> None:
-    if neck6d_path().resolve() != (_NECK6D_DIR / "neck6d.xml").resolve():
-        pytest.skip("NECKHEAD_NECK6D_MJCF points elsewhere: the registry entry is not this file's")
-    assert layer_counts(shared_neck6d) == {"superficial": 28, "intermediate": 30, "deep": 14}
+def test_neck6d_layer_counts_are_its_anatomical_grouping(neck6d: NeckModel) -> None:
+    assert layer_counts(neck6d) == {"superficial": 28, "intermediate": 30, "deep": 14}
 
 
-def test_neck6d_layers_are_left_right_symmetric(shared_neck6d: NeckModel) -> None:
-    layers = check_layers(shared_neck6d, NECK6D_LAYERS)
+def test_neck6d_layers_are_left_right_symmetric(neck6d: NeckModel) -> None:
+    layers = check_layers(neck6d, NECK6D_LAYERS)
     for name, layer in layers.items():
         if name.endswith("_L"):
             assert layers[name.removesuffix("_L")] == layer
 
 
-def test_anatomically_named_neck6d_muscles_sit_in_their_layer(shared_neck6d: NeckModel) -> None:
-    layers = check_layers(shared_neck6d, NECK6D_LAYERS)
+def test_anatomically_named_neck6d_muscles_sit_in_their_layer(neck6d: NeckModel) -> None:
+    layers = check_layers(neck6d, NECK6D_LAYERS)
     assert layers["stern_mast"] == layers["trap_cl"] == "superficial"
     assert layers["semi_cap_sklc5"] == layers["scalenus_med"] == layers["splen_cerv_c3thx"] == "intermediate"
     assert layers["long_col_c1c5"] == layers["rectcap_post_min"] == "deep"
@@ -62,35 +50,35 @@ def test_builtin_model_layers_come_from_its_anatomy_table(neck72: NeckModel) -> 
     assert muscle_layers(neck72)["sternocleidomastoid_sternal_r"] == "superficial"
 
 
-def test_unregistered_model_has_no_layers(tmp_path: Path, shared_neck6d: NeckModel) -> None:
+def test_unregistered_model_has_no_layers(tmp_path: Path, neck6d: NeckModel) -> None:
     copy = tmp_path / "mine.xml"  # the same file elsewhere: no entry's path, so no entry's layers
-    copy.write_text((_NECK6D_DIR / "neck6d.xml").read_text())
-    (tmp_path / "Geometry").symlink_to(_NECK6D_DIR / "Geometry")
+    copy.write_text(neck6d_path().read_text())
+    (tmp_path / "Geometry").symlink_to(neck6d_path().parent / "Geometry")
     model = load_mjcf(copy, NECK6D_HEAD_BODY, NECK6D_BASE_BODY)
     assert muscle_layers(model) == {} and layer_counts(model) == {}
 
 
-def test_a_muscle_in_no_layer_is_refused_naming_it(shared_neck6d: NeckModel) -> None:
+def test_a_muscle_in_no_layer_is_refused_naming_it(neck6d: NeckModel) -> None:
     short = {k: tuple(n for n in v if n != "Omo_hyoid_L") for k, v in NECK6D_LAYERS.items()}
     with pytest.raises(ModelError, match=r"muscles in no layer: \['Omo_hyoid_L'\]"):
-        check_layers(shared_neck6d, short)
+        check_layers(neck6d, short)
 
 
-def test_a_muscle_in_two_layers_is_refused_naming_both(shared_neck6d: NeckModel) -> None:
+def test_a_muscle_in_two_layers_is_refused_naming_both(neck6d: NeckModel) -> None:
     twice = {**NECK6D_LAYERS, "deep": (*NECK6D_LAYERS["deep"], "stern_mast")}
     with pytest.raises(ModelError, match=r"more than one layer: \['stern_mast \(superficial, deep\)'\]"):
-        check_layers(shared_neck6d, twice)
+        check_layers(neck6d, twice)
 
 
-def test_a_layer_naming_a_muscle_the_model_lacks_is_refused(shared_neck6d: NeckModel) -> None:
+def test_a_layer_naming_a_muscle_the_model_lacks_is_refused(neck6d: NeckModel) -> None:
     typo = {**NECK6D_LAYERS, "deep": (*NECK6D_LAYERS["deep"], "longus_coli")}
     with pytest.raises(ModelError, match="does not have: \\['longus_coli'\\]"):
-        check_layers(shared_neck6d, typo)
+        check_layers(neck6d, typo)
 
 
-def test_an_unknown_layer_name_is_refused(shared_neck6d: NeckModel) -> None:
+def test_an_unknown_layer_name_is_refused(neck6d: NeckModel) -> None:
     with pytest.raises(ModelError, match="unknown muscle layers \\['middle'\\]"):
-        check_layers(shared_neck6d, {**NECK6D_LAYERS, "middle": ()})
+        check_layers(neck6d, {**NECK6D_LAYERS, "middle": ()})
 
 
 def test_both_sides_gives_the_bare_then_the_left_name() -> None:
