@@ -33,7 +33,8 @@ from neckhead.data.storage import Storage, StorageError
 from neckhead.datagen import core
 from neckhead.datagen.app import WORKER_ENV, create_app
 from neckhead.datagen.progress import Progress, Snapshot, progress_store
-from neckhead.datagen.settings import DatagenSettings, redact
+from neckhead.datagen.settings import DatagenSettings
+from neckhead.queue_common import redact
 
 FREE_SPACE_MARGIN = 1.05
 SHARD_TASK = "neckhead.datagen.shard"

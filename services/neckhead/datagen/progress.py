@@ -10,15 +10,13 @@ restart) without losing data: `resume` rebuilds it from storage.
 
 from __future__ import annotations
 
-import sqlite3
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import redis
-
-from neckhead.datagen.settings import DatagenSettings, redact
+from neckhead.datagen.settings import DatagenSettings
+from neckhead.queue_common import redact, redis_client, sqlite_db
 
 
 @dataclass
@@ -36,9 +34,7 @@ class Snapshot:
 class RedisProgress:
     def __init__(self, url: str, connect_timeout_s: float = 3.0) -> None:
         self.url = url
-        self.r = redis.Redis.from_url(
-            url, socket_connect_timeout=connect_timeout_s, socket_timeout=10.0, decode_responses=True
-        )
+        self.r = redis_client(url, connect_timeout_s)
 
     def _k(self, job_id: str, name: str) -> str:
         return f"neckhead:datagen:{job_id}:{name}"
@@ -146,11 +142,8 @@ class SqliteProgress:
     """
 
     def __init__(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
-        self.db = sqlite3.connect(path, timeout=30.0, isolation_level=None, check_same_thread=False)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.executescript(self._SCHEMA)
+        self.db = sqlite_db(path, self._SCHEMA)
 
     def ping(self) -> None:
         self.db.execute("SELECT 1")

@@ -4,21 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 from typing import Self
-from urllib.parse import urlsplit, urlunsplit
 
 from pydantic import AliasChoices, Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-
-def redact(url: str) -> str:
-    """The URL without its password, for messages and logs."""
-    parts = urlsplit(url)
-    if parts.password is None:
-        return url
-    host = parts.hostname or ""
-    netloc = f"{parts.username or ''}:***@{host}" + (f":{parts.port}" if parts.port else "")
-    return urlunsplit(parts._replace(netloc=netloc))
-
+from neckhead.queue_common import check_redis_broker, settings_env
+from neckhead.queue_common import redact as redact  # re-exported: the datagen CLI imports it from here
 
 CHAOS_ENVS = frozenset({"dev", "test"})
 """The only NECKHEAD_ENV values under which the fault-injection knob (NECKHEAD_CHAOS_CRASH_SHARDS) is honoured."""
@@ -69,11 +60,7 @@ class DatagenSettings(BaseSettings):
                 f"NECKHEAD_ENV is dev or test (got NECKHEAD_ENV={self.deployment_env}): unset it (it "
                 "makes workers die on purpose)"
             )
-        if self.broker_url is not None and urlsplit(self.broker_url).scheme not in ("redis", "rediss"):
-            raise ValueError(
-                f"broker_url must be redis:// or rediss:// (got {redact(self.broker_url)}); unset it "
-                "for the embedded farm"
-            )
+        check_redis_broker(self.broker_url, "the embedded farm")
         return self
 
     @property
@@ -90,10 +77,4 @@ class DatagenSettings(BaseSettings):
 
     def env(self) -> dict[str, str]:
         """These settings as environment variables, for worker processes started locally."""
-        out: dict[str, str] = {}
-        for name, value in self.model_dump().items():
-            if value is None:
-                continue
-            key = "NECKHEAD_ENV" if name == "deployment_env" else f"NECKHEAD_{name.upper()}"
-            out[key] = str(value).lower() if isinstance(value, bool) else str(value)
-        return out
+        return settings_env(self.model_dump(), {"deployment_env": "NECKHEAD_ENV"})

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import os
-import socket
-import threading
 from typing import Any
 
 import redis
@@ -19,8 +16,8 @@ from neckhead.datagen.app import app
 from neckhead.datagen.core import ShardRunner
 from neckhead.datagen.progress import Progress, progress_store
 from neckhead.datagen.settings import DatagenSettings
+from neckhead.queue_common import PerProcess, start_heartbeat, worker_name
 
-_state: dict[str, Any] = {}
 logger = get_task_logger(__name__)
 
 
@@ -29,55 +26,35 @@ def _settings() -> DatagenSettings:
     return settings
 
 
-def _worker_name() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
-
-
-def _progress() -> Progress:
-    if "progress" not in _state or _state.get("pid") != os.getpid():
-        _state["progress"] = progress_store(_settings())
-        _state["pid"] = os.getpid()
-    progress: Progress = _state["progress"]
-    return progress
-
-
 def _crash_if_poisoned(shard_id: int) -> None:
     """Testing only (NECKHEAD_CHAOS_CRASH_SHARDS): die like a segfault would, without cleanup."""
     if shard_id in _settings().crash_shards():
         os._exit(70)
 
 
-def _runner() -> ShardRunner:
-    if "runner" not in _state or _state.get("runner_pid") != os.getpid():
-        s = _settings()
-        _state["runner"] = ShardRunner(
-            max_attempts=s.max_attempts,
-            attempt_ttl_s=s.task_time_limit_s + 10.0,
-            worker=_worker_name(),
-            fsync=s.storage_fsync,
-            before_compute=_crash_if_poisoned,
-        )
-        _state["runner_pid"] = os.getpid()
-    runner: ShardRunner = _state["runner"]
-    return runner
+def _new_runner() -> ShardRunner:
+    s = _settings()
+    return ShardRunner(
+        max_attempts=s.max_attempts,
+        attempt_ttl_s=s.task_time_limit_s + 10.0,
+        worker=worker_name(),
+        fsync=s.storage_fsync,
+        before_compute=_crash_if_poisoned,
+    )
+
+
+_progress: PerProcess[Progress] = PerProcess(lambda: progress_store(_settings()))
+_runner = PerProcess(_new_runner)
 
 
 @worker_process_init.connect
 def _start_heartbeat(**_: Any) -> None:
     """Build the model, then say this pool process is alive (heartbeats), so ready means warm."""
-    s = _settings()
     try:
         _runner().warm_up()
     except Exception:
         logger.exception("could not build the built-in model at start")
-
-    def beat() -> None:
-        while True:
-            with contextlib.suppress(Exception):  # a missed heartbeat must never kill the worker
-                _progress().heartbeat(_worker_name(), 3 * s.heartbeat_s)
-            threading.Event().wait(s.heartbeat_s)
-
-    threading.Thread(target=beat, name="neckhead-heartbeat", daemon=True).start()
+    start_heartbeat(_progress, _settings().heartbeat_s, "neckhead-heartbeat")
 
 
 @app.task(

@@ -75,7 +75,7 @@ class Broker:
     explicit: bool
 
     def describe(self) -> str:
-        from neckhead.datagen.settings import redact
+        from neckhead.queue_common import redact
 
         return "embedded" if self.url is None else redact(self.url)
 
@@ -116,7 +116,7 @@ def resolve_broker(cfg: UpConfig) -> Broker:
         return Broker(None, explicit=given is not None)
     from urllib.parse import urlsplit
 
-    from neckhead.datagen.settings import redact
+    from neckhead.queue_common import redact
 
     if urlsplit(given).scheme not in ("redis", "rediss"):
         raise StackError(f"{flag}: need redis://HOST:PORT/DB or 'embedded', got {redact(given)!r}")

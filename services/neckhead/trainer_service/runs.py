@@ -12,14 +12,12 @@ Torch-free and Celery-free: the console reads and writes it too.
 from __future__ import annotations
 
 import json
-import sqlite3
 import time
 from pathlib import Path
 from typing import Any
 
-import redis
-
-from neckhead.trainer_service.settings import TrainServiceSettings, redact
+from neckhead.queue_common import redact, redis_client, sqlite_db
+from neckhead.trainer_service.settings import TrainServiceSettings
 
 STATUSES = ("queued", "running", "cancelling", "cancelled", "done", "failed")
 FINAL = ("cancelled", "done", "failed")
@@ -45,9 +43,7 @@ def _decode(raw: dict[Any, Any]) -> dict[str, Any]:
 class RedisRuns:
     def __init__(self, url: str, connect_timeout_s: float = 3.0) -> None:
         self.url = url
-        self.r = redis.Redis.from_url(
-            url, socket_connect_timeout=connect_timeout_s, socket_timeout=10.0, decode_responses=True
-        )
+        self.r = redis_client(url, connect_timeout_s)
 
     def _k(self, run_id: str) -> str:
         return f"{_PREFIX}run:{run_id}"
@@ -109,11 +105,8 @@ class SqliteRuns:
     """
 
     def __init__(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
-        self.db = sqlite3.connect(path, timeout=30.0, isolation_level=None, check_same_thread=False)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.executescript(self._SCHEMA)
+        self.db = sqlite_db(path, self._SCHEMA)
 
     def ping(self) -> None:
         self.db.execute("SELECT 1")

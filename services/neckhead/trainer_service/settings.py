@@ -4,25 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 from typing import Any, Self
-from urllib.parse import urlsplit, urlunsplit
 
 from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from neckhead.celery_reliability import embedded_transport, redis_transport
+from neckhead.queue_common import check_redis_broker, redact, settings_env
 
 TRAIN_QUEUE = "neckhead.train"
 RUN_TASK = "neckhead.train.run"
-
-
-def redact(url: str) -> str:
-    """The URL without its password, for messages and logs."""
-    parts = urlsplit(url)
-    if parts.password is None:
-        return url
-    host = parts.hostname or ""
-    netloc = f"{parts.username or ''}:***@{host}" + (f":{parts.port}" if parts.port else "")
-    return urlunsplit(parts._replace(netloc=netloc))
 
 
 class TrainServiceSettings(BaseSettings):
@@ -59,11 +49,7 @@ class TrainServiceSettings(BaseSettings):
                 "train_visibility_timeout_s must exceed train_time_limit_s, or Redis would redeliver "
                 "runs that are still training"
             )
-        if self.broker_url is not None and urlsplit(self.broker_url).scheme not in ("redis", "rediss"):
-            raise ValueError(
-                f"broker_url must be redis:// or rediss:// (got {redact(self.broker_url)}); unset it "
-                "for the embedded broker"
-            )
+        check_redis_broker(self.broker_url, "the embedded broker")
         return self
 
     @property
@@ -75,12 +61,7 @@ class TrainServiceSettings(BaseSettings):
 
     def env(self) -> dict[str, str]:
         """These settings as environment variables, for worker processes started locally."""
-        out: dict[str, str] = {}
-        for name, value in self.model_dump().items():
-            if value is None:
-                continue
-            out[f"NECKHEAD_{name.upper()}"] = str(value).lower() if isinstance(value, bool) else str(value)
-        return out
+        return settings_env(self.model_dump())
 
     def broker_options(self) -> tuple[str, str, dict[str, Any]]:
         """(broker URL, result backend URL, transport options)."""

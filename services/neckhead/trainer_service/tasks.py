@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import os
-import socket
-import threading
 from typing import Any
 
 import redis
@@ -14,6 +11,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from celery.signals import worker_process_init
 from celery.utils.log import get_task_logger
 
+from neckhead.queue_common import PerProcess, start_heartbeat, worker_name
 from neckhead.trainer_service.app import create_app
 from neckhead.trainer_service.core import execute_run
 from neckhead.trainer_service.runs import Runs, runs_store
@@ -22,7 +20,6 @@ from neckhead.trainer_service.spec import RunRequest
 
 app = create_app()
 logger = get_task_logger(__name__)
-_state: dict[str, Any] = {}
 
 
 def _settings() -> TrainServiceSettings:
@@ -30,30 +27,13 @@ def _settings() -> TrainServiceSettings:
     return settings
 
 
-def _worker_name() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
-
-
-def _store() -> Runs:
-    if _state.get("pid") != os.getpid():
-        _state["store"] = runs_store(_settings())
-        _state["pid"] = os.getpid()
-    store: Runs = _state["store"]
-    return store
+_store: PerProcess[Runs] = PerProcess(lambda: runs_store(_settings()))
 
 
 @worker_process_init.connect
 def _start_heartbeat(**_: Any) -> None:
     """Say this pool process is alive (the console's workers view; `neckhead worker --queue train --check`)."""
-    s = _settings()
-
-    def beat() -> None:
-        while True:
-            with contextlib.suppress(Exception):  # a missed heartbeat must never kill the worker
-                _store().heartbeat(_worker_name(), 3 * s.heartbeat_s)
-            threading.Event().wait(s.heartbeat_s)
-
-    threading.Thread(target=beat, name="neckhead-train-heartbeat", daemon=True).start()
+    start_heartbeat(_store, _settings().heartbeat_s, "neckhead-train-heartbeat")
 
 
 @app.task(
@@ -70,7 +50,7 @@ def _start_heartbeat(**_: Any) -> None:
 def run_training(self: Task, request: dict[str, Any]) -> dict[str, Any]:
     spec = RunRequest.from_dict(request)
     try:
-        return execute_run(spec, _store(), _worker_name(), _settings().train_max_attempts)
+        return execute_run(spec, _store(), worker_name(), _settings().train_max_attempts)
     except SoftTimeLimitExceeded as exc:
         # The attempt's time is up: its checkpoint is on disk; run again (a fresh attempt resumes from it).
         logger.warning("run %s: soft time limit; requeued to resume from its checkpoint", spec.run_id)

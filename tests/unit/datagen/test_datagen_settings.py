@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from pydantic import ValidationError
 
-from neckhead.datagen.settings import DatagenSettings, redact
+from neckhead.datagen.settings import DatagenSettings
 
 
 def test_defaults_are_the_embedded_farm_with_consistent_limits() -> None:
@@ -52,8 +52,3 @@ def test_crash_shards_parse_and_reject_garbage() -> None:
     assert DatagenSettings(chaos_crash_shards="3, 5").crash_shards() == {3, 5}
     with pytest.raises(ValueError, match="comma-separated integers"):
         DatagenSettings(chaos_crash_shards="three").crash_shards()
-
-
-def test_redact_hides_only_the_password() -> None:
-    assert redact("redis://user:pw@host:6380/1") == "redis://user:***@host:6380/1"
-    assert redact("redis://host:6379/0") == "redis://host:6379/0"
