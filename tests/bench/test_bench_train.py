@@ -7,26 +7,13 @@ from pathlib import Path
 
 import pytest
 
+from neckhead.bench.tiny_model import SMOKE_TRAINING, tiny_dataset, train_tiny
 from neckhead.bench.train import Fig4Config, StaticAccuracyConfig, fig4_curves, static_accuracy
-from neckhead.biomech.model import builtin_model
-from neckhead.biomech.statics import StaticsSettings
-from neckhead.data.grid import GRIDS
-from neckhead.data.storage import Storage
-from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
-from neckhead.trainer.config import preset_config
-from neckhead.trainer.run import train_run
 
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("bench-train")
-    model = builtin_model()
-    storage = Storage(str(root / "data"))
-    manifest, _ = prepare_output(
-        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
-    )
-    serial_run(storage, manifest, model)
-    return root / "data"
+    return tiny_dataset(tmp_path_factory.mktemp("bench-train") / "data")
 
 
 def test_fig4_gives_one_validation_curve_per_depth_and_pretraining(tiny: Path, tmp_path: Path) -> None:
@@ -44,20 +31,7 @@ def test_fig4_gives_one_validation_curve_per_depth_and_pretraining(tiny: Path, t
 
 
 def test_static_accuracy_simulates_network_and_oracle_from_pose_i_to_j(tiny: Path, tmp_path: Path) -> None:
-    cfg = preset_config(
-        "sda",
-        "fast",
-        hidden=(48, 48),
-        pairs_per_epoch=8192,
-        batch_size=256,
-        finetune_max_epochs=3,
-        finetune_lr=1e-2,
-        val_pairs=1000,
-        test_pairs=1000,
-        threads=1,
-        time_cap_s=0.0,
-    )
-    train_run(str(tiny), tmp_path / "run", cfg, progress=False)
+    train_tiny(tiny, tmp_path / "run", finetune_max_epochs=3, val_pairs=1000, test_pairs=1000, time_cap_s=0.0)
     out = static_accuracy(
         tmp_path / "run", str(tiny), StaticAccuracyConfig(pairs=6, duration_s=1.0), log=lambda _: None
     )
@@ -71,18 +45,17 @@ def test_static_accuracy_refuses_a_dataset_of_another_anatomy(tiny: Path, tmp_pa
     import json
     import shutil
 
-    cfg = preset_config(
+    train_tiny(
+        tiny,
+        tmp_path / "run",
         "mlp",
-        "fast",
+        recipe=SMOKE_TRAINING,
         hidden=(16,),
         pairs_per_epoch=2048,
         finetune_max_epochs=1,
         val_pairs=500,
         test_pairs=500,
-        threads=1,
-        time_cap_s=0.0,
     )
-    train_run(str(tiny), tmp_path / "run", cfg, progress=False)
     other = tmp_path / "other"
     shutil.copytree(tiny, other)
     manifest = json.loads((other / "manifest.json").read_text())

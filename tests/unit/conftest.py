@@ -6,25 +6,15 @@ from pathlib import Path
 
 import pytest
 
+from neckhead.bench.tiny_model import tiny_dataset
 from neckhead.biomech.anatomy import Anatomy, load_anatomy
 from neckhead.biomech.model import NeckModel, builtin_model
 from neckhead.biomech.registry import REGISTRY, load_registered, neck6d_path
-from neckhead.biomech.statics import StaticsSettings
-from neckhead.data.grid import GRIDS
-from neckhead.data.storage import Storage
-from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
 
 
 @pytest.fixture(scope="session")
 def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("trainer-tiny")
-    model = builtin_model()
-    storage = Storage(str(root))
-    manifest, _ = prepare_output(
-        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
-    )
-    serial_run(storage, manifest, model)
-    return root
+    return tiny_dataset(tmp_path_factory.mktemp("trainer-tiny"))
 
 
 def _require_neck6d() -> None:

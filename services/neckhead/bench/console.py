@@ -37,6 +37,7 @@ from neckhead.bench.moto_server import stop_process
 from neckhead.bench.redis_server import RedisServer
 from neckhead.bench.report import check, verdict
 from neckhead.bench.server_process import free_port
+from neckhead.bench.tiny_model import tiny_dataset
 
 TRAIN = {
     "hidden": (48, 48),
@@ -205,22 +206,6 @@ def _train_speed(data: Path, runs_root: Path, tag: str) -> float:
     return float(np.median(rates))
 
 
-def _tiny_dataset(root: Path) -> Path:
-    from neckhead.biomech.model import builtin_model
-    from neckhead.biomech.statics import StaticsSettings
-    from neckhead.data.grid import GRIDS
-    from neckhead.data.storage import Storage
-    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
-
-    model = builtin_model()
-    storage = Storage(str(root))
-    manifest, _ = prepare_output(
-        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
-    )
-    serial_run(storage, manifest, model)
-    return root
-
-
 SETTLE_S = 3.0
 """This long before every measured training run, with the console or without: its start-up (imports, first scans)
 is not the steady cost of being attached that the figure is about, and the previous run's writes (checkpoints,
@@ -379,7 +364,7 @@ def run_console_bench(
         sse = _Sse(console.url)
         report["latency"] = _latency(ProgressLog, runs_root, redis_server.url, sse, latency_events)
         report["soak"] = _soak(ProgressLog, runs_root, redis_server.url, sse, console, events, rate_hz)
-        dataset = data or _tiny_dataset(tmp / "tiny")
+        dataset = data or tiny_dataset(tmp / "tiny")
         report["job_listing"] = _job_listing(console.url, dataset, tmp / "data", listing_repeats)
         os.environ["NECKHEAD_BROKER_URL"] = redis_server.url  # the trainer publishes its events, as on a farm
         if console is not None:

@@ -64,35 +64,10 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
 
 
 def train_tiny_sda(work: Path) -> Path:
-    """A tiny SdA (the trainer's fast preset, small) on the tiny grid: seconds."""
-    from neckhead.biomech.model import builtin_model
-    from neckhead.biomech.statics import StaticsSettings
-    from neckhead.data.grid import GRIDS
-    from neckhead.data.storage import Storage
-    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
-    from neckhead.trainer.config import preset_config
-    from neckhead.trainer.run import train_run
+    """An SdA of the fast preset's size, trained two short epochs on the tiny grid: seconds."""
+    from neckhead.bench.tiny_model import SMOKE_TRAINING, tiny_dataset, train_tiny
 
-    model = builtin_model()
-    storage = Storage(str(work / "data"))
-    manifest, _ = prepare_output(
-        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
-    )
-    serial_run(storage, manifest, model)
-    cfg = preset_config(
-        "sda",
-        "fast",
-        pairs_per_epoch=4096,
-        batch_size=256,
-        pretrain_epochs_per_layer=1,
-        finetune_max_epochs=2,
-        val_pairs=1000,
-        test_pairs=1000,
-        threads=1,
-        time_cap_s=0.0,
-        device="cpu",
-    )
-    return train_run(str(work / "data"), work / "sda", cfg, progress=False).run_dir
+    return train_tiny(tiny_dataset(work / "data"), work / "sda", recipe=SMOKE_TRAINING)
 
 
 def _children_cpu_s(pid: int) -> dict[int, float]:

@@ -11,7 +11,10 @@ import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from neckhead.data.grid import GridSpec
 
 TINY_TRAINING: dict[str, Any] = {
     "hidden": (48, 48),
@@ -25,6 +28,20 @@ TINY_TRAINING: dict[str, Any] = {
     "threads": 1,
 }
 """The `fast` preset cut down to a few seconds of CPU (overrides of `preset_config`)."""
+
+SMOKE_TRAINING: dict[str, Any] = {
+    "pairs_per_epoch": 4096,
+    "batch_size": 256,
+    "pretrain_epochs_per_layer": 1,
+    "finetune_max_epochs": 2,
+    "val_pairs": 1000,
+    "test_pairs": 1000,
+    "threads": 1,
+    "time_cap_s": 0.0,
+    "device": "cpu",
+}
+"""Two short epochs of the `fast` preset with its own network (400x5 for the SdA): a model that runs and costs what
+a real one costs per inference, not one that holds the head; tests set their own `hidden`."""
 
 DEFAULT_MODELS: Mapping[str, str] = {"sda-tiny": "sda"}
 """Registry name -> architecture."""
@@ -47,8 +64,8 @@ def _complete(data: Path) -> bool:
         return False
 
 
-def tiny_dataset(data: Path) -> Path:
-    """The tiny grid solved serially into `data` (kept when it is complete already)."""
+def tiny_dataset(data: Path, grid: GridSpec | None = None) -> Path:
+    """The tiny grid (or `grid`) solved serially into `data` (kept when it is complete already)."""
     from neckhead.biomech.model import builtin_model
     from neckhead.biomech.statics import StaticsSettings
     from neckhead.data.grid import GRIDS
@@ -60,18 +77,21 @@ def tiny_dataset(data: Path) -> Path:
     model = builtin_model()
     storage = Storage(str(data))
     manifest, _ = prepare_output(
-        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
+        storage, JobSpec(grid or GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
     )
     serial_run(storage, manifest, model)
     return data
 
 
-def train_tiny(data: Path, run_dir: Path, arch: str = "sda", **overrides: Any) -> Path:
-    """One small network on `data` (TINY_TRAINING with `overrides`); its run directory."""
+def train_tiny(
+    data: Path, run_dir: Path, arch: str = "sda", *, recipe: Mapping[str, Any] = TINY_TRAINING, **overrides: Any
+) -> Path:
+    """One small network on `data` (`recipe`, TINY_TRAINING or SMOKE_TRAINING, with `overrides`); its run
+    directory."""
     from neckhead.trainer.config import preset_config
     from neckhead.trainer.run import train_run
 
-    cfg = preset_config(arch, "fast", **{**TINY_TRAINING, **overrides})  # type: ignore[arg-type]
+    cfg = preset_config(arch, "fast", **{**recipe, **overrides})  # type: ignore[arg-type]
     return Path(train_run(str(data), run_dir, cfg, progress=False, verify_data=False).run_dir)
 
 

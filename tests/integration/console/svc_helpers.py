@@ -22,6 +22,7 @@ import pytest
 from neckhead.bench.redis_server import RedisServer as _RedisServer
 from neckhead.bench.redis_server import RedisServerMissingError
 from neckhead.bench.server_process import free_port
+from neckhead.bench.tiny_model import tiny_dataset
 
 TINY_TRAIN = {
     "hidden": (32, 32),
@@ -49,22 +50,6 @@ class RedisServer(_RedisServer):
             super().start(timeout_s)
         except RedisServerMissingError as exc:
             pytest.fail(f"{exc} (the tests start a private one)", pytrace=False)
-
-
-def tiny_dataset(root: Path) -> Path:
-    from neckhead.biomech.model import builtin_model
-    from neckhead.biomech.statics import StaticsSettings
-    from neckhead.data.grid import GRIDS
-    from neckhead.data.storage import Storage
-    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
-
-    model = builtin_model()
-    storage = Storage(str(root))
-    manifest, _ = prepare_output(
-        storage, JobSpec(GRIDS["tiny"], ModelRef.of(model, None, None, None), StaticsSettings()), model
-    )
-    serial_run(storage, manifest, model)
-    return root
 
 
 def clean_env(**extra: str) -> dict[str, str]:

@@ -39,27 +39,10 @@ def make_tiny_data(root: Path) -> Path:
 
 
 def _train(data: Path, out: Path, arch: str, seed: int) -> Path:
-    from neckhead.trainer.config import preset_config
-    from neckhead.trainer.run import train_run
+    from neckhead.bench.tiny_model import SMOKE_TRAINING, train_tiny
 
     hidden = (32, 32) if arch == "shallow" else (64, 64)
-    cfg = preset_config(
-        arch,  # type: ignore[arg-type]
-        "fast",
-        hidden=hidden,
-        pairs_per_epoch=4096,
-        batch_size=256,
-        pretrain_epochs_per_layer=1,
-        finetune_max_epochs=2,
-        val_pairs=1000,
-        test_pairs=1000,
-        threads=1,
-        time_cap_s=0.0,
-        seed=seed,
-        device="cpu",
-    )
-    train_run(str(data), out, cfg, progress=False)
-    return out
+    return train_tiny(data, out, arch, recipe=SMOKE_TRAINING, hidden=hidden, seed=seed)
 
 
 def build_models(base: Path, data: Path | None = None) -> ModelSet:

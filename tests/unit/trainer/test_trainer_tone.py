@@ -12,19 +12,15 @@ import orjson
 import pytest
 from fastapi.testclient import TestClient
 
+from neckhead.bench.tiny_model import SMOKE_TRAINING, tiny_dataset, train_tiny
 from neckhead.biomech.model import NeckModel, builtin_model
-from neckhead.biomech.statics import StaticsSettings
 from neckhead.control.controllers import onnx_controller
 from neckhead.data.grid import parse_grid
-from neckhead.data.storage import Storage
-from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
 from neckhead.inference.app import build_manager, create_app
 from neckhead.inference.settings import InferenceSettings
 from neckhead.modelcard.card import read_card
 from neckhead.simulation.loop import ClosedLoop, Observation
 from neckhead.simulation.scenario import parse_scenario
-from neckhead.trainer.config import preset_config
-from neckhead.trainer.run import train_run
 
 
 @pytest.fixture(scope="module")
@@ -33,29 +29,10 @@ def model() -> NeckModel:
 
 
 @pytest.fixture(scope="module")
-def tone_run(tmp_path_factory: pytest.TempPathFactory, model: NeckModel) -> Path:
+def tone_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("tone-train")
-    storage = Storage(str(root / "data"))
-    grid = parse_grid("head=-50:50:10,shoulders=-25:25:25,shard=11,tone=0:1:1")
-    manifest, _ = prepare_output(storage, JobSpec(grid, ModelRef.of(model, None, None, None), StaticsSettings()), model)
-    serial_run(storage, manifest, model)
-    cfg = preset_config(
-        "sda",
-        "fast",
-        hidden=(64, 64),
-        pairs_per_epoch=4096,
-        batch_size=256,
-        pretrain_epochs_per_layer=1,
-        finetune_max_epochs=2,
-        val_pairs=1000,
-        test_pairs=1000,
-        threads=1,
-        time_cap_s=0.0,
-        seed=0,
-        device="cpu",
-    )
-    train_run(str(root / "data"), root / "run", cfg, progress=False)
-    return root / "run"
+    data = tiny_dataset(root / "data", parse_grid("head=-50:50:10,shoulders=-25:25:25,shard=11,tone=0:1:1"))
+    return train_tiny(data, root / "run", recipe=SMOKE_TRAINING, hidden=(64, 64), seed=0)
 
 
 def test_the_card_says_75_inputs_with_the_tone_last(tone_run: Path) -> None:
