@@ -172,19 +172,25 @@ def encode_scene(scene: pb.Scene) -> bytes:
 
 
 def tendon_points(m: mujoco.MjModel, d: mujoco.MjData, tendon_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(points (n, 3) float32, counts per tendon) of the tendons' current paths (MuJoCo's wrap points)."""
-    counts = np.zeros(len(tendon_ids), dtype=np.uint32)
-    chunks = []
+    """(points (n, 3) float32, counts per tendon) of the tendons' current paths (MuJoCo's wrap points).
+
+    Each tendon's points are the slots `ten_wrapadr .. + ten_wrapnum` of MuJoCo's flat point list, pulleys left
+    out (markers, not points); gathered for all tendons at once with one index array (a Python loop over 72
+    tendons cost ~0.4 ms a frame), in tendon order, so the same points and counts as one slice per tendon."""
     xpos, objs = d.wrap_xpos.reshape(-1, 3), d.wrap_obj.reshape(-1)  # flat point list (MuJoCo: nwrap x 2 slots)
-    for k, t in enumerate(tendon_ids):
-        adr, num = int(d.ten_wrapadr[t]), int(d.ten_wrapnum[t])
-        if num <= 0:
-            continue
-        pts = xpos[adr : adr + num][objs[adr : adr + num] != -2]  # pulleys are markers, not points
-        counts[k] = len(pts)
-        chunks.append(pts)
-    points = np.concatenate(chunks).astype(np.float32) if chunks else np.zeros((0, 3), dtype=np.float32)
-    return points, counts
+    ids = np.asarray(tendon_ids, dtype=np.int64)
+    num = np.maximum(d.ten_wrapnum[ids].astype(np.int64), 0)
+    adr = d.ten_wrapadr[ids].astype(np.int64)
+    total = int(num.sum())
+    if total == 0:
+        return np.zeros((0, 3), dtype=np.float32), np.zeros(len(ids), dtype=np.uint32)
+    ends = np.cumsum(num)
+    # slot j of tendon k sits at adr[k] + (j - ends[k-1]): the run's start, shifted to the flat position
+    slots = np.arange(total, dtype=np.int64) + np.repeat(adr - (ends - num), num)
+    keep = objs[slots] != -2
+    owner = np.repeat(np.arange(len(ids)), num)
+    counts = np.bincount(owner[keep], minlength=len(ids)).astype(np.uint32)
+    return xpos[slots[keep]].astype(np.float32), counts
 
 
 def encode_activations(a: np.ndarray, encoding: Encoding) -> tuple[bytes, int]:
