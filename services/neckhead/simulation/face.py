@@ -23,7 +23,6 @@ there, so a doll that is still again right after the jump counts as calm at once
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, fields
 from typing import Final
 
@@ -97,7 +96,7 @@ def _ramp(x: float, lo: float, hi: float) -> float:
 
 def _point(value: np.ndarray, what: str) -> np.ndarray:
     p = np.asarray(value, dtype=np.float64)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
+    if p.shape != (3,) or not np.isfinite(p).all():
         raise ValueError(f"{what} must be a finite 3-vector (world frame, m), got {value!r}")
     return p
 
@@ -105,9 +104,16 @@ def _point(value: np.ndarray, what: str) -> np.ndarray:
 class FaceExpression:
     """Blend weights of the face, updated every control tick from the doll's position (see the module docstring)."""
 
-    def __init__(self, settings: FaceSettings | None = None) -> None:
+    def __init__(self, settings: FaceSettings | None = None, *, history_rows: int = 64) -> None:
+        """`history_rows`: the doll history's first allocation (it grows as the window needs; 0.5 s at 100 Hz
+        holds ~53 rows)."""
         self.settings = settings or FaceSettings()
-        self._history: deque[tuple[float, np.ndarray]] = deque()
+        # the doll's history: rows start..end of preallocated arrays (a deque of tuples cost an array build of
+        # every row each tick); compacted to the front when the end is reached, grown when the window needs more
+        rows = max(4, int(history_rows))
+        self._times = np.zeros(rows)
+        self._points = np.zeros((rows, 3))
+        self._start = self._end = 0
         self._weights = np.zeros(len(EXPRESSIONS))
         self._features: dict[str, float] = {}
         self._last_t: float | None = None
@@ -115,7 +121,7 @@ class FaceExpression:
 
     def reset(self) -> None:
         """Forget the doll's history; the face returns to neutral."""
-        self._history.clear()
+        self._start = self._end = 0
         self._weights = np.zeros(len(EXPRESSIONS))
         self._weights[0] = 1.0
         self._features = {"elevation_deg": 0.0, "speed_rms_m_per_s": 0.0, "accel_rms_m_per_s2": 0.0}
@@ -131,14 +137,16 @@ class FaceExpression:
         p = _point(target_m, "target_m")
         e = _point(eye_m, "eye_m")
         s = self.settings
-        if self._history:
-            t_prev, p_prev = self._history[-1]
+        if self._end > self._start:
+            last = self._end - 1
+            t_prev, p_prev = float(self._times[last]), self._points[last]
             if float(np.linalg.norm(p - p_prev)) > s.jump_speed_m_per_s * (t - t_prev):
-                self._history.clear()
-        self._history.append((t, p))
+                self._start = self._end = 0
+        self._append(t, p)
         keep_from = t - s.shake_window_s - s.resample_s
-        while len(self._history) > 2 and self._history[1][0] <= keep_from:
-            self._history.popleft()
+        times = self._times
+        while self._end - self._start > 2 and times[self._start + 1] <= keep_from:
+            self._start += 1
 
         speed_rms, accel_rms = self._motion(t)
         d = p - e
@@ -163,24 +171,42 @@ class FaceExpression:
         }
         return self.weights
 
+    def _append(self, t: float, p: np.ndarray) -> None:
+        if self._end == len(self._times):
+            rows = self._end - self._start
+            if rows * 2 > len(self._times):  # more than half full: grow
+                self._times = np.concatenate([self._times, np.zeros(len(self._times))])
+                self._points = np.concatenate([self._points, np.zeros_like(self._points)])
+            self._times[:rows] = self._times[self._start : self._end]
+            self._points[:rows] = self._points[self._start : self._end]
+            self._start, self._end = 0, rows
+        self._times[self._end] = t
+        self._points[self._end] = p
+        self._end += 1
+
     def _motion(self, t: float) -> tuple[float, float]:
         """RMS speed and capped RMS acceleration of the doll over the window, from the resampled history."""
         s = self.settings
-        t0 = max(self._history[0][0], t - s.shake_window_s)
+        t0 = max(float(self._times[self._start]), t - s.shake_window_s)
         n = math.floor((t - t0) / s.resample_s + 1e-9)
         if n < 1:
             return 0.0, 0.0
-        times = np.array([h[0] for h in self._history])
-        points = np.array([h[1] for h in self._history])
+        times = self._times[self._start : self._end]
+        points = self._points[self._start : self._end]
         grid = t - s.resample_s * np.arange(n, -1, -1)
-        resampled = np.column_stack([np.interp(grid, times, points[:, k]) for k in range(3)])
-        velocity = np.diff(resampled, axis=0) / s.resample_s
-        speed_rms = float(np.sqrt(np.mean(np.sum(velocity**2, axis=1))))
+        # the ufuncs that np.column_stack, np.diff, np.sum, np.mean and np.linalg.norm(axis=1) call, without their
+        # Python wrappers (a dozen µs a tick): the same operations in the same order, so the same floats
+        resampled = np.empty((n + 1, 3))
+        for k in range(3):
+            resampled[:, k] = np.interp(grid, times, points[:, k])
+        velocity = (resampled[1:] - resampled[:-1]) / s.resample_s
+        speed_rms = math.sqrt(float(np.add.reduce(np.add.reduce(velocity**2, axis=1))) / n)
         if n < 2:
             return speed_rms, 0.0
-        accel = np.linalg.norm(np.diff(velocity, axis=0), axis=1) / s.resample_s
+        dv = velocity[1:] - velocity[:-1]
+        accel = np.sqrt(np.add.reduce(dv * dv, axis=1)) / s.resample_s
         capped = np.minimum(accel, _ACCEL_CAP * s.shake_accel_m_per_s2)
-        return speed_rms, float(np.sqrt(np.mean(capped**2)))
+        return speed_rms, math.sqrt(float(np.add.reduce(capped**2)) / len(capped))
 
     @property
     def weights(self) -> dict[str, float]:

@@ -181,3 +181,38 @@ def test_a_teleported_doll_restarts_the_motion_history() -> None:
     _, dominant = _run(path, t, face)
     assert set(dominant[t >= 1.0]) == {"pleasure"}
     assert face.features["speed_rms_m_per_s"] == 0.0
+
+
+@pytest.mark.parametrize("rate_hz", [100.0, 200.0])
+def test_the_history_arrays_compact_and_grow_without_changing_a_weight(rate_hz: float) -> None:
+    """30 s of a shaken, jumping doll at 2 s of window: the arrays fill, compact and grow many times; a face whose
+    arrays never have to (room for every row from the start) gives the same floats, tick for tick."""
+    settings = FaceSettings(shake_window_s=2.0)
+    t = _ticks(30.0, rate_hz)[1:]
+    rng = np.random.default_rng(3)
+    path = AHEAD + np.cumsum(rng.normal(0.0, 0.004, (len(t), 3)), axis=0)
+    path += 0.04 * np.sin(2 * np.pi * 4.5 * t)[:, None] * (np.sin(2 * np.pi * t / 7.0) > 0)[:, None]
+    path[rng.choice(len(t), 8, replace=False)] += 0.5  # teleports: the history restarts
+    small, roomy = FaceExpression(settings, history_rows=4), FaceExpression(settings, history_rows=len(t) + 1)
+    for ti, p in zip(t.tolist(), path, strict=True):
+        assert small.update(ti, p, EYE) == roomy.update(ti, p, EYE)
+        assert small.features == roomy.features
+    assert len(small._times) < len(t)  # it did compact (not only grow to hold everything)
+
+
+def test_doll_face_weights_match_the_pinned_run() -> None:
+    """The weights and features of `doll_face` at 100 Hz every 50 ticks, recorded before the history moved from a
+    deque to arrays (pinned/face_doll_face.json, commit in the file): the same floats (1e-12 for a libm ulp)."""
+    import json
+    from pathlib import Path
+
+    pin = json.loads((Path(__file__).parent / "pinned" / "face_doll_face.json").read_text())
+    s = load_scenario("doll_face")
+    t = _ticks(s.duration_s)[1:]
+    face = FaceExpression()
+    got = []
+    for k, (ti, p) in enumerate(zip(t.tolist(), s.target_path_m(t), strict=True)):
+        w = face.update(ti, p, EYE)
+        if k % 50 == 0:
+            got.append([*w.values(), *face.features.values()])
+    np.testing.assert_allclose(got, pin["rows"], rtol=0.0, atol=1e-12)
