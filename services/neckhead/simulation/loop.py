@@ -216,7 +216,12 @@ class ReflexOnlyController:
 
 
 class World:
-    """The scripted world (a scenario's doll and wagon paths) with optional live overrides of either."""
+    """The scripted world (a scenario's doll and wagon paths) with optional live overrides of either.
+
+    `version` counts attribute assignments (a command, a new blend, a settled one): the loop reuses what it read of
+    the world at a time only while the version is unchanged. Overrides are replaced, never changed in place."""
+
+    version: int = 0
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
@@ -224,6 +229,10 @@ class World:
         self.shoulders_override_rad: tuple[float, float] | None = None
         self.tone_override: float | None = None
         self.base_override_m: np.ndarray | None = None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        object.__setattr__(self, name, value)
+        object.__setattr__(self, "version", self.version + 1)
 
     def command_target(self, position_m: np.ndarray | None) -> None:
         """Move the doll to a live position (None: back to the scripted path)."""
@@ -389,6 +398,7 @@ class ClosedLoop:
         self._at_limit_s = 0.0
         self._last_qpos_d: np.ndarray | None = None
         self._level_desired: tuple[float, float] | None = None
+        self._world_memo: tuple[World, int, float, np.ndarray, tuple[float, float], float] | None = None
         self.step_hook: Callable[[mujoco.MjData, float], None] | None = None
         """Called after every physics step with the data and its time (e.g. `bench tone` pushes the skull and
         samples the head there); None in normal runs."""
@@ -398,6 +408,18 @@ class ClosedLoop:
         """The shoulder base's anatomical frame in the world (identity when level)."""
         out: np.ndarray = self.data.xmat[self.model.base_body_id].reshape(3, 3) @ self._base_rot0.T
         return out
+
+    def _world_at(self, t_s: float) -> tuple[np.ndarray, tuple[float, float], float]:
+        """The doll, the shoulders' tilt and the tone at t_s, read once: a tick's end and the next observation are
+        the same time, so the second reads the first's unless the world changed in between (its `version`)."""
+        world = self.world
+        assert world is not None, "call reset() first"
+        memo = self._world_memo
+        if memo is not None and memo[0] is world and memo[1] == world.version and memo[2] == t_s:
+            return memo[3], memo[4], memo[5]
+        target, tilt, tone = world.target_m(t_s), world.shoulders_rad(t_s), world.tone(t_s)
+        self._world_memo = (world, world.version, t_s, target, tilt, tone)
+        return target, tilt, tone
 
     def _clamp_range(self, yaw: float, pitch: float) -> tuple[float, float]:
         return min(max(yaw, -self._yaw_lim), self._yaw_lim), min(max(pitch, self._pitch_lo), self._pitch_hi)
@@ -426,17 +448,17 @@ class ClosedLoop:
         self._at_limit_s = 0.0
         self._last_qpos_d = None
         self._level_desired = None
+        self._world_memo = None
         mujoco.mj_resetData(m, d)
-        tilt = world.shoulders_rad(0.0)
+        target, tilt, tone = self._world_at(0.0)
         pose0 = world.base_poses(np.zeros(1))[0]
         d.qpos[self.drive.qadr] = pose0
         mujoco.mj_kinematics(m, d)
-        target = world.target_m(0.0)
         base = self.base_frame()
         yaw, pitch = self._clamp_range(*direction_angles(base.T @ (target - self.eyes.eye_point(d))))
         qpos = self.optimizer.pose_qpos(yaw, pitch)
         prob = self.optimizer.problem(qpos, *tilt)
-        act, _res, _ok, _it = self.optimizer.solve_problem(prob, world.tone(0.0))
+        act, _res, _ok, _it = self.optimizer.solve_problem(prob, tone)
         d.qpos[:] = qpos
         d.qvel[:] = 0.0
         d.act[self._act_adr] = act
@@ -450,15 +472,14 @@ class ClosedLoop:
         self._base_error = (0.0, 0.0)
         self.controller.reset()
         self.face.reset()
-        return self._state(target, tilt, (0.0, 0.0), saccade=False)
+        return self._state(target, tilt, tone, (0.0, 0.0), saccade=False)
 
     def observe(self) -> Observation:
         """Steps 1–2 of a tick: the observation, with the desired pose's muscle lengths and static optimum."""
         assert self.world is not None, "call reset() first"
         d = self.data
         t = self.t_s
-        target = self.world.target_m(t)
-        tilt = self.world.shoulders_rad(t)
+        target, tilt, tone = self._world_at(t)
         head = self.eyes.head_frame(d)
         base = self.base_frame()
         ego = self._head_share(*egocentric_error(head, self.eyes.eye_point(d), target))
@@ -474,7 +495,6 @@ class ClosedLoop:
             prob = self._pose(yaw_d, pitch_d, None)
         head_yaw, head_pitch = direction_angles(base.T @ head[:, 0])
         cache: list[np.ndarray] = []
-        tone = self.world.tone(t)
 
         def optimum() -> np.ndarray:
             if not cache:
@@ -562,10 +582,9 @@ class ClosedLoop:
             return self._collapse("the simulation diverged (MuJoCo reset it after a non-finite acceleration)")
         mujoco.mj_kinematics(m, d)
         dt_tick = s.steps_per_tick * s.physics_dt_s
-        target = self.world.target_m(self.t_s)
-        tilt = self.world.shoulders_rad(self.t_s)
+        target, tilt, tone = self._world_at(self.t_s)
         state = self._state(
-            target, tilt, (math.degrees(obs.ego_error_rad[0]), math.degrees(obs.ego_error_rad[1])), saccade
+            target, tilt, tone, (math.degrees(obs.ego_error_rad[0]), math.degrees(obs.ego_error_rad[1])), saccade
         )
         self._over_error_s = self._over_error_s + dt_tick if state.head_error_deg > s.collapse_head_error_deg else 0.0
         self._at_limit_s = self._at_limit_s + dt_tick if self._joint_at_limit() else 0.0
@@ -618,15 +637,21 @@ class ClosedLoop:
         )
 
     def _state(
-        self, target: np.ndarray, tilt: tuple[float, float], ego_deg: tuple[float, float], saccade: bool
+        self,
+        target: np.ndarray,
+        tilt: tuple[float, float],
+        tone: float,
+        ego_deg: tuple[float, float],
+        saccade: bool,
     ) -> TickState:
         d = self.data
         head = self.eyes.head_frame(d)
         eye = self.eyes.eye_point(d)
+        base = self.base_frame()
         head_err = math.degrees(angle_between(head[:, 0], target - eye))
         gaze_err = math.degrees(self.eyes.gaze_error_rad(d, target))
         yaw_w, pitch_w = direction_angles(head[:, 0])
-        yaw_t, pitch_t = direction_angles(self.base_frame().T @ (target - eye))
+        yaw_t, pitch_t = direction_angles(base.T @ (target - eye))
         face = self.face.update(self.t_s, target, eye)
         return TickState(
             t_s=self.t_s,
@@ -642,11 +667,11 @@ class ClosedLoop:
             face=face,
             activations=d.act[self._act_adr].copy(),
             target_base_deg=(math.degrees(yaw_t), math.degrees(pitch_t)),
-            tone=self.world.tone(self.t_s) if self.world is not None else 0.0,
+            tone=tone,
             base_m=self._base_translation(),
             base_error_m=self._base_error[0],
             base_error_deg=self._base_error[1],
-            specific_force_world=tuple(float(v) for v in self.base_frame() @ self._sensed),  # type: ignore[arg-type]
+            specific_force_world=tuple(float(v) for v in base @ self._sensed),  # type: ignore[arg-type]
         )
 
     def run(

@@ -107,7 +107,17 @@ def _fail(path: str, detail: str) -> ScenarioError:
 
 
 def interp_columns(t_s: np.ndarray, keys: np.ndarray) -> np.ndarray:
-    return np.column_stack([np.interp(t_s, keys[:, 0], keys[:, k]) for k in range(1, keys.shape[1])])
+    """(n, k − 1) each value column of `keys` (time first) at the times t_s (n,), linear and held at the ends.
+    The loop asks several times a tick: the columns go straight into one array (np.column_stack's wrapper and
+    copies cost more than the interpolation), the same np.interp values."""
+    t = np.asarray(t_s)
+    if t.ndim != 1:
+        return np.column_stack([np.interp(t, keys[:, 0], keys[:, k]) for k in range(1, keys.shape[1])])
+    out = np.empty((len(t), keys.shape[1] - 1))
+    xp = keys[:, 0]
+    for k in range(1, keys.shape[1]):
+        out[:, k - 1] = np.interp(t, xp, keys[:, k])
+    return out
 
 
 def sample_times(

@@ -154,3 +154,52 @@ def test_a_level_setpoint_turns_the_shoulder_tilt_into_head_error(neck72: NeckMo
     assert not level.collapsed
     assert level.head_error_deg[-50:].mean() == pytest.approx(15.0, abs=3.0)
     assert sensed.head_error_deg[-50:].max() < 1.0
+
+
+class _CountingWorld(World):
+    """A world that counts its point reads (the doll, the shoulders, the tone) by time."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        super().__init__(scenario)
+        self.reads: dict[str, list[float]] = {"target_m": [], "shoulders_rad": [], "tone": []}
+
+    def target_m(self, t_s: float) -> np.ndarray:
+        self.reads["target_m"].append(t_s)
+        return super().target_m(t_s)
+
+    def shoulders_rad(self, t_s: float) -> tuple[float, float]:
+        self.reads["shoulders_rad"].append(t_s)
+        return super().shoulders_rad(t_s)
+
+    def tone(self, t_s: float) -> float:
+        self.reads["tone"].append(t_s)
+        return super().tone(t_s)
+
+
+def test_the_loop_reads_the_doll_shoulders_and_tone_once_per_tick(neck72: NeckModel) -> None:
+    """A tick's end and the next observation are the same time: the second reuses the first's reads."""
+    loop = ClosedLoop(neck72, OracleController(), LoopSettings())
+    world = _CountingWorld(load_scenario("wagon_ride"))
+    loop.reset(world)
+    for _ in range(5):
+        loop.tick()
+    for name, times in world.reads.items():
+        assert len(times) == 6, name  # the reset's, then one per tick
+        assert len(set(times)) == 6, name
+
+
+def test_a_command_between_ticks_reaches_the_next_observation(neck72: NeckModel) -> None:
+    """The reuse ends when the world changes: a live target, tilt or tone set after a tick is what the next
+    observation and tick see."""
+    loop = ClosedLoop(neck72, OracleController(), LoopSettings())
+    world = World(_still())
+    loop.reset(world)
+    loop.tick()
+    world.command_target(np.array([1.0, -0.4, 0.3]))
+    world.command_shoulders(math.radians(8.0), math.radians(-3.0))
+    world.command_tone(0.7)
+    obs = loop.observe()
+    assert obs.tone == 0.7
+    assert (obs.shoulder_pitch_rad, obs.shoulder_roll_rad) == (math.radians(8.0), math.radians(-3.0))
+    state = loop.tick(obs)
+    assert state.target_m.tolist() == [1.0, -0.4, 0.3] and state.tone == 0.7
