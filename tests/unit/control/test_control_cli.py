@@ -12,12 +12,14 @@ import pytest
 from neckhead.cli import main
 
 
+def _eval(controller: str | Path, scenario: str | Path, out: Path, *flags: str) -> int:
+    """`neckhead eval --controller C --scenario S --out OUT FLAGS...`, in process: its exit status."""
+    return main(["eval", "--controller", str(controller), "--scenario", str(scenario), "--out", str(out), *flags])
+
+
 def test_eval_writes_metrics_and_a_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "m.json"
-    assert (
-        main(["eval", "--controller", "reflex", "--scenario", "tilt_back_25", "--out", str(out), "--dt-s", "0.002"])
-        == 0
-    )
+    assert _eval("reflex", "tilt_back_25", out, "--dt-s", "0.002") == 0
     metrics = json.loads(out.read_text())
     assert metrics["scenario"] == "tilt_back_25" and metrics["loop"]["physics_dt_s"] == 0.002
     assert out.with_suffix(".png").is_file()
@@ -26,22 +28,7 @@ def test_eval_writes_metrics_and_a_plot(tmp_path: Path, capsys: pytest.CaptureFi
 
 def test_eval_of_a_trained_model_runs_in_process(tmp_path: Path, tiny_runs: dict[str, Path]) -> None:
     out = tmp_path / "m.json"
-    assert (
-        main(
-            [
-                "eval",
-                "--controller",
-                str(tiny_runs["sda"]),
-                "--scenario",
-                "gaze_steps_40",
-                "--out",
-                str(out),
-                "--dt-s",
-                "0.002",
-            ]
-        )
-        == 0
-    )
+    assert _eval(tiny_runs["sda"], "gaze_steps_40", out, "--dt-s", "0.002") == 0
     assert json.loads(out.read_text())["controller"]["arch"] == "sda"
 
 
@@ -76,7 +63,7 @@ def test_eval_refuses_a_bad_scenario_file_naming_the_field(
 ) -> None:
     path = tmp_path / "bad.json"
     path.write_text(text)
-    assert main(["eval", "--controller", "oracle", "--scenario", str(path), "--out", str(tmp_path / "m.json")]) == 2
+    assert _eval("oracle", path, tmp_path / "m.json") == 2
     err = capsys.readouterr().err
     assert err.startswith("neckhead: error:") and needle in err, err
     assert not (tmp_path / "m.json").exists()
@@ -90,17 +77,14 @@ def test_eval_refuses_a_model_of_another_anatomy(
     card = json.loads((other / "model.json").read_text())
     card["anatomy_hash"] = "f" * 64
     (other / "model.json").write_text(json.dumps(card))
-    assert (
-        main(["eval", "--controller", str(other), "--scenario", "level_doll_orbit", "--out", str(tmp_path / "m.json")])
-        == 2
-    )
+    assert _eval(other, "level_doll_orbit", tmp_path / "m.json") == 2
     assert "anatomy_hash" in capsys.readouterr().err
 
 
 def test_eval_of_an_unknown_library_scenario_lists_the_library(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(["eval", "--controller", "oracle", "--scenario", "no_such", "--out", str(tmp_path / "m.json")]) == 2
+    assert _eval("oracle", "no_such", tmp_path / "m.json") == 2
     assert "level_doll_orbit" in capsys.readouterr().err
 
 
@@ -110,22 +94,7 @@ def test_eval_record_writes_the_sessions_table_with_every_column_filled(tmp_path
     from neckhead.simulation.recording import read_recording, recording_columns
 
     record = tmp_path / f"run{suffix}"
-    assert (
-        main(
-            [
-                "eval",
-                "--controller",
-                "oracle",
-                "--scenario",
-                "tilt_left_25",
-                "--out",
-                str(tmp_path / "m.json"),
-                "--record",
-                str(record),
-            ]
-        )
-        == 0
-    )
+    assert _eval("oracle", "tilt_left_25", tmp_path / "m.json", "--record", str(record)) == 0
     table = read_recording(record.read_bytes(), "parquet" if suffix == ".parquet" else "csv")
     metrics = json.loads((tmp_path / "m.json").read_text())
     assert table.columns == recording_columns(MUSCLES)
@@ -138,20 +107,5 @@ def test_eval_record_writes_the_sessions_table_with_every_column_filled(tmp_path
 def test_eval_record_refuses_an_unknown_format_before_running(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert (
-        main(
-            [
-                "eval",
-                "--controller",
-                "oracle",
-                "--scenario",
-                "tilt_left_25",
-                "--out",
-                str(tmp_path / "m.json"),
-                "--record",
-                str(tmp_path / "run.xlsx"),
-            ]
-        )
-        == 2
-    )
+    assert _eval("oracle", "tilt_left_25", tmp_path / "m.json", "--record", str(tmp_path / "run.xlsx")) == 2
     assert "--record" in capsys.readouterr().err and list(tmp_path.iterdir()) == []
