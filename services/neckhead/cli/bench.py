@@ -59,8 +59,7 @@ def cmd_bench_statics(args: argparse.Namespace) -> int:
         plot=args.out.with_suffix(".png"),
     )
     result = run_statics_bench(model, cfg)
-    write_json(args.out, result)
-    print(json.dumps(result["summary"], indent=2))
+    _write_summarized(args.out, result)
     print(f"wrote {args.out}")
     return 0
 
@@ -91,8 +90,7 @@ def cmd_bench_datagen(args: argparse.Namespace) -> int:
         broker_url=broker, workers=args.workers, grid=args.grid, keep_dir=args.keep, plot=args.out.with_suffix(".png")
     )
     result = run_datagen_bench(cfg)
-    write_json(args.out, result)
-    print(json.dumps(result["summary"], indent=2))
+    _write_summarized(args.out, result)
     print(f"wrote {args.out}")
     return 0
 
@@ -196,10 +194,7 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
         loop=loop,
         model_args=(args.mjcf, args.head_body, args.base_body),
     )
-    write_json(args.out, report, allow_nan=False)
-    print(report["table_markdown"])
-    _print_checks(report["acceptance"])
-    print(f"wrote {args.out} and {report['plot']} ({report['wall_s']:.0f} s)")
+    _write_measured(args.out, report, report["wall_s"])
     return 0
 
 
@@ -221,11 +216,25 @@ def cmd_bench_api(args: argparse.Namespace) -> int:
         repeat=args.repeat,
     )
     result, _ = run_api_bench(cfg)
-    write_json(args.out, result)
-    print(json.dumps(result["summary"], indent=2))
+    _write_summarized(args.out, result)
     _print_checks(result["pass"])
     print(f"wrote {args.out}, {cfg.plot} and {cfg.server_log}")
     return 0
+
+
+def _write_summarized(out: Path, result: dict[str, Any]) -> None:
+    """The JSON, then its summary on stdout."""
+    write_json(out, result)
+    print(json.dumps(result["summary"], indent=2))
+
+
+def _write_measured(out: Path, result: dict[str, Any], wall_s: float) -> None:
+    """The JSON (no NaN), the bench's table if it made one, every acceptance check, and where it all went."""
+    write_json(out, result, allow_nan=False)
+    if "table_markdown" in result:
+        print(result["table_markdown"])
+    _print_checks(result["acceptance"])
+    print(f"wrote {out} and {result['plot']} ({wall_s:.0f} s)")
 
 
 def _print_checks(checks: dict[str, Any]) -> None:
@@ -296,10 +305,7 @@ def cmd_bench_tone(args: argparse.Namespace) -> int:
         f"tones {', '.join(f'{t:g}' for t in cfg.tones)}, {len(controllers)} controller(s) ..."
     )
     result = run_tone_bench(model, cfg)
-    write_json(args.out, result, allow_nan=False)
-    print(result["table_markdown"])
-    _print_checks(result["acceptance"])
-    print(f"wrote {args.out} and {result['plot']} ({result['wall_s']:.0f} s)")
+    _write_measured(args.out, result, result["wall_s"])
     return 0
 
 
@@ -310,9 +316,7 @@ def cmd_bench_base(args: argparse.Namespace) -> int:
     check_out_file(args.out, "--out")
     t0 = time.perf_counter()
     result = run_base_drive_bench(args.out, duration_s=args.seconds, repeats=args.repeats)
-    write_json(args.out, result, allow_nan=False)
-    _print_checks(result["acceptance"])
-    print(f"wrote {args.out} and {result['plot']} ({time.perf_counter() - t0:.0f} s)")
+    _write_measured(args.out, result, time.perf_counter() - t0)
     return 0
 
 
@@ -325,9 +329,7 @@ def cmd_bench_eyes(args: argparse.Namespace) -> int:
     loop = _loop_settings(args)
     print("bench eyes: main sequence, pursuit, gaze error with the oracle on pursuit_10/20/40, gaze_steps_40 ...")
     result = run_eyes_bench(args.out, builtin_model(), loop)
-    write_json(args.out, result, allow_nan=False)
-    _print_checks(result["acceptance"])
-    print(f"wrote {args.out} and {result['plot']} ({result['wall_s']:.0f} s)")
+    _write_measured(args.out, result, result["wall_s"])
     return 0
 
 
