@@ -11,7 +11,7 @@ import hashlib
 import json
 import math
 import tomllib
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -90,18 +90,9 @@ class Muscle:
     level: str | None = None
 
     def mirrored(self, name: str) -> Muscle:
+        """The same muscle on the other side (y negated), every other field kept."""
         path = tuple(PathPoint(p.body, (p.pos_m[0], -p.pos_m[1], p.pos_m[2])) for p in self.path)
-        return Muscle(
-            name,
-            self.label,
-            self.layer,
-            path,
-            self.max_force_n,
-            self.optimal_fiber_length_m,
-            self.tendon_slack_length_m,
-            self.source,
-            self.level,
-        )
+        return replace(self, name=name, path=path)
 
 
 @dataclass(frozen=True)
