@@ -304,18 +304,12 @@ def test_negative_pair_count_is_rejected(table: PoseTable) -> None:
 
 @pytest.fixture(scope="module")
 def gravity_table(tmp_path_factory: pytest.TempPathFactory) -> PoseTable:
-    from neckhead.biomech.model import builtin_model
-    from neckhead.biomech.statics import StaticsSettings
+    from neckhead.bench.tiny_model import tiny_dataset
     from neckhead.data.grid import parse_grid
-    from neckhead.data.storage import Storage
-    from neckhead.datagen.core import JobSpec, ModelRef, prepare_output, serial_run
 
-    model = builtin_model()
-    storage = Storage(str(tmp_path_factory.mktemp("gravity-data")))
     grid = parse_grid("head=-50:50:10,shoulders=-25:25:25,shard=11,gravity_g=0.8:1.2:0.4")
-    manifest, _ = prepare_output(storage, JobSpec(grid, ModelRef.of(model, None, None, None), StaticsSettings()), model)
-    serial_run(storage, manifest, model)
-    return PoseTable.from_dataset(Dataset(storage.url), None)
+    data = tiny_dataset(tmp_path_factory.mktemp("gravity-data"), grid)
+    return PoseTable.from_dataset(Dataset(str(data)), None)
 
 
 def test_pairs_share_their_tilt_and_their_gravity_magnitude(gravity_table: PoseTable) -> None:

@@ -8,13 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from neckhead.bench.tiny_model import tiny_dataset
 from neckhead.biomech.model import NeckModel, builtin_model
-from neckhead.biomech.statics import StaticOptimizer, StaticsSettings
+from neckhead.biomech.statics import StaticOptimizer
 from neckhead.data import Dataset
 from neckhead.data.grid import GRIDS, GridError, GridSpec, parse_grid
 from neckhead.data.pairs import TONE_COLUMN, PairSampler, PairSpec, PoseTable, input_columns, n_inputs
-from neckhead.data.storage import Storage
-from neckhead.datagen.core import JobSpec, ModelRef, compute_shard, prepare_output, serial_run
+from neckhead.datagen.core import compute_shard
 
 TONE_GRID = "head=-50:50:25,shoulders=-25:25:25,shard=5,tone=0:1:0.5"
 
@@ -55,12 +55,9 @@ def test_the_farm_solves_every_tone_and_tone_zero_is_todays_samples_bit_for_bit(
 
 
 @pytest.fixture(scope="module")
-def tone_table(tmp_path_factory: pytest.TempPathFactory, model: NeckModel) -> PoseTable:
-    storage = Storage(str(tmp_path_factory.mktemp("tone-data")))
+def tone_table(tmp_path_factory: pytest.TempPathFactory) -> PoseTable:
     grid = parse_grid("head=-50:50:10,shoulders=-25:25:25,shard=11,tone=0:1:1")
-    manifest, _ = prepare_output(storage, JobSpec(grid, ModelRef.of(model, None, None, None), StaticsSettings()), model)
-    serial_run(storage, manifest, model)
-    return PoseTable.from_dataset(Dataset(storage.url), None)
+    return PoseTable.from_dataset(Dataset(str(tiny_dataset(tmp_path_factory.mktemp("tone-data"), grid))), None)
 
 
 def test_pairs_share_their_tone_and_carry_it_as_the_last_input(tone_table: PoseTable) -> None:
