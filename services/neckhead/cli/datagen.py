@@ -97,7 +97,7 @@ def cmd_datagen(args: argparse.Namespace) -> int:
     spec = JobSpec(grid, ModelRef.of(model, args.mjcf, args.head_body, args.base_body), StaticsSettings())
     _check_new_out(args.out, spec.job_id)
     workers = _workers(args)
-    from neckhead.datagen.settings import redact
+    from neckhead.queue_common import redact
 
     broker = "embedded" if settings.embedded else redact(settings.broker_url or "")
     print(
@@ -147,7 +147,7 @@ def _print_status(status: dict[str, Any]) -> None:
             if live.get("poses_per_s")
             else ""
         )
-        from neckhead.datagen.settings import redact
+        from neckhead.queue_common import redact
 
         print(
             f"farm ({redact(farm['broker'])}): {farm['running']} running, {len(farm['workers_alive'])} worker "
