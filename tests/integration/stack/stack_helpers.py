@@ -14,7 +14,7 @@ from pathlib import Path
 
 from neckhead.bench.stack import alive, descendants
 
-__all__ = ["ROOT", "Up", "alive", "clean_env", "descendants"]
+__all__ = ["ROOT", "Up", "alive", "clean_env", "descendants", "up_args"]
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -23,6 +23,23 @@ def clean_env(**extra: str) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("NECKHEAD_")}
     env.update({"NECKHEAD_ENV": "dev", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1", **extra})
     return env
+
+
+def up_args(work: Path, registry: str | Path, port: int, *extra: str) -> list[str]:
+    """`neckhead up` flags for a stack whose data, runs and state live under `work`."""
+    return [
+        "--port",
+        str(port),
+        "--registry",
+        str(registry),
+        "--data-root",
+        str(work / "data"),
+        "--runs-root",
+        str(work / "runs"),
+        "--state-dir",
+        str(work / "state"),
+        *extra,
+    ]
 
 
 class Up:
