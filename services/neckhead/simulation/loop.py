@@ -39,7 +39,7 @@ from neckhead.biomech.frames import angle_between, direction, direction_angles, 
 from neckhead.biomech.ik import PoseRangeError
 from neckhead.biomech.model import JNT_BALL, NeckModel
 from neckhead.biomech.reflex import ReflexGains, StretchReflex
-from neckhead.biomech.statics import StaticOptimizer, StaticProblem
+from neckhead.biomech.statics import StaticOptimizer, StaticProblem, gravity_load
 from neckhead.biomech.tone import check_tone
 from neckhead.simulation.face import EXPRESSIONS, FaceExpression
 from neckhead.simulation.gaze import Eyes, clamp_error, egocentric_error
@@ -399,6 +399,13 @@ class ClosedLoop:
         self._last_qpos_d: np.ndarray | None = None
         self._level_desired: tuple[float, float] | None = None
         self._world_memo: tuple[World, int, float, np.ndarray, tuple[float, float], float] | None = None
+        self.eager_statics: bool | None = None
+        """Whether `observe` builds the desired pose's whole statics problem at once. None: when the loop's own
+        controller is the oracle (or a run labels its states), i.e. when the static optimum is asked every tick.
+        Otherwise it computes only the pose's muscle lengths (the reflex setpoint) and the rest of the balance
+        waits for `Observation.static_optimum`, which a network or the reflex alone never asks (about 0.15 ms of
+        a tick). The same floats either way; a session whose controller sits outside the loop sets this."""
+        self._labelling = False
         self.step_hook: Callable[[mujoco.MjData, float], None] | None = None
         """Called after every physics step with the data and its time (e.g. `bench tone` pushes the skull and
         samples the head there); None in normal runs."""
@@ -424,9 +431,8 @@ class ClosedLoop:
     def _clamp_range(self, yaw: float, pitch: float) -> tuple[float, float]:
         return min(max(yaw, -self._yaw_lim), self._yaw_lim), min(max(pitch, self._pitch_lo), self._pitch_hi)
 
-    def _pose(self, yaw: float, pitch: float, gravity_base: np.ndarray | None) -> StaticProblem:
-        """IK + moment balance of a head direction relative to the base (the last good pose if IK refuses), under
-        the sensed effective gravity (None: 1 g on level shoulders, what the 2006 system assumed)."""
+    def _pose_qpos(self, yaw: float, pitch: float) -> np.ndarray:
+        """IK of a head direction relative to the base (the last good pose if IK refuses)."""
         try:
             qpos = self.optimizer.pose_qpos(yaw, pitch)
             self._last_qpos_d = qpos
@@ -434,9 +440,28 @@ class ClosedLoop:
             if self._last_qpos_d is None:
                 raise
             qpos = self._last_qpos_d
+        return qpos
+
+    def _problem(self, qpos: np.ndarray, gravity_base: np.ndarray | None) -> StaticProblem:
+        """The moment balance of a pose under the sensed effective gravity (None: 1 g on level shoulders, what the
+        2006 system assumed)."""
         if gravity_base is None:
             return self.optimizer.problem(qpos, 0.0, 0.0)
         return self.optimizer.problem_under(qpos, gravity_base)
+
+    def _pose_lengths(self, qpos: np.ndarray, gravity_base: np.ndarray | None) -> np.ndarray:
+        """The pose's muscle lengths as `_problem` gives them (`StaticProblem.muscle_lengths`), without the rest of
+        the balance: `StaticOptimizer.problem`'s first steps (the pose on the base tilted as the load, at rest, then
+        MuJoCo's positions), whose lengths the velocity and actuation stages after them leave as they are."""
+        opt = self.optimizer
+        pitch, roll = (0.0, 0.0) if gravity_base is None else gravity_load(gravity_base)[:2]
+        d = opt.data
+        d.qpos[:] = qpos
+        d.qvel[:] = 0.0
+        opt.model.set_shoulder_tilt(d, pitch, roll)
+        mujoco.mj_fwdPosition(opt.model.mj, d)
+        out: np.ndarray = d.actuator_length[opt.model.muscle_ids].copy()
+        return out
 
     # --- run ---
     def reset(self, world: World) -> TickState:
@@ -486,19 +511,30 @@ class ClosedLoop:
         theta, phi = clamp_error(*ego, self._bound_rad)
         desired_world = head @ direction(theta, phi)
         gravity_base = self._sensed / -self.drive.gravity_m_s2
+        load: np.ndarray | None = gravity_base
         if self.settings.setpoint == "sensed":
             yaw_d, pitch_d = self._clamp_range(*direction_angles(base.T @ desired_world))
-            prob = self._pose(yaw_d, pitch_d, gravity_base)
         else:
             yaw_d, pitch_d = self._advance_level_desired(target)
             desired_world = direction(yaw_d, pitch_d)
-            prob = self._pose(yaw_d, pitch_d, None)
+            load = None
+        qpos_d = self._pose_qpos(yaw_d, pitch_d)
+        eager = self.eager_statics if self.eager_statics is not None else isinstance(self.controller, OracleController)
+        if eager or self._labelling:
+            prob = self._problem(qpos_d, load)
+            lengths = prob.muscle_lengths
+            problems = [prob]
+        else:
+            lengths = self._pose_lengths(qpos_d, load)
+            problems = []
         head_yaw, head_pitch = direction_angles(base.T @ head[:, 0])
         cache: list[np.ndarray] = []
 
         def optimum() -> np.ndarray:
             if not cache:
-                cache.append(self.optimizer.solve_problem(prob, tone)[0])
+                if not problems:
+                    problems.append(self._problem(qpos_d, load))
+                cache.append(self.optimizer.solve_problem(problems[0], tone)[0])
             return cache[0]
 
         obs = Observation(
@@ -513,7 +549,7 @@ class ClosedLoop:
             desired_forward_world=desired_world,
             shoulder_pitch_rad=tilt[0],
             shoulder_roll_rad=tilt[1],
-            desired_lengths=prob.muscle_lengths,
+            desired_lengths=lengths,
             tone=tone,
             _optimum=optimum,
         )
@@ -691,20 +727,24 @@ class ClosedLoop:
         n_ticks = round(end_s * self.settings.control_hz)
         collapsed, collapse_time, reason = False, None, ""
         t0 = time.perf_counter()
-        for k in range(n_ticks):
-            obs = self.observe()
-            if label:
-                observations.append(obs)
-                labels.append(obs.static_optimum())
-            state = self.tick(obs)
-            if state.collapsed:
-                collapsed, collapse_time, reason = True, state.t_s, state.collapse_reason
-                if math.isfinite(state.head_error_deg):
-                    states.append(state)
-                break
-            states.append(state)
-            if progress is not None and k % 100 == 0:
-                progress(self.t_s)
+        self._labelling = label
+        try:
+            for k in range(n_ticks):
+                obs = self.observe()
+                if label:
+                    observations.append(obs)
+                    labels.append(obs.static_optimum())
+                state = self.tick(obs)
+                if state.collapsed:
+                    collapsed, collapse_time, reason = True, state.t_s, state.collapse_reason
+                    if math.isfinite(state.head_error_deg):
+                        states.append(state)
+                    break
+                states.append(state)
+                if progress is not None and k % 100 == 0:
+                    progress(self.t_s)
+        finally:
+            self._labelling = False
         wall = time.perf_counter() - t0
         return _rollout(
             scenario.name,

@@ -203,3 +203,40 @@ def test_a_command_between_ticks_reaches_the_next_observation(neck72: NeckModel)
     assert (obs.shoulder_pitch_rad, obs.shoulder_roll_rad) == (math.radians(8.0), math.radians(-3.0))
     state = loop.tick(obs)
     assert state.target_m.tolist() == [1.0, -0.4, 0.3] and state.tone == 0.7
+
+
+@pytest.mark.parametrize("setpoint", ["sensed", "level"])
+def test_the_statics_built_at_once_or_when_asked_give_the_same_rollout(neck72: NeckModel, setpoint: Any) -> None:
+    """`eager_statics` only moves work: the desired lengths, the static optimum and the whole run are the same
+    floats whether the balance is built in `observe` or when the optimum is asked."""
+    runs = []
+    for eager in (True, False):
+        loop = ClosedLoop(neck72, OracleController(), LoopSettings(setpoint=setpoint))
+        loop.eager_statics = eager
+        loop.reset(World(load_scenario("wagon_bumps")))
+        lengths, optima = [], []
+        for _ in range(30):
+            obs = loop.observe()
+            lengths.append(obs.desired_lengths.tobytes())
+            optima.append(obs.static_optimum().tobytes())
+            loop.tick(obs)
+        runs.append((lengths, optima, loop.data.qpos.tobytes(), loop.data.act.tobytes()))
+    assert runs[0] == runs[1]
+
+
+def test_a_controller_that_never_asks_for_the_optimum_never_builds_the_balance(neck72: NeckModel) -> None:
+    loop = ClosedLoop(neck72, ReflexOnlyController(neck72.n_muscles), LoopSettings())
+    loop.reset(World(load_scenario("tilt_left_25")))
+    built: list[int] = []
+    problem = loop.optimizer.problem
+
+    def counted(*args: Any, **kwargs: Any) -> Any:
+        built.append(1)
+        return problem(*args, **kwargs)
+
+    loop.optimizer.problem = counted  # type: ignore[method-assign]
+    for _ in range(10):
+        loop.tick()
+    assert built == []
+    assert loop.observe().static_optimum().shape == (neck72.n_muscles,)  # asked: built then
+    assert built == [1]

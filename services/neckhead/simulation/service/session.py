@@ -29,7 +29,7 @@ import numpy as np
 
 from neckhead.biomech.model import NeckModel
 from neckhead.biomech.registry import model_range
-from neckhead.simulation.loop import ClosedLoop, LoopSettings, Observation, VoluntaryController
+from neckhead.simulation.loop import ClosedLoop, LoopSettings, Observation, OracleController, VoluntaryController
 from neckhead.simulation.recording import RecordingRing, encode_recording, tick_row
 from neckhead.simulation.scenario import (
     Scenario,
@@ -146,6 +146,12 @@ class ControllerSlot:
             self.controller = factory(spec, model)
         except Exception as exc:  # unreachable at start: run on the reflex and keep trying
             self._enter_fallback(f"cannot build controller {name!r}: {exc}")
+
+    @property
+    def asks_optimum(self) -> bool:
+        """Whether the active controller reads the static optimum every tick (the oracle): the loop then builds
+        the whole statics problem at once (`ClosedLoop.eager_statics`)."""
+        return not self.fallback and isinstance(self.controller, OracleController)
 
     @property
     def preferred_setpoint(self) -> str | None:
@@ -379,6 +385,7 @@ class Session:
     def tick(self) -> None:
         if self.slot.poll_recovery():
             self._keep_setpoint()
+        self.loop.eager_statics = self.slot.asks_optimum
         obs = self.loop.observe()
         voluntary = self.slot.activations(obs)
         state = self.loop.tick(obs, voluntary=voluntary)

@@ -240,3 +240,14 @@ def test_the_recording_ring_is_bounded(neck72: NeckModel) -> None:
     table = s.recording.table()
     assert table.rows == 10 and table.column("t_s")[-1] == pytest.approx(0.5)
     assert np.all(np.diff(table.column("t_s")) > 0)
+
+
+@pytest.mark.parametrize(("controller", "eager"), [("oracle", True), ("reflex", False), ("flaky", False)])
+def test_the_loop_builds_the_statics_at_once_only_for_the_oracle(
+    neck72: NeckModel, controller: str, eager: bool
+) -> None:
+    """The session's controller sits outside the loop: the session tells the loop whether the static optimum
+    will be asked this tick (the oracle), so other controllers skip building the balance."""
+    s = make(neck72, controller=controller)
+    s.tick()
+    assert s.loop.eager_statics is eager
