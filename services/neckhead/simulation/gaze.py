@@ -98,6 +98,11 @@ class Eyes:
         self._sight_origins = np.array([self._eye_offset_mid, *self._eye_offsets])
         """The cyclopean eye's and each eye's centre in the skull frame: one subtraction per step gives all lines."""
         self._joints = [(e.yaw, e.pitch) for e in self.eyes]
+        self._rows = [
+            (y.qpos_adr, y.dof_adr, y.low_rad, y.high_rad, p.qpos_adr, p.dof_adr, p.low_rad, p.high_rad)
+            for y, p in self._joints
+        ]
+        """Each eye's joint addresses and limits as plain numbers (`_write` runs every physics step)."""
         # the cyclopean eye's range: where both eyes can go
         yaw_range = (
             max((e.yaw.low_rad for e in self.eyes), default=0.0),
@@ -158,11 +163,16 @@ class Eyes:
         om_yaw, om_pitch = self.oculomotor.yaw, self.oculomotor.pitch
         qpos, qvel = data.qpos, data.qvel
         yaw_mid, pitch_mid = sight[0]
-        for (yaw_j, pitch_j), (yaw_i, pitch_i) in zip(self._joints, sight[1:], strict=True):
-            qpos[yaw_j.qpos_adr] = min(max(om_yaw + yaw_i - yaw_mid, yaw_j.low_rad), yaw_j.high_rad)
-            qvel[yaw_j.dof_adr] = 0.0
-            qpos[pitch_j.qpos_adr] = min(max(om_pitch + pitch_i - pitch_mid, pitch_j.low_rad), pitch_j.high_rad)
-            qvel[pitch_j.dof_adr] = 0.0
+        # min(max(x, lo), hi) written out: the same float (NaN and ±0 included), without two builtin calls
+        for (qy, vy, y_lo, y_hi, qp, vp, p_lo, p_hi), (yaw_i, pitch_i) in zip(self._rows, sight[1:], strict=True):
+            y = om_yaw + yaw_i - yaw_mid
+            y = y_lo if y_lo > y else y
+            qpos[qy] = y_hi if y_hi < y else y
+            qvel[vy] = 0.0
+            p = om_pitch + pitch_i - pitch_mid
+            p = p_lo if p_lo > p else p
+            qpos[qp] = p_hi if p_hi < p else p
+            qvel[vp] = 0.0
 
     def track(self, data: mujoco.MjData, target_m: np.ndarray) -> bool:
         """One physics step of the oculomotor model toward the target; True while a gaze shift is under way (a
