@@ -239,6 +239,28 @@ def add_train_parser(sub: Sub) -> None:
         "--aggregate-pushes", type=_count0, default=0, metavar="N", help="random pushes on the skull per rollout"
     )
     p.add_argument(
+        "--aggregate-push-forward",
+        type=_finite,
+        default=0.0,
+        metavar="SHARE",
+        help="the share of those pushes that are forward ones, on the back of the head like bench tone's standard "
+        "push (0 to 1; default 0: every direction alike)",
+    )
+    p.add_argument(
+        "--aggregate-push-weight",
+        type=_finite,
+        default=1.0,
+        metavar="W",
+        help="the fine-tune draws the states of each push's first 0.1 s W times as often (1 to 100; default 1)",
+    )
+    p.add_argument(
+        "--aggregate-static-fraction",
+        type=_finite,
+        default=0.5,
+        metavar="F",
+        help="the share of static pairs in each aggregation fine-tune batch (0 <= F < 1; default 0.5)",
+    )
+    p.add_argument(
         "--submit",
         action="store_true",
         help="send the run to the train queue (`neckhead worker --queue "

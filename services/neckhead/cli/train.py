@@ -148,6 +148,9 @@ def _aggregate_fields(args: argparse.Namespace, model: Any | None = None) -> dic
         "edge_tilts": args.aggregate_edge_tilts,
         "tones": list(args.aggregate_tones),
         "pushes_per_scenario": args.aggregate_pushes,
+        "push_forward_share": args.aggregate_push_forward,
+        "push_state_weight": args.aggregate_push_weight,
+        "static_fraction": args.aggregate_static_fraction,
     }
     if model is not None:
         fitted = _fitted_rollouts(args, model)
@@ -176,6 +179,9 @@ AGGREGATE_FLAGS = {
     "scenario_duration_s": "--aggregate-duration-s",
     "tones": "--aggregate-tones",
     "pushes_per_scenario": "--aggregate-pushes",
+    "push_forward_share": "--aggregate-push-forward",
+    "push_state_weight": "--aggregate-push-weight",
+    "static_fraction": "--aggregate-static-fraction",
 }
 """The train flag of each aggregate request field (its error names the flag)."""
 

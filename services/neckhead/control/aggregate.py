@@ -56,27 +56,37 @@ PUSH_FIRST_S: Final = 0.5
 """No push before this (the rollout settles first), none in the last second (its response is rolled out too)."""
 PUSH_SPACING_S: Final = 1.0
 """Each push gets a slot of at least this long (settings with more pushes than slots are refused)."""
+PUSH_TRANSIENT_S: Final = 0.1
+"""The states this soon after a push's onset are its transient (`push_state_weight`): the 2 N·s push's fast peak and
+the activation lag, where a command error becomes the slow peak ~0.1 s later (docs/model.md, learned tone)."""
+PUSH_FORWARD_SPREAD_DEG: Final = 20.0
+"""A "forward" push (`push_forward_share`) is along +x, on the back of the head, within ± this in the plane."""
 
 
 def random_pushes(
-    seed: int, duration_s: float, count: int, impulse_ns: tuple[float, float]
+    seed: int, duration_s: float, count: int, impulse_ns: tuple[float, float], forward_share: float = 0.0
 ) -> list[tuple[float, np.ndarray]]:
     """`count` pushes (onset s, force N in the world frame) for one rollout, deterministic for a seed.
 
     [PUSH_FIRST_S, duration_s − 1 s] is cut into `count` equal slots and each push starts at a uniform time in the
     first half of its slot (so it has at least half a slot to be recovered from); its direction is uniform in the
-    horizontal plane and its impulse uniform in `impulse_ns`, acting for PUSH_S. Its own generator (seeded from
+    horizontal plane and its impulse uniform in `impulse_ns`, acting for PUSH_S. With `forward_share` > 0 each push
+    is, with that probability, a forward one instead (+x within ±PUSH_FORWARD_SPREAD_DEG: `bench tone`'s standard
+    push, the slow mode that tone must halve), with the same onset and impulse. Its own generators (seeded from
     `seed`), so the scenario of the same seed is unchanged.
     """
     if count == 0:
         return []
     rng = np.random.default_rng([seed, 23])
+    aim = np.random.default_rng([seed, 29])  # which pushes are forward: its own draws, the others' stay as they were
     slot = (duration_s - 1.0 - PUSH_FIRST_S) / count
     pushes = []
     for k in range(count):
         t0 = PUSH_FIRST_S + slot * (k + 0.5 * float(rng.uniform()))
         angle = float(rng.uniform(0.0, 2.0 * np.pi))
         impulse = float(rng.uniform(*impulse_ns))
+        if forward_share > 0.0 and float(aim.uniform()) < forward_share:
+            angle = math.radians(float(aim.uniform(-PUSH_FORWARD_SPREAD_DEG, PUSH_FORWARD_SPREAD_DEG)))
         force = np.array([np.cos(angle), np.sin(angle), 0.0]) * (impulse / PUSH_S)
         pushes.append((round(t0, 4), force))
     return pushes
@@ -128,6 +138,11 @@ class AggregateSettings:
     """Random pushes on the skull in each rollout (`random_pushes`; 0: none, the rollouts as before)."""
     push_impulse_ns: tuple[float, float] = (1.0, 3.0)
     """The pushes' impulse range (N·s over PUSH_S); `bench tone`'s standard push is 2 N·s."""
+    push_forward_share: float = 0.0
+    """The share of pushes that are forward ones (`random_pushes`), the rest uniform in direction; 0: all uniform."""
+    push_state_weight: float = 1.0
+    """The fine-tune draws a state within PUSH_TRANSIENT_S after a push's onset this many times as often as any other
+    (`state_weights`); 1: every state alike, as before."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.range_factor <= 1.0:
@@ -156,6 +171,10 @@ class AggregateSettings:
             raise ValueError(
                 f"push_impulse_ns must be (lo, hi) with 0 < lo <= hi <= 10 N·s, got {self.push_impulse_ns}"
             )
+        if not (math.isfinite(self.push_forward_share) and 0.0 <= self.push_forward_share <= 1.0):
+            raise ValueError(f"push_forward_share must be in [0, 1], got {self.push_forward_share}")
+        if not (math.isfinite(self.push_state_weight) and 1.0 <= self.push_state_weight <= 100.0):
+            raise ValueError(f"push_state_weight must be in [1, 100], got {self.push_state_weight}")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON values (the model card records them): tuples as lists."""
@@ -193,7 +212,13 @@ def collect(
         raise ControllerError(f"{model_dir}: tones {list(settings.tones)} need a network with a tone input")
     for j, seed in enumerate(seeds):
         scenario = rollout_scenario(model, seed, j, settings, tone_input=controller.takes_tone)
-        pushes = random_pushes(seed, scenario.duration_s, settings.pushes_per_scenario, settings.push_impulse_ns)
+        pushes = random_pushes(
+            seed,
+            scenario.duration_s,
+            settings.pushes_per_scenario,
+            settings.push_impulse_ns,
+            settings.push_forward_share,
+        )
         loop.step_hook = _PushHook(model.head_body_id, pushes, loop.settings.physics_dt_s) if pushes else None
         rollout = loop.run(scenario, label=True)
         if rollout.labels is not None and rollout.observations:
@@ -222,6 +247,25 @@ def collect(
             return np.empty((0, 0), np.float32), np.empty((0, 0), np.float32), runs
         raise ControllerError("the rollouts visited no states")
     return np.concatenate(xs), np.concatenate(ys), runs
+
+
+def state_weights(runs: list[dict[str, Any]], settings: AggregateSettings) -> np.ndarray:
+    """Each collected state's sampling weight in the fine-tune, in `collect`'s order (`runs`: its per-rollout
+    figures, or a recorded round's `rollouts`): `push_state_weight` for a state within PUSH_TRANSIENT_S after one of
+    its rollout's push onsets, 1 otherwise.
+
+    The onsets are `random_pushes` of the rollout's seed again (deterministic; they do not depend on the forward
+    share), and a state's time is its tick's (tick k at k / control_hz s, as the loop observes it)."""
+    tick_s = 1.0 / settings.loop.control_hz
+    parts = []
+    for run in runs:
+        t = np.arange(run["states"]) * tick_s
+        w = np.ones(run["states"])
+        count = settings.pushes_per_scenario if run.get("pushes") else 0
+        for onset, _force in random_pushes(run["seed"], settings.scenario_duration_s, count, settings.push_impulse_ns):
+            w[(t >= onset - 1e-9) & (t < onset + PUSH_TRANSIENT_S - 1e-9)] = settings.push_state_weight
+        parts.append(w)
+    return np.concatenate(parts) if parts else np.ones(0)
 
 
 def rollout_scenario(
@@ -270,7 +314,8 @@ def _done_round(
     try:
         card = read_card(out_dir / "model.json")
         rounds = card["training"].get("aggregation") or []
-        recorded = dict(card["training"].get("aggregation_settings") or {})
+        # a setting added since the round was recorded is there at its default
+        recorded = {**_comparable(AggregateSettings()), **(card["training"].get("aggregation_settings") or {})}
         recorded.pop("rounds", None)
         if len(rounds) != k or recorded != _comparable(settings) or not (out_dir / "model.onnx").is_file():
             return None
@@ -303,6 +348,7 @@ def aggregate(
     current = run_dir
     all_x: list[np.ndarray] = []
     all_y: list[np.ndarray] = []
+    all_w: list[np.ndarray] = []
     rounds: list[AggregationRound] = []
     for k in range(1, settings.rounds + 1):
         done = _done_round(run_dir, k, settings) if resume else None
@@ -310,9 +356,10 @@ def aggregate(
             record, x, y = done
             all_x.append(x)
             all_y.append(y)
+            all_w.append(state_weights(list(record["rollouts"]), settings))
             log(f"aggregate round {k}/{settings.rounds}: finished by an earlier attempt, reloaded")
         else:
-            record, x, y = _round(run_dir, data_url, model, settings, k, current, all_x, all_y, log)
+            record, x, y = _round(run_dir, data_url, model, settings, k, current, all_x, all_y, all_w, log)
         rounds.append(record)
         if done is None:
             _record_rounds(run_dir / "aggregate" / f"round-{k}", rounds, settings)
@@ -345,6 +392,7 @@ def _round(
     current: Path,
     all_x: list[np.ndarray],
     all_y: list[np.ndarray],
+    all_w: list[np.ndarray],
     log: Callable[[str], None],
 ) -> tuple[AggregationRound, np.ndarray, np.ndarray]:
     """Round k: roll `current` out, label, fine-tune on everything so far into RUN/aggregate/round-k."""
@@ -356,6 +404,7 @@ def _round(
     x, y, runs = collect(model, current, seeds, settings, log)
     all_x.append(x)
     all_y.append(y)
+    all_w.append(state_weights(runs, settings))
     heldout_seeds = [base + settings.scenarios_per_round + j for j in range(settings.heldout_scenarios)]
     hx, hy, heldout_runs = (
         collect(model, current, heldout_seeds, settings, log, what="held-out rollout", require_states=False)
@@ -376,6 +425,7 @@ def _round(
         lr=settings.lr,
         static_fraction=settings.static_fraction,
         heldout=(hx, hy) if len(hx) else None,
+        weights=None if settings.push_state_weight == 1.0 else np.concatenate(all_w),
     )
     np.savez(out_dir / STATES_FILE, x=x, y=y)
     errors = [r["head_error_rms_deg"] for r in runs if r["head_error_rms_deg"] is not None]

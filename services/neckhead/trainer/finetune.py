@@ -35,11 +35,14 @@ def fine_tune_on_states(
     static_fraction: float = 0.5,
     progress: bool = False,
     heldout: tuple[np.ndarray, np.ndarray] | None = None,
+    weights: np.ndarray | None = None,
 ) -> RunResult:
     """Continue training `parent_run`'s model on (inputs, targets) mixed with static pairs; export to `out_dir`.
 
     The result's metrics hold `states_mse` (on the states it was trained on) and, when `heldout` (inputs, targets)
-    rows are given, `heldout_states_mse` on those: states it never trained on (the honest figure).
+    rows are given, `heldout_states_mse` on those: states it never trained on (the honest figure). `weights` (one
+    per extra state, >= 0) draws the extra states in proportion to them instead of uniformly: the aggregation's
+    push transients, where the loop is most sensitive to a command error.
     """
     t0 = time.perf_counter()
     parent_card = read_card(parent_run / "model.json")
@@ -48,6 +51,7 @@ def fine_tune_on_states(
     inputs, targets = _extra_states(inputs, targets)
     if heldout is not None:
         heldout = _heldout_states(heldout, inputs, targets)
+    probabilities = None if weights is None else _draw_probabilities(weights, len(inputs))
     if not 0.0 <= static_fraction < 1.0:
         raise TrainingError(f"static_fraction must be in [0, 1), got {static_fraction}")
     prepare_run_dir(out_dir, resume=False)
@@ -56,7 +60,16 @@ def fine_tune_on_states(
     _check_fits_parent(data, parent_card, inputs, targets)
     trainer = Trainer(data, tune_cfg, out_dir, data_url, progress=progress)
     trainer.model.load_state_dict(blob["best"] or blob["model"])
-    history = _tune(trainer, cfg, inputs, targets, epochs=epochs, lr=lr, static_fraction=static_fraction)
+    history = _tune(
+        trainer,
+        cfg,
+        inputs,
+        targets,
+        epochs=epochs,
+        lr=lr,
+        static_fraction=static_fraction,
+        probabilities=probabilities,
+    )
     trainer.state.history = [
         *blob["state"]["history"],
         {
@@ -88,6 +101,15 @@ def _extra_states(inputs: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, 
     if not (np.isfinite(inputs).all() and np.isfinite(targets).all()):
         raise TrainingError("extra states hold non-finite values")
     return inputs, targets
+
+
+def _draw_probabilities(weights: np.ndarray, n: int) -> np.ndarray:
+    """The extra states' draw probabilities from their weights: n finite weights >= 0, not all zero."""
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (n,) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
+        raise TrainingError(f"weights need {n} finite values >= 0, not all zero, got shape {w.shape}")
+    out: np.ndarray = w / w.sum()
+    return out
 
 
 def _heldout_states(
@@ -134,6 +156,7 @@ def _tune(
     epochs: int,
     lr: float,
     static_fraction: float,
+    probabilities: np.ndarray | None = None,
 ) -> list[dict[str, Any]]:
     """Adam steps on batches of extra states plus `static_fraction` static pairs; the history rows, once per epoch."""
     data, model, device = trainer.data, trainer.model, trainer.device
@@ -144,7 +167,10 @@ def _tune(
     steps = max(1, math.ceil(epochs * len(inputs) / max(1, batch - n_static)))
     history: list[dict[str, Any]] = []
     for step in range(steps):
-        pick = rng.integers(0, len(inputs), batch - n_static)
+        if probabilities is None:
+            pick = rng.integers(0, len(inputs), batch - n_static)
+        else:
+            pick = rng.choice(len(inputs), batch - n_static, p=probabilities)
         xs, ys = [inputs[pick]], [targets[pick]]
         if n_static:
             sx, sy = data.train.sample(n_static, rng)

@@ -120,6 +120,10 @@ class AggregateFields(BaseModel):
     """Random pushes on the skull per rollout (AggregateSettings checks the room the duration leaves)."""
     push_impulse_ns: tuple[float, float] = (1.0, 3.0)
     """The pushes' impulse range in N·s (0 < lo <= hi <= 10)."""
+    push_forward_share: float = Field(0.0, ge=0.0, le=1.0)
+    """The share of pushes that are forward ones (on the back of the head; the rest uniform in direction)."""
+    push_state_weight: float = Field(1.0, ge=1.0, le=100.0)
+    """The fine-tune draws each push's transient states (its first 0.1 s) this many times as often."""
     model: ModelFields | None = None
 
     @model_validator(mode="after")

@@ -13,12 +13,15 @@ import pytest
 from neckhead.biomech.model import NeckModel
 from neckhead.control.aggregate import (
     PUSH_FIRST_S,
+    PUSH_FORWARD_SPREAD_DEG,
     PUSH_S,
+    PUSH_TRANSIENT_S,
     AggregateSettings,
     _PushHook,
     collect,
     random_pushes,
     rollout_scenario,
+    state_weights,
 )
 from neckhead.control.controllers import ControllerError
 
@@ -41,6 +44,27 @@ def test_random_pushes_are_spaced_horizontal_and_within_the_impulse_range() -> N
     for _, force in pushes:
         assert force[2] == 0.0
         assert 1.5 - 1e-9 <= np.linalg.norm(force) * PUSH_S <= 2.5 + 1e-9
+
+
+def test_forward_pushes_keep_the_onsets_and_impulses_and_point_along_plus_x() -> None:
+    uniform = random_pushes(11, 12.0, 5, (1.0, 3.0))
+    forward = random_pushes(11, 12.0, 5, (1.0, 3.0), forward_share=1.0)
+    assert [t for t, _ in forward] == [t for t, _ in uniform]
+    assert np.allclose([np.linalg.norm(f) for _, f in forward], [np.linalg.norm(f) for _, f in uniform])
+    for _, force in forward:
+        angle_deg = np.degrees(np.arctan2(force[1], force[0]))
+        assert force[2] == 0.0 and abs(angle_deg) <= PUSH_FORWARD_SPREAD_DEG + 1e-9
+
+
+def test_a_forward_share_makes_about_that_share_of_pushes_forward() -> None:
+    def forward_fraction(share: float) -> float:
+        pushes = [f for seed in range(60) for _, f in random_pushes(seed, 6.0, 4, (1.0, 3.0), forward_share=share)]
+        within = [abs(np.degrees(np.arctan2(f[1], f[0]))) <= PUSH_FORWARD_SPREAD_DEG for f in pushes]
+        return float(np.mean(within))
+
+    uniform_within = 2 * PUSH_FORWARD_SPREAD_DEG / 360.0  # a uniform direction lands within the spread this often
+    assert abs(forward_fraction(0.0) - uniform_within) < 0.06
+    assert abs(forward_fraction(0.5) - (0.5 + 0.5 * uniform_within)) < 0.08
 
 
 def test_no_pushes_asked_gives_none() -> None:
@@ -71,11 +95,33 @@ def test_push_hook_applies_the_force_for_one_push_duration_only(model72: NeckMod
         ({"push_impulse_ns": (1.0, float("nan"))}, "push_impulse_ns"),
         ({"tones": (0.0, 1.5)}, "each of tones must be in \\[0, 1\\]"),
         ({"tones": (float("nan"),)}, "each of tones"),
+        ({"push_forward_share": 1.5}, "push_forward_share must be in \\[0, 1\\]"),
+        ({"push_forward_share": float("nan")}, "push_forward_share"),
+        ({"push_state_weight": 0.5}, "push_state_weight must be in \\[1, 100\\]"),
+        ({"push_state_weight": float("inf")}, "push_state_weight"),
     ],
 )
 def test_bad_push_and_tone_settings_are_refused(changes: dict[str, object], message: str) -> None:
     with pytest.raises(ValueError, match=message):
         AggregateSettings(**{"scenario_duration_s": 12.0, **changes})  # type: ignore[arg-type]
+
+
+def test_state_weights_mark_each_push_transient_of_a_pushed_rollout_only() -> None:
+    settings = AggregateSettings(scenario_duration_s=6.0, pushes_per_scenario=3, push_state_weight=5.0)
+    runs = [{"seed": 7, "states": 600, "pushes": 3}, {"seed": 8, "states": 600}]  # the second rollout unpushed
+    w = state_weights(runs, settings)
+    ticks = round(PUSH_TRANSIENT_S * settings.loop.control_hz)
+    assert w.shape == (1200,) and set(np.unique(w)) == {1.0, 5.0}
+    heavy = np.flatnonzero(w == 5.0)
+    onsets = [round(t * settings.loop.control_hz) for t, _ in random_pushes(7, 6.0, 3, settings.push_impulse_ns)]
+    # a tick k is observed at k / control_hz: the first `ticks` ticks from each onset's tick on (rounded up)
+    assert len(heavy) == 3 * ticks and heavy.max() < 600
+    assert all(any(o <= k < o + ticks + 1 for o in onsets) for k in heavy)
+
+
+def test_state_weights_at_one_leave_every_state_alike() -> None:
+    settings = AggregateSettings(scenario_duration_s=6.0, pushes_per_scenario=3)
+    assert np.array_equal(state_weights([{"seed": 7, "states": 600, "pushes": 3}], settings), np.ones(600))
 
 
 def test_held_tones_cycle_over_the_rounds_scenarios(model72: NeckModel) -> None:
