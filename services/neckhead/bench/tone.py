@@ -35,7 +35,7 @@ from neckhead.bench.report import check, check_all, fmt, verdict
 from neckhead.biomech.frames import quat_angle
 from neckhead.biomech.model import NeckModel
 from neckhead.biomech.tone import TONE_ACTIVATION, check_tone
-from neckhead.simulation.loop import ClosedLoop, LoopSettings, VoluntaryController
+from neckhead.simulation.loop import ClosedLoop, LoopSettings, Observation, VoluntaryController
 from neckhead.simulation.scenario import EYE_MIDPOINT_NEUTRAL_M, Scenario, parse_scenario
 
 DIRECTIONS: dict[str, tuple[float, float, float]] = {
@@ -166,6 +166,63 @@ def push_once(
         "collapse_reason": rollout.collapse_reason,
         "realtime_factor": float(rollout.sim_s / wall) if wall > 0 else None,
         "_series": (t, defl, rollout.activations),
+    }
+
+
+class _LabelInside:
+    """A controller's command, except inside [lo, hi) s after the push's onset where the oracle's label is commanded:
+    which part of the response a learned controller's error matters in (`command_trace`)."""
+
+    def __init__(self, inner: VoluntaryController, onset_s: float, window_s: tuple[float, float]) -> None:
+        self.inner, self.onset_s, self.window_s = inner, onset_s, window_s
+        self.name = f"{inner.name} (label inside {window_s[0]:g}-{window_s[1]:g} s)"
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def activations(self, obs: Observation) -> np.ndarray:
+        lo, hi = self.window_s
+        if lo - 1e-9 <= obs.t_s - self.onset_s < hi - 1e-9:
+            return obs.static_optimum()
+        return self.inner.activations(obs)
+
+    def describe(self) -> dict[str, Any]:
+        return {**self.inner.describe(), "label_inside_s": list(self.window_s)}
+
+
+def command_trace(
+    model: NeckModel,
+    controller: VoluntaryController,
+    cfg: ToneBenchConfig,
+    direction: str,
+    tone: float,
+    label_window_s: tuple[float, float] | None = None,
+) -> dict[str, Any]:
+    """One push with, at every control tick, the controller's command beside the oracle's label (the tone-aware
+    static optimum of the desired pose) and the activations it was fed: where a learned controller departs.
+
+    With `label_window_s` (lo, hi) the label is commanded instead inside [lo, hi) s after the onset: the peak then
+    says whether the error in that window is what costs the deflection. Arrays per tick (t_s from the onset).
+    """
+    from neckhead.control.evaluate import loop_settings_for
+
+    driver: VoluntaryController = (
+        controller if label_window_s is None else _LabelInside(controller, cfg.hold_s, label_window_s)
+    )
+    scenario = push_scenario(cfg, tone)
+    loop = ClosedLoop(model, driver, loop_settings_for(controller, cfg.loop, scenario))
+    push = _Push(model, cfg, direction, loop.settings.physics_dt_s)
+    loop.step_hook = push
+    rollout = loop.run(scenario, label=True)
+    obs = rollout.observations
+    defl = np.asarray(push.deflection_deg)
+    return {
+        "t_s": np.array([o.t_s for o in obs]) - cfg.hold_s,
+        "command": np.array([driver.activations(o) for o in obs]),
+        "label": np.asarray(rollout.labels),
+        "fed": np.array([o.activations for o in obs]),
+        "peak_deflection_deg": float(defl.max()) if defl.size else None,
+        "deflection_deg": defl,
     }
 
 
