@@ -14,28 +14,13 @@ from pathlib import Path
 import httpx
 import pytest
 from farm_helpers import RedisServer
-from stack_helpers import ROOT, Up, alive, clean_env, descendants
+from stack_helpers import ROOT, Up, alive, clean_env, descendants, up_args
 
 from neckhead.stack.supervisor import free_port
 
 pytestmark = pytest.mark.slow
 
 SERVICES = ("datagen", "train", "inference-1", "inference-2", "inference-lb", "sim", "console", "web")
-
-
-def _up_args(tmp_path: Path, registry: Path, port: int) -> list[str]:
-    return [
-        "--port",
-        str(port),
-        "--registry",
-        str(registry),
-        "--data-root",
-        str(tmp_path / "data"),
-        "--runs-root",
-        str(tmp_path / "runs"),
-        "--state-dir",
-        str(tmp_path / "state"),
-    ]
 
 
 def test_up_serves_the_stack_behind_one_origin_and_stops_clean(
@@ -47,7 +32,7 @@ def test_up_serves_the_stack_behind_one_origin_and_stops_clean(
 
     port = free_port()
     env = clean_env(NECKHEAD_BROKER_URL=private_redis.url, NECKHEAD_SOFT_SHUTDOWN_TIMEOUT_S="10")
-    up = Up(_up_args(tmp_path, registry, port), env, ROOT)
+    up = Up(up_args(tmp_path, registry, port), env, ROOT)
     try:
         up.wait_for("(Ctrl-C stops)", 150.0)
         for name in SERVICES:  # one line per service, with its URL for the servers
@@ -115,24 +100,24 @@ def test_bad_input_is_one_error_line_before_anything_starts(tmp_path: Path, regi
         busy.listen()
         taken = busy.getsockname()[1]
         cases = {
-            "port in use": (_up_args(tmp_path, registry, taken), clean_env(), f"127.0.0.1:{taken} is in use"),
+            "port in use": (up_args(tmp_path, registry, taken), clean_env(), f"127.0.0.1:{taken} is in use"),
             "broker down": (
-                _up_args(tmp_path, registry, free_port()),
+                up_args(tmp_path, registry, free_port()),
                 clean_env(NECKHEAD_BROKER_URL=f"redis://127.0.0.1:{free_port()}/0"),
                 "no Redis answers",
             ),
             "--broker down": (
-                [*_up_args(tmp_path, registry, free_port()), "--broker", f"redis://127.0.0.1:{free_port()}/0"],
+                up_args(tmp_path, registry, free_port(), "--broker", f"redis://127.0.0.1:{free_port()}/0"),
                 clean_env(),
                 "--broker: no Redis answers",
             ),
             "bad replica count": (
-                _up_args(tmp_path, registry, free_port()),
+                up_args(tmp_path, registry, free_port()),
                 clean_env(NECKHEAD_UP_INFERENCE_REPLICAS="0"),
                 "NECKHEAD_UP_INFERENCE_REPLICAS: need 1 to 8, got 0",
             ),
             "no nginx": (
-                _up_args(tmp_path, registry, free_port()),
+                up_args(tmp_path, registry, free_port()),
                 clean_env(NECKHEAD_NGINX=str(tmp_path / "nope")),
                 "nginx-light",
             ),

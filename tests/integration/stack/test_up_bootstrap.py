@@ -9,7 +9,7 @@ from pathlib import Path
 import httpx
 import pytest
 from farm_helpers import RedisServer
-from stack_helpers import ROOT, Up, alive, clean_env, descendants
+from stack_helpers import ROOT, Up, alive, clean_env, descendants, up_args
 
 from neckhead.modelcard.registry import Registry
 from neckhead.stack.supervisor import free_port
@@ -33,8 +33,7 @@ def test_an_empty_registry_gets_a_small_model_first_with_progress(tmp_path: Path
         NECKHEAD_UP_BOOTSTRAP_DEMO_DATA=str(tmp_path / "no-demo-data"),  # never a leftover `make demo` dataset
         **SMALL_BOOTSTRAP,
     )
-    args = ["--port", str(port), "--registry", str(registry), "--data-root", str(tmp_path / "data")]
-    args += ["--runs-root", str(tmp_path / "runs"), "--state-dir", str(tmp_path / "state")]
+    args = up_args(tmp_path, registry, port)
     up = Up(args, env, ROOT)
     try:
         up.wait_for("is empty: training a small model first (datagen then train)", 60.0)

@@ -14,7 +14,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from stack_helpers import ROOT, Up, clean_env
+from stack_helpers import ROOT, Up, clean_env, up_args
 
 from neckhead.stack.supervisor import free_port
 
@@ -63,9 +63,7 @@ def test_a_killed_inference_replica_loses_no_request_and_is_restarted(tmp_path: 
     from neckhead.bench.api.payloads import v1_body
 
     port = free_port()
-    args = ["--port", str(port), "--broker", "embedded", "--registry", str(registry)]
-    args += ["--data-root", str(tmp_path / "data"), "--runs-root", str(tmp_path / "runs")]
-    args += ["--state-dir", str(tmp_path / "state")]
+    args = up_args(tmp_path, registry, port, "--broker", "embedded")
     up = Up(args, clean_env(NECKHEAD_UP_INFERENCE_REPLICAS="2"), ROOT)
     base = f"http://127.0.0.1:{port}"
     try:

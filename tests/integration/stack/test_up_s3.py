@@ -12,7 +12,7 @@ from pathlib import Path
 import httpx
 import pytest
 from moto_helpers import MotoServer, aws_env
-from stack_helpers import ROOT, Up, alive, clean_env, descendants
+from stack_helpers import ROOT, Up, alive, clean_env, descendants, up_args
 
 from neckhead.stack.supervisor import free_port
 
@@ -46,23 +46,6 @@ def s3_registry(moto: MotoServer, tmp_path_factory: pytest.TempPathFactory) -> s
     return url
 
 
-def _args(tmp_path: Path, registry: str, port: int) -> list[str]:
-    return [
-        "--port",
-        str(port),
-        "--registry",
-        registry,
-        "--broker",
-        "embedded",
-        "--data-root",
-        str(tmp_path / "data"),
-        "--runs-root",
-        str(tmp_path / "runs"),
-        "--state-dir",
-        str(tmp_path / "state"),
-    ]
-
-
 def _up_fails(args: list[str], env: dict[str, str]) -> list[str]:
     argv = [sys.executable, "-m", "neckhead.cli", "up", *args]
     r = subprocess.run(argv, env=env, cwd=ROOT, text=True, capture_output=True, timeout=60)
@@ -71,7 +54,10 @@ def _up_fails(args: list[str], env: dict[str, str]) -> list[str]:
 
 
 def test_a_missing_bucket_is_one_error_line_before_anything_starts(moto: MotoServer, tmp_path: Path) -> None:
-    lines = _up_fails(_args(tmp_path, "s3://no-such-bucket/registry", free_port()), clean_env(**aws_env(moto.url)))
+    lines = _up_fails(
+        up_args(tmp_path, "s3://no-such-bucket/registry", free_port(), "--broker", "embedded"),
+        clean_env(**aws_env(moto.url)),
+    )
     assert len(lines) == 1 and lines[0].startswith("neckhead: error: --registry: "), lines
     assert "'no-such-bucket' does not exist" in lines[0], lines
     assert not (tmp_path / "state").exists() and not (tmp_path / "data").exists()  # nothing started, nothing written
@@ -81,7 +67,7 @@ def test_refused_credentials_are_one_error_line_before_anything_starts(tmp_path:
     server = MotoServer(tmp_path, authenticate=True)  # every request checked against IAM: these keys are unknown
     try:
         env = clean_env(**aws_env(server.url, key="AKIAWRONGWRONGWRONG1"))
-        lines = _up_fails(_args(tmp_path, f"s3://{BUCKET}/registry", free_port()), env)
+        lines = _up_fails(up_args(tmp_path, f"s3://{BUCKET}/registry", free_port(), "--broker", "embedded"), env)
     finally:
         server.stop()
     assert len(lines) == 1 and lines[0].startswith("neckhead: error: --registry: "), lines
@@ -109,7 +95,7 @@ def test_up_serves_the_newest_model_of_an_s3_registry(moto: MotoServer, s3_regis
 
     port = free_port()
     env = clean_env(**aws_env(moto.url), NECKHEAD_UP_INFERENCE_REPLICAS="1", NECKHEAD_SOFT_SHUTDOWN_TIMEOUT_S="5")
-    up = Up(_args(tmp_path, s3_registry, port), env, ROOT)
+    up = Up(up_args(tmp_path, s3_registry, port, "--broker", "embedded"), env, ROOT)
     try:
         up.wait_for("(Ctrl-C stops)", 150.0)
         assert not any("is empty" in x for x in up.lines), up.log()  # no bootstrap: the model on S3 was found
