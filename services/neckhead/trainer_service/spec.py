@@ -12,7 +12,7 @@ import math
 import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal, Self
+from typing import Annotated, Any, Literal, Self, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -72,17 +72,26 @@ class TrainConfigFields(BaseModel):
         return {"arch": self.arch, "preset": self.preset, **self.model_dump(exclude_unset=True, exclude_none=True)}
 
 
-def check_config(config: Any) -> dict[str, Any]:
-    """A config as a request carries it, or RunSpecError naming the first bad field (`config.<name>`)."""
-    if not isinstance(config, dict):
-        raise RunSpecError("config", "must be an object of TrainConfig fields")
+_Fields = TypeVar("_Fields", bound=BaseModel)
+
+
+def _validated(model: type[_Fields], fields: Any, field: str, what: str) -> _Fields:
+    """`fields` (a JSON object: `what` if it is not one) checked by `model`, or RunSpecError naming the first bad
+    one as `field.<name>`, in pydantic's words without its "Value error, " prefix."""
+    if not isinstance(fields, dict):
+        raise RunSpecError(field, what)
     try:
-        return TrainConfigFields.model_validate(config).to_request()
+        return model.model_validate(fields)
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first.get("loc", ()))
         message = str(first.get("msg", "invalid")).removeprefix("Value error, ")
-        raise RunSpecError(f"config.{where}" if where else "config", message) from exc
+        raise RunSpecError(f"{field}.{where}" if where else field, message) from exc
+
+
+def check_config(config: Any) -> dict[str, Any]:
+    """A config as a request carries it, or RunSpecError naming the first bad field (`config.<name>`)."""
+    return _validated(TrainConfigFields, config, "config", "must be an object of TrainConfig fields").to_request()
 
 
 class ModelFields(BaseModel):
@@ -141,15 +150,7 @@ class AggregateFields(BaseModel):
 def check_aggregate(fields: Any) -> dict[str, Any]:
     """An aggregation request's fields (all of them, defaults filled in), or RunSpecError naming the first bad one
     (`aggregate.<name>`)."""
-    if not isinstance(fields, dict):
-        raise RunSpecError("aggregate", "must be an object of aggregation settings")
-    try:
-        return AggregateFields.model_validate(fields).model_dump()
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first.get("loc", ()))
-        message = str(first.get("msg", "invalid")).removeprefix("Value error, ")
-        raise RunSpecError(f"aggregate.{where}" if where else "aggregate", message) from exc
+    return _validated(AggregateFields, fields, "aggregate", "must be an object of aggregation settings").model_dump()
 
 
 def check_run_id(run_id: str, field: str = "id") -> str:

@@ -124,3 +124,13 @@ def test_bad_aggregation_fields_are_named(fields: dict[str, Any], named: str) ->
     with pytest.raises(RunSpecError) as info:
         check_aggregate(fields)
     assert info.value.field == named
+
+
+@pytest.mark.parametrize(("field", "what"), [("config", "TrainConfig fields"), ("aggregate", "aggregation settings")])
+def test_a_config_or_aggregation_that_is_not_an_object_is_refused_by_its_name(field: str, what: str) -> None:
+    from neckhead.trainer_service.spec import check_aggregate
+
+    check = check_config if field == "config" else check_aggregate
+    with pytest.raises(RunSpecError, match=f"must be an object of {what}") as info:
+        check(["rounds", 2])
+    assert info.value.field == field
