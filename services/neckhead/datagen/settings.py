@@ -9,7 +9,6 @@ from pydantic import AliasChoices, Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from neckhead.queue_common import check_redis_broker, settings_env
-from neckhead.queue_common import redact as redact  # re-exported: the datagen CLI imports it from here
 
 CHAOS_ENVS = frozenset({"dev", "test"})
 """The only NECKHEAD_ENV values under which the fault-injection knob (NECKHEAD_CHAOS_CRASH_SHARDS) is honoured."""
