@@ -66,8 +66,11 @@ web-test: $(WEB_STAMP)
 	npm run --prefix web proto:check
 	npm run --prefix web lint:proto
 
+# The suite on PYTEST_WORKERS pytest-xdist workers (a file, or the browser tests' group, to a worker, heaviest first:
+# tests/conftest.py); PYTEST_WORKERS=0 runs it in one process.
+PYTEST_WORKERS ?= 2
 test: lint typecheck generated web-test
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 # Benchmarks (JSON + PNG in out/). Each needs what its line names; `make bench` runs those that need nothing trained.
 bench: bench-statics bench-datagen bench-stream bench-console bench-tone bench-eyes
