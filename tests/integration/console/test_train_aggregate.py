@@ -26,20 +26,22 @@ TINY_AGGREGATE: dict[str, Any] = {
 """Rounds of ~1.5 s (one 1 s rollout, one fine-tuning epoch): long enough to act between rounds."""
 
 LIMITS = {
-    "NECKHEAD_TRAIN_SOFT_TIME_LIMIT_S": "60",
-    "NECKHEAD_TRAIN_TIME_LIMIT_S": "63",
-    "NECKHEAD_TRAIN_VISIBILITY_TIMEOUT_S": "66",
+    "NECKHEAD_TRAIN_SOFT_TIME_LIMIT_S": "30",
+    "NECKHEAD_TRAIN_TIME_LIMIT_S": "33",
+    "NECKHEAD_TRAIN_VISIBILITY_TIMEOUT_S": "36",
     "NECKHEAD_UNACKED_RESTORE_INTERVAL_S": "1",
     "NECKHEAD_HEARTBEAT_S": "0.5",
 }
+"""A short visibility timeout, still above the hard limit as the settings demand: a SIGKILLed worker's task is
+redelivered about half a minute after it was taken, which is what the chaos test waits for."""
 
 
 def _settings(redis: RedisServer) -> TrainServiceSettings:
     return TrainServiceSettings(
         broker_url=redis.url,
-        train_soft_time_limit_s=60,
-        train_time_limit_s=63,
-        train_visibility_timeout_s=66,
+        train_soft_time_limit_s=30,
+        train_time_limit_s=33,
+        train_visibility_timeout_s=36,
         unacked_restore_interval_s=1,
     )
 
@@ -119,14 +121,14 @@ def test_sigkill_mid_aggregation_is_redelivered_and_ends_with_the_model_of_an_un
 
     reference = tmp_path / "reference"
     shutil.copytree(trained, reference)
-    aggregate(reference, str(tiny), load_model(), AggregateSettings(rounds=3, **TINY_AGGREGATE), log=lambda _: None)
+    aggregate(reference, str(tiny), load_model(), AggregateSettings(rounds=2, **TINY_AGGREGATE), log=lambda _: None)
     run_dir = tmp_path / "shared" / "chaos-agg"
     shutil.copytree(trained, run_dir)
     settings = _settings(private_redis)
     store = runs_store(settings)
     request = RunRequest(
-        run_dir=str(run_dir), data=str(tiny), config={}, verify_data=False, aggregate={"rounds": 3, **TINY_AGGREGATE}
-    )
+        run_dir=str(run_dir), data=str(tiny), config={}, verify_data=False, aggregate={"rounds": 2, **TINY_AGGREGATE}
+    )  # killed in round 2: the redelivery reloads round 1 and runs round 2
     worker = _worker(tmp_path, private_redis, "worker1")
     second: Proc | None = None
     try:

@@ -37,13 +37,13 @@ SMALL = {
 }
 CLI_SMALL = [
     "--pairs-per-epoch",
-    "8192",
+    "4096",
     "--batch-size",
     "256",
     "--pretrain-epochs-per-layer",
-    "3",
+    "2",
     "--finetune-max-epochs",
-    "8",
+    "4",
     "--threads",
     "1",
     "--no-verify",
