@@ -402,6 +402,7 @@ def add_bench_console_parser(bench_sub: Sub) -> None:
         "--train-repeats", type=_count, default=6, help="with/without pairs of training runs, interleaved AB, BA, ..."
     )
     p.add_argument("--data", type=Path, help="a dataset for the training-speed phase (default: a tiny one)")
+    p.add_argument("--listing-repeats", type=_count, default=15, help="GET /v1/jobs timings, the median taken")
     p.set_defaults(func=bench.cmd_bench_console)
 
 
