@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -122,6 +123,31 @@ def test_state_weights_mark_each_push_transient_of_a_pushed_rollout_only() -> No
 def test_state_weights_at_one_leave_every_state_alike() -> None:
     settings = AggregateSettings(scenario_duration_s=6.0, pushes_per_scenario=3)
     assert np.array_equal(state_weights([{"seed": 7, "states": 600, "pushes": 3}], settings), np.ones(600))
+
+
+def test_the_rounds_fine_tune_draws_the_push_transients_by_their_weight(
+    model72: NeckModel, tiny_runs: dict[str, Path], tiny_data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import shutil
+
+    from neckhead.control.aggregate import aggregate
+    from neckhead.trainer import finetune
+
+    seen: list[tuple[int, np.ndarray | None]] = []
+    real = finetune.fine_tune_on_states
+
+    def spy(parent: Path, data_url: str, inputs: np.ndarray, targets: np.ndarray, out_dir: Path, **kw: Any) -> Any:
+        seen.append((len(inputs), kw.get("weights")))
+        return real(parent, data_url, inputs, targets, out_dir, **kw)
+
+    monkeypatch.setattr(finetune, "fine_tune_on_states", spy)
+    run = tmp_path / "run"
+    shutil.copytree(tiny_runs["sda"], run)
+    settings = replace(QUICK, pushes_per_scenario=1, push_state_weight=5.0, heldout_scenarios=0)
+    aggregate(run, str(tiny_data), model72, settings, log=lambda _: None)
+    ((n, weights),) = seen
+    assert weights is not None and weights.shape == (n,)
+    assert int((weights == 5.0).sum()) == round(PUSH_TRANSIENT_S * settings.loop.control_hz)
 
 
 def test_held_tones_cycle_over_the_rounds_scenarios(model72: NeckModel) -> None:
