@@ -128,7 +128,6 @@ def plot_tone(result: dict[str, Any], series: dict[str, Any], out: Path) -> None
     cfg = result["config"]
     labels = list(dict.fromkeys(r["controller"] for r in result["rows"]))
     controller = labels[0]
-    rows = [r for r in result["rows"] if r["tone_keys"] and r["controller"] == controller]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.5, 4.5))
     cmap = plt.get_cmap("viridis")
     tones = cfg["tones"]
@@ -150,21 +149,37 @@ def plot_tone(result: dict[str, Any], series: dict[str, Any], out: Path) -> None
     ax1.set_title(f"{who} + reflex: {cfg['impulse_ns']:g} N·s forward push in {cfg['push_s'] * 1e3:g} ms", fontsize=9)
     ax1.legend(fontsize=7)
     ax3 = ax2.twinx()
-    for j, direction in enumerate(cfg["directions"]):
-        pts = sorted((r["tone"], r["peak_deflection_deg"]) for r in rows if r["direction"] == direction)
-        ax2.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=f"C{j}", label=f"peak, {direction} push")
-    effort = sorted((r["tone"], r["mean_activation_hold"]) for r in rows if r["direction"] == "forward")
-    ax3.plot([e[0] for e in effort], [e[1] for e in effort], "s--", color="0.4", label="effort (mean activation)")
+    for k, label in enumerate(labels):  # every controller: the first solid, the others dashed, as on the left
+        rows = [r for r in result["rows"] if r["tone_keys"] and r["controller"] == label]
+        who = f", {label}" if len(labels) > 1 else ""
+        style = "-" if k == 0 else "--"
+        for j, direction in enumerate(cfg["directions"]):
+            pts = sorted((r["tone"], r["peak_deflection_deg"]) for r in rows if r["direction"] == direction)
+            ax2.plot(
+                [p[0] for p in pts],
+                [p[1] for p in pts],
+                "o" + style,
+                color=f"C{j}",
+                label=f"peak, {direction} push{who}",
+            )
+        effort = sorted((r["tone"], r["mean_activation_hold"]) for r in rows if r["direction"] == "forward")
+        ax3.plot(
+            [e[0] for e in effort],
+            [e[1] for e in effort],
+            "s" + (":" if k else "-."),
+            color="0.4",
+            label=f"effort{who}",
+        )
     ax2.set_xlabel("muscle tone τ")
     ax2.set_ylabel("peak deflection (deg)")
     ax3.set_ylabel("mean activation while holding")
     ax2.set_ylim(bottom=0)
     ax3.set_ylim(0, 1)
-    ratio = result["acceptance"]["tone1_halves_peak_deflection"]["rows"]
-    title = f"tone 1 / tone 0 (forward): {ratio[0]['ratio']:.2f}×" if ratio and ratio[0]["ratio"] else "peak vs tone"
-    ax2.set_title(title)
+    ratios = [r for r in result["acceptance"]["tone1_halves_peak_deflection"]["rows"] if r["ratio"]]
+    each = ", ".join(f"{r['controller']} {r['ratio']:.2f}×" for r in ratios)
+    ax2.set_title(f"tone 1 / tone 0 (forward): {each}" if ratios else "peak vs tone", fontsize=9)
     handles = ax2.get_legend_handles_labels()[0] + ax3.get_legend_handles_labels()[0]
-    ax2.legend(handles, [str(h.get_label()) for h in handles], fontsize=8, loc="upper right")
+    ax2.legend(handles, [str(h.get_label()) for h in handles], fontsize=7 if len(labels) > 1 else 8, loc="upper right")
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
