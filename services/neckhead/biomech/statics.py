@@ -137,6 +137,24 @@ class StaticOptimizer:
         return self.numeric_ik.solve(yaw_rad, pitch_rad)
 
     # --- statics ---
+    def _place_at_rest(self, qpos: np.ndarray, shoulder_pitch_rad: float, shoulder_roll_rad: float) -> None:
+        """The pose at rest on the tilted base, MuJoCo's positions computed: the first steps of `problem`."""
+        d = self.data
+        d.qpos[:] = qpos
+        d.qvel[:] = 0.0
+        self.model.set_shoulder_tilt(d, shoulder_pitch_rad, shoulder_roll_rad)
+        mujoco.mj_fwdPosition(self.model.mj, d)
+
+    def pose_lengths(
+        self, qpos: np.ndarray, shoulder_pitch_rad: float = 0.0, shoulder_roll_rad: float = 0.0
+    ) -> np.ndarray:
+        """The pose's muscle lengths exactly as `problem` gives them (`StaticProblem.muscle_lengths`), without the
+        rest of the balance (velocity and actuation stages, the moment matrix): what a controller that never asks
+        for the static optimum needs of it each tick."""
+        self._place_at_rest(qpos, shoulder_pitch_rad, shoulder_roll_rad)
+        out: np.ndarray = self.data.actuator_length[self.model.muscle_ids].copy()
+        return out
+
     def problem(
         self,
         qpos: np.ndarray,
@@ -150,10 +168,7 @@ class StaticOptimizer:
         qvel = 0 the bias force is gravity alone, so the load under a base acceleration is the scaled bias.
         """
         m, d, model = self.model.mj, self.data, self.model
-        d.qpos[:] = qpos
-        d.qvel[:] = 0.0
-        model.set_shoulder_tilt(d, shoulder_pitch_rad, shoulder_roll_rad)
-        mujoco.mj_fwdPosition(m, d)
+        self._place_at_rest(qpos, shoulder_pitch_rad, shoulder_roll_rad)
         mujoco.mj_fwdVelocity(m, d)
         ids = model.muscle_ids
         d.act[:] = 0.0

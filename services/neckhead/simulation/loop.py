@@ -450,18 +450,10 @@ class ClosedLoop:
         return self.optimizer.problem_under(qpos, gravity_base)
 
     def _pose_lengths(self, qpos: np.ndarray, gravity_base: np.ndarray | None) -> np.ndarray:
-        """The pose's muscle lengths as `_problem` gives them (`StaticProblem.muscle_lengths`), without the rest of
-        the balance: `StaticOptimizer.problem`'s first steps (the pose on the base tilted as the load, at rest, then
-        MuJoCo's positions), whose lengths the velocity and actuation stages after them leave as they are."""
-        opt = self.optimizer
+        """The pose's muscle lengths as `_problem` gives them, without the rest of the balance (the base tilted as
+        the load)."""
         pitch, roll = (0.0, 0.0) if gravity_base is None else gravity_load(gravity_base)[:2]
-        d = opt.data
-        d.qpos[:] = qpos
-        d.qvel[:] = 0.0
-        opt.model.set_shoulder_tilt(d, pitch, roll)
-        mujoco.mj_fwdPosition(opt.model.mj, d)
-        out: np.ndarray = d.actuator_length[opt.model.muscle_ids].copy()
-        return out
+        return self.optimizer.pose_lengths(qpos, pitch, roll)
 
     # --- run ---
     def reset(self, world: World) -> TickState:
