@@ -265,7 +265,7 @@ def _aggregate(args: argparse.Namespace, model: Any, summary: dict[str, Any]) ->
 
     fields = {k: v for k, v in _aggregate_fields(args, model).items() if k != "model"}  # as --submit sends them
     settings = AggregateSettings(**fields, loop=_fitted_rollouts(args, model)["loop"])
-    agg = aggregate(args.out, str(args.data), model, settings)
+    agg = aggregate(args.out, str(args.data), model, settings, resume=bool(args.resume))  # as the train queue does
     summary["aggregated"] = {
         "model": str(agg.final_dir),
         "rounds": len(agg.rounds),
