@@ -1,4 +1,4 @@
-"""Console benchmark: `python -m neckhead.bench.console --out FILE.json` (JSON + PNG beside it).
+"""Console benchmark: `neckhead bench console --out FILE.json` (JSON + PNG beside it).
 
 Against a real `neckhead console` subprocess on a private redis-server (a free port; never the machine's 6379):
 
@@ -16,7 +16,6 @@ Every acceptance check is judged on measured figures only; with none it is "not 
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import os
@@ -452,40 +451,3 @@ def plot(report: dict[str, Any], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--events", type=int, default=36_000, help="soak events (36,000 = an hour at 1 Hz)")
-    parser.add_argument("--rate", type=float, default=100.0, help="soak events per second (100 = 100x)")
-    parser.add_argument("--latency-events", type=int, default=300)
-    parser.add_argument(
-        "--train-repeats", type=int, default=6, help="with/without pairs of training runs (AB, BA, ...)"
-    )
-    parser.add_argument("--listing-repeats", type=int, default=15)
-    parser.add_argument("--data", type=Path, help="a dataset for the training-speed phase (default: a tiny one)")
-    args = parser.parse_args(argv)
-    if (
-        args.events < 1
-        or args.rate <= 0
-        or args.latency_events < 1
-        or args.train_repeats < 1
-        or args.listing_repeats < 1
-    ):
-        parser.error("--events, --latency-events, --train-repeats and --listing-repeats must be >= 1, --rate > 0")
-    report = run_console_bench(
-        args.out,
-        events=args.events,
-        rate_hz=args.rate,
-        latency_events=args.latency_events,
-        train_repeats=args.train_repeats,
-        data=args.data,
-        listing_repeats=args.listing_repeats,
-    )
-    print(json.dumps(report["acceptance"], indent=2))
-    return 0 if report["acceptance"]["verdict"] == "pass" else 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

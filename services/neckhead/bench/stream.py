@@ -1,5 +1,5 @@
-"""`neckhead bench stream` (for now `python -m neckhead.bench.stream --out stream.json`): the simulation service
-under load, on this machine, against a real `neckhead serve` and a real sim service (subprocesses).
+"""`neckhead bench stream --out stream.json`: the simulation service under load, on this machine, against a real
+`neckhead serve` and a real sim service (subprocesses).
 
 Measured, for 1, 2 and 4 concurrent sessions, with the SdA through the inference API and in-process ONNX:
 per-session real-time factor (paced; and unpaced headroom of one session), frames delivered per second per client,
@@ -11,7 +11,6 @@ checks fail when nothing was measured.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -378,18 +377,3 @@ def plot(report: dict[str, Any], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--duration", type=float, default=8.0)
-    parser.add_argument("--model-dir", type=Path, default=None, help="a trained SdA run directory (else a tiny one)")
-    args = parser.parse_args(argv)
-    report = run_stream_bench(args.out, duration_s=args.duration, model_dir=args.model_dir)
-    print(json.dumps(report["acceptance"], indent=2))
-    return 0 if report["acceptance"]["verdict"] == "pass" else 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

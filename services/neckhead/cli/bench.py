@@ -272,6 +272,7 @@ def cmd_bench_console(args: argparse.Namespace) -> int:
         latency_events=args.latency_events,
         train_repeats=args.train_repeats,
         data=args.data,
+        listing_repeats=args.listing_repeats,
     )
     _print_checks(report["acceptance"])
     print(f"wrote {args.out}")
