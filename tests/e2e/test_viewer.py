@@ -13,7 +13,7 @@ from collections.abc import Callable
 from statistics import fmean
 
 import pytest
-from e2e_support import Inference, Sim, Viewer
+from e2e_support import VIEWPORT, Inference, Sim, Viewer
 
 pytestmark = pytest.mark.e2e
 
@@ -201,6 +201,13 @@ def test_bad_command_shows_a_notice_and_session_continues(open_viewer: OpenViewe
     toast = v.page.locator(".toast.error").first
     toast.wait_for(state="visible", timeout=2000)
     assert notice["field"] in toast.inner_text()
+    box = toast.bounding_box()
+    assert box is not None and box["y"] > VIEWPORT["height"] / 2, f"the toast covers the head: {box}"
+    for panel in (".hud", ".charts", ".controls"):  # it sits between the panels, over the floor
+        other = v.page.locator(panel).bounding_box()
+        assert other is not None
+        apart = box["x"] >= other["x"] + other["width"] or box["x"] + box["width"] <= other["x"]
+        assert apart or box["y"] >= other["y"] + other["height"], f"the toast overlaps {panel}: {box} {other}"
     v.screenshot("test_bad_command_shows_a_notice_and_session_continues")
     n0 = v.hook("framesReceived")
     time.sleep(2.0)

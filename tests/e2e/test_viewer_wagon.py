@@ -41,7 +41,10 @@ def test_the_wagon_slider_moves_the_drawn_base_and_release_brings_it_back(open_v
     v.wait_until(lambda: abs(v.hook("basePosition")[0] - start[0] - 0.15) < 2e-3, 5.0, "the drawn base 15 cm forward")
     moved = v.hook("basePosition")
     assert abs(moved[1] - start[1]) < 1e-3 and abs(moved[2] - start[2]) < 1e-3
-    assert "x 0.15" in v.page.locator("#hud-wagon").inner_text()
+    readout = v.page.locator("#hud-wagon")
+    assert readout.inner_text().startswith("0.15, ")
+    box = readout.bounding_box()
+    assert box is not None and box["height"] < 26, f"the wagon readout wraps: {box}"  # one 13 px line is ~18 px
     assert v.page.locator("#wagon-live").is_visible()
     v.screenshot("test_the_wagon_slider_moves_the_drawn_base_and_release_brings_it_back")
     v.page.click("#wagon-release")

@@ -42,7 +42,8 @@ describe("the wagon", () => {
   });
 
   it("the readout names each axis in metres and reads a missing translation as a dash", () => {
-    expect(wagonLabel([0.1, -0.05, 0.002])).toBe("x 0.10  y −0.05  z 0.00 m");
+    expect(wagonLabel([0.1, -0.05, 0.002])).toBe("0.10, −0.05, 0.00 m");
+    expect(wagonLabel([-12.345, 0.3, -0.3])).toBe("−12.35, 0.30, −0.30 m");
     expect(wagonLabel([])).toBe("–");
     expect(wagonLabel([Number.NaN, 0, 0])).toBe("–");
     expect(specificForceG([])).toBeNaN();

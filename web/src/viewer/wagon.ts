@@ -11,11 +11,14 @@ export function wagonCommand(xCm: number, yCm: number, zCm: number): Command {
   return { case: "setBase", value: { positionM: [m(xCm), m(yCm), m(zCm)] } };
 }
 
-/** "x 0.10  y −0.05  z 0.02 m", or "–" when the frame has no base translation. */
+/**
+ * "0.10, −0.05, 0.02 m" (x, y, z), or "–" when the frame has no base translation: short enough for one line of the
+ * HUD even 10 m down a long ride.
+ */
 export function wagonLabel(baseM: readonly number[]): string {
   if (baseM.length < 3 || !baseM.every(Number.isFinite)) return "–";
   const f = (v: number) => (Math.abs(v) < 0.005 ? "0.00" : v.toFixed(2)).replace("-", "−");
-  return `x ${f(baseM[0]!)}  y ${f(baseM[1]!)}  z ${f(baseM[2]!)} m`;
+  return `${f(baseM[0]!)}, ${f(baseM[1]!)}, ${f(baseM[2]!)} m`;
 }
 
 /** The specific force's magnitude in g (1.00 at rest), NaN when absent. */
