@@ -70,11 +70,12 @@ def _computed_torque(path: np.ndarray) -> tuple[mujoco.MjModel, mujoco.MjData, S
     drive = BaseDrive(model, mj, DT_S)
     reflex = _hold_neck(model, mj, d)
     drive.hold(d, path[1])
+    drive.plan(path)  # as the loop does (it plans each tick's steps): step k is path k, k + 1, k + 2
 
     def step(k: int) -> None:
         mujoco.mj_step1(mj, d)
-        drive.apply(d, path[k], path[k + 1], path[k + 2])
-        d.ctrl[model.muscle_ids] = reflex.control(d)
+        drive.apply_planned(d, k)
+        reflex.apply(d)
         mujoco.mj_step2(mj, d)
 
     return mj, d, step, lambda: drive.pose(d)
@@ -108,7 +109,7 @@ def _servo(path: np.ndarray, hz: float) -> tuple[mujoco.MjModel, mujoco.MjData, 
     def step(k: int) -> None:
         d.ctrl[servo_ids] = path[k + 2]
         mujoco.mj_step1(mj, d)
-        d.ctrl[model.muscle_ids] = reflex.control(d)
+        reflex.apply(d)
         mujoco.mj_step2(mj, d)
 
     return mj, d, step, lambda: np.array(d.qpos[qadr])
@@ -153,7 +154,7 @@ def _weld(path: np.ndarray, timeconst_s: float) -> tuple[mujoco.MjModel, mujoco.
     def step(k: int) -> None:
         place(k + 2)
         mujoco.mj_step1(mj, d)
-        d.ctrl[source.muscle_ids] = reflex.control(d)
+        reflex.apply(d)
         mujoco.mj_step2(mj, d)
 
     def pose() -> np.ndarray:
