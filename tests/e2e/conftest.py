@@ -30,6 +30,8 @@ from e2e_support import (
     free_port,
 )
 
+from neckhead.processes import die_with_parent
+
 # --- the models and the two services -------------------------------------------------------------------------
 
 
@@ -80,7 +82,12 @@ def sim(inference: Inference, tmp_path_factory: pytest.TempPathFactory) -> Itera
     ]
     with log.open("ab") as fh:
         proc = subprocess.Popen(
-            cmd, env=_env(NECKHEAD_SIM_WEB_DIR=str(WEB_DIST)), stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT
+            cmd,
+            env=_env(NECKHEAD_SIM_WEB_DIR=str(WEB_DIST)),
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            cwd=ROOT,
+            preexec_fn=die_with_parent,
         )
     try:
         _wait_http(f"http://127.0.0.1:{port}/v1/health/ready", proc, log, 90.0)

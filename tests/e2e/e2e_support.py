@@ -23,6 +23,7 @@ from typing import Any
 import httpx
 
 from neckhead.ports import free_port  # noqa: F401  (re-exported to the e2e tests)
+from neckhead.processes import die_with_parent
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "out" / "e2e"
@@ -99,7 +100,9 @@ class Inference:
             str(self.port),
         ]
         with self.log.open("ab") as fh:
-            self.proc = subprocess.Popen(cmd, env=_env(), stdout=fh, stderr=subprocess.STDOUT)
+            self.proc = subprocess.Popen(
+                cmd, env=_env(), stdout=fh, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
+            )
         _wait_http(f"{self.url}/v2/health/ready", self.proc, self.log, 90.0)
 
     def kill(self) -> None:

@@ -16,22 +16,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from neckhead.ports import free_port
+from neckhead.processes import die_with_parent
 
 __all__ = ["ServerProcess", "ServerStartError", "free_port"]
 
 
 class ServerStartError(RuntimeError):
     """The server exited before it was ready, or was not ready in time (the message quotes its log's tail)."""
-
-
-def _die_with_parent() -> None:
-    """In a child before exec: SIGTERM it if its parent dies first (Linux), so no server is left behind."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
 
 
 class ServerProcess:
@@ -62,7 +53,7 @@ class ServerProcess:
         self.log_path = log_path
 
         def pre_exec() -> None:
-            _die_with_parent()
+            die_with_parent()
             if cpu is not None:
                 os.sched_setaffinity(0, {cpu})
 

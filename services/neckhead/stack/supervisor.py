@@ -22,7 +22,6 @@ knows processes, probes and signals, nothing of the services.
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import os
 import re
 import signal
@@ -34,7 +33,9 @@ import urllib.error
 import urllib.request
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import IO, Any
+from typing import IO
+
+from neckhead.processes import die_with_parent
 
 Probe = Callable[[], bool]
 
@@ -156,17 +157,10 @@ class Event:
 
 # --- the child process -------------------------------------------------------------------------------------------
 
-_PR_SET_PDEATHSIG = 1
-try:
-    _prctl: Any = ctypes.CDLL(None, use_errno=True).prctl
-except (OSError, AttributeError):  # not Linux
-    _prctl = None
-
 
 def _in_child() -> None:
     """Before exec: SIGTERM this child when the supervisor dies (the process group comes from start_new_session)."""
-    if _prctl is not None:
-        _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    die_with_parent()
 
 
 def _group_alive(pgid: int) -> bool:

@@ -23,6 +23,7 @@ from neckhead.bench.redis_server import RedisServer as _RedisServer
 from neckhead.bench.redis_server import RedisServerMissingError
 from neckhead.bench.server_process import free_port
 from neckhead.bench.tiny_model import tiny_dataset
+from neckhead.processes import die_with_parent
 
 TINY_TRAIN = {
     "hidden": (32, 32),
@@ -71,6 +72,7 @@ class Proc:
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
                 start_new_session=True,
+                preexec_fn=die_with_parent,
             )
 
     def kill(self) -> None:

@@ -17,6 +17,7 @@ import httpx
 from inference_fixtures import API_KEY, DEEP, free_port
 from websockets.sync.client import ClientConnection, connect
 
+from neckhead.processes import die_with_parent
 from neckhead.simulation.wire import sim_pb2 as pb
 
 
@@ -101,7 +102,7 @@ def start_sim(log: Path, *args: str, env: dict[str, str] | None = None) -> Proc:
     port = free_port()
     cmd = [sys.executable, "-m", "neckhead.simulation.service", "--host", "127.0.0.1", "--port", str(port), *args]
     with log.open("ab") as fh:
-        proc = subprocess.Popen(cmd, env=_env(env), stdout=fh, stderr=fh)
+        proc = subprocess.Popen(cmd, env=_env(env), stdout=fh, stderr=fh, preexec_fn=die_with_parent)
     p = Proc(proc, port, log)
     wait_http(p, "/v1/health/live")
     return p
@@ -124,7 +125,9 @@ def start_inference(registry: Path, log: Path, port: int | None = None) -> Proc:
         DEEP,
     ]
     with log.open("ab") as fh:
-        proc = subprocess.Popen(cmd, env=_env({"NECKHEAD_API_KEY": API_KEY}), stdout=fh, stderr=fh)
+        proc = subprocess.Popen(
+            cmd, env=_env({"NECKHEAD_API_KEY": API_KEY}), stdout=fh, stderr=fh, preexec_fn=die_with_parent
+        )
     p = Proc(proc, port, log)
     wait_http(p, "/v2/health/ready")
     return p

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from neckhead.bench.stack import alive, descendants
+from neckhead.processes import die_with_parent
 
 __all__ = ["ROOT", "Up", "alive", "clean_env", "descendants", "up_args"]
 
@@ -54,6 +55,7 @@ class Up:
             stderr=subprocess.STDOUT,
             text=True,
             bufsize=1,
+            preexec_fn=die_with_parent,
         )
         self.lines: list[str] = []
         self._q: queue.Queue[str | None] = queue.Queue()

@@ -140,12 +140,26 @@ def test_run_once_returns_the_exit_code() -> None:
     assert "[step] done" in out.getvalue()
 
 
+STDLIB_ONLY_NECKHEAD = {"neckhead.processes", "neckhead.ports"}
+"""neckhead modules the supervisor may import: each is itself checked to import the standard library only."""
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    return names | {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+
+
 def test_the_core_imports_the_standard_library_only() -> None:
-    for module in (sup_module, nginx_conf):
-        tree = ast.parse(Path(str(module.__file__)).read_text())
-        names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        names |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
-        assert names <= set(sys.stdlib_module_names) | {"__future__"}, (module.__name__, names)
+    package = Path(str(sup_module.__file__)).parents[1]
+    for path in [Path(str(sup_module.__file__)), Path(str(nginx_conf.__file__))]:
+        names = _imports(path)
+        ours = {n for n in names if n.split(".")[0] == "neckhead"}
+        assert ours <= STDLIB_ONLY_NECKHEAD, (path.name, ours)
+        for module in ours:
+            names |= _imports(package / (module.split(".", 1)[1] + ".py"))
+        top = {n.split(".")[0] for n in names if n.split(".")[0] != "neckhead"}
+        assert top <= set(sys.stdlib_module_names) | {"__future__"}, (path.name, top)
 
 
 def test_the_generated_nginx_config_is_valid(tmp_path: Path) -> None:
