@@ -41,8 +41,8 @@ def test_the_wagon_slider_moves_the_drawn_base_and_release_brings_it_back(open_v
     v.wait_until(lambda: abs(v.hook("basePosition")[0] - start[0] - 0.15) < 2e-3, 5.0, "the drawn base 15 cm forward")
     moved = v.hook("basePosition")
     assert abs(moved[1] - start[1]) < 1e-3 and abs(moved[2] - start[2]) < 1e-3
-    readout = v.page.locator("#hud-wagon")
-    assert readout.inner_text().startswith("0.15, ")
+    readout = v.page.locator("#hud-wagon")  # settled: 15 retargeted blends may pass 0.15 m by a few mm on the way
+    v.wait_until(lambda: readout.inner_text().startswith("0.15, "), 5.0, "the HUD's wagon readout at 0.15 m")
     box = readout.bounding_box()
     assert box is not None and box["height"] < 26, f"the wagon readout wraps: {box}"  # one 13 px line is ~18 px
     assert v.page.locator("#wagon-live").is_visible()
