@@ -182,10 +182,17 @@ class VoluntaryController(Protocol):
     def describe(self) -> dict[str, Any]: ...
 
 
+def asks_static_optimum(controller: object) -> bool:
+    """Whether a controller reads `Observation.static_optimum` every tick (an optional `asks_static_optimum`
+    attribute, False when absent): the loop then builds the desired pose's whole statics problem at once."""
+    return bool(getattr(controller, "asks_static_optimum", False))
+
+
 class OracleController:
     """The static optimum of the desired pose each tick: the floor any learned controller can reach."""
 
     name = "oracle"
+    asks_static_optimum = True
 
     def reset(self) -> None:
         pass
@@ -401,7 +408,8 @@ class ClosedLoop:
         self._world_memo: tuple[World, int, float, np.ndarray, tuple[float, float], float] | None = None
         self.eager_statics: bool | None = None
         """Whether `observe` builds the desired pose's whole statics problem at once. None: when the loop's own
-        controller is the oracle (or a run labels its states), i.e. when the static optimum is asked every tick.
+        controller asks for the static optimum every tick (`asks_static_optimum`: the oracle), or a run labels
+        its states.
         Otherwise it computes only the pose's muscle lengths (the reflex setpoint) and the rest of the balance
         waits for `Observation.static_optimum`, which a network or the reflex alone never asks (about 0.15 ms of
         a tick). The same floats either way; a session whose controller sits outside the loop sets this."""
@@ -511,7 +519,7 @@ class ClosedLoop:
             desired_world = direction(yaw_d, pitch_d)
             load = None
         qpos_d = self._pose_qpos(yaw_d, pitch_d)
-        eager = self.eager_statics if self.eager_statics is not None else isinstance(self.controller, OracleController)
+        eager = self.eager_statics if self.eager_statics is not None else asks_static_optimum(self.controller)
         if eager or self._labelling:
             prob = self._problem(qpos_d, load)
             lengths = prob.muscle_lengths

@@ -29,7 +29,7 @@ import numpy as np
 
 from neckhead.biomech.model import NeckModel
 from neckhead.biomech.registry import model_range
-from neckhead.simulation.loop import ClosedLoop, LoopSettings, Observation, OracleController, VoluntaryController
+from neckhead.simulation.loop import ClosedLoop, LoopSettings, Observation, VoluntaryController, asks_static_optimum
 from neckhead.simulation.recording import RecordingRing, encode_recording, tick_row
 from neckhead.simulation.scenario import (
     Scenario,
@@ -151,7 +151,7 @@ class ControllerSlot:
     def asks_optimum(self) -> bool:
         """Whether the active controller reads the static optimum every tick (the oracle): the loop then builds
         the whole statics problem at once (`ClosedLoop.eager_statics`)."""
-        return not self.fallback and isinstance(self.controller, OracleController)
+        return not self.fallback and asks_static_optimum(self.controller)
 
     @property
     def preferred_setpoint(self) -> str | None:
