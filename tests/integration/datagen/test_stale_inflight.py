@@ -35,7 +35,14 @@ def _shard_of(message: str) -> int:
 
 
 def _committed(out: Path) -> int:
-    return len(list((out / "shards").glob("shard-*.json"))) if (out / "shards").is_dir() else 0
+    return len(_committed_ids(out))
+
+
+def _committed_ids(out: Path) -> set[int]:
+    shards = out / "shards"
+    if not shards.is_dir():
+        return set()
+    return {int(p.stem.removeprefix("shard-")) for p in shards.glob("shard-*.json")}
 
 
 def test_a_record_left_by_a_redis_restart_does_not_hold_back_a_lost_shard(tmp_path: Path, model: NeckModel) -> None:
@@ -62,9 +69,18 @@ def test_a_record_left_by_a_redis_restart_does_not_hold_back_a_lost_shard(tmp_pa
     workers: list[LocalWorkers] = []
 
     def chaos() -> None:
-        while not (_committed(out) >= 1 and store.running(spec.job_id)):
-            time.sleep(0.01)
-        computing = set(store.running(spec.job_id))
+        # Stop Redis just after a shard *starts*, so it has a whole shard's time left to compute. A shard commits
+        # its file before it ends its attempt, so "running" also lists, for a moment, a shard that has committed;
+        # stopping then lets its end_attempt through (or loses the race) and leaves no record behind.
+        seen: set[int] = set()
+        while True:
+            running = set(store.running(spec.job_id))
+            fresh = running - seen - _committed_ids(out)
+            seen |= running
+            if fresh and _committed(out) >= 1:
+                break
+            time.sleep(0.005)
+        computing = fresh
         before = _committed(out)
         server.stop(graceful=True)  # SIGTERM: Redis writes its AOF, so the in-flight record survives
         while _committed(out) == before:  # the shard finishes and commits while Redis is away
