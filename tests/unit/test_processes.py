@@ -53,3 +53,39 @@ def test_without_it_the_child_outlives_its_parent() -> None:
         assert not _gone_within(pid, 1.0), "the control child died by itself: the test above would prove nothing"
     finally:
         os.kill(pid, 9)
+
+
+SPAWNING_THREAD = textwrap.dedent("""
+    import subprocess, sys, threading, time
+    from neckhead.processes import die_with_parent, spawn
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sleeper = [sys.executable, "-c", "import time; time.sleep(60)"]
+    children = []
+    thread = threading.Thread(target=lambda: children.append({start}))
+    thread.start()
+    thread.join()  # the thread that asked for the child is gone
+    time.sleep(0.5)
+    print(children[0].pid, children[0].poll(), flush=True)
+""")
+
+
+def _child_of_a_finished_thread(start: str) -> tuple[int, str]:
+    """(pid, its poll() once the thread that started it has exited) from a parent that then exits."""
+    parent = subprocess.run([sys.executable, "-c", SPAWNING_THREAD.format(start=start)], capture_output=True, text=True)
+    assert parent.returncode == 0, parent.stderr
+    pid, status = parent.stdout.split()
+    return int(pid), status
+
+
+def test_a_child_spawned_from_a_short_lived_thread_outlives_that_thread_but_not_the_process() -> None:
+    pid, status_after_thread = _child_of_a_finished_thread("spawn(sleeper, **quiet)")
+    assert status_after_thread == "None", "the child died with the thread that asked for it"
+    assert _gone_within(pid, 5.0), f"child {pid} outlived its parent"
+
+
+def test_die_with_parent_alone_ends_the_child_with_the_thread_that_started_it() -> None:
+    """The kernel's rule `spawn` works around (the control: without it the test above would prove nothing)."""
+    _pid, status_after_thread = _child_of_a_finished_thread(
+        "subprocess.Popen(sleeper, preexec_fn=die_with_parent, **quiet)"
+    )
+    assert status_after_thread == str(-15), f"the child outlived its thread: poll() {status_after_thread}"

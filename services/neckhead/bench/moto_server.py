@@ -14,6 +14,7 @@ from pathlib import Path
 
 from neckhead.errors import NeckheadError
 from neckhead.ports import free_port
+from neckhead.processes import spawn
 
 MOTO = Path(sys.executable).with_name("moto_server")
 
@@ -57,7 +58,7 @@ class MotoServer:
         if authenticate:
             env["INITIAL_NO_AUTH_ACTION_COUNT"] = "0"
         self.log = self.log_path.open("wb")
-        self.proc = subprocess.Popen(
+        self.proc = spawn(
             [str(MOTO), "-H", "127.0.0.1", "-p", str(self.port)], env=env, stdout=self.log, stderr=subprocess.STDOUT
         )
         deadline = time.monotonic() + 30

@@ -9,6 +9,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from neckhead.processes import spawn
+
 
 class RedisServerMissingError(RuntimeError):
     """Debian's redis-server is not installed."""
@@ -38,7 +40,7 @@ class RedisServer:
             )
         self.workdir.mkdir(parents=True, exist_ok=True)
         persistence = ["--appendonly", "yes", "--appendfsync", "everysec"] if self.aof else ["--appendonly", "no"]
-        self.proc = subprocess.Popen(
+        self.proc = spawn(
             [
                 exe,
                 "--port",
