@@ -10,8 +10,9 @@ import { SessionStream, type ConnectionState } from "../shared/socket";
 import { Character } from "./character";
 import { ErrorCharts } from "./charts";
 import { controllerLabel, toneLabel } from "./labels";
+import { type EdgeMarker, type Rect, edgeMarker, markerLabel } from "./marker";
 import { View } from "./view";
-import { specificForceG, wagonCommand, wagonLabel } from "./wagon";
+import { driveBackNotice, specificForceG, wagonCommand, wagonLabel } from "./wagon";
 
 const $ = <T extends HTMLElement = HTMLElement>(id: string): T => {
   const el = document.getElementById(id);
@@ -134,11 +135,19 @@ const wagonSliders = (["x", "y", "z"] as const).map((axis) => $<HTMLInputElement
 function wagonOut(): void {
   for (const [k, el] of wagonSliders.entries()) $(`wagon-${"xyz"[k]}-out`).textContent = `${el.value} cm`;
 }
+let lastDriveBack = -1e9;
 function wagon(): void {
   for (const el of wagonSliders) lastTouched.set(el, performance.now());
   wagonOut();
   const [x, y, z] = wagonSliders.map((el) => Number(el.value));
-  send(wagonCommand(x!, y!, z!));
+  const command = wagonCommand(x!, y!, z!);
+  // after a long ride the sliders' ±30 cm are far behind: say the wagon drives back, once per drive
+  const goal = command.case === "setBase" ? command.value.positionM ?? [] : [];
+  const notice = state.lastFrame ? driveBackNotice(state.lastFrame.baseM, goal) : null;
+  if (send(command) && notice && performance.now() - lastDriveBack > 6000) {
+    lastDriveBack = performance.now();
+    clientNotice(notice, "info");
+  }
 }
 for (const el of wagonSliders) el.addEventListener("input", wagon);
 $("wagon-release").addEventListener("click", () => {
@@ -188,6 +197,7 @@ $("legend-ticks").replaceChildren(...legendTicks().map((t) => {
   return span;
 }));
 $("frame-view").addEventListener("click", () => view?.reframe());
+$("target-marker").addEventListener("click", () => view?.reframe());
 window.addEventListener("keydown", (e) => {
   const el = e.target as HTMLElement | null;
   if (e.ctrlKey || e.metaKey || e.altKey || (el && /^(INPUT|SELECT|TEXTAREA)$/.test(el.tagName))) return;
@@ -344,17 +354,64 @@ function updateHud(f: Frame): void {
   }
 }
 
+// --- the gaze target's edge marker -----------------------------------------------------------------------------
+
+const marker = { el: $<HTMLButtonElement>("target-marker"), arrow: $("target-marker-arrow"), label: $("target-marker-label") };
+let markerState: (EdgeMarker & { label: string }) | null = null;
+
+function rectIn(el: HTMLElement, origin: DOMRect): Rect {
+  const r = el.getBoundingClientRect();
+  return { left: r.left - origin.left, top: r.top - origin.top, right: r.right - origin.left, bottom: r.bottom - origin.top };
+}
+
+/** Show the marker at the view's edge, pointing at the doll, while the doll does not show (off the canvas, behind
+ * the camera or under a panel); hide it when the doll shows. */
+function updateMarker(): void {
+  if (!view || !character) return;
+  const origin = canvas.getBoundingClientRect();
+  const w = origin.width, h = origin.height;
+  const panels = [$("hud"), $("controls"), $("charts")].map((el) => rectIn(el, origin));
+  const [hud, controls, chartsRect] = panels as [Rect, Rect, Rect];
+  // the view's clear middle: right of the HUD, left of the controls, above the charts (the whole canvas when a
+  // small window leaves no such middle)
+  let clear: Rect = { left: hud.right + 8, top: 12, right: controls.left - 8, bottom: chartsRect.top - 8 };
+  if (clear.right - clear.left < 160 || clear.bottom - clear.top < 120) clear = { left: 0, top: 0, right: w, bottom: h };
+  const doll = character.doll.getWorldPosition(new THREE.Vector3());
+  const m = edgeMarker(view.screenPoint(doll), { left: 0, top: 0, right: w, bottom: h }, panels, clear,
+    { x: marker.el.offsetWidth / 2 || 56, y: marker.el.offsetHeight / 2 || 16 });
+  if (!m) {
+    if (markerState) marker.el.hidden = true;
+    markerState = null;
+    return;
+  }
+  const label = markerLabel(doll.distanceTo(character.headCentre()));
+  const moved = !markerState || Math.abs(markerState.x - m.x) > 0.5 || Math.abs(markerState.y - m.y) > 0.5 ||
+    Math.abs(markerState.angleRad - m.angleRad) > 0.01 || markerState.label !== label;
+  if (!moved) return;
+  marker.el.hidden = false;
+  marker.el.style.left = `${m.x.toFixed(1)}px`; // #app and the canvas share their origin
+  marker.el.style.top = `${m.y.toFixed(1)}px`;
+  marker.arrow.style.transform = `rotate(${m.angleRad.toFixed(3)}rad)`;
+  marker.label.textContent = label;
+  marker.el.title = `The gaze target (the doll) is out of view, ${label.replace("doll ", "")} from the head. Click to frame the head and the doll (F).`;
+  markerState = { ...m, label };
+}
+
 let lastHud = 0;
 function tick(): void {
   const f = pendingFrame;
   if (f && character && view) {
     pendingFrame = undefined;
     character.apply(f, view.dragging);
-    view.frameOnce();
-    view.follow(character.baseTranslation());
+    view.frameOnce(f.simTimeS);
+    view.follow(character.baseTranslation(), f.simTimeS);
     view.invalidate();
   }
   const now = performance.now();
+  if (view && character) {
+    view.keepHeadAndDollInView(now);
+    updateMarker();
+  }
   if (state.lastFrame && now - lastHud > 100) {
     lastHud = now;
     updateHud(state.lastFrame);
@@ -396,6 +453,20 @@ const hooks = {
   /** The drawn base's world position (metres). */
   get basePosition() { return character ? character.baseTranslation() : null; },
   get framings() { return view?.framings ?? 0; },
+  /** The gaze target's edge marker: shown (the doll out of view), where (canvas CSS pixels), its arrow's angle
+   * (degrees, 0 right, 90 down) and its text. */
+  get targetMarker() {
+    const m = markerState;
+    return m ? { shown: !marker.el.hidden, x: m.x, y: m.y, angleDeg: (m.angleRad * 180) / Math.PI, label: m.label }
+      : { shown: !marker.el.hidden, x: 0, y: 0, angleDeg: 0, label: "" };
+  },
+  /** The wagon follower and the keep-in-view framing: the anchor (m), whether it follows, the camera's distance. */
+  get follow() {
+    if (!view) return null;
+    return { anchor: view.follower.anchor ? [...view.follower.anchor] : null, engaged: view.follower.engaged,
+      offsetM: view.follower.offsetM, keepInView: view.keepInView,
+      distanceM: view.camera.position.distanceTo(view.controls.target) };
+  },
   get notices() { return state.notices.map((n) => ({ ...n })); },
   get webgl() { return view ? { ...view.webgl } : { version: 0, renderer: "", vendor: "", error: webglError }; },
   get connection() { return { ...state.connection }; },

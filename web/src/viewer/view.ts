@@ -3,6 +3,8 @@
 import * as THREE from "three";
 import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
 import type { Character } from "./character";
+import { FIT_MAX_TARGET_M, KeepInView, frameCamera } from "./framing";
+import type { ScreenPoint } from "./marker";
 import { WagonFollower } from "./wagon";
 
 /** The floor grid's spacing: the grid moves with the followed wagon in whole cells, so it reads as fixed. */
@@ -50,6 +52,10 @@ export class View {
   maxFps = 30;
   /** Frame the head and neck only (?focus=head), not the doll. */
   focusHead = false;
+  /** Keep the head and the doll in view (backing the camera off) until the user orbits, pans or zooms. */
+  keepInView = true;
+  private readonly fit = new KeepInView();
+  private lastFitMs = Number.NaN;
 
   constructor(readonly canvas: HTMLCanvasElement) {
     // a software rasterizer (SwiftShader, llvmpipe) shares the CPU with everything else: no MSAA, fewer draws
@@ -74,6 +80,10 @@ export class View {
     this.controls.enableDamping = false;
     this.controls.target.set(0.05, 0, 0.12);
     this.controls.addEventListener("change", () => this.invalidate());
+    // the user took the camera: from now on their view, not the keep-in-view framing (F gives it back)
+    this.controls.addEventListener("start", () => {
+      this.keepInView = false;
+    });
 
     this.scene.add(new THREE.HemisphereLight(0xe8eeff, 0x40362c, 1.25));
     const key = new THREE.DirectionalLight(0xfff4e6, 2.4);
@@ -147,8 +157,8 @@ export class View {
   }
 
   /** Keep the wagon in view: move the camera (and the floor, in whole grid cells) by the follower's step. */
-  follow(base: readonly number[]): void {
-    const [dx, dy, dz] = this.follower.update(base);
+  follow(base: readonly number[], simTimeS: number): void {
+    const [dx, dy, dz] = this.follower.update(base, simTimeS);
     if (dx !== 0 || dy !== 0 || dz !== 0) {
       const d = new THREE.Vector3(dx, dy, dz);
       this.camera.position.add(d);
@@ -168,34 +178,60 @@ export class View {
   }
 
   /** Point the camera at the head and the doll, once per framing (the user's orbit is kept after). */
-  frameOnce(): void {
+  frameOnce(simTimeS = Number.NaN): void {
     if (this.framed || !this.character) return;
     this.framed = true;
     this.framings += 1;
-    this.follower.reset(this.character.baseTranslation());
+    this.follower.reset(this.character.baseTranslation(), simTimeS);
     this.placeFloor();
     const head = this.character.headCentre();
     // ?focus=head: the head and the neck below it instead of head and doll
     const doll = this.focusHead ? head.clone().add(new THREE.Vector3(0.02, 0, -0.16)) : this.character.doll.position.clone();
-    // from the front, a little to the left and above: the face, the neck's left side and the doll all show, and
-    // dragging the doll to the left (the camera's side) stays on screen
-    const centre = head.clone().lerp(doll, 0.4);
-    centre.z -= 0.03;
-    const dir = new THREE.Vector3(0.92, 0.42, 0.16).normalize();
-    // the nearest camera that keeps head and doll inside the middle of the view (clear of the side panels)
-    for (let d = 0.45; d < 4; d += 0.05) {
-      this.camera.position.copy(centre).addScaledVector(dir, d);
-      this.camera.lookAt(centre);
-      this.camera.updateMatrixWorld(true);
-      const fits = [head, doll].every((p) => {
-        const v = p.clone().project(this.camera);
-        return Math.abs(v.x) < 0.58 && v.y > -0.3 && v.y < 0.5 && v.z < 1; // above the charts
-      });
-      if (fits) break;
-    }
+    const centre = frameCamera(this.camera, head, doll);
     this.controls.target.copy(centre);
     this.controls.update();
+    this.keepInView = true;
+    this.fit.reset(this.camera.position.distanceTo(centre));
     this.invalidate();
+  }
+
+  /**
+   * The keep-in-view framing: while the doll is within FIT_MAX_TARGET_M of the head, back the camera off along its
+   * line of sight (critically damped) just far enough that both stay inside FIT_BOX, and never come closer by
+   * itself (a view that breathes in and out with the doll's circles would be worse). Judged where head and doll
+   * will be once the wagon follower has caught up, so a ride's start does not back it off for good. Stops for
+   * good once the user orbits, pans or zooms (until F); off with ?focus=head and while the doll is dragged.
+   */
+  keepHeadAndDollInView(nowMs: number): void {
+    const dt = Number.isFinite(this.lastFitMs) ? Math.min(0.1, Math.max(0, (nowMs - this.lastFitMs) / 1000)) : 0;
+    this.lastFitMs = nowMs;
+    if (!this.keepInView || !this.framed || !this.character || this.dragging || this.focusHead) return;
+    const target = this.controls.target;
+    const head = this.character.headCentre();
+    const doll = this.character.doll.getWorldPosition(new THREE.Vector3());
+    const points: THREE.Vector3[] = [];
+    if (head.distanceTo(doll) <= FIT_MAX_TARGET_M) {
+      // on the road only, as the follower moves (its anchor is where the base will be once it has caught up)
+      const a = this.follower.anchor, b = this.character.baseTranslation();
+      const shift = a ? new THREE.Vector3(a[0] - b[0], a[1] - b[1], 0) : new THREE.Vector3();
+      points.push(head.add(shift), doll.add(shift));
+    }
+    const d = this.fit.step(this.camera, target, points, dt);
+    if (d === null) return;
+    const dir = this.camera.position.clone().sub(target).normalize();
+    this.camera.position.copy(target).addScaledVector(dir, d);
+    this.controls.update();
+  }
+
+  /** Where a world point is on the canvas (CSS pixels), and whether it is behind the camera (then its mirror in
+   * front of it, which lies on the point's side of the view). */
+  screenPoint(p: THREE.Vector3): ScreenPoint {
+    this.camera.updateMatrixWorld(true);
+    const q = p.clone().applyMatrix4(this.camera.matrixWorldInverse);
+    const behind = q.z > -this.camera.near;
+    if (behind) q.z = -Math.max(Math.abs(q.z), this.camera.near);
+    const v = q.applyMatrix4(this.camera.projectionMatrix);
+    return { x: ((v.x + 1) / 2) * this.canvas.clientWidth, y: ((1 - v.y) / 2) * this.canvas.clientHeight, behind };
   }
 
   private resize(): void {
