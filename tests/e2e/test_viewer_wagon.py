@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from statistics import median
+from typing import Any
 
 import pytest
 from e2e_support import Viewer
@@ -52,18 +53,104 @@ def test_the_wagon_slider_moves_the_drawn_base_and_release_brings_it_back(open_v
     assert abs(v.hook("basePosition")[0] - start[0]) < 5e-3
 
 
+def top_element_at(v: Viewer, p: dict[str, float]) -> str | None:
+    """The id of what the user sees at a canvas point (the canvas fills the page): `view` where the 3D view shows."""
+    top: str | None = v.page.evaluate(f"() => document.elementFromPoint({p['x']}, {p['y']})?.id")
+    return top
+
+
+VIEW_NOW = """() => {
+    const n = window.__neckhead, head = n.screenOf(n.headWorldPosition()), doll = n.dollScreenPosition();
+    const at = (p) => document.elementFromPoint(p.x, p.y)?.id ?? null;
+    return { marker: n.targetMarker.shown, markerDrawn: !document.getElementById("target-marker").hidden,
+             head, doll, atHead: at(head), atDoll: at(doll) };
+}"""
+"""What the view shows at one instant (one task in the page, so the doll cannot move between the reads)."""
+
+
 def test_the_camera_follows_the_wagon_on_a_long_ride(open_viewer: OpenViewer) -> None:
+    """The camera catches up with the wagon and rides with it: the head stays in view, and so does the doll (the
+    wagon carries it) but for moments when its circle takes it under a panel, which the edge marker then says."""
     v = open_viewer(scenario="wagon_braking")
     target0 = v.hook("camera()")["target"]
     v.wait_until(lambda: v.frame["baseM"][0] > 2.0, 20.0, "the wagon 2 m down the road")
     x = v.frame["baseM"][0]
     v.wait_until(lambda: v.hook("camera()")["target"][0] - target0[0] > x - 0.6, 3.0, "the camera came along")
-    head = v.hook("screenOf(window.__neckhead.headWorldPosition())")
-    size = v.page.evaluate(
-        "() => [document.getElementById('view').clientWidth, document.getElementById('view').clientHeight]"
-    )
+    v.wait_until(lambda: v.hook("follow")["offsetM"] < 0.01, 5.0, "the camera caught up with the wagon")
+    seen: list[dict[str, Any]] = []
+
+    def doll_shown() -> bool:
+        seen.append(v.page.evaluate(VIEW_NOW))
+        return not seen[-1]["marker"]
+
+    v.wait_until(doll_shown, 10.0, "the doll shown (no marker)")
     v.screenshot("test_the_camera_follows_the_wagon_on_a_long_ride")
-    assert 0 < head["x"] < size[0] and 0 < head["y"] < size[1], f"the head at {head} left the {size} view"
+    for now in seen:
+        assert now["atHead"] == "view", f"the head at {now['head']} is out of view or under a panel"
+        assert now["marker"] == now["markerDrawn"], now
+        if not now["marker"]:
+            assert now["atDoll"] == "view", f"no marker, but the doll is not to be seen: {now}"
+        if now["atDoll"] != "view":
+            assert now["marker"], f"the doll is not to be seen, and no marker says so: {now}"
+
+
+def test_the_edge_marker_points_at_the_doll_out_of_view_and_goes_when_it_shows(open_viewer: OpenViewer) -> None:
+    """Pan the view (right-button drag) until the doll is off the canvas: a marker at the edge of the view's clear
+    middle points at it and says how far it is from the head; clicking it frames head and doll again, and it goes."""
+    v = open_viewer(scenario="doll_face")  # the doll held calmly 1 m ahead at eye level
+    v.wait_until(lambda: v.hook("framings") == 1 and v.frame["simTime"] > 1.0, 10.0, "framed, a second in")
+    assert top_element_at(v, v.hook("dollScreenPosition()")) == "view"
+    assert not v.hook("targetMarker")["shown"] and not v.page.locator("#target-marker").is_visible()
+    box = v.page.locator("#view").bounding_box()
+    assert box is not None
+    mouse = v.page.mouse
+    mouse.move(box["x"] + 0.6 * box["width"], box["y"] + 0.35 * box["height"])
+    mouse.down(button="right")
+    mouse.move(box["x"] + 0.05 * box["width"], box["y"] + 0.35 * box["height"], steps=12)
+    mouse.up(button="right")
+    v.wait_until(lambda: v.hook("targetMarker")["shown"], 5.0, "the marker shown")
+    doll = v.hook("dollScreenPosition()")
+    assert doll["x"] < 0 or top_element_at(v, doll) != "view", f"the pan left the doll in view at {doll}"
+    m = v.hook("targetMarker")
+    v.screenshot("test_the_edge_marker_points_at_the_doll_out_of_view_and_goes_when_it_shows")
+    el = v.page.locator("#target-marker")
+    assert el.is_visible()
+    assert top_element_at(v, m) in ("target-marker", "target-marker-label", "target-marker-arrow"), "under a panel"
+    towards = math.degrees(math.atan2(doll["y"] - m["y"], doll["x"] - m["x"]))
+    assert abs((towards - m["angleDeg"] + 180) % 360 - 180) < 15, (
+        f"the arrow points {m['angleDeg']:.0f}°, the doll is {towards:.0f}°"
+    )
+    head_to_doll = distance(v.hook("headWorldPosition()"), v.hook("dollWorldPosition()"))
+    shown_m = float(el.inner_text().split()[1])
+    assert abs(shown_m - head_to_doll) < 0.1, (
+        f"the marker says {el.inner_text()!r}, the doll is {head_to_doll:.2f} m away"
+    )
+    el.click()
+    v.wait_until(lambda: v.hook("framings") == 2, 5.0, "the marker's click framed the view again")
+    v.wait_until(lambda: not v.hook("targetMarker")["shown"], 5.0, "the marker gone")
+    assert top_element_at(v, v.hook("dollScreenPosition()")) == "view"
+    assert not el.is_visible()
+
+
+def test_setbase_after_a_long_ride_says_the_wagon_drives_back(open_viewer: OpenViewer) -> None:
+    """Three metres down wagon_braking's road a touch of the wagon slider sends the wagon back to within ±0.3 m of
+    the start: the viewer says so (how far, about how long), and the camera rides back with it."""
+    v = open_viewer(scenario="wagon_braking")
+    v.wait_until(lambda: v.frame["baseM"][0] > 3.0, 25.0, "the wagon 3 m down the road")
+    slider = v.page.locator("#wagon-x")
+    slider.focus()
+    v.page.keyboard.press("ArrowLeft")
+    v.wait_until(
+        lambda: any("drives" in n["message"] for n in v.hook("notices")), 3.0, "a notice that the wagon drives back"
+    )
+    notice = next(n["message"] for n in v.hook("notices") if "drives" in n["message"])
+    assert " m back" in notice and "about" in notice, notice
+    assert v.page.locator(".toast", has_text="drives").is_visible()
+    v.screenshot("test_setbase_after_a_long_ride_says_the_wagon_drives_back")
+    v.wait_until(lambda: abs(v.frame["baseM"][0]) < 0.35 and v.frame["baseLive"], 15.0, "the wagon back by the start")
+    v.wait_until(lambda: v.hook("follow")["offsetM"] < 0.01, 5.0, "the camera rode back with it")
+    head = v.hook("screenOf(window.__neckhead.headWorldPosition())")
+    assert top_element_at(v, head) == "view", f"the head at {head} is out of view"
 
 
 def test_the_frame_key_points_the_camera_at_the_head_again(open_viewer: OpenViewer) -> None:
