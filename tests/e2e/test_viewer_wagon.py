@@ -151,6 +151,10 @@ def test_setbase_after_a_long_ride_says_the_wagon_drives_back(open_viewer: OpenV
     v.wait_until(lambda: v.hook("follow")["offsetM"] < 0.01, 5.0, "the camera rode back with it")
     head = v.hook("screenOf(window.__neckhead.headWorldPosition())")
     assert top_element_at(v, head) == "view", f"the head at {head} is out of view"
+    # the scenario's doll rides on down the road (it is the scenario's, not the wagon's): the marker says where
+    v.wait_until(lambda: v.hook("targetMarker")["shown"], 10.0, "the marker for the doll that rode on")
+    away = float(v.hook("targetMarker")["label"].split()[1])
+    assert away > 1.6, f"the doll is {away} m from the head"
 
 
 def test_the_frame_key_points_the_camera_at_the_head_again(open_viewer: OpenViewer) -> None:
