@@ -9,7 +9,7 @@ OpenAPI at /docs. Models load and warm up in the background after start-up: live
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 from http import HTTPStatus
 from typing import Any
@@ -21,16 +21,16 @@ from fastapi.telemetry import TelemetryConfig
 from pydantic.json_schema import models_json_schema
 from starlette.responses import Response
 from starlette.routing import Match, Route
-from starlette.types import Scope
+from starlette.types import Receive, Scope, Send
 
 from neckhead import __version__
 from neckhead.inference import schemas
-from neckhead.inference.errors import PROBLEM_JSON, ApiError, install_error_handlers
+from neckhead.inference.errors import PROBLEM_JSON, install_error_handlers
+from neckhead.inference.hotpath import HOT_ROUTES, HotPath, HotRoute
 from neckhead.inference.metrics import Metrics
 from neckhead.inference.middleware import BodyLimitMiddleware, RequestContextMiddleware
 from neckhead.inference.models import ModelManager, OrtOptions
-from neckhead.inference.oip import HEADER_LENGTH
-from neckhead.inference.ratelimit import RateLimitMiddleware
+from neckhead.inference.ratelimit import RateLimiter, RateLimitMiddleware
 from neckhead.inference.service import InferenceService, freeze_heap, json_response
 from neckhead.inference.settings import InferenceSettings
 from neckhead.modelcard.registry import Registry
@@ -87,14 +87,33 @@ def build_manager(settings: InferenceSettings) -> ModelManager:
     )
 
 
+class InferenceApp(FastAPI):
+    """The FastAPI app, with the hot routes answered in front of its stack when `hot_path` is set (see
+    neckhead.inference.hotpath)."""
+
+    hot_path: HotPath | None = None
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        hot = self.hot_path
+        if hot is not None:
+            matched = hot.match(scope)
+            if matched is not None:
+                await hot(*matched, scope, receive, send)
+                return
+        await super().__call__(scope, receive, send)
+
+
 def create_app(
     settings: InferenceSettings,
     manager: ModelManager | None = None,
     *,
     on_fatal: Callable[[BaseException], None] | None = None,
-) -> FastAPI:
+    hot_path: bool = True,
+) -> InferenceApp:
     """The ASGI app. `manager` may come loaded already (tests); otherwise the lifespan loads `settings.models` in
-    the background (live at once, ready once loaded and warmed up) and calls `on_fatal` if that fails."""
+    the background (live at once, ready once loaded and warmed up) and calls `on_fatal` if that fails. `hot_path`
+    False sends the hot routes through the whole stack too (the tests compare both ways; with OpenTelemetry on
+    they always go that way, for their spans)."""
     manager = manager if manager is not None else build_manager(settings)
     metrics = Metrics()
     service = InferenceService(settings, manager, metrics, on_fatal)
@@ -115,7 +134,7 @@ def create_app(
     telemetry: TelemetryConfig | None = (
         None if settings.otel else {"tracing": False, "metrics": False, "logs": False, "operation_spans": False}
     )
-    app = FastAPI(
+    app = InferenceApp(
         title="neckhead inference API",
         version=__version__,
         lifespan=lifespan,
@@ -129,8 +148,11 @@ def create_app(
     app.state.metrics = metrics
     install_error_handlers(app)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
-    app.add_middleware(RateLimitMiddleware, rate=settings.rate_limit_per_s, burst=settings.rate_limit_burst)
+    limiter = RateLimiter(settings.rate_limit_per_s, settings.rate_limit_burst)
+    app.add_middleware(RateLimitMiddleware, limiter=limiter)
     app.add_middleware(RequestContextMiddleware, metrics=metrics, access_log_enabled=settings.access_log)
+    if hot_path and not settings.otel:
+        app.hot_path = HotPath(service, metrics, limiter, settings.max_body_bytes, settings.access_log)
     _hot_routes(app, service)
     _routes(app, service)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
@@ -148,20 +170,6 @@ def _admin(service: InferenceService, request: Request) -> bool:
     return service.is_admin(request.headers.get("authorization"), request.headers.get("x-api-key"))
 
 
-_TRUE, _FALSE = frozenset({"1", "true", "yes", "on"}), frozenset({"0", "false", "no", "off"})
-
-
-def _flag(request: Request, name: str) -> bool:
-    value = request.query_params.get(name)
-    if value is None:
-        return False
-    if value.lower() in _TRUE:
-        return True
-    if value.lower() in _FALSE:
-        return False
-    raise ApiError(422, f"query.{name}: {value!r} is not a boolean (true/false)")
-
-
 class _HotRoute(Route):
     """A Starlette route that, like FastAPI's, leaves itself in the scope (the metrics label by its template)."""
 
@@ -173,28 +181,21 @@ class _HotRoute(Route):
 
 
 def _hot_routes(app: FastAPI, service: InferenceService) -> None:
-    """The per-tick routes, as plain Starlette routes first in the router: FastAPI's per-request parameter machinery
-    cost more than ONNX Runtime's own batch-1 run here (measured), and these routes parse their bodies by hand
-    anyway. `_HOT_DOCS` documents them in the same OpenAPI."""
+    """The per-tick routes as plain Starlette routes first in the router, for the requests the hot path leaves to
+    the stack (FastAPI's per-request parameter machinery cost more than ONNX Runtime's own batch-1 run here, and
+    these routes parse their bodies by hand anyway). `_HOT_DOCS` documents them in the same OpenAPI."""
 
-    async def oip_infer(request: Request) -> Response:
-        params, headers = request.path_params, request.headers
-        return await service.infer(
-            params["name"],
-            params.get("version"),
-            await request.body(),
-            headers.get(HEADER_LENGTH),
-            headers.get("content-encoding"),
-        )
+    def endpoint(route: HotRoute) -> Callable[[Request], Awaitable[Response]]:
+        async def answer(request: Request) -> Response:
+            body = await request.body()
+            content, raw = await route.handler(service, request.scope, request.path_params, body)
+            response = Response(content)
+            response.raw_headers = [*raw, *response.raw_headers]
+            return response
 
-    async def activations(request: Request) -> Response:
-        return await service.activations(await request.body(), _flag(request, "muscles"))
+        return answer
 
-    app.router.routes[:0] = [
-        _HotRoute("/v2/models/{name}/infer", oip_infer, methods=["POST"]),
-        _HotRoute("/v2/models/{name}/versions/{version}/infer", oip_infer, methods=["POST"]),
-        _HotRoute("/v1/activations", activations, methods=["POST"]),
-    ]
+    app.router.routes[:0] = [_HotRoute(r.template, endpoint(r), methods=["POST"]) for r in HOT_ROUTES]
 
 
 def _path_param(name: str, description: str) -> dict[str, Any]:

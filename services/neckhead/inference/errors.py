@@ -90,18 +90,24 @@ CLIENT_CLOSED = 499
 """nginx's status for a client that hung up before its request was read: logged and counted, never sent."""
 
 
-async def _client_gone(request: Request, exc: Exception) -> Response:
-    log.info("client disconnected before its request was read", extra={"path": request.url.path})
+def client_gone(path: str) -> Response:
+    log.info("client disconnected before its request was read", extra={"path": path})
     return Response(status_code=CLIENT_CLOSED)
 
 
-async def _unexpected(request: Request, exc: Exception) -> Response:
-    log.error("unhandled error", exc_info=exc, extra={"path": request.url.path})
+def unexpected(path: str, exc: BaseException) -> Response:
+    log.error("unhandled error", exc_info=exc, extra={"path": path})
     return error_response(
-        request.url.path,
-        500,
-        f"internal error ({type(exc).__name__}); see the server log for request {request_id() or '?'}",
+        path, 500, f"internal error ({type(exc).__name__}); see the server log for request {request_id() or '?'}"
     )
+
+
+async def _client_gone(request: Request, exc: Exception) -> Response:
+    return client_gone(request.url.path)
+
+
+async def _unexpected(request: Request, exc: Exception) -> Response:
+    return unexpected(request.url.path, exc)
 
 
 def install_error_handlers(app: FastAPI) -> None:

@@ -159,6 +159,9 @@ class InputPlan:
     hi: np.ndarray = field(init=False, repr=False, compare=False)
     scale: np.ndarray = field(init=False, repr=False, compare=False)
     normed: tuple[BoundField, ...] = field(init=False, repr=False, compare=False)
+    names: tuple[str, ...] = field(init=False, repr=False, compare=False)
+    name_set: frozenset[str] = field(init=False, repr=False, compare=False)
+    """The field names, in column order and as a set (each request is checked against them)."""
 
     def __post_init__(self) -> None:
         lo, hi, scale = np.empty(self.n_in), np.empty(self.n_in), np.empty(self.n_in)
@@ -168,10 +171,8 @@ class InputPlan:
         object.__setattr__(self, "hi", hi)
         object.__setattr__(self, "scale", scale)
         object.__setattr__(self, "normed", tuple(f for f in self.fields if f.spec.norm_range is not None))
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(f.spec.name for f in self.fields)
+        object.__setattr__(self, "names", tuple(f.spec.name for f in self.fields))
+        object.__setattr__(self, "name_set", frozenset(self.names))
 
     def describe(self) -> str:
         return ", ".join(f.describe() for f in self.fields)
@@ -297,10 +298,9 @@ def assemble(plan: InputPlan, body: dict[str, Any], model_label: str, max_batch:
     rows disagreeing) or BatchTooLargeError.
     """
     body = _with_tone(plan, body, model_label)
-    given = set(body) - CONTROL_KEYS
-    names = set(plan.names)
-    if given != names:
-        unknown, missing = sorted(given - names), [n for n in plan.names if n not in given]
+    given = body.keys() - CONTROL_KEYS
+    if given != plan.name_set:
+        unknown, missing = sorted(given - plan.name_set), [n for n in plan.names if n not in given]
         parts = []
         if missing:
             parts.append(f"missing {', '.join(missing)}")
@@ -323,7 +323,7 @@ def assemble(plan: InputPlan, body: dict[str, Any], model_label: str, max_batch:
 def _with_tone(plan: InputPlan, body: dict[str, Any], model_label: str) -> dict[str, Any]:
     """The optional tone made explicit: 0 when left out, one number spread over every state of a batch; refused
     by a model without a tone input."""
-    if TONE not in plan.names:
+    if TONE not in plan.name_set:
         if TONE in body:
             raise FieldError(
                 f"model {model_label} has no tone input (it was trained without a tone axis): leave tone out, "

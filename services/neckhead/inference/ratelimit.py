@@ -13,38 +13,58 @@ import math
 import time
 from collections.abc import Callable
 
+from starlette.responses import Response
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from neckhead.inference.errors import error_response
 from neckhead.ratelimit import TokenBuckets
 
-__all__ = ["RateLimitMiddleware", "TokenBuckets"]
+__all__ = ["RateLimitMiddleware", "RateLimiter", "TokenBuckets"]
 
 EXEMPT_PREFIXES = ("/v2/health/", "/metrics")
 
 
-class RateLimitMiddleware:
-    def __init__(self, app: ASGIApp, rate: float, burst: int, clock: Callable[[], float] = time.monotonic) -> None:
-        self.app = app
+class RateLimiter:
+    """The buckets of one app, shared by the middleware and the hot path (`neckhead.inference.hotpath`)."""
+
+    def __init__(self, rate: float, burst: int, clock: Callable[[], float] = time.monotonic) -> None:
         self.buckets = TokenBuckets(rate, burst, clock) if rate > 0 else None
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+    def refusal(self, scope: Scope) -> Response | None:
+        """The 429 for a request over its client's limit; None when it may go on (or is never limited)."""
         path: str = scope.get("path", "")
-        if self.buckets is None or scope["type"] != "http" or path.startswith(EXEMPT_PREFIXES):
-            await self.app(scope, receive, send)
-            return
-        client = scope.get("client")
-        wait = self.buckets.take(client[0] if client else "-")
-        if wait <= 0.0:
-            await self.app(scope, receive, send)
-            return
-        retry = max(1, math.ceil(wait))
         b = self.buckets
-        response = error_response(
+        if b is None or scope["type"] != "http" or path.startswith(EXEMPT_PREFIXES):
+            return None
+        client = scope.get("client")
+        wait = b.take(client[0] if client else "-")
+        if wait <= 0.0:
+            return None
+        retry = max(1, math.ceil(wait))
+        return error_response(
             path,
             429,
             f"too many requests from this client address: at most {b.rate:g} "
             f"a second (bursts of {b.burst:g}); retry in {retry} s",
             headers={"Retry-After": str(retry)},
         )
-        await response(scope, receive, send)
+
+
+class RateLimitMiddleware:
+    def __init__(
+        self,
+        app: ASGIApp,
+        rate: float = 0.0,
+        burst: int = 1,
+        clock: Callable[[], float] = time.monotonic,
+        limiter: RateLimiter | None = None,
+    ) -> None:
+        self.app = app
+        self.limiter = limiter if limiter is not None else RateLimiter(rate, burst, clock)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        refusal = self.limiter.refusal(scope)
+        if refusal is None:
+            await self.app(scope, receive, send)
+            return
+        await refusal(scope, receive, send)

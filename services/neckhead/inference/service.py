@@ -121,7 +121,8 @@ class InferenceService:
         return y
 
     # ---- /v1 -----------------------------------------------------------------------------------------------
-    async def activations(self, body: bytes, muscles: bool) -> Response:
+    async def activations(self, body: bytes, muscles: bool) -> bytes:
+        """A `/v1/activations` body -> the JSON answer's bytes (ApiError for everything refused)."""
         try:
             request = orjson.loads(body)
         except orjson.JSONDecodeError as exc:
@@ -146,7 +147,7 @@ class InferenceService:
         out: dict[str, Any] = {"model": model.name, "version": model.version, "activations": y if batched else y[0]}
         if muscles:
             out["muscles"] = model.output_columns
-        return json_response(out)
+        return orjson.dumps(out, option=_NUMPY)
 
     def models_info(self, admin: bool = False) -> dict[str, Any]:
         registry = self.manager.registry_listing()
@@ -244,7 +245,8 @@ class InferenceService:
 
     async def infer(
         self, name: str, version: str | None, body: bytes, header_length: str | None, content_encoding: str | None
-    ) -> Response:
+    ) -> tuple[bytes, dict[str, str]]:
+        """An OIP inference body -> the answer's bytes and headers (its content-type among them)."""
         model = self.model(name, version)
         try:
             body = oip.decode_body(body, content_encoding, self.settings.max_body_bytes)
@@ -252,8 +254,7 @@ class InferenceService:
         except oip.OipError as exc:
             raise ApiError(exc.status, str(exc)) from exc
         y = await self.run(model, request.x)
-        content, headers = oip.encode_infer(model, request, y)
-        return Response(content, headers=headers)
+        return oip.encode_infer(model, request, y)
 
 
 ADMIN_ONLY_FIELDS = ("ref",)
