@@ -313,6 +313,7 @@ def _push(tone: float, peak: float, direction: str = "forward", **kw: Any) -> di
         "tone_keys": True,
         "peak_deflection_deg": peak,
         "recover_s": 0.2,
+        "tail_sway_deg": 0.02,
         "collapsed": False,
     }
     if direction == "forward" and tone == 0.0:

@@ -19,12 +19,15 @@ def neck72() -> NeckModel:
 
 
 def test_a_short_push_run_passes_its_checks_and_writes_a_plot(neck72: NeckModel, tmp_path: Path) -> None:
-    cfg = ToneBenchConfig(directions=("forward",), hold_s=0.3, after_s=0.6, plot=tmp_path / "tone.png")
+    cfg = ToneBenchConfig(
+        directions=("forward",), hold_s=0.3, after_s=1.0, sway_hold_s=1.5, sway_from_s=0.5, plot=tmp_path / "tone.png"
+    )
     result = run_tone_bench(neck72, cfg, progress=lambda _line: None)
     json.dumps(result, allow_nan=False)
     peaks = {r["tone"]: r["peak_deflection_deg"] for r in result["rows"]}
     assert peaks[0.0] > 2.0  # a real push, not a nudge below the 1° recovery band
     assert peaks[0.0] > peaks[0.5] > peaks[1.0]
+    assert [h["tone"] for h in result["holds"]] == [0.0, 0.5, 1.0]  # the oracle holds still: holds_still passes
     assert result["acceptance"]["verdict"] == "pass", result["acceptance"]
     assert (tmp_path / "tone.png").stat().st_size > 10_000
 
@@ -49,6 +52,8 @@ def test_a_second_controller_is_pushed_beside_the_oracle_and_judged_on_its_own(
         directions=("forward",),
         hold_s=0.2,
         after_s=0.3,
+        sway_hold_s=0.7,
+        sway_from_s=0.1,
         controllers=(("oracle", "oracle"), ("reflex", "reflex")),
         plot=tmp_path / "two.png",
     )

@@ -118,8 +118,10 @@ def plot_fig4(result: dict[str, Any], out: Path) -> None:
 
 
 def plot_tone(result: dict[str, Any], series: dict[str, Any], out: Path) -> None:
-    """Left: the skull's deflection after the standard push, one line per tone. Right: peak deflection per push
-    direction against tone, with the effort (mean activation while holding) on the right axis."""
+    """Left: the skull's deflection after the standard push, one line per tone. Middle: peak deflection per push
+    direction against tone, with the effort (mean activation while holding) on the right axis. Right: the head's
+    pitch through each hold without a push (about its mean in the sway window), where a swaying controller shows.
+    Each panel's legend sits below it, off the lines."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -128,7 +130,9 @@ def plot_tone(result: dict[str, Any], series: dict[str, Any], out: Path) -> None
     cfg = result["config"]
     labels = list(dict.fromkeys(r["controller"] for r in result["rows"]))
     controller = labels[0]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.5, 4.5))
+    holds = result.get("holds") or []
+    fig, axes = plt.subplots(1, 3 if holds else 2, figsize=(17, 5.4) if holds else (11.5, 5.4))
+    ax1, ax2 = axes[0], axes[1]
     cmap = plt.get_cmap("viridis")
     tones = cfg["tones"]
     for k, label in enumerate(labels):  # the oracle solid, a network dashed
@@ -147,7 +151,7 @@ def plot_tone(result: dict[str, Any], series: dict[str, Any], out: Path) -> None
     ax1.set_ylabel("skull deflection from its pre-push pose (deg)")
     who = " / ".join(labels) if len(labels) > 1 else controller
     ax1.set_title(f"{who} + reflex: {cfg['impulse_ns']:g} N·s forward push in {cfg['push_s'] * 1e3:g} ms", fontsize=9)
-    ax1.legend(fontsize=7)
+    _legend_below(ax1, ax1.get_legend_handles_labels()[0], ncol=2 if len(labels) > 1 else 3)
     ax3 = ax2.twinx()
     for k, label in enumerate(labels):  # every controller: the first solid, the others dashed, as on the left
         rows = [r for r in result["rows"] if r["tone_keys"] and r["controller"] == label]
@@ -179,7 +183,52 @@ def plot_tone(result: dict[str, Any], series: dict[str, Any], out: Path) -> None
     each = ", ".join(f"{r['controller']} {r['ratio']:.2f}×" for r in ratios)
     ax2.set_title(f"tone 1 / tone 0 (forward): {each}" if ratios else "peak vs tone", fontsize=9)
     handles = ax2.get_legend_handles_labels()[0] + ax3.get_legend_handles_labels()[0]
-    ax2.legend(handles, [str(h.get_label()) for h in handles], fontsize=7 if len(labels) > 1 else 8, loc="upper right")
+    _legend_below(ax2, handles, ncol=2)
+    if holds:
+        _plot_holds(axes[2], result, series)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
+
+
+def _plot_holds(ax: Any, result: dict[str, Any], series: dict[str, Any]) -> None:
+    """The tone plot's right panel: each hold's head pitch about its mean in its sway window, per controller, tone."""
+    import matplotlib.pyplot as plt
+
+    cfg, holds = result["config"], result["holds"]
+    labels = list(dict.fromkeys(r["controller"] for r in holds))
+    cmap = plt.get_cmap("viridis")
+    tones = cfg["tones"]
+    for k, label in enumerate(labels):
+        for i, tone in enumerate(tones):
+            key = f"{label}|hold|{tone:g}"
+            if key not in series:
+                continue
+            t, head = (np.asarray(v) for v in series[key])
+            window = t >= cfg["sway_from_s"] - 1e-9
+            row = next(r for r in holds if r["controller"] == label and r["tone"] == tone)
+            ax.plot(
+                t[window],
+                head[window, 1] - head[window, 1].mean(),
+                color=cmap(i / max(1, len(tones) - 1)),
+                ls="-" if k == 0 else "--",
+                label=f"{label}, tone {tone:g}: {row['hold_sway_deg']:.2f}°"
+                + (f" at {row['hold_sway_hz']:.1f} Hz" if row["hold_sway_hz"] else ""),
+            )
+    ax.set_xlabel("s into the hold (no push)")
+    ax.set_ylabel("head pitch about its mean (deg)")
+    ax.set_title("holding still: sway peak-to-peak", fontsize=9)
+    _legend_below(ax, ax.get_legend_handles_labels()[0], ncol=2 if len(labels) > 1 else 3)
+
+
+def _legend_below(ax: Any, handles: list[Any], ncol: int) -> None:
+    """A legend under the axes (below its x label), so it covers none of the lines."""
+    ax.legend(
+        handles,
+        [str(h.get_label()) for h in handles],
+        fontsize=7,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.14),
+        ncol=ncol,
+        frameon=False,
+    )
