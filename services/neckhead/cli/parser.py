@@ -254,6 +254,13 @@ def add_train_parser(sub: Sub) -> None:
         help="the fine-tune draws the states of each push's first 0.1 s W times as often (1 to 100; default 1)",
     )
     p.add_argument(
+        "--aggregate-epochs",
+        type=_count,
+        default=6,
+        metavar="N",
+        help="fine-tune epochs over each round's states (default 6; more copy less of the fed activations back)",
+    )
+    p.add_argument(
         "--aggregate-static-fraction",
         type=_finite,
         default=0.5,

@@ -151,6 +151,7 @@ def _aggregate_fields(args: argparse.Namespace, model: Any | None = None) -> dic
         "push_forward_share": args.aggregate_push_forward,
         "push_state_weight": args.aggregate_push_weight,
         "static_fraction": args.aggregate_static_fraction,
+        "epochs": args.aggregate_epochs,
     }
     if model is not None:
         fitted = _fitted_rollouts(args, model)
@@ -182,6 +183,7 @@ AGGREGATE_FLAGS = {
     "push_forward_share": "--aggregate-push-forward",
     "push_state_weight": "--aggregate-push-weight",
     "static_fraction": "--aggregate-static-fraction",
+    "epochs": "--aggregate-epochs",
 }
 """The train flag of each aggregate request field (its error names the flag)."""
 

@@ -32,6 +32,13 @@ def test_the_push_transient_flags_reach_the_request(tmp_path: Path, tiny_data: P
     assert aggregate["static_fraction"] == 0.3
 
 
+def test_the_fine_tune_epochs_flag_reaches_the_request(tmp_path: Path, tiny_data: Path) -> None:
+    assert main([*_argv(tmp_path, tiny_data), "--detach", "--aggregate-epochs", "18"]) == 0
+    record = SqliteRuns(tmp_path / "emb" / "train.sqlite").get("r1")
+    assert record is not None
+    assert record["aggregate"]["epochs"] == 18
+
+
 def test_without_the_flags_the_request_keeps_the_old_defaults(tmp_path: Path, tiny_data: Path) -> None:
     assert main([*_argv(tmp_path, tiny_data), "--detach"]) == 0
     record = SqliteRuns(tmp_path / "emb" / "train.sqlite").get("r1")
@@ -42,6 +49,7 @@ def test_without_the_flags_the_request_keeps_the_old_defaults(tmp_path: Path, ti
         1.0,
         0.5,
     )
+    assert aggregate["epochs"] == 6
 
 
 @pytest.mark.parametrize(
@@ -51,6 +59,7 @@ def test_without_the_flags_the_request_keeps_the_old_defaults(tmp_path: Path, ti
         (["--aggregate-push-weight", "0.5"], "--aggregate-push-weight: "),
         (["--aggregate-static-fraction", "1"], "--aggregate-static-fraction: "),
         (["--aggregate-push-weight", "nan"], "--aggregate-push-weight: must be finite"),
+        (["--aggregate-epochs", "0"], "--aggregate-epochs: "),
     ],
 )
 def test_bad_push_transient_flags_are_one_error_line_before_anything_is_sent(
