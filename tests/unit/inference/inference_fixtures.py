@@ -4,9 +4,10 @@ tests/integration/inference (built once per test session, under pytest's base te
 
 from __future__ import annotations
 
+import asyncio
 import itertools
 import shutil
-from collections.abc import Iterator
+from collections.abc import Awaitable, Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -201,3 +202,32 @@ def running_server(models: list[str], registry: Path, log: Path, env: dict[str, 
         yield server
     finally:
         stop_server(server)
+
+
+def asgi_post(
+    app: Any, path: str, headers: list[tuple[bytes, bytes]], receive: Callable[[], Awaitable[dict[str, Any]]]
+) -> tuple[int, bytes]:
+    """Drive the ASGI app directly with one POST to `path` on loopback, its body from `receive`: (status, body)."""
+    sent: list[dict[str, Any]] = []
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    scope = {
+        "type": "http",
+        "asgi": {"version": "3.0"},
+        "http_version": "1.1",
+        "method": "POST",
+        "scheme": "http",
+        "path": path,
+        "raw_path": path.encode(),
+        "query_string": b"",
+        "root_path": "",
+        "headers": headers,
+        "client": ("127.0.0.1", 1),
+        "server": ("127.0.0.1", 2),
+        "state": {},
+    }
+    asyncio.run(app(scope, receive, send))
+    start = next(m for m in sent if m["type"] == "http.response.start")
+    return start["status"], b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")

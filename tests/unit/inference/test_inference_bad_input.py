@@ -13,7 +13,7 @@ import numpy as np
 import orjson
 import pytest
 from fastapi.testclient import TestClient
-from inference_fixtures import DEEP, SHALLOW
+from inference_fixtures import DEEP, SHALLOW, asgi_post
 
 GOOD_V1 = {"gaze_error_deg": [10.0, -5.0], "activations": [0.1] * 72}
 INFER = f"/v2/models/{DEEP}/infer"
@@ -358,7 +358,6 @@ def _asgi_call(
 ) -> tuple[int, bytes, int]:
     """Drive the ASGI app directly: (status, body, how many body chunks it read)."""
     read = 0
-    sent: list[dict[str, Any]] = []
 
     async def receive() -> dict[str, Any]:
         nonlocal read
@@ -368,28 +367,8 @@ def _asgi_call(
         await asyncio.sleep(3600)
         return {"type": "http.disconnect"}
 
-    async def send(message: dict[str, Any]) -> None:
-        sent.append(message)
-
-    scope = {
-        "type": "http",
-        "asgi": {"version": "3.0"},
-        "http_version": "1.1",
-        "method": "POST",
-        "scheme": "http",
-        "path": path,
-        "raw_path": path.encode(),
-        "query_string": b"",
-        "root_path": "",
-        "headers": headers,
-        "client": ("127.0.0.1", 1),
-        "server": ("127.0.0.1", 2),
-        "state": {},
-    }
-    asyncio.run(app(scope, receive, send))
-    start = next(m for m in sent if m["type"] == "http.response.start")
-    body = b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
-    return start["status"], body, read
+    status, body = asgi_post(app, path, headers, receive)
+    return status, body, read
 
 
 def test_a_declared_oversize_body_is_refused_before_any_of_it_is_read(loaded_app: Any) -> None:

@@ -3,7 +3,6 @@ for every valid and every bad request, the same metrics and access log; what it 
 
 from __future__ import annotations
 
-import asyncio
 import logging
 from collections.abc import Iterator
 from typing import Any
@@ -13,7 +12,7 @@ import orjson
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
-from inference_fixtures import DEEP, SHALLOW, ModelSet, make_settings, raw_inputs
+from inference_fixtures import DEEP, SHALLOW, ModelSet, asgi_post, make_settings, raw_inputs
 from test_inference_bad_input import GOOD_V1, INFER, V1_CASES, V2_CASES, binary, oip, tensor
 
 from neckhead.inference.app import InferenceApp, create_app
@@ -97,32 +96,11 @@ def test_the_hot_path_answers_each_request_exactly_as_the_stack(
 def _asgi(app: Any, path: str, messages: list[dict[str, Any]]) -> tuple[int, bytes]:
     """Drive an app with these receive messages (then a disconnect): (status, body)."""
     pending = list(messages)
-    sent: list[dict[str, Any]] = []
 
     async def receive() -> dict[str, Any]:
         return pending.pop(0) if pending else {"type": "http.disconnect"}
 
-    async def send(message: dict[str, Any]) -> None:
-        sent.append(message)
-
-    scope = {
-        "type": "http",
-        "asgi": {"version": "3.0"},
-        "http_version": "1.1",
-        "method": "POST",
-        "scheme": "http",
-        "path": path,
-        "raw_path": path.encode(),
-        "query_string": b"",
-        "root_path": "",
-        "headers": [(b"transfer-encoding", b"chunked"), (b"x-request-id", b"chunks")],
-        "client": ("127.0.0.1", 1),
-        "server": ("127.0.0.1", 2),
-        "state": {},
-    }
-    asyncio.run(app(scope, receive, send))
-    start = next(m for m in sent if m["type"] == "http.response.start")
-    return start["status"], b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    return asgi_post(app, path, [(b"transfer-encoding", b"chunked"), (b"x-request-id", b"chunks")], receive)
 
 
 def test_a_body_in_chunks_is_answered_as_the_whole_body_is(loaded_app: InferenceApp, stack_app: FastAPI) -> None:
