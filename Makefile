@@ -70,7 +70,7 @@ web-test: $(WEB_STAMP)
 # tests/conftest.py); PYTEST_WORKERS=0 runs it in one process.
 PYTEST_WORKERS ?= 2
 test: lint typecheck generated web-test
-	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder --durations=30
 
 # Benchmarks (JSON + PNG in out/). Each needs what its line names; `make bench` runs those that need nothing trained.
 bench: bench-statics bench-datagen bench-stream bench-console bench-tone bench-eyes

@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[3]
 
 PROBE = textwrap.dedent("""
     import importlib.util, json
+    from fastapi import FastAPI
     from neckhead.inference.app import create_app
     from neckhead.inference.settings import InferenceSettings
     from neckhead.cli import build_parser
@@ -30,7 +31,8 @@ PROBE = textwrap.dedent("""
     absent = {name: importlib.util.find_spec(name) is None for name in ("torch", "mujoco", "scipy", "daqp", "celery")}
     from neckhead.modelcard.registry import Registry
     remote = Registry("s3://neckhead-probe/models").is_remote  # s3fs imports: a registry on S3 can be opened
-    print(json.dumps({"app": type(app).__name__, "command": args.command, "absent": absent, "s3": remote}))
+    kind = "FastAPI" if isinstance(app, FastAPI) else type(app).__name__  # the hot path's InferenceApp is one
+    print(json.dumps({"app": kind, "command": args.command, "absent": absent, "s3": remote}))
 """)
 
 
