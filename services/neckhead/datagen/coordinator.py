@@ -24,6 +24,7 @@ from typing import Any
 
 import redis
 from celery import group
+from kombu.exceptions import OperationalError as KombuOperationalError
 from tqdm import tqdm
 
 from neckhead.biomech.model import NeckModel
@@ -395,7 +396,7 @@ class _Follow:
             queued = _queue_length(conn, self.settings.queue)
             self.running = self._live(self.store.running(self.job_id), snap.workers)
             self.broker_lost_since = None
-        except (redis.RedisError, OSError) as exc:
+        except (redis.RedisError, OSError, KombuOperationalError) as exc:  # kombu wraps the queue length's errors
             self.broker_lost_since = self.broker_lost_since or now
             if now - self.broker_lost_since > 2 * self.settings.broker_connect_timeout_s:
                 raise core.DatagenError(
